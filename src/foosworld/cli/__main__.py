@@ -1,0 +1,5 @@
+import sys
+
+from foosworld.cli import main
+
+sys.exit(main())

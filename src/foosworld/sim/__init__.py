@@ -1,0 +1,1 @@
+"""The simulated table: MuJoCo physics and rendering behind FrameSource and Rods."""

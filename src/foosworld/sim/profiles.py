@@ -1,0 +1,167 @@
+"""Table profiles: the physical table the simulator builds, loaded from TOML.
+
+A profile is the only place centimetres appear. Everything downstream of the
+simulator works in units of ``d_w`` (METHOD §3).
+
+Required TOML keys: ``name``, ``width_cm`` (d_w), ``length_ratio`` (d_l/d_w),
+``ball_diameter_cm``, ``foot_width_cm``, ``[strokes]`` (keeper, defence, midfield,
+attack, over d_w) and ``[colors]`` (controlled, opponent, ball, field as sRGB hex).
+Optional: ``[spacings]`` (same roles, over d_w; checked against eq. 12 instead of
+derived from it), ``[opponent_strokes]`` (default: the same as ours) and
+``[[rods]]`` (a custom layout: ``team``, ``role``, ``men`` per rod in X order).
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from foosworld.topology import (
+    DEFAULT_LAYOUT,
+    ROLE_KEYS,
+    ROLES,
+    Layout,
+    RodSpec,
+    TableLayoutError,
+    TopologyRatios,
+)
+
+BUILTIN_TABLES = ("eutaft", "a", "b", "c")
+COLOR_KEYS = ("controlled", "opponent", "ball", "field")
+_HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
+
+
+class ProfileError(TableLayoutError):
+    """A table profile is malformed or physically inconsistent."""
+
+
+def hex_to_rgb(color: str) -> tuple[float, float, float]:
+    """'#rrggbb' → (r, g, b) in [0, 1] (sRGB)."""
+    return tuple(int(color[i : i + 2], 16) / 255.0 for i in (1, 3, 5))  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class TableProfile:
+    """A physical table: sizes in cm, ratios over d_w, colours as hex."""
+
+    name: str
+    width_cm: float
+    ratios: TopologyRatios
+    ball_diameter_cm: float
+    foot_width_cm: float
+    colors: dict[str, str]
+    layout: Layout = field(default_factory=lambda: DEFAULT_LAYOUT)
+    opponent_ratios: TopologyRatios | None = None
+
+    @property
+    def d_w_m(self) -> float:
+        return self.width_cm / 100.0
+
+    @property
+    def ball_radius_dw(self) -> float:
+        return 0.5 * self.ball_diameter_cm / self.width_cm
+
+    @property
+    def foot_width_dw(self) -> float:
+        return self.foot_width_cm / self.width_cm
+
+
+def _need(data: dict[str, Any], key: str, where: str) -> Any:
+    if key not in data:
+        raise ProfileError(f"{where}: missing key {key!r}")
+    return data[key]
+
+
+def _positive(data: dict[str, Any], key: str, where: str) -> float:
+    value = _need(data, key, where)
+    if not isinstance(value, int | float) or not value > 0:
+        raise ProfileError(f"{where}: {key} must be a positive number, got {value!r}")
+    return float(value)
+
+
+def _roles_table(data: dict[str, Any], key: str, where: str, roles: list[str]) -> dict[str, float]:
+    table = _need(data, key, where)
+    if not isinstance(table, dict):
+        raise ProfileError(f"{where}: [{key}] must be a table")
+    out = {}
+    for role in roles:
+        v = _need(table, role, f"{where} [{key}]")
+        if not isinstance(v, int | float):
+            raise ProfileError(f"{where} [{key}]: {role} must be a number, got {v!r}")
+        out[role] = float(v)
+    return out
+
+
+def _layout(data: dict[str, Any], where: str) -> Layout:
+    if "rods" not in data:
+        return DEFAULT_LAYOUT
+    rods = []
+    for i, r in enumerate(data["rods"]):
+        rods.append(
+            RodSpec(i, str(_need(r, "team", f"{where} rod {i}")), str(_need(r, "role", f"{where} rod {i}")),
+                    int(_need(r, "men", f"{where} rod {i}")))
+        )
+    return Layout(tuple(rods))
+
+
+def profile_from_dict(data: dict[str, Any], where: str = "profile") -> TableProfile:
+    """Validate a parsed TOML profile; raise :class:`ProfileError` naming the problem."""
+    name = str(_need(data, "name", where))
+    width_cm = _positive(data, "width_cm", where)
+    length_ratio = _positive(data, "length_ratio", where)
+    ball_cm = _positive(data, "ball_diameter_cm", where)
+    foot_cm = _positive(data, "foot_width_cm", where)
+    layout = _layout(data, where)
+    roles = [r.role for r in layout.controlled]
+    strokes = _roles_table(data, "strokes", where, roles)
+    ratios = TopologyRatios.from_strokes(strokes, length_ratio, layout)
+    if "spacings" in data:
+        spacings = _roles_table(data, "spacings", where, roles)
+        values = ratios.as_dict()
+        for role, d in spacings.items():
+            values[f"delta_{ROLE_KEYS[role]}"] = d
+        ratios = TopologyRatios(**values)
+    ratios.validate(layout, foot_width_dw=foot_cm / width_cm)
+    opponent = None
+    if "opponent_strokes" in data:
+        opp_roles = [r.role for r in layout.opponent if r.role in ROLES]
+        opponent = TopologyRatios.from_strokes(
+            _roles_table(data, "opponent_strokes", where, opp_roles), length_ratio, layout
+        )
+    colors_raw = _need(data, "colors", where)
+    colors = {}
+    for key in COLOR_KEYS:
+        c = _need(colors_raw, key, f"{where} [colors]")
+        if not isinstance(c, str) or not _HEX.match(c):
+            raise ProfileError(f"{where} [colors]: {key} must be '#rrggbb', got {c!r}")
+        colors[key] = c.lower()
+    if len(set(colors.values())) < len(colors):
+        raise ProfileError(f"{where} [colors]: teams, ball and field need distinct colours (METHOD §2, 8)")
+    if ball_cm / 2 >= ratios.d_h * width_cm:
+        raise ProfileError(f"{where}: a {ball_cm} cm ball does not fit under the rods (d_h = "
+                           f"{ratios.d_h * width_cm:.1f} cm)")
+    return TableProfile(name, width_cm, ratios, ball_cm, foot_cm, colors, layout, opponent)
+
+
+def load_profile(name_or_path: str | Path) -> TableProfile:
+    """A built-in table (``eutaft``, ``a``, ``b``, ``c``) or a TOML file."""
+    key = str(name_or_path).lower()
+    if key in BUILTIN_TABLES:
+        text = resources.files("foosworld.sim").joinpath("tables", f"{key}.toml").read_text()
+        where = f"built-in table {key!r}"
+    else:
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise ProfileError(
+                f"no table {str(name_or_path)!r}: use one of {', '.join(BUILTIN_TABLES)} or a TOML file"
+            )
+        text, where = path.read_text(), str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProfileError(f"{where}: not valid TOML ({exc})") from exc
+    return profile_from_dict(data, where)
