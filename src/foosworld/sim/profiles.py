@@ -125,7 +125,10 @@ def profile_from_dict(data: dict[str, Any], where: str = "profile") -> TableProf
         for role, d in spacings.items():
             values[f"delta_{ROLE_KEYS[role]}"] = d
         ratios = TopologyRatios(**values)
-    ratios.validate(layout, foot_width_dw=foot_cm / width_cm)
+    try:
+        ratios.validate(layout, foot_width_dw=foot_cm / width_cm)
+    except TableLayoutError as exc:
+        raise ProfileError(f"{where}: {exc}") from exc
     opponent = None
     if "opponent_strokes" in data:
         opp_roles = [r.role for r in layout.opponent if r.role in ROLES]
