@@ -1,0 +1,93 @@
+"""The world model: camera + topology ratios + workspaces, in units of d_w (METHOD §6–7).
+
+It answers the two questions the runtime asks: where should the controlled foosmen be
+in the image for the current α's (to notice a camera that moved), and where on the
+table is the ball (eq. 18–21).
+
+**Beyond (METHOD §8, last paragraph).** A foosman's detected blob centroid is not the
+image of a point on the rod axis: the body hangs below the rod. The model therefore
+places foosman detections at an effective depth ``blob_depth_dw`` below the rod plane.
+Derived from invariant 7 (shoulder to feet is 0.5 d_r), the centroid of a hanging
+foosman's silhouette sits about half-way down, ``0.25 d_r``. Calibration runs PnP on
+points at that depth, so the pose it returns is the true rod-plane pose; the ball's
+centre is then at ``Z = d_h − r_b`` (METHOD §3, Beyond).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from foosworld.calibration.encoders import EncoderCalibration
+from foosworld.camera import Camera
+from foosworld.topology import (
+    DEFAULT_LAYOUT,
+    Layout,
+    TopologyRatios,
+    Workspace,
+    controlled_men_xy,
+    workspaces,
+)
+
+BLOB_DEPTH_OF_D_R = 0.25
+"""Effective depth of a foosman blob centroid below the rod axis, in units of d_r."""
+
+
+def default_blob_depth(ratios: TopologyRatios) -> float:
+    """Half the shoulder-to-feet length 0.5 d_r (invariant 7), in d_w."""
+    return BLOB_DEPTH_OF_D_R * ratios.d_r
+
+
+@dataclass(frozen=True)
+class WorldModel:
+    """Everything estimated about camera and table; immutable, swapped whole on update."""
+
+    camera: Camera
+    ratios: TopologyRatios
+    ball_radius_dw: float
+    layout: Layout = field(default_factory=lambda: DEFAULT_LAYOUT)
+    encoders: EncoderCalibration | None = None
+    focal_observable: bool = True
+    blob_depth_dw: float | None = None
+    version: int = 0
+
+    @property
+    def blob_z_dw(self) -> float:
+        return default_blob_depth(self.ratios) if self.blob_depth_dw is None else self.blob_depth_dw
+
+    @property
+    def ball_z_dw(self) -> float:
+        """Height of the ball's centre: on the field, one radius above it (METHOD §3)."""
+        return self.ratios.d_h - self.ball_radius_dw
+
+    @cached_property
+    def workspaces(self) -> list[Workspace]:
+        return workspaces(self.ratios, self.ball_radius_dw, self.layout)
+
+    def foosmen_xyz(self, alphas: Mapping[str, float]) -> np.ndarray:
+        """Where the controlled foosmen's blob centroids are in 3-D, (11, 3), d_w."""
+        xy = controlled_men_xy(self.ratios, alphas, self.layout)
+        return np.column_stack([xy, np.full(len(xy), self.blob_z_dw)])
+
+    def predict_foosmen_px(self, alphas: Mapping[str, float]) -> np.ndarray:
+        """Distorted pixels where the controlled foosmen should be seen, (11, 2)."""
+        return self.camera.project(self.foosmen_xyz(alphas))
+
+    def ball_xy(self, uv_px: np.ndarray) -> np.ndarray:
+        """Ball pixel(s) (N, 2) → table (X, Y) (N, 2) on the ball-centre plane (eq. 18–21)."""
+        return self.camera.backproject_to_plane(uv_px, self.ball_z_dw)
+
+    def ball_px(self, xy_dw: np.ndarray) -> np.ndarray:
+        """Table (X, Y) of the ball (N, 2) → distorted pixels (N, 2)."""
+        xy = np.atleast_2d(xy_dw)
+        return self.camera.project(np.column_stack([xy, np.full(len(xy), self.ball_z_dw)]))
+
+    def field_corners_px(self, margin_dw: float = 0.0) -> np.ndarray:
+        """The topology plane's corners projected on the field plane, (4, 2), for ROI bounds."""
+        d_l, z = self.ratios.d_l, self.ratios.d_h
+        m = margin_dw
+        pts = np.array([[-m, -m, z], [d_l + m, -m, z], [d_l + m, 1 + m, z], [-m, 1 + m, z]])
+        return self.camera.project(pts)

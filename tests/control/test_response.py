@@ -1,0 +1,56 @@
+import numpy as np
+import pytest
+
+from foosworld.camera import Camera
+from foosworld.control.response import fold_into_width, intercept_y, respond
+from foosworld.topology import TopologyRatios, men_y
+from foosworld.world import WorldModel
+
+RATIOS = TopologyRatios.from_strokes({"keeper": 0.277, "defence": 0.648, "midfield": 0.247, "attack": 0.416}, 1.64)
+WORLD = WorldModel(Camera(1152.0, (540.0, 720.0), 0.0), RATIOS, ball_radius_dw=1.5 / 64)
+MID = dict.fromkeys(("keeper", "defence", "midfield", "attack"), 0.5)
+
+
+@pytest.mark.parametrize("y", [0.05, 0.3, 0.5, 0.71, 0.95])
+def test_each_rod_aligns_a_foosman_with_the_ball(y):
+    cmds = respond(WORLD, np.array([0.9, y]), MID)
+    for role, cmd in cmds.items():
+        ys = men_y(cmd.alpha, RATIOS.stroke(role), RATIOS.spacing(role), 5 if role == "midfield" else
+                   {"keeper": 1, "defence": 2, "attack": 3}[role])
+        if cmd.man is not None:
+            assert ys[cmd.man] == pytest.approx(y, abs=1e-9)
+        else:  # keeper beyond its stoppers: as close as the stroke allows
+            assert role == "keeper" and cmd.alpha in (0.0, 1.0)
+
+
+def test_nearest_qualifying_foosman_is_chosen():
+    # at Y = 0.40 both midfielder 1 (α≈0.83) and 2 (α≈0.09) qualify; from α=0 the second is nearer
+    near_left = respond(WORLD, np.array([2.0, 0.40]), {**MID, "midfield": 0.0})["midfield"]
+    near_right = respond(WORLD, np.array([2.0, 0.40]), {**MID, "midfield": 1.0})["midfield"]
+    assert near_left.man == 2 and near_right.man == 1
+
+
+def test_actions_by_ball_x():
+    x_mid = 3 * RATIOS.d_r
+    assert respond(WORLD, np.array([x_mid - 0.1, 0.5]), MID)["midfield"].action == "up"
+    assert respond(WORLD, np.array([x_mid + 0.01, 0.5]), MID)["midfield"].action == "kick"
+    assert respond(WORLD, np.array([x_mid + 0.3, 0.5]), MID)["midfield"].action == "block"
+
+
+def test_intercept_reflects_off_walls():
+    assert fold_into_width(1.2) == pytest.approx(0.8)
+    assert fold_into_width(-0.3) == pytest.approx(0.3)
+    # ball at X=1, Y=0.5 moving to -X at 2 d_w/s and +Y at 1 d_w/s reaches X=0 after 0.5 s at Y=1.0
+    assert intercept_y(np.array([1.0, 0.5]), np.array([-2.0, 1.0]), 0.0, 1.0) == pytest.approx(1.0)
+    assert intercept_y(np.array([1.0, 0.5]), np.array([-2.0, 1.4]), 0.0, 1.0) == pytest.approx(0.8)
+    assert intercept_y(np.array([1.0, 0.5]), np.array([+2.0, 1.4]), 0.0, 1.0) == pytest.approx(0.5)
+
+
+def test_world_model_ball_round_trip():
+    from foosworld.camera import look_at
+
+    rvec, tvec = look_at(np.array([0.82, -0.4, -1.5]), np.array([0.82, 0.5, 0.1]), np.array([-1.0, 0, 0]))
+    world = WorldModel(Camera(1152.0, (540.0, 720.0), -153e-9, rvec, tvec), RATIOS, 1.5 / 64)
+    xy = np.array([[0.3, 0.2], [1.2, 0.9]])
+    np.testing.assert_allclose(world.ball_xy(world.ball_px(xy)), xy, atol=1e-9)
+    assert world.predict_foosmen_px(MID).shape == (11, 2)
