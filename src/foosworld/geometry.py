@@ -1,0 +1,333 @@
+"""Projective and metric geometry used by calibration (METHOD §5–6).
+
+Pure functions of arrays. Pixels are OpenCV pixels (``u`` right, ``v`` down).
+
+Contents
+--------
+* :func:`cross_ratio`, :func:`signed_cross_ratio` — eq. 1 (and eq. 10 with the L/R order).
+* :func:`line_fit`, :func:`collinearity_rms` — total-least-squares line through points.
+* :func:`fit_circle_taubin`, :func:`fit_circle` — Taubin algebraic fit, refined by a
+  Levenberg–Marquardt geometric fit (METHOD §6, distortion). Circles are carried in the
+  *generalised* algebraic form ``A |x|² + B·x + C = 0``, which stays well conditioned as an arc
+  straightens into a line (``A → 0``); :class:`CircleFit` also gives centre and radius.
+* :func:`rectangle_focal` — eq. 7–9: f² from the image of a world rectangle, with a
+  conditioning measure; :func:`rectangle_aspect_sq` — eq. 16.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from scipy.optimize import least_squares
+
+# --------------------------------------------------------------------------------------
+# Cross-ratio and collinearity
+
+
+def cross_ratio(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> float:
+    """``Cr = (AC·BD)/(BC·AD)`` of four (nearly) collinear 2-D points (METHOD §5, eq. 1).
+
+    Unsigned distances, exactly as eq. 1. Each point has shape (2,). Four equally spaced
+    points give 4/3 under any homography.
+    """
+    a, b, c, d = (np.asarray(p, dtype=float) for p in (a, b, c, d))
+    ac = np.linalg.norm(c - a)
+    bd = np.linalg.norm(d - b)
+    bc = np.linalg.norm(c - b)
+    ad = np.linalg.norm(d - a)
+    return float(ac * bd / (bc * ad))
+
+
+def line_fit(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Total-least-squares line through points (N, 2), N ≥ 2 → (centroid (2,), unit direction (2,)).
+
+    The direction is the first right singular vector of the centred points.
+    """
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    centroid = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - centroid, full_matrices=False)
+    return centroid, vt[0]
+
+
+def collinearity_rms(pts: np.ndarray) -> float:
+    """RMS perpendicular distance of points (N, 2) from their best-fit line (same unit as pts)."""
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    if len(pts) < 3:
+        return 0.0
+    centroid, direction = line_fit(pts)
+    normal = np.array([-direction[1], direction[0]])
+    return float(np.sqrt(np.mean(((pts - centroid) @ normal) ** 2)))
+
+
+def line_coordinates(pts: np.ndarray) -> np.ndarray:
+    """Signed 1-D coordinates (N,) of points (N, 2) along their best-fit line.
+
+    The sign convention makes the first point's coordinate not larger than the last's.
+    """
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    centroid, direction = line_fit(pts)
+    t = (pts - centroid) @ direction
+    return t if t[0] <= t[-1] else -t
+
+
+def signed_cross_ratio(a: float, b: float, c: float, d: float) -> float:
+    """Eq. 1 with *signed* 1-D coordinates: ``(c − a)(d − b) / ((c − b)(d − a))``.
+
+    Signed distances keep the cross-ratio a projective invariant also when points are not
+    in the order A < B < C < D (e.g. a stroke shorter than the spacing, eq. 11 with
+    ``s < δ``), where eq. 1's absolute values would fold two configurations together.
+    """
+    return float((c - a) * (d - b) / ((c - b) * (d - a)))
+
+
+# --------------------------------------------------------------------------------------
+# Circles
+
+
+@dataclass(frozen=True)
+class CircleFit:
+    """A circle (or, in the limit, a line) fitted to pixel points.
+
+    ``coeffs`` = (A, B_u, B_v, C) of ``A(u² + v²) + B_u u + B_v v + C = 0`` in pixel
+    coordinates, normalised so that ``|B|² − 4AC = 1``; a straight line has ``A = 0``.
+    ``rms_px`` is the RMS geometric distance of the points from the curve; ``cov`` is the
+    (4, 4) covariance of ``coeffs`` (Gauss–Newton, scaled by the residual variance).
+    """
+
+    coeffs: np.ndarray
+    rms_px: float
+    n_points: int
+    cov: np.ndarray
+
+    @property
+    def center_px(self) -> np.ndarray:
+        A, bu, bv, _ = self.coeffs
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.array([-bu / (2 * A), -bv / (2 * A)])
+
+    @property
+    def radius_px(self) -> float:
+        # With |B|² − 4AC = 1, r = 1 / (2|A|).
+        A = self.coeffs[0]
+        return math.inf if A == 0 else float(1.0 / (2.0 * abs(A)))
+
+    @property
+    def cu_cv_cr(self) -> tuple[float, float, float]:
+        c = self.center_px
+        return float(c[0]), float(c[1]), self.radius_px
+
+    def coeffs_about(self, origin_px: np.ndarray) -> np.ndarray:
+        """Coefficients (A, B_u, B_v, C) (4,) of the same curve in coordinates ``x − origin``."""
+        return shift_coeffs(self.coeffs, origin_px)
+
+
+def shift_coeffs(coeffs: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """Re-express ``A|x|² + B·x + C = 0`` in coordinates ``y = x − origin`` → (4,)."""
+    A, bu, bv, C = np.asarray(coeffs, dtype=float)
+    o = np.asarray(origin, dtype=float)
+    B = np.array([bu, bv])
+    B2 = B + 2.0 * A * o
+    C2 = A * (o @ o) + B @ o + C
+    return np.array([A, B2[0], B2[1], C2])
+
+
+def _normalise(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    mean = pts.mean(axis=0)
+    scale = float(np.sqrt(np.mean(np.sum((pts - mean) ** 2, axis=1))))
+    if scale == 0:
+        raise ValueError("all points coincide; cannot fit a circle")
+    return (pts - mean) / scale, mean, scale
+
+
+def _denormalise(coeffs: np.ndarray, mean: np.ndarray, scale: float) -> np.ndarray:
+    """Coefficients in ``y = (x − mean)/scale`` → coefficients in x (unnormalised)."""
+    a, bu, bv, c = coeffs
+    # a|y|² + b·y + c with y = (x − m)/s  ⇒  (a/s²)|x − m|² + (b/s)·(x − m) + c
+    return shift_coeffs(np.array([a / scale**2, bu / scale, bv / scale, c]), -mean)
+
+
+def _unit_discriminant(coeffs: np.ndarray) -> np.ndarray:
+    A, bu, bv, C = coeffs
+    disc = bu * bu + bv * bv - 4 * A * C
+    if disc <= 0:
+        raise ValueError("degenerate conic: |B|² − 4AC ≤ 0 (not a real circle)")
+    out = coeffs / math.sqrt(disc)
+    # Fix the overall sign so that B points consistently (C ≥ 0 unless C ≈ 0).
+    return -out if out[3] < 0 else out
+
+
+def fit_circle_taubin(pts_px: np.ndarray) -> np.ndarray:
+    """Taubin's algebraic circle fit of points (N, 2), N ≥ 3 → coeffs (A, B_u, B_v, C) (4,).
+
+    Minimises ``Σ (A z + B·x + C)²`` subject to the Taubin normalisation (the mean squared
+    gradient of the algebraic distance equals one); solved as a generalised eigenproblem on
+    centred, scaled data. Normalised to ``|B|² − 4AC = 1``.
+    """
+    pts = np.asarray(pts_px, dtype=float).reshape(-1, 2)
+    if len(pts) < 3:
+        raise ValueError(f"a circle fit needs ≥ 3 points, got {len(pts)}")
+    y, mean, scale = _normalise(pts)
+    z = np.sum(y * y, axis=1)
+    Z = np.column_stack([z, y[:, 0], y[:, 1], np.ones(len(y))])
+    M = Z.T @ Z / len(y)
+    mu, mv = y.mean(axis=0)  # ≈ 0 after centring, kept for exactness
+    N = np.array(
+        [
+            [4 * z.mean(), 2 * mu, 2 * mv, 0.0],
+            [2 * mu, 1.0, 0.0, 0.0],
+            [2 * mv, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0],
+        ]
+    )
+    w, v = scipy.linalg.eig(M, N)
+    w = np.real(w)
+    ok = np.isfinite(w) & (w > -1e-12)
+    if not np.any(ok):
+        raise ValueError("Taubin fit found no admissible circle")
+    k = np.flatnonzero(ok)[np.argmin(w[ok])]
+    coeffs = np.real(v[:, k])
+    return _unit_discriminant(_denormalise(coeffs, mean, scale))
+
+
+def _geometric_distance(coeffs: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Signed distance (N,) of points from ``A|x|² + B·x + C = 0`` with ``|B|² − 4AC = 1``.
+
+    ``d = 2P / (1 + sqrt(1 + 4AP))``, ``P = A|x|² + B·x + C``: exact for a circle and
+    continuous through the line limit ``A → 0`` (then ``d = P``).
+    """
+    A, bu, bv, C = coeffs
+    P = A * np.sum(pts * pts, axis=1) + bu * pts[:, 0] + bv * pts[:, 1] + C
+    return 2 * P / (1 + np.sqrt(np.maximum(1 + 4 * A * P, 1e-12)))
+
+
+def _coeffs_from_params(p: np.ndarray) -> np.ndarray:
+    # p = (A, θ, C): B = sqrt(1 + 4AC)·(cos θ, sin θ) satisfies |B|² − 4AC = 1.
+    A, theta, C = p
+    b = math.sqrt(max(1 + 4 * A * C, 1e-300))
+    return np.array([A, b * math.cos(theta), b * math.sin(theta), C])
+
+
+def fit_circle(pts_px: np.ndarray, init: np.ndarray | None = None) -> CircleFit:
+    """Geometric (LM) circle fit of points (N, 2) px, started from Taubin's fit (METHOD §6).
+
+    Works in the arc's own centred and scaled frame, so nearly straight arcs (radius ≫ arc)
+    stay well conditioned. Returns a :class:`CircleFit` in pixel coordinates.
+    """
+    pts = np.asarray(pts_px, dtype=float).reshape(-1, 2)
+    c0 = fit_circle_taubin(pts) if init is None else _unit_discriminant(np.asarray(init, float))
+    y, mean, scale = _normalise(pts)
+    # The same curve in the normalised frame: x = mean + scale·y.
+    cn = shift_coeffs(c0, mean)
+    cn = _unit_discriminant(np.array([cn[0] * scale**2, cn[1] * scale, cn[2] * scale, cn[3]]))
+    p0 = np.array([cn[0], math.atan2(cn[2], cn[1]), cn[3]])
+
+    def resid(p: np.ndarray) -> np.ndarray:
+        return _geometric_distance(_coeffs_from_params(p), y)
+
+    sol = least_squares(resid, p0, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    cn = _coeffs_from_params(sol.x)
+    dof = max(len(y) - 3, 1)
+    sigma2 = float(np.sum(sol.fun**2) / dof)
+    # Covariance of the normalised-frame parameters → of pixel coefficients (numerically).
+    J = sol.jac
+    try:
+        cov_p = np.linalg.inv(J.T @ J) * sigma2
+    except np.linalg.LinAlgError:
+        cov_p = np.full((3, 3), np.inf)
+
+    def to_px(p: np.ndarray) -> np.ndarray:
+        return _unit_discriminant(_denormalise(_coeffs_from_params(p), mean, scale))
+
+    coeffs = to_px(sol.x)
+    G = np.empty((4, 3))
+    for i in range(3):
+        h = 1e-7 * max(1.0, abs(sol.x[i]))
+        dp = np.zeros(3)
+        dp[i] = h
+        G[:, i] = (to_px(sol.x + dp) - to_px(sol.x - dp)) / (2 * h)
+    cov = G @ cov_p @ G.T
+    rms_px = float(np.sqrt(np.mean(sol.fun**2)) * scale)
+    return CircleFit(coeffs=coeffs, rms_px=rms_px, n_points=len(pts), cov=cov)
+
+
+# --------------------------------------------------------------------------------------
+# Rectangle: focal length (eq. 7–9) and aspect (eq. 16)
+
+
+@dataclass(frozen=True)
+class RectangleFocal:
+    """Eq. 7–9 on one imaged rectangle.
+
+    ``n_w``, ``n_h`` (3,): eq. 8 vectors (``∝ K r1`` and ``∝ K r2`` in principal-point-centred
+    pixels). ``f2_px2``: eq. 9 (NaN when undefined, may be ≤ 0 for noisy, ill-conditioned
+    data). ``conditioning`` ∈ [0, 0.5]: ``|r1z r2z|``, the product of the out-of-image-plane
+    components of the two edge directions, evaluated at the estimated f. It is 0 for a camera
+    perpendicular to the rectangle (``n_w3 = n_h3 = 0``) and for a tilt about an axis
+    parallel to one edge (one vanishing point at infinity); the relative error of f grows
+    like ``pixel_noise / conditioning``.
+    """
+
+    f2_px2: float
+    n_w: np.ndarray
+    n_h: np.ndarray
+    conditioning: float
+
+    @property
+    def f_px(self) -> float:
+        return math.sqrt(self.f2_px2) if self.f2_px2 > 0 else math.nan
+
+
+def rectangle_vectors(m_px: np.ndarray, principal_point_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 8 vectors ``n_w``, ``n_h`` (3,) from the rectangle's image corners (4, 2).
+
+    Corner order: ``m1`` = (0, 0), ``m2`` = (w, 0), ``m3`` = (0, h), ``m4`` = (w, h) in the
+    rectangle's frame (w along the first edge, h along the second). Pixels undistorted.
+    """
+    m = np.asarray(m_px, dtype=float).reshape(4, 2) - np.asarray(principal_point_px, float)
+    m = np.column_stack([m, np.ones(4)])
+    m1, m2, m3, m4 = m
+    c14 = np.cross(m1, m4)
+    n_w = (c14 @ m3) / (np.cross(m2, m4) @ m3) * m2 - m1
+    n_h = (c14 @ m2) / (np.cross(m3, m4) @ m2) * m3 - m1
+    return n_w, n_h
+
+
+def rectangle_focal(m_px: np.ndarray, principal_point_px: np.ndarray) -> RectangleFocal:
+    """f² from an imaged world rectangle (METHOD §6, eq. 7–9), corners (4, 2) px, see
+    :func:`rectangle_vectors` for their order.
+
+    With principal-point-centred pixels ``K⁻ᵀK⁻¹ = diag(f⁻², f⁻², 1)``, so eq. 7
+    ``n_wᵀK⁻ᵀK⁻¹n_h = 0`` gives ``f² = −(n_w1 n_h1 + n_w2 n_h2) / (n_w3 n_h3)`` (eq. 9).
+    """
+    n_w, n_h = rectangle_vectors(m_px, principal_point_px)
+    num = -(n_w[0] * n_h[0] + n_w[1] * n_h[1])
+    den = n_w[2] * n_h[2]
+    scale = np.linalg.norm(n_w[:2]) * np.linalg.norm(n_h[:2])
+    if den == 0 or scale == 0:
+        f2 = math.nan
+    else:
+        f2 = float(num / den)
+    cond = 0.0
+    if np.isfinite(f2) and f2 > 0:
+        f = math.sqrt(f2)
+        r1 = np.array([n_w[0] / f, n_w[1] / f, n_w[2]])
+        r2 = np.array([n_h[0] / f, n_h[1] / f, n_h[2]])
+        cond = float(abs(r1[2] * r2[2]) / (np.linalg.norm(r1) * np.linalg.norm(r2)))
+    return RectangleFocal(f2_px2=f2, n_w=n_w, n_h=n_h, conditioning=cond)
+
+
+def rectangle_aspect_sq(n_w: np.ndarray, n_h: np.ndarray, f_px: float | None) -> float:
+    """``(w/h)² = (n_wᵀ ω n_w)/(n_hᵀ ω n_h)``, ``ω = K⁻ᵀK⁻¹`` (METHOD §6, eq. 16).
+
+    ``f_px = None`` means no perspective (camera perpendicular to the plane): then
+    ``n_w3 = n_h3 = 0`` and the ratio is the image aspect ratio ``|n_w,12|² / |n_h,12|²``.
+    """
+    n_w = np.asarray(n_w, dtype=float)
+    n_h = np.asarray(n_h, dtype=float)
+    if f_px is None:
+        return float((n_w[:2] @ n_w[:2]) / (n_h[:2] @ n_h[:2]))
+    w = np.array([1 / f_px**2, 1 / f_px**2, 1.0])
+    return float((n_w * w @ n_w) / (n_h * w @ n_h))
