@@ -93,14 +93,20 @@ class CircleFit:
 
     ``coeffs`` = (A, B_u, B_v, C) of ``A(u² + v²) + B_u u + B_v v + C = 0`` in pixel
     coordinates, normalised so that ``|B|² − 4AC = 1``; a straight line has ``A = 0``.
-    ``rms_px`` is the RMS geometric distance of the points from the curve; ``cov`` is the
-    (4, 4) covariance of ``coeffs`` (Gauss–Newton, scaled by the residual variance).
+    ``rms_px`` is the RMS geometric distance of the points from the curve, ``sigma_px`` the
+    same with the degrees of freedom taken off. ``cov_unit`` is the (4, 4) Gauss–Newton
+    covariance of ``coeffs`` for a point noise of 1 px; :attr:`cov` scales it by ``sigma_px²``.
     """
 
     coeffs: np.ndarray
     rms_px: float
     n_points: int
-    cov: np.ndarray
+    cov_unit: np.ndarray
+    sigma_px: float
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.cov_unit * self.sigma_px**2
 
     @property
     def center_px(self) -> np.ndarray:
@@ -234,7 +240,8 @@ def fit_circle(pts_px: np.ndarray, init: np.ndarray | None = None) -> CircleFit:
     # Covariance of the normalised-frame parameters → of pixel coefficients (numerically).
     J = sol.jac
     try:
-        cov_p = np.linalg.inv(J.T @ J) * sigma2
+        # Per unit residual variance in *pixels*: residuals live in the scaled frame.
+        cov_p = np.linalg.inv(J.T @ J) / scale**2
     except np.linalg.LinAlgError:
         cov_p = np.full((3, 3), np.inf)
 
@@ -248,9 +255,11 @@ def fit_circle(pts_px: np.ndarray, init: np.ndarray | None = None) -> CircleFit:
         dp = np.zeros(3)
         dp[i] = h
         G[:, i] = (to_px(sol.x + dp) - to_px(sol.x - dp)) / (2 * h)
-    cov = G @ cov_p @ G.T
+    cov_unit = G @ cov_p @ G.T
     rms_px = float(np.sqrt(np.mean(sol.fun**2)) * scale)
-    return CircleFit(coeffs=coeffs, rms_px=rms_px, n_points=len(pts), cov=cov)
+    return CircleFit(
+        coeffs=coeffs, rms_px=rms_px, n_points=len(pts), cov_unit=cov_unit, sigma_px=math.sqrt(sigma2) * scale
+    )
 
 
 # --------------------------------------------------------------------------------------

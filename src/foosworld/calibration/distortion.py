@@ -1,0 +1,277 @@
+"""Lens distortion λ from curved straight edges (METHOD §6, eq. 6).
+
+Under the division model (eq. 4–5) the image of a straight world line is a circle. With
+pixel coordinates ``x`` taken relative to the principal point, a line ``n·x_u = d`` becomes
+``λd|x|² − n·x + d = 0``: in the generalised circle form ``A|x|² + B·x + C = 0`` that is
+simply ``λ = A/C``, which is eq. 6 (``λ⁻¹ = |c − p0|² − c_r² = C/A``) written so it stays
+finite for a straight arc (``A → 0`` gives λ → 0: a straight edge off the centre is evidence
+*for* a small |λ|) and whose uncertainty blows up, correctly, for an edge through the
+principal point (``C → 0``: no information).
+
+Pipeline: Canny edges → remove Harris corners and edge junctions so chains split into
+simple curves → connected chains → Taubin + LM circle fit per chain (split further where one
+circle does not fit) → λ and its standard error per arc → reject true circles (small
+radius) and absurd λ → robust, weighted combination over the arcs of all frames.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from foosworld.errors import CalibrationError
+from foosworld.geometry import CircleFit, fit_circle, line_coordinates
+
+
+@dataclass(frozen=True)
+class ArcLambda:
+    """One edge arc's evidence about λ (px⁻²)."""
+
+    lam: float
+    lam_std: float  # standard error from the arc's own fit (edge noise only)
+    n_points: int
+    radius_px: float  # inf for a straight fit
+    rms_px: float
+    frame_index: int
+
+
+@dataclass(frozen=True)
+class DistortionEstimate:
+    """Result of :func:`estimate_distortion`.
+
+    ``lam`` (px⁻², barrel < 0); ``lam_std``: weighted spread of the per-arc λ's (what one
+    arc would scatter by); ``lam_sem``: standard error of ``lam``; ``n_arcs``: arcs used
+    after rejection; ``arcs``: those arcs.
+    """
+
+    lam: float
+    lam_std: float
+    lam_sem: float
+    n_arcs: int
+    n_rejected: int
+    arcs: tuple[ArcLambda, ...]
+
+
+@dataclass(frozen=True)
+class ArcSettings:
+    """Tuning of the edge → arc stage. Lengths in pixels."""
+
+    canny_low: float = 40.0
+    canny_high: float = 120.0
+    blur_sigma_px: float = 1.0
+    harris_block_px: int = 5
+    harris_rel_threshold: float = 0.02
+    corner_clearance_px: int = 6
+    min_points: int = 60
+    max_rms_px: float = 0.8
+    max_split_depth: int = 3
+
+
+# --------------------------------------------------------------------------------------
+# edges → arcs
+
+
+def _gray(image: np.ndarray) -> np.ndarray:
+    img = np.asarray(image)
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    if img.dtype != np.uint8:
+        img = np.clip(img, 0, 255).astype(np.uint8)
+    return img
+
+
+def edge_chains(image: np.ndarray, settings: ArcSettings = ArcSettings()) -> list[np.ndarray]:
+    """Simple edge curves of a BGR or gray image → list of (N, 2) float pixel arrays (u, v).
+
+    Canny edges, minus a clearance disc around each Harris corner and every edge pixel with
+    more than two edge neighbours (junctions), split into 8-connected chains of at least
+    ``min_points`` pixels.
+    """
+    gray = _gray(image)
+    if settings.blur_sigma_px > 0:
+        gray = cv2.GaussianBlur(gray, (0, 0), settings.blur_sigma_px)
+    edges = cv2.Canny(gray, settings.canny_low, settings.canny_high, L2gradient=True)
+
+    harris = cv2.cornerHarris(np.float32(gray), settings.harris_block_px, 3, 0.04)
+    hmax = float(harris.max())
+    if hmax > 0:
+        corners = (harris > settings.harris_rel_threshold * hmax).astype(np.uint8)
+        k = 2 * settings.corner_clearance_px + 1
+        corners = cv2.dilate(corners, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+        edges[corners > 0] = 0
+
+    on = (edges > 0).astype(np.uint8)
+    neighbours = cv2.filter2D(on, cv2.CV_16S, np.ones((3, 3), np.int16), borderType=cv2.BORDER_CONSTANT)
+    junction = (on > 0) & (neighbours - 1 > 2)
+    junction = cv2.dilate(junction.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    on[junction] = 0
+
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(on, connectivity=8)
+    big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= settings.min_points)
+    big = big[big != 0]
+    if len(big) == 0:
+        return []
+    flat = labels.ravel()
+    idx = np.flatnonzero(np.isin(flat, big))
+    lab = flat[idx]
+    order = np.argsort(lab, kind="stable")
+    idx, lab = idx[order], lab[order]
+    cuts = np.flatnonzero(np.diff(lab)) + 1
+    w = labels.shape[1]
+    chains = []
+    for group in np.split(idx, cuts):
+        v, u = np.divmod(group, w)
+        chains.append(np.column_stack([u, v]).astype(float))
+    return chains
+
+
+def _fit_arcs(pts: np.ndarray, settings: ArcSettings, depth: int = 0) -> list[CircleFit]:
+    """Circle fits of a chain, halving it (along its length) where one circle does not fit."""
+    if len(pts) < settings.min_points:
+        return []
+    try:
+        fit = fit_circle(pts)
+    except (ValueError, np.linalg.LinAlgError):
+        return []
+    if fit.rms_px <= settings.max_rms_px:
+        return [fit]
+    if depth >= settings.max_split_depth:
+        return []
+    t = line_coordinates(pts)
+    order = np.argsort(t)
+    half = len(pts) // 2
+    return _fit_arcs(pts[order[:half]], settings, depth + 1) + _fit_arcs(
+        pts[order[half:]], settings, depth + 1
+    )
+
+
+def arc_lambda(
+    fit: CircleFit, principal_point_px: np.ndarray, min_sigma_px: float = 0.3
+) -> tuple[float, float]:
+    """λ and its standard error from one fitted arc (eq. 6, as ``λ = A/C`` about p0).
+
+    The point noise is taken as at least ``min_sigma_px`` (≈ the 1/√12 px of integer edge
+    pixels): a perfectly quantised horizontal edge fits with zero residual but is no
+    better than that.
+    """
+    o = np.asarray(principal_point_px, dtype=float)
+    A, bu, bv, C = fit.coeffs_about(o)
+    S = np.array(
+        [[1, 0, 0, 0], [2 * o[0], 1, 0, 0], [2 * o[1], 0, 1, 0], [o @ o, o[0], o[1], 1]], dtype=float
+    )
+    cov = S @ fit.cov_unit @ S.T * max(fit.sigma_px, min_sigma_px) ** 2
+    if C == 0:
+        return math.nan, math.inf
+    g = np.array([1 / C, 0, 0, -A / C**2])
+    var = float(g @ cov @ g)
+    return float(A / C), math.sqrt(max(var, 0.0))
+
+
+# --------------------------------------------------------------------------------------
+# combination
+
+
+def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
+    order = np.argsort(x)
+    cw = np.cumsum(w[order])
+    return float(x[order][np.searchsorted(cw, 0.5 * cw[-1])])
+
+
+def combine_arcs(
+    arcs: Sequence[ArcLambda], *, n_sigma: float = 3.0, min_arcs: int = 3
+) -> DistortionEstimate:
+    """Robust weighted mean of per-arc λ's (METHOD §6: weight, drop far-from-median, average).
+
+    Each arc is weighted by ``1/(σ_i² + τ²)``: ``σ_i`` its own fit error (which grows for short
+    arcs and for arcs near the principal point), ``τ`` the robust between-arc scatter (model
+    and edge-localisation errors the per-arc fit cannot see). Arcs further than ``n_sigma``
+    combined deviations from the weighted median are dropped, then the mean is recomputed.
+    """
+    arcs = [a for a in arcs if np.isfinite(a.lam) and np.isfinite(a.lam_std) and a.lam_std > 0]
+    if len(arcs) < min_arcs:
+        raise CalibrationError(
+            f"only {len(arcs)} usable edge arcs for the distortion estimate (need {min_arcs}); "
+            "show the camera more straight edges (table border, rods) or fix λ"
+        )
+    lam = np.array([a.lam for a in arcs])
+    sig = np.array([a.lam_std for a in arcs])
+    keep = np.ones(len(arcs), bool)
+    tau = 0.0
+    for _ in range(3):
+        w = 1.0 / (sig[keep] ** 2 + tau**2)
+        med = _weighted_median(lam[keep], w)
+        mad = _weighted_median(np.abs(lam[keep] - med), w)
+        tau = 1.4826 * mad
+        keep = np.abs(lam - med) <= n_sigma * np.sqrt(sig**2 + tau**2)
+        if keep.sum() < min_arcs:
+            keep = np.argsort(np.abs(lam - med))[:min_arcs]
+            keep = np.isin(np.arange(len(arcs)), keep)
+    w = 1.0 / (sig[keep] ** 2 + tau**2)
+    mean = float(np.sum(w * lam[keep]) / np.sum(w))
+    spread = float(np.sqrt(np.sum(w * (lam[keep] - mean) ** 2) / np.sum(w)))
+    sem = float(1.0 / math.sqrt(np.sum(w)))
+    used = tuple(a for a, k in zip(arcs, keep, strict=True) if k)
+    return DistortionEstimate(
+        lam=mean, lam_std=spread, lam_sem=sem, n_arcs=len(used), n_rejected=len(arcs) - len(used), arcs=used
+    )
+
+
+def frame_arcs(
+    image: np.ndarray,
+    principal_point_px: np.ndarray | None = None,
+    *,
+    settings: ArcSettings = ArcSettings(),
+    min_radius_frac: float = 0.5,
+    max_abs_lam_r2: float = 0.6,
+    frame_index: int = 0,
+) -> list[ArcLambda]:
+    """Per-arc λ evidence of one frame (BGR or gray, (H, W[, 3]) uint8).
+
+    Rejected before combination: arcs whose circle radius is below ``min_radius_frac`` of the
+    larger image side (field markings such as the centre circle, the ball, heads — straight
+    lines under any plausible division lens curve much less), and arcs implying an absurd λ
+    (``|λ| r_max² > max_abs_lam_r2``, ``r_max`` the half-diagonal; the model then folds the
+    image corners).
+    """
+    h, w = np.asarray(image).shape[:2]
+    p0 = np.array([w / 2.0, h / 2.0]) if principal_point_px is None else np.asarray(principal_point_px)
+    r_max2 = (w / 2.0) ** 2 + (h / 2.0) ** 2
+    out = []
+    for chain in edge_chains(image, settings):
+        for fit in _fit_arcs(chain, settings):
+            if fit.radius_px < min_radius_frac * max(w, h):
+                continue
+            lam, lam_std = arc_lambda(fit, p0)
+            if not np.isfinite(lam) or abs(lam) * r_max2 > max_abs_lam_r2:
+                continue
+            out.append(ArcLambda(lam, lam_std, fit.n_points, fit.radius_px, fit.rms_px, frame_index))
+    return out
+
+
+def estimate_distortion(
+    frames: np.ndarray | Sequence[np.ndarray],
+    principal_point_px: tuple[float, float] | None = None,
+    *,
+    settings: ArcSettings = ArcSettings(),
+    min_radius_frac: float = 0.5,
+    n_sigma: float = 3.0,
+) -> DistortionEstimate:
+    """λ of the division model from one frame (H, W[, 3]) or a sequence of frames (eq. 6).
+
+    The principal point defaults to the image centre ``(W/2, H/2)`` (METHOD §4). Raises
+    :class:`CalibrationError` when fewer than three usable arcs are found.
+    """
+    if isinstance(frames, np.ndarray) and frames.ndim in (2, 3) and frames.dtype == np.uint8 and (
+        frames.ndim == 2 or frames.shape[-1] in (1, 3)
+    ):
+        frames = [frames]
+    arcs: list[ArcLambda] = []
+    for i, img in enumerate(frames):
+        arcs += frame_arcs(
+            img, principal_point_px, settings=settings, min_radius_frac=min_radius_frac, frame_index=i
+        )
+    return combine_arcs(arcs, n_sigma=n_sigma)
