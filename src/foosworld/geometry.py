@@ -255,7 +255,8 @@ def fit_circle(pts_px: np.ndarray, init: np.ndarray | None = None) -> CircleFit:
         dp = np.zeros(3)
         dp[i] = h
         G[:, i] = (to_px(sol.x + dp) - to_px(sol.x - dp)) / (2 * h)
-    cov_unit = G @ cov_p @ G.T
+    with np.errstate(invalid="ignore", over="ignore"):
+        cov_unit = G @ cov_p @ G.T
     rms_px = float(np.sqrt(np.mean(sol.fun**2)) * scale)
     return CircleFit(
         coeffs=coeffs, rms_px=rms_px, n_points=len(pts), cov_unit=cov_unit, sigma_px=math.sqrt(sigma2) * scale

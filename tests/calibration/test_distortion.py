@@ -1,0 +1,64 @@
+"""Distortion λ from curved straight edges (METHOD §6, eq. 6) on synthetic table images."""
+
+import numpy as np
+import pytest
+
+from foosworld.calibration.distortion import (
+    arc_lambda,
+    combine_arcs,
+    estimate_distortion,
+    frame_arcs,
+)
+from foosworld.camera import distort_px
+from foosworld.errors import CalibrationError
+from foosworld.geometry import fit_circle
+
+
+@pytest.mark.parametrize("lam", [-153e-9, -400e-9])
+def test_lambda_within_five_percent_on_synthetic_table_images(scene, lam):
+    rng = np.random.default_rng(7)
+    frames = [scene.image(lam, rng=rng) for _ in range(2)]
+    est = estimate_distortion(frames)
+    assert est.lam == pytest.approx(lam, rel=0.05)
+    assert est.n_arcs >= 20
+    assert est.lam_std < 0.05 * abs(lam)
+
+
+def test_no_distortion_gives_small_lambda(scene):
+    est = estimate_distortion(scene.image(0.0, rng=np.random.default_rng(3)))
+    assert abs(est.lam) < 3e-9  # |λ| below ~2e-9 has only sub-pixel effect (METHOD §4)
+
+
+def test_centre_circle_is_rejected(scene):
+    # The 150 px centre circle would imply |λ| ~ 4e-5; none of the used arcs may come from it.
+    arcs = frame_arcs(scene.image(-153e-9, rng=np.random.default_rng(4)))
+    assert all(a.radius_px > 540 for a in arcs)
+    assert all(abs(a.lam) < 2e-6 for a in arcs)
+
+
+def test_arc_lambda_is_eq6_and_exact_for_a_distorted_line():
+    lam, p0 = -250e-9, np.array([540.0, 720.0])
+    t = np.linspace(-600, 600, 500)
+    line_u = np.column_stack([t + 540, 0.3 * t + 720 + 450])  # undistorted straight line
+    pts = distort_px(line_u, lam, p0)
+    fit = fit_circle(pts)
+    est, std = arc_lambda(fit, p0)
+    assert est == pytest.approx(lam, rel=1e-6)
+    cu, cv, cr = fit.cu_cv_cr
+    u0, v0 = p0
+    inv = u0**2 + v0**2 - 2 * cu * u0 - 2 * cv * v0 + cu**2 + cv**2 - cr**2  # eq. 6 as written
+    assert 1 / inv == pytest.approx(lam, rel=1e-6)
+
+
+def test_too_few_arcs_is_an_error_that_says_what_to_do():
+    blank = np.full((200, 300), 90, np.uint8)
+    with pytest.raises(CalibrationError, match="straight edges"):
+        estimate_distortion(blank)
+    with pytest.raises(CalibrationError, match="usable edge arcs"):
+        combine_arcs([])
+
+
+def test_same_seed_same_estimate(scene):
+    a = estimate_distortion(scene.image(-153e-9, rng=np.random.default_rng(11)))
+    b = estimate_distortion(scene.image(-153e-9, rng=np.random.default_rng(11)))
+    assert a.lam == b.lam and a.n_arcs == b.n_arcs

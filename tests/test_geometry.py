@@ -1,0 +1,109 @@
+"""Projective and metric geometry (METHOD eq. 1, 6–9, 16)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from foosworld.camera import Camera, look_at
+from foosworld.geometry import (
+    collinearity_rms,
+    cross_ratio,
+    fit_circle,
+    fit_circle_taubin,
+    line_coordinates,
+    rectangle_aspect_sq,
+    rectangle_focal,
+    signed_cross_ratio,
+)
+
+
+def _apply_h(H, pts):
+    p = np.column_stack([pts, np.ones(len(pts))]) @ H.T
+    return p[:, :2] / p[:, 2:3]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    h=st.lists(st.floats(-1.0, 1.0), min_size=8, max_size=8),
+    start=st.tuples(st.floats(-5, 5), st.floats(-5, 5)),
+    angle=st.floats(0, 2 * math.pi),
+    step=st.floats(0.1, 3.0),
+)
+def test_cross_ratio_of_equally_spaced_points_is_four_thirds_under_any_homography(h, start, angle, step):
+    H = np.eye(3) + 0.5 * np.array([[h[0], h[1], h[2]], [h[3], h[4], h[5]], [0.2 * h[6], 0.2 * h[7], 0.0]])
+    d = np.array([math.cos(angle), math.sin(angle)])
+    pts = np.array(start) + np.outer(np.arange(4) * step, d)
+    w = np.column_stack([pts, np.ones(4)]) @ H.T
+    if abs(np.linalg.det(H)) < 1e-2 or np.any(np.abs(w[:, 2]) < 0.05) or np.ptp(np.sign(w[:, 2])) > 0:
+        return  # degenerate map, or the line crosses the horizon between the points
+    img = w[:, :2] / w[:, 2:3]
+    assert cross_ratio(*img) == pytest.approx(4 / 3, rel=1e-6)
+    t = line_coordinates(img)
+    assert signed_cross_ratio(*t) == pytest.approx(4 / 3, rel=1e-6)
+
+
+def test_signed_cross_ratio_distinguishes_stroke_shorter_than_spacing():
+    s, d = 0.3, 0.34  # stroke shorter than spacing (tables A–C): eq. 11 is negative
+    assert signed_cross_ratio(0, d, s, s + d) == pytest.approx(s**2 / (s**2 - d**2))
+
+
+def test_collinearity_rms_is_perpendicular_rms():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-100, 100, 500)
+    off = rng.choice([-1.0, 1.0], 500)
+    pts = np.column_stack([x, 0.5 * x + off * math.sqrt(1.25)])  # offsets of ±1 perpendicular
+    assert collinearity_rms(pts) == pytest.approx(1.0, rel=0.02)
+
+
+@pytest.mark.parametrize("span", [0.3, 1.0, 3.0, 2 * math.pi])
+def test_circle_fit_exact_on_noise_free_arcs(span):
+    c, r = np.array([320.0, -4100.0]), 4300.0
+    t = np.linspace(1.0, 1.0 + span, 300) if span < 6 else np.linspace(0, span, 300, endpoint=False)
+    pts = c + r * np.column_stack([np.cos(t), np.sin(t)])
+    for coeffs in (fit_circle_taubin(pts), fit_circle(pts).coeffs):
+        A, bu, bv, _ = coeffs
+        assert -bu / (2 * A) == pytest.approx(c[0], abs=1e-4 * r)
+        assert -bv / (2 * A) == pytest.approx(c[1], abs=1e-4 * r)
+    cu, cv, cr = fit_circle(pts).cu_cv_cr
+    assert (cu, cv, cr) == pytest.approx((c[0], c[1], r), rel=1e-8, abs=1e-6)
+    assert fit_circle(pts).rms_px < 1e-6
+
+
+def test_circle_fit_handles_a_straight_line_and_noise():
+    rng = np.random.default_rng(1)
+    x = np.linspace(0, 1000, 400)
+    pts = np.column_stack([x, 0.2 * x + 30]) + rng.normal(0, 0.3, (400, 2))
+    fit = fit_circle(pts)
+    assert fit.radius_px > 1e5
+    assert fit.rms_px == pytest.approx(0.3, rel=0.15)
+    # noisy arc: geometric fit recovers the radius to well under a percent
+    t = np.linspace(0.2, 1.0, 400)
+    arc = np.array([0, 0]) + 2000 * np.column_stack([np.cos(t), np.sin(t)]) + rng.normal(0, 0.3, (400, 2))
+    assert fit_circle(arc).radius_px == pytest.approx(2000, rel=2e-3)
+
+
+def _rect_image(eye, f=1152.0, w=0.47, h=1.0):
+    rvec, tvec = look_at(np.array(eye), np.array([0.8, 0.5, 0]), np.array([-1.0, 0, 0]))
+    cam = Camera(f, (540.0, 720.0), 0.0, rvec, tvec)
+    corners = np.array([[0.5, 0, 0], [0.5 + w, 0, 0], [0.5, h, 0], [0.5 + w, h, 0]])
+    return cam.project_undistorted(corners)
+
+
+@pytest.mark.parametrize("eye", [(0.3, -0.8, -1.4), (1.5, 1.7, -1.2), (-0.3, -0.3, -1.5)])
+def test_rectangle_focal_closed_form_and_aspect(eye):
+    m = _rect_image(eye)
+    r = rectangle_focal(m, (540.0, 720.0))
+    assert r.f_px == pytest.approx(1152.0, rel=1e-9)
+    assert r.conditioning > 0.01
+    assert rectangle_aspect_sq(r.n_w, r.n_h, r.f_px) == pytest.approx(0.47**2, rel=1e-9)
+
+
+def test_rectangle_focal_degenerate_views():
+    perp = rectangle_focal(_rect_image((0.8, 0.5, -1.9)), (540.0, 720.0))
+    assert math.isnan(perp.f2_px2) or perp.conditioning == 0.0
+    assert rectangle_aspect_sq(perp.n_w, perp.n_h, None) == pytest.approx(0.47**2, rel=1e-9)
+    edge = rectangle_focal(_rect_image((0.8, -0.8, -1.6)), (540.0, 720.0))
+    assert edge.conditioning < 1e-6
