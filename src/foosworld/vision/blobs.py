@@ -1,0 +1,132 @@
+"""Candidate blobs from a colour mask (METHOD §5: "dilate/erode, take blobs as candidates").
+
+A blob is a connected region of a cleaned binary mask, described by its sub-pixel
+centroid (image pixels, OpenCV convention: pixel centres at integer coordinates),
+area, bounding box and mean HSV colour. Nothing here decides *which* blob is a
+foosman; that is the invariants' job (:mod:`foosworld.vision.foosmen`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Blobs:
+    """A set of N blobs, as arrays.
+
+    Attributes
+    ----------
+    uv_px : (N, 2) float centroids (u, v) in pixels of the full image.
+    area_px : (N,) float pixel counts.
+    bbox_px : (N, 4) int (x0, y0, w, h).
+    mean_hsv : (N, 3) float mean OpenCV HSV (hue averaged circularly); NaN without an image.
+    """
+
+    uv_px: np.ndarray
+    area_px: np.ndarray
+    bbox_px: np.ndarray
+    mean_hsv: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.uv_px)
+
+    def subset(self, keep: np.ndarray) -> Blobs:
+        """The blobs selected by a boolean mask or index array."""
+        return Blobs(self.uv_px[keep], self.area_px[keep], self.bbox_px[keep], self.mean_hsv[keep])
+
+    @staticmethod
+    def empty() -> Blobs:
+        return Blobs(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 4), int), np.zeros((0, 3)))
+
+
+def clean_mask(mask: np.ndarray, open_px: int = 3, close_px: int = 5) -> np.ndarray:
+    """Morphological open (drop specks) then close (fill holes) with elliptic kernels.
+
+    ``open_px``/``close_px`` are kernel diameters in pixels; 0 or 1 skips the step.
+    """
+    out = mask
+    if open_px > 1:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (open_px, open_px))
+        out = cv2.morphologyEx(out, cv2.MORPH_OPEN, k)
+    if close_px > 1:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px))
+        out = cv2.morphologyEx(out, cv2.MORPH_CLOSE, k)
+    return out
+
+
+def find_blobs(
+    mask: np.ndarray,
+    image_bgr: np.ndarray | None = None,
+    *,
+    open_px: int = 3,
+    close_px: int = 5,
+    min_area_px: float = 12.0,
+    hsv: np.ndarray | None = None,
+) -> Blobs:
+    """Connected components of a cleaned mask (8-connectivity) as :class:`Blobs`.
+
+    Parameters
+    ----------
+    mask : (h, w) uint8, non-zero = candidate pixel.
+    image_bgr : (h, w, 3) uint8, optional; gives each blob's mean HSV.
+    hsv : (h, w, 3) uint8, optional; the image already in HSV (saves a conversion).
+    min_area_px : blobs smaller than this are dropped (noise).
+    """
+    m = clean_mask(mask, open_px, close_px)
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if n <= 1:
+        return Blobs.empty()
+    area = stats[1:, cv2.CC_STAT_AREA].astype(float)
+    keep = np.nonzero(area >= min_area_px)[0]
+    uv = centroids[1:][keep].astype(float)
+    bbox = stats[1:, :4][keep].astype(int)
+    mean_hsv = np.full((len(keep), 3), np.nan)
+    if (image_bgr is not None or hsv is not None) and len(keep):
+        if hsv is None:
+            hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
+        mean_hsv = _mean_hsv_per_label(hsv, labels, n)[1:][keep]
+    return Blobs(uv, area[keep], bbox, mean_hsv)
+
+
+def _mean_hsv_per_label(hsv: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
+    """Mean HSV per label (n, 3); hue is averaged on the circle."""
+    lab = labels.ravel()
+    cnt = np.maximum(np.bincount(lab, minlength=n), 1).astype(float)
+    h = hsv[..., 0].ravel().astype(float) * (2 * np.pi / 180.0)
+    c = np.bincount(lab, np.cos(h), minlength=n)
+    s = np.bincount(lab, np.sin(h), minlength=n)
+    hue = (np.arctan2(s, c) * 180.0 / (2 * np.pi)) % 180.0
+    sat = np.bincount(lab, hsv[..., 1].ravel().astype(float), minlength=n) / cnt
+    val = np.bincount(lab, hsv[..., 2].ravel().astype(float), minlength=n) / cnt
+    return np.column_stack([hue, sat, val])
+
+
+def filter_by_size(blobs: Blobs, rel_min: float = 0.3, rel_max: float = 3.0, reference_area_px: float | None = None) -> Blobs:
+    """Keep blobs whose area lies within ``[rel_min, rel_max] ×`` a reference area.
+
+    The reference is the median blob area unless given: with the 11 foosmen the
+    majority of a team-colour mask's blobs, the median is a foosman's size.
+    """
+    if len(blobs) == 0:
+        return blobs
+    ref = float(np.median(blobs.area_px)) if reference_area_px is None else float(reference_area_px)
+    keep = (blobs.area_px >= rel_min * ref) & (blobs.area_px <= rel_max * ref)
+    return blobs.subset(keep)
+
+
+def detect_colour_blobs(
+    image_bgr: np.ndarray,
+    colour: object,
+    *,
+    open_px: int = 3,
+    close_px: int = 5,
+    min_area_px: float = 12.0,
+) -> Blobs:
+    """Blobs of one :class:`~foosworld.vision.colour.ColourModel` in a BGR image (one HSV conversion)."""
+    hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
+    mask = colour.mask_hsv(hsv)  # type: ignore[attr-defined]
+    return find_blobs(mask, hsv=hsv, open_px=open_px, close_px=close_px, min_area_px=min_area_px)
