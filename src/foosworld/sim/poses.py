@@ -32,7 +32,7 @@ _POSE_SPECS: dict[int, tuple[float, float, tuple[float, float], tuple[float, flo
     1: (0.0, 0.0, (0.0, 0.0), (1.0, 0.0, 0.0), 1.0),
     2: (15.0, 200.0, (0.04, 0.03), (1.0, 0.0, 0.0), 1.02),
     3: (4.0, 180.0, (0.0, 0.0), (1.0, 0.0, 0.0), 1.15),
-    4: (45.0, 225.0, (0.0, 0.0), (1.0, 1.0, 0.0), 1.02),
+    4: (45.0, 225.0, (0.0, 0.0), (1.0, 0.0, 0.0), 1.02),
 }
 
 
@@ -117,9 +117,13 @@ def pose_from_look_at(
     cam = (intrinsics or default_intrinsics()).with_pose(rvec, tvec)
     if not corners_in_view(cam, profile):
         raise ValueError(
-            f"a camera at {tuple(eye.round(3))} m looking at {tuple(target.round(3))} m does not see the "
+            f"a camera at ({_xyz(eye)}) m looking at ({_xyz(target)}) m does not see the "
             "whole table (a corner falls outside the image or behind the camera); move it further away "
             "or point it at the table centre "
             f"({profile.ratios.d_l * d / 2:.3f}, {0.5 * d:.3f}, 0) m; above the table Z is negative"
         )
     return cam
+
+
+def _xyz(v: np.ndarray) -> str:
+    return ", ".join(f"{float(x):.3f}" for x in v)

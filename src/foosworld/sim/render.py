@@ -225,6 +225,7 @@ class CameraRenderer:
         self.rng = rng
         self.noise_sigma = float(noise_sigma)
         self._maps: _Maps | None = None
+        self._full_maps: tuple[np.ndarray, np.ndarray] | None = None
         self._noise: tuple[np.ndarray, np.ndarray] | None = None
         self.camera = camera
 
@@ -238,6 +239,7 @@ class CameraRenderer:
         self._camera = cam
         if self._maps is None or self._maps.key != _camera_key(cam):
             self._maps = self._build_maps(cam)
+            self._full_maps = None
             self._noise = None
 
     @staticmethod
@@ -259,20 +261,32 @@ class CameraRenderer:
         return self._maps.window_px[2], self._maps.window_px[3]
 
     # -- rendering ----------------------------------------------------------------
-    def _window_for(self, x0: int, y0: int, w: int, h: int) -> tuple[tuple[int, int, int, int], np.ndarray, np.ndarray]:
+    def _window_for(
+        self, x0: int, y0: int, w: int, h: int, fixed: bool = True
+    ) -> tuple[tuple[int, int, int, int], np.ndarray, np.ndarray]:
+        """Undistorted window covering a distorted region, and fixed-point remap maps into it."""
         m = self._maps
         assert m is not None
+        full = (x0, y0, w, h) == (0, 0, *self._camera.image_size_px)
+        if full and fixed and self._full_maps is not None:
+            return m.window_px, *self._full_maps
         us, vs = m.u_src[y0 : y0 + h, x0 : x0 + w], m.v_src[y0 : y0 + h, x0 : x0 + w]
-        if (x0, y0, w, h) == (0, 0, *self._camera.image_size_px):
+        if full:
             win = m.window_px
         else:
             wx0, wy0 = int(np.floor(us.min())) - 1, int(np.floor(vs.min())) - 1
             wx1, wy1 = int(np.ceil(us.max())) + 2, int(np.ceil(vs.max())) + 2
             win = (wx0, wy0, wx1 - wx0, wy1 - wy0)
-        # The GL buffer is bottom row first: fold the flip into the map.
+        # The GL buffer is bottom row first: fold the flip into the map. Fixed-point maps
+        # (1/32 px) are faster and identical for a frame and its ROIs.
         map_x = us - np.float32(win[0])
         map_y = np.float32(win[3] - 1 + win[1]) - vs
-        return win, map_x, map_y
+        if not fixed:  # nearest-neighbour labels need the exact (rounding) float maps
+            return win, map_x, map_y
+        m1, m2 = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)
+        if full:
+            self._full_maps = (m1, m2)
+        return win, m1, m2
 
     def render(
         self, data: mujoco.MjData, roi_px: tuple[int, int, int, int] | None = None, labels: bool = False,
@@ -292,7 +306,7 @@ class CameraRenderer:
             if xb <= xa or yb <= ya:
                 raise ValueError(f"ROI {tuple(roi_px)} lies outside the {W}×{H} image")
             roi = (xa, ya, xb - xa, yb - ya)
-        win, map_x, map_y = self._window_for(*roi)
+        win, map_x, map_y = self._window_for(*roi, fixed=not labels)
         raw = self.r.render_window(data, self._camera, win, labels=labels)
         if labels:
             seg = cv2.remap(raw, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)

@@ -260,7 +260,7 @@ def build_scene(
                        'contype="0" conaffinity="0" material="wood_dark"'))
     w.append(
         f'<geom name="floor" type="plane" pos="{x.p((fcx, fcy, d_h + FLOOR_BELOW_FIELD_M / d))}" '
-        'size="6 6 0.1" material="floor" contype="0" conaffinity="0"/>'
+        'size="40 40 0.5" material="floor" contype="0" conaffinity="0"/>'
     )
 
     # Rods and foosmen.
