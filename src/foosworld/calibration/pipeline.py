@@ -1,0 +1,303 @@
+"""The initialisation sequence (METHOD §7, part 1): cold start → complete world model.
+
+Only the two interfaces are used — frames from a :class:`FrameSource`, motors and
+encoders through :class:`Rods`, time from a :class:`Clock` — so the same function
+calibrates the simulator, a real table, or a recording. It never reads ground truth.
+
+1. Encoder calibration (eq. 2); the sweep moves all 11 foosmen at once, and the frames
+   grabbed meanwhile identify them by motion and teach the team colour (METHOD §5).
+2. Rods to α = 0 (the L image), α = 1 (R) and a few positions between; foosmen found
+   by colour and matched to rods by projective invariants in each.
+3. Lens distortion λ from curved straight edges over several frames (eq. 6).
+4. Focal length (eq. 7–9) and d_l/d_w (eq. 15–16) from the L and R rectangles; the
+   result says when f is not observable instead of returning a wrong number.
+5. Topology ratios from cross-ratios (eq. 10–14), the keeper by PnP and back-projection.
+6. Extrinsics by SQPnP on all observations.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from foosworld.calibration.distortion import DistortionEstimate, estimate_distortion
+from foosworld.calibration.encoders import EncoderCalibration, SweepSettings, calibrate_encoders
+from foosworld.calibration.focal import FocalEstimate, estimate_focal
+from foosworld.calibration.pose import PoseEstimate, intrinsic_matrix, solve_pose
+from foosworld.calibration.ratios import estimate_ratios
+from foosworld.camera import Camera, undistort_px
+from foosworld.errors import CalibrationError
+from foosworld.interfaces import Clock, FrameSource, Rods
+from foosworld.topology import DEFAULT_LAYOUT, Layout, TableLayoutError, TopologyRatios
+from foosworld.vision.blobs import detect_colour_blobs
+from foosworld.vision.colour import ColourModel
+from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen, y_directions_from_sweep
+from foosworld.world import WorldModel, default_blob_depth
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """What the sequence may assume and how long it looks."""
+
+    layout: Layout = field(default_factory=lambda: DEFAULT_LAYOUT)
+    focal_px: float | None = None  # a known focal length (e.g. from the camera's data sheet)
+    team_colour: str | None = None  # '#rrggbb'; None: learn it from the motion
+    sweep: SweepSettings = field(default_factory=SweepSettings)
+    alphas: tuple[float, ...] = (0.0, 1.0, 0.5)  # L, R first; more positions add PnP data
+    frames_per_position: int = 1
+    distortion_frames: int = 6
+    settle_timeout_s: float = 3.0
+    capture_period_s: float = 0.08  # frames grabbed during the sweep, for motion
+    noise_px: float = 0.3  # detection noise assumed for the focal-length uncertainty
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Foosmen seen with every controlled rod at one α."""
+
+    alpha: float
+    uv_px: np.ndarray  # (11, 2) distorted, METHOD §3 order
+    identification: FoosmenIdentification
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """The world model and how it was found (for reports and for judging trust)."""
+
+    world: WorldModel
+    encoders: EncoderCalibration
+    team_colour: ColourModel
+    distortion: DistortionEstimate
+    focal: FocalEstimate
+    focal_used: str  # "estimated", "known" or "unobservable (nominal guess)"
+    pose: PoseEstimate
+    observations: tuple[Observation, ...]
+    compute_s: float  # our own computation, excluding waiting for rods and frames
+    total_s: float
+    notes: tuple[str, ...] = ()
+
+    @property
+    def focal_observable(self) -> bool:
+        return self.focal.focal_observable
+
+    def estimate_dict(self) -> dict:
+        cam = self.world.camera
+        return {
+            "focal_px": float(cam.focal_px),
+            "focal_observable": bool(self.focal.focal_observable),
+            "focal_reason": self.focal.reason,
+            "focal_std_px": _finite(self.focal.f_std_px),
+            "focal_used": self.focal_used,
+            "lambda": float(cam.lam),
+            "lambda_std": _finite(self.distortion.lam_std),
+            "principal_point_px": [float(x) for x in cam.principal_point_px],
+            "ratios": self.world.ratios.as_dict(),
+            "rvec": cam.rvec.tolist(),
+            "tvec": cam.tvec.tolist(),
+            "reprojection_px": float(self.pose.rms_px),
+            "team_colour_hsv": [self.team_colour.hue_mean, self.team_colour.hue_spread],
+        }
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+class _Stopwatch:
+    """Adds up our own compute time, leaving out waits for rods and frames."""
+
+    def __init__(self) -> None:
+        self.total = 0.0
+
+    def __enter__(self) -> _Stopwatch:
+        self._t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.total += time.perf_counter() - self._t0
+
+
+def _wait_settled(rods: Rods, clock: Clock, targets: dict[str, float], timeout_s: float) -> None:
+    """Poll until every rod is at its target (or stalled at a wall), within a time bound."""
+    t0 = clock.now()
+    last: dict[str, float] | None = None
+    span = {r: max(abs(t), 1.0) for r, t in targets.items()}
+    while clock.now() - t0 < timeout_s:
+        clock.sleep(0.05)
+        now = rods.read_encoders()
+        if last is not None and all(abs(now[r] - last[r]) < 1e-4 * span[r] + 2.0 for r in targets):
+            return
+        last = now
+    # Not fatal: a rod still creeping gives a slightly blurred position, noted by the caller.
+
+
+def _team_colour(background: np.ndarray, sweep: Sequence[np.ndarray], layout: Layout) -> ColourModel:
+    from foosworld.vision.motion import learn_team_colour
+
+    return learn_team_colour(background, list(sweep), n_men=layout.n_controlled_men)
+
+
+def calibrate(
+    frames: FrameSource,
+    rods: Rods,
+    clock: Clock,
+    settings: CalibrationSettings | None = None,
+    progress: Progress | None = None,
+) -> CalibrationResult:
+    """Run the whole initialisation on a table (METHOD §7, part 1).
+
+    Raises
+    ------
+    EncoderError, TableLayoutError, CalibrationError
+        With a message that says what was seen and what to check.
+    """
+    cfg = settings or CalibrationSettings()
+    layout = cfg.layout
+    say = progress or (lambda msg: None)
+    watch = _Stopwatch()
+    t_start = time.perf_counter()
+    W, H = frames.image_size_px
+    pp = np.array([W / 2.0, H / 2.0])  # METHOD §4: principal point at the image centre
+
+    # 1. encoders, and the motion that identifies the foosmen -------------------------
+    say("encoders: driving every rod to its left wall, then its right (eq. 2)")
+    background = frames.grab().image
+    sweep_frames: list[np.ndarray] = []
+    last_capture = [-np.inf]
+
+    def capture(_counts: dict[str, float]) -> None:
+        if clock.now() - last_capture[0] >= cfg.capture_period_s:
+            last_capture[0] = clock.now()
+            sweep_frames.append(frames.grab().image)
+
+    encoders = calibrate_encoders(rods, clock, cfg.sweep, on_poll=capture)
+    say(f"identification: learning the team colour from {len(sweep_frames)} frames of motion")
+    with watch:
+        if cfg.team_colour is not None:
+            colour = ColourModel.from_hex(cfg.team_colour)
+        else:
+            colour = _team_colour(background, sweep_frames, layout)
+
+    # 2. the rods at L, R and between; foosmen by colour + invariants -------------------
+    images: dict[float, list[np.ndarray]] = {}
+    for a in cfg.alphas:
+        targets = {r: encoders.counts(r, a) for r in rods.roles}
+        for r, c in targets.items():
+            rods.move_to(r, c)
+        _wait_settled(rods, clock, targets, cfg.settle_timeout_s)
+        images[a] = [frames.grab().image for _ in range(cfg.frames_per_position)]
+    if 0.0 not in images or 1.0 not in images:
+        raise CalibrationError("calibration needs the L (α = 0) and R (α = 1) positions in settings.alphas")
+
+    # 3. λ (eq. 6) from the still frames and some of the sweep ------------------------
+    say("distortion: fitting circles to the curved images of straight edges (eq. 6)")
+    with watch:
+        pick = np.linspace(0, len(sweep_frames) - 1, min(len(sweep_frames), cfg.distortion_frames))
+        lam_frames = [images[0.0][0], images[1.0][0]] + [sweep_frames[int(i)] for i in pick]
+        distortion = estimate_distortion(lam_frames, tuple(pp))
+        lam = distortion.lam
+
+        def undistort(uv: np.ndarray) -> np.ndarray:
+            return undistort_px(uv, lam, pp)
+
+        say("identification: matching foosmen to rods by collinearity and cross-ratios (METHOD §5)")
+        idents: dict[float, FoosmenIdentification] = {}
+        for a, imgs in images.items():
+            idents[a] = _identify(imgs[0], colour, undistort, layout, f"α = {a:g}")
+        ydirs = y_directions_from_sweep(idents[0.0], idents[1.0])
+        idents = {a: ident.with_y_direction(ydirs) for a, ident in idents.items()}
+        obs = tuple(Observation(a, idents[a].uv_px, idents[a]) for a in cfg.alphas)
+        uv_L = undistort(idents[0.0].uv_px)
+        uv_R = undistort(idents[1.0].uv_px)
+
+        # 4. focal length and d_l (eq. 7–9, 15–16) --------------------------------
+        say("focal length and table length from the L/R rectangles (eq. 7–9, 16)")
+        focal = estimate_focal(uv_L, uv_R, tuple(pp), layout=layout, noise_px=cfg.noise_px,
+                               known_focal_px=cfg.focal_px)
+        notes: list[str] = []
+        if cfg.focal_px is not None:
+            f_px, focal_used = float(cfg.focal_px), "known"
+        elif focal.focal_observable:
+            f_px, focal_used = float(focal.f_px), "estimated"
+        else:
+            f_px = _nominal_focal(focal, W, H)
+            focal_used = "unobservable (nominal guess)"
+            notes.append(
+                f"focal length not observable ({focal.reason}); using {f_px:.0f} px for the pose only. "
+                "Give --focal-px, or tilt the camera so the table shows perspective in both directions."
+            )
+        d_l = float(focal.d_l)
+        if not np.isfinite(d_l):
+            raise CalibrationError("could not estimate the table length d_l/d_w from the L/R images")
+        K = intrinsic_matrix(f_px, pp)
+
+        # 5. ratios (eq. 10–14), keeper by PnP ------------------------------------------
+        say("topology ratios from cross-ratios (eq. 10–14); keeper by PnP")
+        ratios_est = estimate_ratios(uv_L, uv_R, d_l=d_l, K=K, layout=layout)
+        ratios: TopologyRatios = ratios_est.ratios
+        notes.extend(ratios_est.notes)
+
+        # 6. extrinsics by SQPnP over every observation --------------------------------
+        say("extrinsics by SQPnP on every observation")
+        cam0 = Camera(f_px, (float(pp[0]), float(pp[1])), lam, image_size_px=(W, H))
+        world0 = WorldModel(cam0, ratios, ball_radius_dw=_ball_radius_guess(idents, ratios, cam0, colour,
+                                                                            images[0.0][0]),
+                            layout=layout, encoders=encoders, focal_observable=focal.focal_observable,
+                            blob_depth_dw=default_blob_depth(ratios))
+        xyz = np.vstack([world0.foosmen_xyz(dict.fromkeys(rods.roles, o.alpha)) for o in obs])
+        uv = np.vstack([undistort(o.uv_px) for o in obs])
+        pose = solve_pose(xyz, uv, K)
+        world = WorldModel(cam0.with_pose(pose.rvec, pose.tvec), ratios, world0.ball_radius_dw, layout,
+                           encoders, focal.focal_observable, world0.blob_depth_dw)
+    say(f"done: reprojection {pose.rms_px:.2f} px over {len(uv)} foosmen")
+    return CalibrationResult(world, encoders, colour, distortion, focal, focal_used, pose, obs,
+                             watch.total, time.perf_counter() - t_start, tuple(notes))
+
+
+def _identify(image: np.ndarray, colour: ColourModel, undistort: Callable[[np.ndarray], np.ndarray],
+              layout: Layout, what: str) -> FoosmenIdentification:
+    blobs = detect_colour_blobs(image, colour)
+    if len(blobs) < layout.n_controlled_men:
+        raise TableLayoutError(
+            f"{what}: only {len(blobs)} blobs of the team colour, {layout.n_controlled_men} foosmen "
+            "expected: is a foosman hidden (a hand over the table?), or the light too dim?"
+        )
+    try:
+        return identify_foosmen(blobs.uv_px, undistort=undistort, layout=layout)
+    except TableLayoutError as exc:
+        raise TableLayoutError(f"{what}: {exc}") from exc
+
+
+def _nominal_focal(focal: FocalEstimate, W: int, H: int) -> float:
+    """When f is unobservable: the estimate if it is at least plausible, else a 50° lens.
+
+    Only the pose (and with it the small ball-plane offset) depends on it; ratios and
+    d_l do not, so the model stays usable. The result says it is a guess.
+    """
+    if np.isfinite(focal.f_px) and 0.3 * max(W, H) < focal.f_px < 5.0 * max(W, H):
+        return float(focal.f_px)
+    return 0.5 * max(W, H) / np.tan(np.radians(25.0))
+
+
+def _ball_radius_guess(idents: dict[float, FoosmenIdentification], ratios: TopologyRatios, cam: Camera,
+                       colour: ColourModel, image: np.ndarray) -> float:
+    """Ball radius in d_w from the foosmen's blob width (invariant 8: ball ≈ foosman width).
+
+    Refined later by the ball's own first identification.
+    """
+    blobs = detect_colour_blobs(image, colour)
+    if len(blobs) == 0:
+        return 0.02
+    w_px = float(np.median(np.minimum(blobs.bbox_px[:, 2], blobs.bbox_px[:, 3])))
+    # pixels per d_w along a rod, from the midfield: 4 spacings between its outer men
+    mid = idents[0.0].rods.get("midfield")
+    if mid is None or len(mid.uv_px) < 2:
+        return 0.02
+    und = cam.undistort(mid.uv_px)
+    px_per_dw = np.linalg.norm(und[-1] - und[0]) / ((len(und) - 1) * ratios.delta_m)
+    return float(np.clip(0.5 * w_px / px_per_dw, 0.005, 0.9 * ratios.d_h))
