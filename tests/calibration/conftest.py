@@ -41,7 +41,9 @@ def make_camera(pose: str, lam: float = 0.0, focal_px: float = F_PX) -> Camera:
     return Camera(focal_px, PP_PX, lam, rvec, tvec)
 
 
-def men_xyz(alpha: float | dict[str, float], ratios: TopologyRatios = EUTAFT, z_dw: float = 0.0) -> np.ndarray:
+def men_xyz(
+    alpha: float | dict[str, float], ratios: TopologyRatios = EUTAFT, z_dw: float = 0.0
+) -> np.ndarray:
     """Table XYZ (11, 3) of the controlled foosmen, every rod at ``alpha`` (or per role)."""
     alphas = alpha if isinstance(alpha, dict) else {r: float(alpha) for r in ROLES}
     xy = controlled_men_xy(ratios, alphas)
@@ -49,7 +51,10 @@ def men_xyz(alpha: float | dict[str, float], ratios: TopologyRatios = EUTAFT, z_
 
 
 def lr_pixels(
-    cam: Camera, noise_px: float = 0.0, rng: np.random.Generator | None = None, ratios: TopologyRatios = EUTAFT
+    cam: Camera,
+    noise_px: float = 0.0,
+    rng: np.random.Generator | None = None,
+    ratios: TopologyRatios = EUTAFT,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Undistorted L (α = 0) and R (α = 1) pixels (11, 2) each, with optional noise."""
     rng = np.random.default_rng(0) if rng is None else rng

@@ -46,7 +46,9 @@ def test_oblique_noise_free_round_trip(scene, pose):
     assert fe.f_px == pytest.approx(scene.f_px, rel=0.01)
     assert fe.d_l == pytest.approx(1.64, abs=1e-3)
     for method in ("pnp", "homography"):
-        est = estimate_ratios(uv_L, uv_R, d_l=fe.d_l, K=intrinsic_matrix(fe.f_px, scene.pp_px), keeper_method=method)
+        est = estimate_ratios(
+            uv_L, uv_R, d_l=fe.d_l, K=intrinsic_matrix(fe.f_px, scene.pp_px), keeper_method=method
+        )
         assert _max_ratio_error(est.ratios, scene.ratios) < 1e-3
         assert est.ratios.d_l == pytest.approx(1.64, abs=1e-3)
 

@@ -19,7 +19,9 @@ def _observations(scene, cam, rng, n_frames=30, noise_px=0.3, blob_z_over_dr=0.0
     alphas = rng.uniform(0, 1, (n_frames, 4))
     alphas[0], alphas[-1] = 0.0, 1.0
     z = blob_z_over_dr * scene.ratios.d_r
-    uv = np.stack([cam.project(scene.men_xyz(dict(zip(scene.roles, a, strict=True)), z_dw=z)) for a in alphas])
+    uv = np.stack(
+        [cam.project(scene.men_xyz(dict(zip(scene.roles, a, strict=True)), z_dw=z)) for a in alphas]
+    )
     return MenObservations(alphas, uv + rng.normal(0, noise_px, uv.shape))
 
 
@@ -30,14 +32,18 @@ def _centre_spot(scene, cam):
 
 
 def _perturbed(cam):
-    return replace(cam, focal_px=cam.focal_px * 1.05, lam=cam.lam * 0.9, rvec=cam.rvec + 0.01, tvec=cam.tvec * 1.02)
+    return replace(
+        cam, focal_px=cam.focal_px * 1.05, lam=cam.lam * 0.9, rvec=cam.rvec + 0.01, tvec=cam.tvec * 1.02
+    )
 
 
 @pytest.mark.parametrize("pose", ["oblique_a", "oblique_b", "oblique_c"])
 def test_oblique_joint_refinement(scene, pose):
     rng = np.random.default_rng(10)
     cam = scene.camera(pose, lam=LAM)
-    res = refine(_perturbed(cam), INIT_RATIOS, _observations(scene, cam, rng), settings=RefineSettings(noise_px=0.3))
+    res = refine(
+        _perturbed(cam), INIT_RATIOS, _observations(scene, cam, rng), settings=RefineSettings(noise_px=0.3)
+    )
     assert res.success and res.focal_observable
     assert res.rms_px == pytest.approx(0.3, rel=0.15)
     assert res.camera.focal_px == pytest.approx(scene.f_px, rel=0.01)
@@ -56,8 +62,13 @@ def test_one_edge_tilt_f_unobservable_from_foosmen_alone_but_not_with_the_centre
     assert not alone.focal_observable
     assert alone.std["f_px"] > 0.1 * scene.f_px
     assert "do not determine f" in alone.reason
-    spot = refine(_perturbed(cam), INIT_RATIOS, obs, known_points=_centre_spot(scene, cam),
-                  settings=RefineSettings(noise_px=0.3))
+    spot = refine(
+        _perturbed(cam),
+        INIT_RATIOS,
+        obs,
+        known_points=_centre_spot(scene, cam),
+        settings=RefineSettings(noise_px=0.3),
+    )
     assert spot.focal_observable
     assert spot.camera.focal_px == pytest.approx(scene.f_px, rel=0.03)
     assert spot.ratios.d_l == pytest.approx(1.64, abs=0.02)

@@ -96,13 +96,13 @@ def edge_chains(image: np.ndarray, settings: ArcSettings = ArcSettings()) -> lis
         gray = cv2.GaussianBlur(gray, (0, 0), settings.blur_sigma_px)
     edges = cv2.Canny(gray, settings.canny_low, settings.canny_high, L2gradient=True)
 
-    harris = cv2.cornerHarris(np.float32(gray), settings.harris_block_px, 3, 0.04)
+    harris = cv2.cornerHarris(gray.astype(np.float32), settings.harris_block_px, 3, 0.04)
     hmax = float(harris.max())
     if hmax > 0:
-        corners = (harris > settings.harris_rel_threshold * hmax).astype(np.uint8)
+        strong = (harris > settings.harris_rel_threshold * hmax).astype(np.uint8)
         k = 2 * settings.corner_clearance_px + 1
-        corners = cv2.dilate(corners, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
-        edges[corners > 0] = 0
+        near_corner = cv2.dilate(strong, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+        edges[near_corner > 0] = 0
 
     on = (edges > 0).astype(np.uint8)
     neighbours = cv2.filter2D(on, cv2.CV_16S, np.ones((3, 3), np.int16), borderType=cv2.BORDER_CONSTANT)
@@ -181,9 +181,7 @@ def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
     return float(x[order][np.searchsorted(cw, 0.5 * cw[-1])])
 
 
-def combine_arcs(
-    arcs: Sequence[ArcLambda], *, n_sigma: float = 3.0, min_arcs: int = 3
-) -> DistortionEstimate:
+def combine_arcs(arcs: Sequence[ArcLambda], *, n_sigma: float = 3.0, min_arcs: int = 3) -> DistortionEstimate:
     """Robust weighted mean of per-arc λ's (METHOD §6: weight, drop far-from-median, average).
 
     Each arc is weighted by ``1/(σ_i² + τ²)``: ``σ_i`` its own fit error (which grows for short
@@ -222,7 +220,7 @@ def combine_arcs(
 
 def frame_arcs(
     image: np.ndarray,
-    principal_point_px: np.ndarray | None = None,
+    principal_point_px: tuple[float, float] | np.ndarray | None = None,
     *,
     settings: ArcSettings = ArcSettings(),
     min_radius_frac: float = 0.5,
@@ -265,8 +263,11 @@ def estimate_distortion(
     The principal point defaults to the image centre ``(W/2, H/2)`` (METHOD §4). Raises
     :class:`CalibrationError` when fewer than three usable arcs are found.
     """
-    if isinstance(frames, np.ndarray) and frames.ndim in (2, 3) and frames.dtype == np.uint8 and (
-        frames.ndim == 2 or frames.shape[-1] in (1, 3)
+    if (
+        isinstance(frames, np.ndarray)
+        and frames.ndim in (2, 3)
+        and frames.dtype == np.uint8
+        and (frames.ndim == 2 or frames.shape[-1] in (1, 3))
     ):
         frames = [frames]
     arcs: list[ArcLambda] = []

@@ -90,7 +90,12 @@ def rectangle_corners(
         for b in range(a + 1, len(idx)):
             i, j = idx[a], idx[b]
             m = np.stack(
-                [uv_L_px[..., first[i], :], uv_L_px[..., first[j], :], uv_R_px[..., last[i], :], uv_R_px[..., last[j], :]],
+                [
+                    uv_L_px[..., first[i], :],
+                    uv_L_px[..., first[j], :],
+                    uv_R_px[..., last[i], :],
+                    uv_R_px[..., last[j], :],
+                ],
                 axis=-2,
             )
             out.append(((i, j), m))
@@ -142,7 +147,7 @@ def estimate_focal(
     nominal = []
     samples_f2 = np.empty((n_samples, len(rects)))
     samples_n = np.empty((n_samples, len(rects), 2, 3))
-    for r, ((rods, m), (_, mn)) in enumerate(zip(rects, noisy_rects, strict=True)):
+    for r, ((_rods, m), (_, mn)) in enumerate(zip(rects, noisy_rects, strict=True)):
         nominal.append(_f2_and_vectors(m, pp))
         for s in range(n_samples):
             n_w, n_h = rectangle_vectors(mn[s], pp)
@@ -169,7 +174,9 @@ def estimate_focal(
 
     # Perspective per edge direction: |n3| and its noise.
     persp = np.abs(np.array([[n[0][2], n[1][2]] for _, n_w, n_h, _ in nominal for n in [(n_w, n_h)]]))
-    persp_std = np.array([[_robust_std(samples_n[:, r, 0, 2]), _robust_std(samples_n[:, r, 1, 2])] for r in range(len(rects))])
+    persp_std = np.array(
+        [[_robust_std(samples_n[:, r, 0, 2]), _robust_std(samples_n[:, r, 1, 2])] for r in range(len(rects))]
+    )
     flat = persp < 3.0 * persp_std  # (R, 2): that edge direction shows no perspective
     no_perspective = bool(np.all(flat))
     one_edge = bool(np.all(flat[:, 0]) or np.all(flat[:, 1]))
@@ -212,7 +219,7 @@ def estimate_focal(
     rect_out = []
     d_l_r = np.empty(len(rects))
     d_l_samples = np.empty((n_samples, len(rects)))
-    for r, ((rods, _), (f2, n_w, n_h, c)) in enumerate(zip(rects, nominal, strict=True)):
+    for r, ((rods, _), (_f2, n_w, n_h, c)) in enumerate(zip(rects, nominal, strict=True)):
         width = rods[1] - rods[0]
         d_l_r[r] = _d_l(n_w, n_h, f_dl, width, n_rods)
         for s in range(n_samples):

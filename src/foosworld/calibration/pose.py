@@ -36,7 +36,9 @@ def intrinsic_matrix(focal_px: float, principal_point_px: tuple[float, float] | 
     return np.array([[focal_px, 0.0, u0], [0.0, focal_px, v0], [0.0, 0.0, 1.0]])
 
 
-def project_undistorted_px(xyz_dw: np.ndarray, rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray) -> np.ndarray:
+def project_undistorted_px(
+    xyz_dw: np.ndarray, rvec: np.ndarray, tvec: np.ndarray, K: np.ndarray
+) -> np.ndarray:
     """Pinhole projection (eq. 3) of table points (N, 3) → undistorted pixels (N, 2)."""
     R = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0]
     pc = np.asarray(xyz_dw, float) @ R.T + np.asarray(tvec, float).reshape(3)
@@ -44,9 +46,7 @@ def project_undistorted_px(xyz_dw: np.ndarray, rvec: np.ndarray, tvec: np.ndarra
     return uvw[:, :2] / uvw[:, 2:3]
 
 
-def solve_pose(
-    xyz_dw: np.ndarray, uv_px: np.ndarray, K: np.ndarray, *, refine: bool = True
-) -> PoseEstimate:
+def solve_pose(xyz_dw: np.ndarray, uv_px: np.ndarray, K: np.ndarray, *, refine: bool = True) -> PoseEstimate:
     """Pose from N ≥ 4 table points (N, 3) in d_w and their undistorted pixels (N, 2).
 
     Raises :class:`CalibrationError` when PnP fails or puts the table behind the camera.

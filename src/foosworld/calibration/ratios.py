@@ -216,9 +216,7 @@ def keeper_from_pnp(
     xy_L, xy_R, idx = rod_plane_points(rods, layout, d_r=d_r)
     xyz = np.column_stack([np.vstack([xy_L, xy_R]), np.zeros(2 * len(idx))])
     pose = solve_pose(xyz, np.vstack([uv_L[idx], uv_R[idx]]), K)
-    cam = Camera(
-        float(K[0, 0]), (float(K[0, 2]), float(K[1, 2])), 0.0, pose.rvec, pose.tvec
-    )
+    cam = Camera(float(K[0, 0]), (float(K[0, 2]), float(K[1, 2])), 0.0, pose.rvec, pose.tvec)
     k = _keeper_index(layout)
     back = cam.backproject_to_plane(np.vstack([uv_L[k], uv_R[k]]), 0.0)
     y_L, y_R = float(back[0, 1]), float(back[1, 1])

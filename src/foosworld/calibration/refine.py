@@ -158,7 +158,9 @@ def _world(p: np.ndarray, alphas: np.ndarray, men: _ManTable, n_rods: int) -> np
 
 
 def _camera(p: np.ndarray, base: Camera) -> Camera:
-    return Camera(float(p[0]), base.principal_point_px, float(p[1]) * 1e-9, p[2:5], p[5:8], base.image_size_px)
+    return Camera(
+        float(p[0]), base.principal_point_px, float(p[1]) * 1e-9, p[2:5], p[5:8], base.image_size_px
+    )
 
 
 def refine(
@@ -232,8 +234,16 @@ def refine(
     lo[13], hi[13] = -1.0, 1.0
     x0 = np.clip(p0[free], lo[free] + 1e-9, hi[free] - 1e-9)
     sol = least_squares(
-        residuals, x0, method="trf", x_scale="jac", loss=settings.loss, f_scale=f_scale,
-        bounds=(lo[free], hi[free]), xtol=1e-12, ftol=1e-12, gtol=1e-12,
+        residuals,
+        x0,
+        method="trf",
+        x_scale="jac",
+        loss=settings.loss,
+        f_scale=f_scale,
+        bounds=(lo[free], hi[free]),
+        xtol=1e-12,
+        ftol=1e-12,
+        gtol=1e-12,
         max_nfev=200 * (1 + int(free.sum())),
     )
     p = full(sol.x)
@@ -266,9 +276,13 @@ def refine(
     else:
         rel = std["f_px"] / p[0]
         observable = bool(p[0] > 1.0 and rel <= settings.rel_std_max)
-        reason = "" if observable else (
-            f"f = {p[0]:.0f} ± {std['f_px']:.0f} px ({100 * rel:.1f} %): the data do not determine f "
-            "(one plane, little perspective); fix f or add off-plane features"
+        reason = (
+            ""
+            if observable
+            else (
+                f"f = {p[0]:.0f} ± {std['f_px']:.0f} px ({100 * rel:.1f} %): the data do not determine f "
+                "(one plane, little perspective); fix f or add off-plane features"
+            )
         )
     notes = []
     if settings.fit_blob_height and not std["blob_z_over_dr"] < 0.05:
