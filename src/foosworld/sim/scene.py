@@ -326,6 +326,7 @@ def build_scene(
             f'<body name="rod{i}" pos="{x.p((x_i, 0, 0))}">'
             f'<inertial pos="0 0 0" mass="{0.6 + 0.08 * n:.4g}" diaginertia="0.05 {inertia_axis:.4g} 0.05"/>'
             f'<joint name="{slide}" type="slide" axis="{axis}" range="0 {s * d:.6g}" limited="true" '
+            f'solreflimit="0.002 1" solimplimit="0.99 0.999 0.0001" '
             f'damping="0.5" armature="0.01"/>'
             f'<joint name="{hinge}" type="hinge" axis="{axis}" damping="0.002" armature="0.0005"/>'
             + "".join(g)

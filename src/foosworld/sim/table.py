@@ -231,7 +231,11 @@ class SimTable:
         d = self.data
         e = self._p_target - self._p_ref
         v_brake = np.sign(e) * np.minimum(self._vmax, np.sqrt(2.0 * self._amax * np.abs(e)))
-        v_des = np.where(self._pos_mode, v_brake, self._v_cmd)
+        # Velocity mode brakes at full deceleration into the wall stops (a real driver
+        # hits them too, but a soft MuJoCo limit would let an undecelerated rod sink in).
+        room_lo = np.sqrt(2.0 * self._amax * np.maximum(self._p_ref - self._lo, 0.0))
+        room_hi = np.sqrt(2.0 * self._amax * np.maximum(self._hi - self._p_ref, 0.0))
+        v_des = np.where(self._pos_mode, v_brake, np.clip(self._v_cmd, -room_lo, room_hi))
         dv = np.clip(v_des - self._v_ref, -self._amax * dt, self._amax * dt)
         v_new = self._v_ref + dv
         p_new = self._p_ref + v_new * dt
