@@ -43,8 +43,9 @@ def main() -> None:
     uv_ball = table.camera.project(table.ball_xyz_dw()[None])[0]
     x0, y0 = int(uv_ball[0]) - 48, int(uv_ball[1]) - 48
     full_ms = _median_ms(table.frames.grab, args.repeats)
-    roi_ms = _median_ms(lambda: table.frames.grab_roi(x0, y0, 96, 96), args.repeats * 5)
     labels_ms = _median_ms(table.labels, max(3, args.repeats // 4))
+    roi_ms = _median_ms(lambda: table.frames.grab_roi(x0, y0, 96, 96), args.repeats * 5)
+    roi_geoms = table._renderer.last_drawn_geoms if table._renderer else None
     # Physics: all controlled rods sweeping, ball rolling.
     table.place_ball((0.5, 0.4), (1.0, 0.6))
     for role in table.rods.roles:
@@ -60,7 +61,7 @@ def main() -> None:
         "canvas_px": list(table._ensure_view().canvas_px),
         "full_frame_ms": round(full_ms, 2),
         "roi_96_ms": round(roi_ms, 2),
-        "roi_geoms_drawn": table._renderer.last_drawn_geoms if table._renderer else None,
+        "roi_geoms_drawn": roi_geoms,
         "labels_full_frame_ms": round(labels_ms, 2),
         "physics_timestep_ms": table.model.opt.timestep * 1e3,
         "physics_x_real_time": round(sim_s / wall_s, 1),

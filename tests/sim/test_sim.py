@@ -13,7 +13,7 @@ from foosworld.sim.options import add_scene_arguments, camera_from_args, parse_r
 from foosworld.sim.poses import POSES, corners_in_view, default_intrinsics, pose_from_look_at, reference_pose
 from foosworld.sim.profiles import BUILTIN_TABLES, ProfileError, load_profile
 from foosworld.sim.render import label_centroids
-from foosworld.sim.scene import LABEL_MARKER0, MARKER_RADIUS_DW, LABEL_ROD0
+from foosworld.sim.scene import LABEL_MARKER0, LABEL_ROD0, MARKER_RADIUS_DW
 from foosworld.sim.table import SLIDE_SPEED_MAX_M_S, SimTable
 from foosworld.topology import rod_men_xy
 
@@ -114,7 +114,11 @@ def test_roi_equals_crop_of_full_frame(tables):
     full, _ = t.render(noise=False)
     uv = t.camera.project(t.ball_xyz_dw()[None])[0]
     W, H = t.camera.image_size_px
-    for x0, y0, w, h in [(int(uv[0]) - 48, int(uv[1]) - 48, 96, 96), (0, 0, 96, 96), (W - 60, H - 40, 96, 96)]:
+    for x0, y0, w, h in [
+        (int(uv[0]) - 48, int(uv[1]) - 48, 96, 96),
+        (0, 0, 96, 96),
+        (W - 60, H - 40, 96, 96),
+    ]:
         roi_img, (rx, ry, rw, rh) = t.render((x0, y0, w, h), noise=False)
         assert (rx, ry) == (max(x0, 0), max(y0, 0)) and rx + rw <= W and ry + rh <= H
         crop = full[ry : ry + rh, rx : rx + rw].astype(int)
@@ -265,7 +269,9 @@ def test_look_at_pose_and_errors():
     add_scene_arguments(p)
     with pytest.raises(ValueError, match="not both"):
         camera_from_args(p.parse_args(["--pose", "2", "--eye", "0,0,-1", "--look-at", "0,0,0"]), EUTAFT)
-    cam = camera_from_args(p.parse_args(["--pose", "4", "--focal-px", "900", "--resolution", "720x960"]), EUTAFT)
+    cam = camera_from_args(
+        p.parse_args(["--pose", "4", "--focal-px", "900", "--resolution", "720x960"]), EUTAFT
+    )
     assert cam.image_size_px == (720, 960) and cam.focal_px == 900 and cam.principal_point_px == (360, 480)
     assert default_intrinsics().principal_point_px == (540.0, 720.0)
 
@@ -276,8 +282,26 @@ def test_render_cli_writes_png_and_truth(tmp_path):
     from foosworld.cli import main
 
     out, truth = tmp_path / "f.png", tmp_path / "t.json"
-    assert main(["render", "--table", "b", "--pose", "3", "--light", "dim", "--resolution", "540x720",
-                 "--out", str(out), "--truth", str(truth)]) == 0
+    assert (
+        main(
+            [
+                "render",
+                "--table",
+                "b",
+                "--pose",
+                "3",
+                "--light",
+                "dim",
+                "--resolution",
+                "540x720",
+                "--out",
+                str(out),
+                "--truth",
+                str(truth),
+            ]
+        )
+        == 0
+    )
     img = cv2.imread(str(out))
     assert img.shape == (720, 540, 3)
     data = json.loads(truth.read_text())

@@ -23,17 +23,36 @@ _RES = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--table --pose/--eye --look-at --up --focal-px --lambda --resolution --light --seed``."""
     g = parser.add_argument_group("simulated scene")
-    g.add_argument("--table", default="eutaft",
-                   help=f"built-in table ({', '.join(BUILTIN_TABLES)}) or a profile TOML file (default eutaft)")
-    g.add_argument("--pose", type=int, choices=POSES, default=None,
-                   help="reference camera pose 1-4 (default 1 unless --eye is given)")
-    g.add_argument("--eye", default=None, metavar="X,Y,Z",
-                   help="camera position in metres, table frame (above the table Z < 0)")
+    g.add_argument(
+        "--table",
+        default="eutaft",
+        help=f"built-in table ({', '.join(BUILTIN_TABLES)}) or a profile TOML file (default eutaft)",
+    )
+    g.add_argument(
+        "--pose",
+        type=int,
+        choices=POSES,
+        default=None,
+        help="reference camera pose 1-4 (default 1 unless --eye is given)",
+    )
+    g.add_argument(
+        "--eye",
+        default=None,
+        metavar="X,Y,Z",
+        help="camera position in metres, table frame (above the table Z < 0)",
+    )
     g.add_argument("--look-at", default=None, metavar="X,Y,Z", help="point the camera looks at, metres")
-    g.add_argument("--up", default="1,0,0", metavar="X,Y,Z", help="direction shown up in the image (default +X)")
+    g.add_argument(
+        "--up", default="1,0,0", metavar="X,Y,Z", help="direction shown up in the image (default +X)"
+    )
     g.add_argument("--focal-px", type=float, default=None, help="focal length in pixels (default 1152)")
-    g.add_argument("--lambda", dest="lam", type=float, default=None,
-                   help="division-model distortion in px^-2 (barrel < 0; default -153e-9)")
+    g.add_argument(
+        "--lambda",
+        dest="lam",
+        type=float,
+        default=None,
+        help="division-model distortion in px^-2 (barrel < 0; default -153e-9)",
+    )
     g.add_argument("--resolution", default="1080x1440", metavar="WxH", help="image size (default 1080x1440)")
     g.add_argument("--light", choices=LIGHTS, default="bright", help="lighting (default bright)")
     g.add_argument("--seed", type=int, default=0, help="seed for noise and encoders (default 0)")
@@ -73,8 +92,11 @@ def camera_from_args(args: argparse.Namespace, profile: TableProfile) -> Camera:
         if args.eye is None or args.look_at is None:
             raise ValueError("--eye and --look-at go together")
         cam = pose_from_look_at(
-            parse_vector(args.eye, "--eye"), parse_vector(args.look_at, "--look-at"),
-            parse_vector(args.up, "--up"), profile, intr,
+            parse_vector(args.eye, "--eye"),
+            parse_vector(args.look_at, "--look-at"),
+            parse_vector(args.up, "--up"),
+            profile,
+            intr,
         )
     else:
         cam = reference_pose(args.pose or 1, profile, intr)

@@ -62,12 +62,21 @@ def corners_in_view(cam: Camera, profile: TableProfile, margin_frac: float = 0.0
     uv = cam.project(pts)
     W, H = cam.image_size_px
     m = margin_frac * W
-    return bool(np.all(np.isfinite(uv)) and np.all(uv[:, 0] >= m) and np.all(uv[:, 0] <= W - 1 - m)
-                and np.all(uv[:, 1] >= m) and np.all(uv[:, 1] <= H - 1 - m))
+    return bool(
+        np.all(np.isfinite(uv))
+        and np.all(uv[:, 0] >= m)
+        and np.all(uv[:, 0] <= W - 1 - m)
+        and np.all(uv[:, 1] >= m)
+        and np.all(uv[:, 1] <= H - 1 - m)
+    )
 
 
 def _fit_distance(
-    intr: Camera, profile: TableProfile, target: np.ndarray, direction: np.ndarray, up: np.ndarray,
+    intr: Camera,
+    profile: TableProfile,
+    target: np.ndarray,
+    direction: np.ndarray,
+    up: np.ndarray,
     margin_frac: float,
 ) -> float:
     lo, hi = 0.3, 50.0  # d_w
@@ -103,7 +112,10 @@ def reference_pose(
 
 
 def pose_from_look_at(
-    eye_m: np.ndarray, look_at_m: np.ndarray, up_m: np.ndarray, profile: TableProfile,
+    eye_m: np.ndarray,
+    look_at_m: np.ndarray,
+    up_m: np.ndarray,
+    profile: TableProfile,
     intrinsics: Camera | None = None,
 ) -> Camera:
     """A camera at ``eye_m`` looking at ``look_at_m`` (metres, table frame; above the table Z < 0).

@@ -139,7 +139,9 @@ class SceneRenderer:
         self._ensure_buffer(w, h)
         self._gl.make_current()
         scn = self._scn
-        mujoco.mjv_updateScene(self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL.value, scn)
+        mujoco.mjv_updateScene(
+            self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL.value, scn
+        )
         f = float(camera.focal_px)
         u0, v0 = camera.principal_point_px
         R, t = camera.R, camera.tvec
@@ -289,7 +291,10 @@ class CameraRenderer:
         return win, m1, m2
 
     def render(
-        self, data: mujoco.MjData, roi_px: tuple[int, int, int, int] | None = None, labels: bool = False,
+        self,
+        data: mujoco.MjData,
+        roi_px: tuple[int, int, int, int] | None = None,
+        labels: bool = False,
         noise: bool = True,
     ) -> tuple[np.ndarray, tuple[int, int, int, int]]:
         """Distorted BGR image (h, w, 3) uint8 of the frame or an ROI, and the clipped ROI.

@@ -189,7 +189,10 @@ class _Xml:
 
 
 def build_scene(
-    profile: TableProfile, light: str = "bright", n_markers: int = 0, offscreen_px: tuple[int, int] = (2048, 2048)
+    profile: TableProfile,
+    light: str = "bright",
+    n_markers: int = 0,
+    offscreen_px: tuple[int, int] = (2048, 2048),
 ) -> Scene:
     """MJCF (metres, z up) and assets of ``profile``'s table; see the module docstring.
 
@@ -226,17 +229,32 @@ def build_scene(
         f'size="{(fx1 - fx0) / 2 * d:.6g} {(fy1 - fy0) / 2 * d:.6g} 0.01" material="field" '
         'contype="0" conaffinity="0"/>'
     )
-    w.append(x.box("field_collision", (fx0 - 0.3, fy0 - 0.1, d_h), (fx1 + 0.3, fy1 + 0.1, d_h + 0.05),
-                   f'{solid} friction="0.5 0.005 0.0001" solref="0.004 1"'))
-    w.append(x.box("cabinet", (fx0 - t, fy0 - t, d_h + 0.002), (fx1 + t, fy1 + t, z_bottom),
-                   'contype="0" conaffinity="0" material="wood_dark"'))
+    w.append(
+        x.box(
+            "field_collision",
+            (fx0 - 0.3, fy0 - 0.1, d_h),
+            (fx1 + 0.3, fy1 + 0.1, d_h + 0.05),
+            f'{solid} friction="0.5 0.005 0.0001" solref="0.004 1"',
+        )
+    )
+    w.append(
+        x.box(
+            "cabinet",
+            (fx0 - t, fy0 - t, d_h + 0.002),
+            (fx1 + t, fy1 + t, z_bottom),
+            'contype="0" conaffinity="0" material="wood_dark"',
+        )
+    )
     # Side walls, full length.
     for name, y_lo, y_hi in (("wall_left", fy0 - t, fy0), ("wall_right", fy1, fy1 + t)):
         lo, hi = (fx0 - t, y_lo, z_top), (fx1 + t, y_hi, d_h)
         w.append(x.box(name, lo, hi, wall_vis))
         w.append(x.box(name + "_c", lo, hi, f"{solid} {bouncy}"))
     # End walls with a goal opening each, and a dark pocket behind it.
-    for end, (xa, xb, xback) in {"near": (fx0 - t, fx0, fx0 - t - 0.1), "far": (fx1, fx1 + t, fx1 + t + 0.1)}.items():
+    for end, (xa, xb, xback) in {
+        "near": (fx0 - t, fx0, fx0 - t - 0.1),
+        "far": (fx1, fx1 + t, fx1 + t + 0.1),
+    }.items():
         pieces = [
             ((xa, fy0, z_top), (xb, gy0, d_h)),
             ((xa, gy1, z_top), (xb, fy1, d_h)),
@@ -247,17 +265,40 @@ def build_scene(
             w.append(x.box(f"wall_{end}_{k}_c", lo, hi, f"{solid} {bouncy}"))
         px0, px1 = min(xa, xback), max(xb, xback)
         back = (xback - 0.01, xback) if xback < xa else (xback, xback + 0.01)
-        w.append(x.box(f"goal_{end}_floor", (px0, gy0, d_h + 0.02), (px1, gy1, d_h + 0.04),
-                       f'contype="1" conaffinity="0" material="goal"'))
-        w.append(x.box(f"goal_{end}_back", (back[0], gy0, d_h - goal_h), (back[1], gy1, d_h + 0.04),
-                       f'contype="1" conaffinity="0" material="goal"'))
-        w.append(x.box(f"goal_{end}_top", (px0, gy0 - 0.01, d_h - goal_h - 0.01), (px1, gy1 + 0.01, d_h - goal_h),
-                       'contype="0" conaffinity="0" material="wood"'))
+        w.append(
+            x.box(
+                f"goal_{end}_floor",
+                (px0, gy0, d_h + 0.02),
+                (px1, gy1, d_h + 0.04),
+                'contype="1" conaffinity="0" material="goal"',
+            )
+        )
+        w.append(
+            x.box(
+                f"goal_{end}_back",
+                (back[0], gy0, d_h - goal_h),
+                (back[1], gy1, d_h + 0.04),
+                'contype="1" conaffinity="0" material="goal"',
+            )
+        )
+        w.append(
+            x.box(
+                f"goal_{end}_top",
+                (px0, gy0 - 0.01, d_h - goal_h - 0.01),
+                (px1, gy1 + 0.01, d_h - goal_h),
+                'contype="0" conaffinity="0" material="wood"',
+            )
+        )
     # Legs and floor.
     for k, (lx, ly) in enumerate(((fx0, fy0), (fx1, fy0), (fx0, fy1), (fx1, fy1))):
-        w.append(x.box(f"leg_{k}", (lx - 0.05, ly - 0.05, z_bottom), (lx + 0.05, ly + 0.05,
-                                                                      d_h + FLOOR_BELOW_FIELD_M / d),
-                       'contype="0" conaffinity="0" material="wood_dark"'))
+        w.append(
+            x.box(
+                f"leg_{k}",
+                (lx - 0.05, ly - 0.05, z_bottom),
+                (lx + 0.05, ly + 0.05, d_h + FLOOR_BELOW_FIELD_M / d),
+                'contype="0" conaffinity="0" material="wood_dark"',
+            )
+        )
     w.append(
         f'<geom name="floor" type="plane" pos="{x.p((fcx, fcy, d_h + FLOOR_BELOW_FIELD_M / d))}" '
         'size="40 40 0.5" material="floor" contype="0" conaffinity="0"/>'
@@ -293,27 +334,46 @@ def build_scene(
         # The rod, long enough to pass both side walls over its whole stroke.
         ya = fy0 - t - ROD_OVERHANG_DW - (s if sign > 0 else 0.0)
         yb = fy1 + t + ROD_OVERHANG_DW + (0.0 if sign > 0 else s)
-        g.append(f'<geom name="rod{i}" type="cylinder" fromto="{x.p((0, ya, 0))} {x.p((0, yb, 0))}" '
-                 f'size="{ROD_RADIUS_DW * d:.6g}" material="steel" contype="0" conaffinity="0"/>')
+        g.append(
+            f'<geom name="rod{i}" type="cylinder" fromto="{x.p((0, ya, 0))} {x.p((0, yb, 0))}" '
+            f'size="{ROD_RADIUS_DW * d:.6g}" material="steel" contype="0" conaffinity="0"/>'
+        )
         labels[f"rod{i}"] = LABEL_ROD0 + i
         for j, y_j in enumerate(ys0):
             lab = first + j
             name = f"{spec.team}_{spec.role}_{j}"
             parts = []
             head_r = 0.36 * body_w
-            parts.append(f'<geom name="{name}_head" type="sphere" pos="{x.p((0, y_j, -0.032))}" '
-                         f'size="{head_r * d:.6g}" material="{team_mat}" contype="0" conaffinity="0"/>')
-            parts.append(x.box(f"{name}_torso", (-thick / 2, y_j - body_w / 2, -0.014),
-                               (thick / 2, y_j + body_w / 2, 0.45 * d_h),
-                               f'material="{team_mat}" contype="1" conaffinity="0"'))
+            parts.append(
+                f'<geom name="{name}_head" type="sphere" pos="{x.p((0, y_j, -0.032))}" '
+                f'size="{head_r * d:.6g}" material="{team_mat}" contype="0" conaffinity="0"/>'
+            )
+            parts.append(
+                x.box(
+                    f"{name}_torso",
+                    (-thick / 2, y_j - body_w / 2, -0.014),
+                    (thick / 2, y_j + body_w / 2, 0.45 * d_h),
+                    f'material="{team_mat}" contype="1" conaffinity="0"',
+                )
+            )
             for k, dy in enumerate((-0.24 * body_w, 0.24 * body_w)):
-                parts.append(x.box(f"{name}_leg{k}", (-thick * 0.4, y_j + dy - 0.2 * body_w, 0.45 * d_h),
-                                   (thick * 0.4, y_j + dy + 0.2 * body_w, z_foot - foot_h),
-                                   f'material="{team_mat}" contype="1" conaffinity="0"'))
+                parts.append(
+                    x.box(
+                        f"{name}_leg{k}",
+                        (-thick * 0.4, y_j + dy - 0.2 * body_w, 0.45 * d_h),
+                        (thick * 0.4, y_j + dy + 0.2 * body_w, z_foot - foot_h),
+                        f'material="{team_mat}" contype="1" conaffinity="0"',
+                    )
+                )
             toe, heel = sign * 0.03, -sign * 0.012
-            parts.append(x.box(f"{name}_foot", (min(toe, heel), y_j - foot / 2, z_foot - foot_h),
-                               (max(toe, heel), y_j + foot / 2, z_foot),
-                               f'material="{team_mat}" contype="1" conaffinity="0" friction="0.6 0.005 0.0001"'))
+            parts.append(
+                x.box(
+                    f"{name}_foot",
+                    (min(toe, heel), y_j - foot / 2, z_foot - foot_h),
+                    (max(toe, heel), y_j + foot / 2, z_foot),
+                    f'material="{team_mat}" contype="1" conaffinity="0" friction="0.6 0.005 0.0001"',
+                )
+            )
             for part in parts:
                 labels[part.split('"')[1]] = lab
             g.extend(parts)
@@ -333,8 +393,12 @@ def build_scene(
             + "</body>"
         )
         rod_bodies.append(body)
-        actuators.append(f'<motor name="{slide}_motor" joint="{slide}" ctrlrange="-400 400" ctrllimited="true"/>')
-        actuators.append(f'<motor name="{hinge}_motor" joint="{hinge}" ctrlrange="-20 20" ctrllimited="true"/>')
+        actuators.append(
+            f'<motor name="{slide}_motor" joint="{slide}" ctrlrange="-400 400" ctrllimited="true"/>'
+        )
+        actuators.append(
+            f'<motor name="{hinge}_motor" joint="{hinge}" ctrlrange="-20 20" ctrllimited="true"/>'
+        )
 
     ball_pos = x.p((d_l / 2, 0.5, d_h - r_b))
     ball_mass = 0.024
@@ -379,15 +443,16 @@ def build_scene(
   </visual>
   <asset>
     <texture name="field" type="2d" file="field.png"/>
-    <material name="field" texture="field" texrepeat="1 1" texuniform="false" specular="0.05" shininess="0.1"/>
+    <material name="field" texture="field" texrepeat="1 1" texuniform="false"
+              specular="0.05" shininess="0.1"/>
     <material name="wood" rgba="0.42 0.27 0.16 1" specular="0.1" shininess="0.2"/>
     <material name="wood_dark" rgba="0.24 0.15 0.09 1" specular="0.05"/>
     <material name="goal" rgba="0.08 0.08 0.08 1"/>
     <material name="floor" rgba="0.55 0.55 0.52 1" specular="0"/>
     <material name="steel" rgba="0.72 0.74 0.76 1" specular="0.9" shininess="0.8"/>
-    <material name="controlled" rgba="{_rgba(profile.colors['controlled'])}" specular="0.25" shininess="0.4"/>
-    <material name="opponent" rgba="{_rgba(profile.colors['opponent'])}" specular="0.25" shininess="0.4"/>
-    <material name="ball" rgba="{_rgba(profile.colors['ball'])}" specular="0.2" shininess="0.3"/>
+    <material name="controlled" rgba="{_rgba(profile.colors["controlled"])}" specular="0.25" shininess="0.4"/>
+    <material name="opponent" rgba="{_rgba(profile.colors["opponent"])}" specular="0.25" shininess="0.4"/>
+    <material name="ball" rgba="{_rgba(profile.colors["ball"])}" specular="0.2" shininess="0.3"/>
   </asset>
   <worldbody>
     {lights}

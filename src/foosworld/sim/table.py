@@ -170,7 +170,9 @@ class SimTable:
                 qadr.append(int(j.qposadr[0]))
                 dadr.append(int(j.dofadr[0]))
                 act.append(int(m.actuator(joint + "_motor").id))
-                inertia = float(body.mass[0] if is_slide else body.inertia[1]) + float(m.dof_armature[j.dofadr[0]])
+                inertia = float(body.mass[0] if is_slide else body.inertia[1]) + float(
+                    m.dof_armature[j.dofadr[0]]
+                )
                 w = SERVO_BANDWIDTH_SLIDE_RAD_S if is_slide else SERVO_BANDWIDTH_HINGE_RAD_S
                 mass.append(inertia)
                 kp.append(inertia * w * w)
@@ -203,7 +205,9 @@ class SimTable:
 
     def _setup_encoders(self) -> None:
         self._enc_offset = {r: float(self.rng.uniform(-30000, 30000)) for r in self.controlled_roles}
-        self._enc_scale = {r: float(self.rng.uniform(20000, 80000)) for r in self.controlled_roles}  # counts/m
+        self._enc_scale = {
+            r: float(self.rng.uniform(20000, 80000)) for r in self.controlled_roles
+        }  # counts/m
         self._enc_rng = np.random.default_rng(self.rng.integers(2**63))
 
     def _axes(self, role: str, team: str = "controlled") -> tuple[int, int]:
@@ -240,8 +244,10 @@ class SimTable:
         v_new = self._v_ref + dv
         p_new = self._p_ref + v_new * dt
         # Position mode: land exactly on the target once within one step of it.
-        land = self._pos_mode & (np.abs(self._p_target - p_new) <= self._amax * dt * dt) & (
-            np.abs(v_new) <= self._amax * dt
+        land = (
+            self._pos_mode
+            & (np.abs(self._p_target - p_new) <= self._amax * dt * dt)
+            & (np.abs(v_new) <= self._amax * dt)
         )
         p_new = np.where(land, self._p_target, p_new)
         v_new = np.where(land, 0.0, v_new)
@@ -339,7 +345,9 @@ class SimTable:
                 out[role] = float(self.data.qpos[self._qadr[kh]])
         return out
 
-    def place_ball(self, xy_dw: tuple[float, float], velocity_xy_m_s: tuple[float, float] = (0.0, 0.0)) -> None:
+    def place_ball(
+        self, xy_dw: tuple[float, float], velocity_xy_m_s: tuple[float, float] = (0.0, 0.0)
+    ) -> None:
         """Put the ball on the field at table (X, Y) in d_w, rolling without slip at (v_X, v_Y) m/s."""
         r_b = self.profile.ball_radius_dw
         xyz = np.array([xy_dw[0], xy_dw[1], self.profile.ratios.d_h - r_b])
