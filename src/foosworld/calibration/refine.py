@@ -16,6 +16,11 @@ of the camera translation (PnP finds the plane of the centroids): only off-plane
 make it observable. Likewise f: every foosman lies in one plane, so extra α's shrink the
 noise but cannot lift the one-edge-tilt degeneracy; the returned standard deviations (from
 the Jacobian) show which parameters the data actually determine.
+
+Caveat: the standard deviations describe pixel noise only, not a wrong model. A single
+off-plane feature (2 residuals) is fitted exactly, so nothing checks it: with the blob height
+wrongly fixed, one centre spot can make f look well determined and wrong. Use several
+off-plane features, or fit the blob height, before trusting f from them.
 """
 
 from __future__ import annotations
@@ -244,7 +249,7 @@ def refine(
         xtol=1e-12,
         ftol=1e-12,
         gtol=1e-12,
-        max_nfev=200 * (1 + int(free.sum())),
+        max_nfev=50 * (1 + int(free.sum())),
     )
     p = full(sol.x)
     res = residuals(sol.x)
@@ -285,6 +290,11 @@ def refine(
             )
         )
     notes = []
+    if kp is not None and len(kp_uv) < 2:
+        notes.append(
+            "one off-plane feature is fitted exactly, so its consistency is unchecked; "
+            "f and the blob height from it rest on the model being right"
+        )
     if settings.fit_blob_height and not std["blob_z_over_dr"] < 0.05:
         notes.append("blob height is not determined by these data (needs off-plane features)")
     return RefineResult(
