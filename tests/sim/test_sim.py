@@ -307,3 +307,19 @@ def test_render_cli_writes_png_and_truth(tmp_path):
     data = json.loads(truth.read_text())
     assert data["camera"]["focal_px"] == 1152 and len(data["foosmen_px"]) == 11
     assert main(["render", "--table", "nope", "--out", str(out)]) == 2
+
+
+def test_camera_bump_takes_effect_on_the_next_frame():
+    t = SimTable(EUTAFT, reference_pose(1, EUTAFT), seed=5)
+    try:
+        t.place_ball((3.5 * R.d_r, 0.4))
+        before = t.truth()["ball_px"]
+        cam = reference_pose(4, EUTAFT)
+        t.set_camera(cam)
+        truth = t.truth()
+        assert truth["camera"]["rvec"] == pytest.approx(list(cam.rvec))
+        uv = cam.project(np.array([truth["ball_xyz_dw"]]))[0]
+        assert np.linalg.norm(np.array(truth["ball_px"]) - uv) < 0.5
+        assert np.linalg.norm(np.array(before) - uv) > 20
+    finally:
+        t.close()
