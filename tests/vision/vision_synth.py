@@ -89,8 +89,16 @@ def render_scene(
     hide: Sequence[int] = (),
     extra_keeper_men: int = 0,
     man_radius_dw: float = 0.021,
+    noise_rng: np.random.Generator | None = None,
+    arm_x_dw: float | None = None,
+    ball_xy_dw: tuple[float, float] | None = None,
 ) -> Scene:
-    """Render one image; ``hide`` lists controlled foosmen (METHOD §3 order) left out."""
+    """Render one image; ``hide`` lists controlled foosmen (METHOD §3 order) left out.
+
+    ``rng`` draws everything static (opponents, clutter, light); ``noise_rng`` (default:
+    ``rng``) the sensor noise, so a sequence can share one scene with fresh noise.
+    ``arm_x_dw`` places the arm (default: random near the far end).
+    """
     W, H = cam.image_size_px
     img = np.full((H, W, 3), (60, 70, 80), np.uint8)
     d_l = ratios.d_l
@@ -130,20 +138,25 @@ def render_scene(
     if extra_keeper_men:
         rod = layout.controlled[0]
         x = rod_men_xy(rod, alphas[rod.role], ratios)[0]
-        for j in range(1, extra_keeper_men + 1):
-            y = x[1] + j * 0.25 * (1 if x[1] < 0.5 else -1)
+        for j in range(1, extra_keeper_men + 1):  # ±0.25, ±0.5, ...: equally spaced, centred
+            y = x[1] + 0.25 * ((j + 1) // 2) * (1 if j % 2 else -1)
             _fill(img, cam.project(_ellipse_xy(x[0], y, man_radius_dw * 1.15, man_radius_dw)), team_bgr)
 
     if clutter:
         # The ball (white or orange) on the field.
         men = np.vstack([rod_men_xy(r, alphas[r.role], ratios) for r in layout.controlled])
-        while True:  # keep the ball clear of our foosmen: the tests compare their centroids
-            bx, by = rng.uniform(0.2, d_l - 0.2), rng.uniform(0.1, 0.9)
+        ball_rng = np.random.default_rng(int(rng.integers(2**32)))
+        while ball_xy_dw is None:  # keep the ball clear of our foosmen: tests compare their centroids
+            bx, by = ball_rng.uniform(0.2, d_l - 0.2), ball_rng.uniform(0.1, 0.9)
             if np.min(np.hypot(men[:, 0] - bx, men[:, 1] - by)) > 0.08:
                 break
+        else:
+            bx, by = ball_xy_dw
         _fill(img, cam.project(_ellipse_xy(bx, by, 0.023, 0.023)), (240, 240, 240))
         # An arm reaching in over the far end (skin; covers some opponents).
         ax = d_l - rng.uniform(0.05, 0.2)
+        if arm_x_dw is not None:
+            ax = arm_x_dw
         arm = np.array([[ax - 0.06, -0.5, 0], [ax + 0.06, -0.5, 0], [ax + 0.05, 0.35, 0], [ax - 0.05, 0.35, 0]])
         _fill(img, cam.project(arm), SKIN_BGR)
         # Team-coloured stickers off the field, and specks of every colour.
@@ -158,5 +171,5 @@ def render_scene(
     yy, xx = np.mgrid[0:H, 0:W]
     gain = 0.65 + 0.45 * (0.5 + 0.5 * np.cos(xx / W * 2.5 + yy / H * 1.7 + rng.uniform(0, 6)))
     out = img.astype(np.float32) * gain[..., None].astype(np.float32)
-    out += rng.normal(0.0, noise_sigma, out.shape).astype(np.float32)
+    out += (noise_rng or rng).normal(0.0, noise_sigma, out.shape).astype(np.float32)
     return Scene(np.clip(out, 0, 255).astype(np.uint8), np.vstack(truth), cam, dict(alphas))

@@ -88,21 +88,19 @@ def find_blobs(
     if (image_bgr is not None or hsv is not None) and len(keep):
         if hsv is None:
             hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
-        mean_hsv = _mean_hsv_per_label(hsv, labels, n)[1:][keep]
+        for row, k in enumerate(keep):
+            x0, y0, w, h = bbox[row]
+            sel = labels[y0 : y0 + h, x0 : x0 + w] == k + 1
+            mean_hsv[row] = mean_hsv_of(hsv[y0 : y0 + h, x0 : x0 + w][sel])
     return Blobs(uv, area[keep], bbox, mean_hsv)
 
 
-def _mean_hsv_per_label(hsv: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
-    """Mean HSV per label (n, 3); hue is averaged on the circle."""
-    lab = labels.ravel()
-    cnt = np.maximum(np.bincount(lab, minlength=n), 1).astype(float)
-    h = hsv[..., 0].ravel().astype(float) * (2 * np.pi / 180.0)
-    c = np.bincount(lab, np.cos(h), minlength=n)
-    s = np.bincount(lab, np.sin(h), minlength=n)
-    hue = (np.arctan2(s, c) * 180.0 / (2 * np.pi)) % 180.0
-    sat = np.bincount(lab, hsv[..., 1].ravel().astype(float), minlength=n) / cnt
-    val = np.bincount(lab, hsv[..., 2].ravel().astype(float), minlength=n) / cnt
-    return np.column_stack([hue, sat, val])
+def mean_hsv_of(pixels_hsv: np.ndarray) -> np.ndarray:
+    """Mean (3,) of HSV pixels (N, 3); hue averaged on the circle (period 180)."""
+    px = np.asarray(pixels_hsv, dtype=float).reshape(-1, 3)
+    ang = px[:, 0] * (2 * np.pi / 180.0)
+    hue = (np.arctan2(np.sin(ang).sum(), np.cos(ang).sum()) * 180.0 / (2 * np.pi)) % 180.0
+    return np.array([hue, px[:, 1].mean(), px[:, 2].mean()])
 
 
 def filter_by_size(blobs: Blobs, rel_min: float = 0.3, rel_max: float = 3.0, reference_area_px: float | None = None) -> Blobs:

@@ -70,6 +70,13 @@ class IdentifyTolerances:
     """Largest image angle between two rod lines."""
     beam: int = 6
     """Hypotheses kept per step."""
+    width_over_first_extent: float = 1.33
+    """Rough d_w over the image extent of the first rod's men (5 midfielders span about
+    3/4 of the width on common tables); scales the centring prior below."""
+    centring_weight: float = 1.0
+    """Weight of the prior that a rod's men are centred on the table (their mean Y lies
+    within 0.5 − (n − 1) δ / 2 of the centre, eq. 12). Breaks ties between candidates on
+    the same rod line, e.g. a foosman and a team-coloured object beyond the wall."""
 
 
 @dataclass(frozen=True)
@@ -458,9 +465,16 @@ class _Searcher:
         dx = spec.index - first.index
         pred = _pencil_map(xs, qs) if len(known) >= 2 else None
         off_tol = self.tol.offset_affine if len(known) == 2 else self.tol.offset_projective
+        track = None
         if pred is not None:
             q_pred, dq = pred(float(spec.index))
             step = abs(dq)
+            # Centre track: through the men centroids of the first two rods (both near Y = 1/2).
+            r1 = next(r for r in known if r.spec.index != first.index and len(r.idx) == max(
+                len(k.idx) for k in known if k.spec.index != first.index))
+            track = np.cross(np.append(P0.mean(axis=0), 1.0), np.append(self.p[list(r1.idx)].mean(axis=0), 1.0))
+            rho = np.sqrt(step / abs(pred(float(first.index))[1]))
+            width_local = self.tol.width_over_first_extent * (len(P0) - 1) * spacing0 * rho
         out: list[_Hyp] = []
         near = 0
         for idx in self.subsets(n, hyp.used):
@@ -497,6 +511,11 @@ class _Searcher:
                     continue
             idx_s = tuple(idx[k] for k in order)
             score = (rms / lt if n >= 2 else 0.0) + off / off_tol
+            if track is not None and np.isfinite(width_local) and width_local > 0:
+                x = np.cross(line, track)
+                if abs(x[2]) > 1e-12:
+                    along = float(np.linalg.norm(c - x[:2] / x[2])) / width_local
+                    score += self.tol.centring_weight * along**2
             score += (cr / self.tol.cross_ratio_log if n >= 3 else 0.0) + self.colour_penalty(idx_s)
             rod = _Rod(spec, idx_s, line, q, rms, cr, score)
             rods = dict(hyp.rods)

@@ -1,0 +1,189 @@
+"""First identification of the team by motion (METHOD §5, "Foosmen, first time: motion").
+
+During encoder calibration (METHOD §4, §7.1) every controlled rod slides wall to wall,
+so all 11 controlled foosmen move while the opponents stand still. Against a per-pixel
+median background of the sweep, the moving pixels are found; their colours are
+clustered (k-means on HSV chroma), and the colour whose moving blobs number 11 in the
+most frames is the team colour. Other moving things (a hand, a rolling ball) are
+rejected because no cluster of *their* colour moves as 11 blobs. The team's
+:class:`~foosworld.vision.colour.ColourModel` is then learned from the pixels of
+those 11 blobs, and the blobs of one frame are handed on as candidates for
+:func:`foosworld.vision.foosmen.identify_foosmen` (static team-coloured clutter never
+enters them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from foosworld.errors import CalibrationError
+from foosworld.interfaces import Frame
+from foosworld.vision.blobs import Blobs, clean_mask, find_blobs, filter_by_size
+from foosworld.vision.colour import ColourModel
+
+NO_MOTION = "no motion seen during identification: are the rods moving, is the camera seeing the table?"
+
+
+@dataclass(frozen=True)
+class MotionIdentification:
+    """The team colour learned from a calibration sweep.
+
+    Attributes
+    ----------
+    colour : the team's colour model.
+    blobs : moving team-colour blobs of frame ``frame_index`` at full resolution; their
+        ``uv_px`` (M, 2) are the candidates for :func:`identify_foosmen` (M ≥ 11 rarely).
+    frame_index : index (into the given frames) of the frame ``blobs`` come from.
+    counts : (F,) number of moving team-colour blobs per frame.
+    moving_fraction : mean fraction of pixels that moved.
+    """
+
+    colour: ColourModel
+    blobs: Blobs
+    frame_index: int
+    counts: np.ndarray
+    moving_fraction: float
+
+
+def _as_image(f: Frame | np.ndarray) -> np.ndarray:
+    return f.image if isinstance(f, Frame) else np.asarray(f)
+
+
+def median_background(images: Sequence[np.ndarray], max_frames: int = 25) -> np.ndarray:
+    """Per-pixel median (h, w, 3) uint8 of up to ``max_frames`` evenly chosen images."""
+    sel = np.linspace(0, len(images) - 1, min(len(images), max_frames)).round().astype(int)
+    stack = np.stack([images[i] for i in np.unique(sel)])
+    return np.median(stack, axis=0).astype(np.uint8)
+
+
+def moving_mask(image: np.ndarray, background: np.ndarray, threshold: int = 30, open_px: int = 3) -> np.ndarray:
+    """Pixels (h, w) uint8 ∈ {0, 255} whose largest channel difference to the background exceeds ``threshold``."""
+    diff = cv2.absdiff(image, background).max(axis=2)
+    return clean_mask(((diff > threshold) * 255).astype(np.uint8), open_px, 0)
+
+
+def identify_team_by_motion(
+    frames: Sequence[Frame | np.ndarray],
+    *,
+    expected_count: int = 11,
+    work_width_px: int = 540,
+    diff_threshold: int = 30,
+    min_moving_fraction: float = 2e-4,
+    max_clusters: int = 6,
+    seed: int = 0,
+) -> MotionIdentification:
+    """Learn the team colour from frames of the encoder-calibration sweep (METHOD §5).
+
+    Parameters
+    ----------
+    frames : F ≥ 3 full frames (BGR, same size), spanning the sweep.
+    expected_count : number of controlled foosmen (``layout.n_controlled_men``).
+    work_width_px : images are reduced to this width for background and clustering.
+    diff_threshold : colour difference (0–255) that counts as motion.
+    seed : seeds OpenCV's k-means, so the same frames give the same model.
+
+    Raises
+    ------
+    CalibrationError
+        when nothing moved, or no colour moved as ``expected_count`` blobs.
+    """
+    full = [_as_image(f) for f in frames]
+    if len(full) < 3:
+        raise CalibrationError(f"motion identification needs at least 3 frames of the sweep, got {len(full)}")
+    H, W = full[0].shape[:2]
+    scale = min(1.0, work_width_px / W)
+    size = (max(1, round(W * scale)), max(1, round(H * scale)))
+    small = [cv2.resize(im, size, interpolation=cv2.INTER_AREA) if scale < 1 else im for im in full]
+    bg = median_background(small)
+    moving = [moving_mask(im, bg, diff_threshold) for im in small]
+    fraction = float(np.mean([np.count_nonzero(m) / m.size for m in moving]))
+    if fraction < min_moving_fraction:
+        raise CalibrationError(NO_MOTION)
+    hsv = [cv2.cvtColor(im, cv2.COLOR_BGR2HSV) for im in small]
+
+    # Colours of moving pixels, k-means on the chroma disc (+ value, so white ≠ black).
+    px = np.concatenate([h[m > 0] for h, m in zip(hsv, moving, strict=True)])
+    step = max(1, len(px) // 12000)
+    px = px[::step].astype(np.float32)
+    ang = px[:, 0] * (2 * np.pi / 180.0)
+    sat = px[:, 1] / 255.0
+    feat = np.column_stack([sat * np.cos(ang), sat * np.sin(ang), 0.5 * px[:, 2] / 255.0]).astype(np.float32)
+    cv2.setRNGSeed(seed)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
+    models: list[ColourModel] = []
+    for k in range(2, max_clusters + 1):
+        if len(feat) < 4 * k:
+            break
+        _, labels, _ = cv2.kmeans(feat, k, None, crit, 1, cv2.KMEANS_PP_CENTERS)
+        labels = labels.ravel()
+        for c in range(k):
+            sel = px[labels == c]
+            if len(sel) < 20:
+                continue
+            m = ColourModel.from_pixels(sel.astype(np.uint8), space="hsv")
+            if all(m.distance(o) > 0.25 or m.achromatic != o.achromatic for o in models):
+                models.append(m)
+
+    min_area = max(4.0, 12.0 * scale * scale)
+    best: tuple[float, float, int] | None = None
+    best_i = -1
+    best_counts = np.zeros(len(full), int)
+    for mi, model in enumerate(models):
+        counts = np.array([
+            len(_moving_blobs(model, h, m, min_area)) for h, m in zip(hsv, moving, strict=True)
+        ])
+        hit = float(np.mean(counts == expected_count))
+        miss = float(np.mean(np.abs(counts - expected_count)))
+        key = (hit, -miss, -mi)
+        if best is None or key > best:
+            best, best_i, best_counts = key, mi, counts
+    if best is None or best[0] == 0.0:
+        found = "" if best is None else f" (closest: {sorted(set(best_counts.tolist()))} blobs per frame)"
+        raise CalibrationError(
+            f"things moved during identification, but no colour moved as {expected_count} blobs{found}: "
+            "is every controlled rod moving and every foosman in view?"
+        )
+    model = models[best_i]
+
+    # Learn the final model from the team blobs' own pixels, then take the candidates of the
+    # frame where the most of them moved, at full resolution.
+    good = np.nonzero(best_counts == expected_count)[0]
+    team_px = []
+    for i in good:
+        sel = (model.mask_hsv(hsv[i]) > 0) & (moving[i] > 0)
+        team_px.append(hsv[i][sel])
+    colour = ColourModel.from_pixels(np.concatenate(team_px), space="hsv")
+    # Candidates: whole team-colour blobs of one frame (at full resolution) that overlap the
+    # moving pixels; whole, because a blob cut by the motion mask has a biased centroid.
+    ref, blobs = -1, Blobs.empty()
+    best_uniformity = -1.0
+    for i in good:
+        hsv_full = hsv[i] if scale == 1.0 else cv2.cvtColor(full[i], cv2.COLOR_BGR2HSV)
+        cand = filter_by_size(find_blobs(colour.mask_hsv(hsv_full), hsv=hsv_full, min_area_px=12.0))
+        if len(cand) == 0:
+            continue
+        uv_small = np.clip(np.round(cand.uv_px * scale).astype(int), 0, [size[0] - 1, size[1] - 1])
+        mov = cv2.dilate(moving[i], cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))
+        cand = cand.subset(mov[uv_small[:, 1], uv_small[:, 0]] > 0)
+        if len(cand) < expected_count:
+            continue
+        # Prefer the frame whose moving blobs are most alike in size (none half hidden).
+        a = np.sort(cand.area_px)[-expected_count:]
+        uniformity = float(a.min() / a.max())
+        if uniformity > best_uniformity:
+            ref, blobs, best_uniformity = int(i), cand, uniformity
+    if ref < 0:
+        raise CalibrationError(
+            f"the team colour moved as {expected_count} blobs, but no frame shows them whole; "
+            "is something covering the foosmen?"
+        )
+    return MotionIdentification(colour, blobs, ref, best_counts, fraction)
+
+
+def _moving_blobs(model: ColourModel, hsv: np.ndarray, moving: np.ndarray, min_area_px: float) -> Blobs:
+    mask = cv2.bitwise_and(model.mask_hsv(hsv), moving)
+    return filter_by_size(find_blobs(mask, open_px=0, close_px=3, min_area_px=min_area_px))
