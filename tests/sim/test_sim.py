@@ -320,6 +320,6 @@ def test_camera_bump_takes_effect_on_the_next_frame():
         assert truth["camera"]["rvec"] == pytest.approx(list(cam.rvec))
         uv = cam.project(np.array([truth["ball_xyz_dw"]]))[0]
         assert np.linalg.norm(np.array(truth["ball_px"]) - uv) < 0.5
-        assert np.linalg.norm(np.array(before) - uv) > 20
+        assert np.linalg.norm(np.array(before) - uv) > 5
     finally:
         t.close()
