@@ -40,7 +40,7 @@ from foosworld.interfaces import Frame, FrameError, FrameSource
 log = logging.getLogger(__name__)
 
 HUE_PERIOD = 180.0
-_debug_cands: list = []
+
 
 
 class BallIdentificationError(CalibrationError):
@@ -92,9 +92,9 @@ class BallColour:
         Hue: saturation-weighted circular mean, half-width from the 95th percentile of the
         circular deviation (+ 4 units), clipped to [5, 16] so the model never reaches a
         neighbouring team colour. Value: down to 45 % of the 10th percentile for a chromatic
-        ball (its shaded side keeps its hue); for an achromatic one (where value is
-        what separates it from grey rods and shadows): 85 % of the 2nd percentile, so
-        learn it from the whole disc, shaded side included.
+        ball (its shaded side keeps its hue); for an achromatic one, where value is what
+        separates it from grey rods, down to half its lit side's value (95th percentile):
+        the shaded side of a ball under table lights gets at least half the light.
         """
         px = np.asarray(pixels_bgr, dtype=np.uint8).reshape(-1, 1, 3)
         if len(px) < 5:
@@ -104,7 +104,7 @@ class BallColour:
         v10 = float(np.percentile(v, 10))
         if float(np.median(s)) < cls.ACHROMATIC_SAT:
             s_hi = float(np.clip(np.percentile(s, 95) * 1.4 + 15.0, 35.0, 110.0))
-            v_lo = max(0.0, 0.85 * float(np.percentile(v, 2)))
+            v_lo = 0.5 * float(np.percentile(v, 95))
             v_hi = min(255.0, float(np.percentile(v, 95)) * 1.25 + 15.0)
             return cls(0.0, 90.0, (0.0, s_hi), (v_lo, v_hi))
         ang = h * (2 * np.pi / HUE_PERIOD)
@@ -427,8 +427,11 @@ def identify_ball(
             if both_grey or (min(chroma[i], chroma[j]) >= 12.0 and d_ang < np.radians(25.0)):
                 groups.append([i, j])
     for grp in groups:
-        sel = np.isin(labels, grp) & in_field
-        mk = cv2.morphologyEx(sel.astype(np.uint8), cv2.MORPH_OPEN, disc)
+        sel = (np.isin(labels, grp) & in_field).astype(np.uint8)
+        # Fill holes first (a specular highlight is another palette colour inside the ball).
+        outer, _ = cv2.findContours(sel, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        cv2.drawContours(sel, outer, -1, 1, -1)
+        mk = cv2.morphologyEx(sel, cv2.MORPH_OPEN, disc)
         n, lab_k, stats, _ = cv2.connectedComponentsWithStats(mk, connectivity=8)
         for i in range(1, n):
             x, y, w, h, a = stats[i]
@@ -481,7 +484,8 @@ def identify_ball(
                 contrast = float(np.linalg.norm(med - med_out))
                 sc["contrast"] = float(np.clip((contrast - 10.0) / 30.0, 0.0, 1.0))
                 sc["not_field"] = float(np.clip((np.linalg.norm(med - field_lab) - 8.0) / 20.0, 0.0, 1.0))
-                sc["shape"] = float(np.clip(1.0 - rel_rms / 0.12, 0.0, 1.0) * np.clip(fill / 0.75, 0.0, 1.0))
+                # A disc fills its enclosing circle (a square 64 %) and fits a circle closely.
+                sc["shape"] = float(np.clip(1.0 - rel_rms / 0.15, 0.0, 1.0) * np.clip((fill - 0.6) / 0.25, 0.0, 1.0))
                 sc["size"] = float(np.exp(-0.5 * (math.log(q) / 0.3) ** 2))
                 # A sphere images as a near-circle (elongated by at most ~1/cos of the view
                 # angle off the optical axis); a foosman from above is clearly elongated.
@@ -500,13 +504,14 @@ def identify_ball(
                     frac = _colour_fraction(hsv_full, uv, 0.7 * r_full, exclude_colours)
                     if frac > 0.3:
                         reason = f"{frac:.0%} team colour"
-        score = 0.0 if reason else float(np.prod(list(sc.values())) ** (1.0 / max(len(sc), 1)))
-        if not reason and score < 0.25:
+        # Shape is what METHOD §5 identifies the ball by: it multiplies, the rest averages.
+        others = [v for k, v in sc.items() if k != "shape"]
+        score = 0.0 if reason else float(sc["shape"] * np.prod(others) ** (1.0 / max(len(others), 1)))
+        if not reason and score < 0.1:
             reason = f"poor round-object score {score:.2f}"
             score = 0.0
         cands.append(BallCandidate(uv, r_full, score, src, reason, sc))
 
-    _debug_cands.clear(); _debug_cands.extend(cands)
     kept = sorted((c for c in cands if not c.rejected), key=lambda c: -c.score)
     # Non-maximum suppression: edge and region candidates of one object coincide.
     distinct: list[BallCandidate] = []
