@@ -66,6 +66,7 @@ def find_blobs(
     close_px: int = 5,
     min_area_px: float = 12.0,
     hsv: np.ndarray | None = None,
+    merge_gap_px: float = 0.0,
 ) -> Blobs:
     """Connected components of a cleaned mask (8-connectivity) as :class:`Blobs`.
 
@@ -75,9 +76,29 @@ def find_blobs(
     image_bgr : (h, w, 3) uint8, optional; gives each blob's mean HSV.
     hsv : (h, w, 3) uint8, optional; the image already in HSV (saves a conversion).
     min_area_px : blobs smaller than this are dropped (noise).
+    merge_gap_px : fragments closer than this (pixel distance) form one blob, whose
+        centroid and area are those of the fragments' own pixels. A rod in front of a
+        foosman (oblique views) cuts its blob in two; foosmen of one team are several
+        body widths apart (spacing δ, rod step d_r), so whole foosmen stay apart.
     """
     m = clean_mask(mask, open_px, close_px)
-    n, labels, stats, centroids = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if merge_gap_px >= 1.0:
+        k = int(np.ceil(merge_gap_px)) | 1
+        grouped = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(grouped, connectivity=8)
+        labels = np.where(m > 0, labels, 0).astype(np.int32)
+        centroids = np.zeros((n, 2))
+        tight = np.zeros((n, 4), int)
+        for g in range(1, n):
+            x0, y0, w, h = stats[g, :4]
+            ys, xs = np.nonzero(labels[y0 : y0 + h, x0 : x0 + w] == g)
+            stats[g, cv2.CC_STAT_AREA] = len(xs)
+            if len(xs):
+                centroids[g] = xs.mean() + x0, ys.mean() + y0
+                tight[g] = xs.min() + x0, ys.min() + y0, np.ptp(xs) + 1, np.ptp(ys) + 1
+        stats[:, :4] = tight
+    else:
+        n, labels, stats, centroids = cv2.connectedComponentsWithStats(m, connectivity=8)
     if n <= 1:
         return Blobs.empty()
     area = stats[1:, cv2.CC_STAT_AREA].astype(float)
@@ -123,8 +144,26 @@ def detect_colour_blobs(
     open_px: int = 3,
     close_px: int = 5,
     min_area_px: float = 12.0,
+    merge_gap_rel: float | None = 0.5,
+    size_filter: tuple[float, float] | None = (0.3, 3.0),
 ) -> Blobs:
-    """Blobs of one :class:`~foosworld.vision.colour.ColourModel` in a BGR image (one HSV conversion)."""
+    """Candidate foosmen of one :class:`~foosworld.vision.colour.ColourModel` in a BGR image.
+
+    Mask (one HSV conversion) → open/close → components, fragments closer than
+    ``merge_gap_rel × sqrt(foosman area)`` merged (None skips) → :func:`filter_by_size` relative to the median
+    (``size_filter``; None skips).
+    """
     hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
     mask = colour.mask_hsv(hsv)  # type: ignore[attr-defined]
-    return find_blobs(mask, hsv=hsv, open_px=open_px, close_px=close_px, min_area_px=min_area_px)
+    blobs = find_blobs(mask, hsv=hsv, open_px=open_px, close_px=close_px, min_area_px=min_area_px)
+    if merge_gap_rel is not None and len(blobs) > 1:
+        # Gap relative to a foosman's size: the median of the larger half of the blobs
+        # (specks must not shrink it).
+        big = np.sort(blobs.area_px)[len(blobs) // 2 :]
+        gap = merge_gap_rel * float(np.sqrt(np.median(big)))
+        blobs = find_blobs(
+            mask, hsv=hsv, open_px=open_px, close_px=close_px, min_area_px=min_area_px, merge_gap_px=gap
+        )
+    if size_filter is not None:
+        blobs = filter_by_size(blobs, *size_filter)
+    return blobs

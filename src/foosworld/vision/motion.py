@@ -22,7 +22,7 @@ import numpy as np
 
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Frame
-from foosworld.vision.blobs import Blobs, clean_mask, find_blobs, filter_by_size
+from foosworld.vision.blobs import Blobs, clean_mask, detect_colour_blobs, filter_by_size, find_blobs
 from foosworld.vision.colour import ColourModel
 
 NO_MOTION = "no motion seen during identification: are the rods moving, is the camera seeing the table?"
@@ -162,8 +162,7 @@ def identify_team_by_motion(
     ref, blobs = -1, Blobs.empty()
     best_uniformity = -1.0
     for i in good:
-        hsv_full = hsv[i] if scale == 1.0 else cv2.cvtColor(full[i], cv2.COLOR_BGR2HSV)
-        cand = filter_by_size(find_blobs(colour.mask_hsv(hsv_full), hsv=hsv_full, min_area_px=12.0))
+        cand = detect_colour_blobs(full[i], colour)
         if len(cand) == 0:
             continue
         uv_small = np.clip(np.round(cand.uv_px * scale).astype(int), 0, [size[0] - 1, size[1] - 1])
