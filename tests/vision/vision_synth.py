@@ -161,7 +161,7 @@ def render_scene(
         _fill(img, cam.project(arm), SKIN_BGR)
         # Team-coloured stickers off the field, and specks of every colour.
         for _ in range(2):
-            sx, sy = rng.uniform(-0.2, d_l + 0.2), rng.choice([rng.uniform(-0.2, -0.06), rng.uniform(1.06, 1.2)])
+            sx, sy = rng.uniform(-0.2, d_l + 0.2), rng.choice([rng.uniform(-0.3, -0.2), rng.uniform(1.2, 1.3)])
             _fill(img, cam.project(_ellipse_xy(sx, sy, man_radius_dw, man_radius_dw)), team_bgr)
         for _ in range(40):
             u, v = rng.uniform(0, W), rng.uniform(0, H)

@@ -1005,17 +1005,28 @@ class BallTracker:
         hsv = cv2.cvtColor(roi_bgr, cv2.COLOR_BGR2HSV)
         mask = self.colour.mask_hsv(hsv)
         m = self._best_blob(mask, offset_px, scanning)
-        if m is None:
-            # The ball may have merged with a thin same-coloured line or a highlight stripe:
-            # an opening with a disc smaller than the ball but wider than a line splits them.
+        if m is None or m.partial or m.area_ratio > 1.2:
+            # The ball may have merged with a thin same-coloured line (a white ball on a
+            # white marking): an opening with a disc smaller than the ball but wider than a
+            # line splits them. Only when needed, so the usual frame stays cheap.
             k = max(3, int(round(1.1 * self.radius_px)) | 1)
             opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
-            m = self._best_blob(opened, offset_px, scanning, opened=True)
+            m2 = self._best_blob(opened, offset_px, scanning, opened=True)
+            if m2 is not None and not m2.partial:
+                if m is None or m.partial or abs(math.log(m2.area_ratio)) < abs(math.log(m.area_ratio)):
+                    return m2
         return m
 
     def _best_blob(
         self, mask: np.ndarray, offset_px: np.ndarray, scanning: bool, opened: bool = False
     ) -> _Measurement | None:
+        """Pick the ball among the mask's blobs (ROI px) → full-frame measurement, or None.
+
+        Tracking: the blob nearest the prediction with a plausible area; pieces of one ball
+        cut apart by a rod or a foosman are joined (they lie within one ball's extent).
+        Scanning (acquisition): only a whole, thick, ball-sized blob away from known
+        distractors counts.
+        """
         c = self.config
         r = self.radius_px
         a_exp = np.pi * r * r
@@ -1023,12 +1034,16 @@ class BallTracker:
         if n <= 1:
             return None
         areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
-        wh = stats[1:, [cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT]].astype(float)
-        ok = (areas >= c.min_area_ratio * a_exp) & (areas <= c.max_area_ratio * a_exp)
-        ok &= (wh.max(axis=1) <= 2.0 * r * 1.3 + 2) & (areas >= 0.4 * wh[:, 0] * wh[:, 1])
+        x0s, y0s = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
+        x1s, y1s = x0s + stats[1:, cv2.CC_STAT_WIDTH], y0s + stats[1:, cv2.CC_STAT_HEIGHT]
+        wh = np.column_stack([x1s - x0s, y1s - y0s]).astype(float)
+        extent = 2.0 * r * 1.3 + 2  # a (slightly elongated) ball's bounding box side
+        ok = (wh.max(axis=1) <= extent) & (areas >= 0.4 * wh[:, 0] * wh[:, 1]) & (areas <= c.max_area_ratio * a_exp)
         if scanning:
             lo, hi = c.acquire_area_ratio
             ok &= (areas >= lo * a_exp) & (areas <= hi * a_exp)
+        else:
+            ok &= areas >= max(3.0, 0.03 * a_exp)  # pieces of a ball split by a rod count
         idx = np.flatnonzero(ok)
         if len(idx) == 0:
             return None
@@ -1040,27 +1055,47 @@ class BallTracker:
             if len(idx) == 0:
                 return None
         ref = self.predicted_uv_px() if self._x is not None else None
-        area_ratio = areas[idx] / a_exp
-        cost = np.abs(np.log(area_ratio))
+        cost = np.abs(np.log(np.maximum(areas[idx] / a_exp, 1e-3)))
         if ref is not None and not scanning:
             cost = cost + np.linalg.norm(cents_full - ref, axis=1) / (r + self.max_speed_px_s * self._period)
-        j = int(np.argmin(cost))
-        lab = idx[j] + 1
-        x, y, w, h = (int(v) for v in stats[lab, :4])
-        ar = float(area_ratio[j])
+        order = np.argsort(cost)
         H, W = mask.shape
-        touches = x == 0 or y == 0 or x + w == W or y + h == H
-        uv = cents_full[j]
-        partial = ar < c.full_area_ratio or touches
-        if scanning and (partial or not self._thick_enough(labels[y : y + h, x : x + w] == lab)):
-            return None
-        if partial:
-            fit = self._partial_centre(labels, lab, (x, y, w, h), offset_px, mask.shape)
-            if fit is None:
-                return None
-            uv = fit
-        rad = math.sqrt(areas[idx[j]] / np.pi)
-        return _Measurement(np.asarray(uv, float), rad, ar, bool(partial))
+        for j in order[:3]:
+            seed = idx[j]
+            group = [seed]
+            if not scanning:
+                # Join the other pieces that fit in one ball's bounding box with the seed.
+                for k in idx:
+                    if k == seed:
+                        continue
+                    gx0 = min(x0s[group].min(), x0s[k])
+                    gy0 = min(y0s[group].min(), y0s[k])
+                    gx1 = max(x1s[group].max(), x1s[k])
+                    gy1 = max(y1s[group].max(), y1s[k])
+                    if max(gx1 - gx0, gy1 - gy0) <= extent:
+                        group.append(k)
+            g_area = float(areas[group].sum())
+            ar = g_area / a_exp
+            if not c.min_area_ratio <= ar <= c.max_area_ratio:
+                continue
+            gx0, gy0 = int(x0s[group].min()), int(y0s[group].min())
+            gx1, gy1 = int(x1s[group].max()), int(y1s[group].max())
+            touches = gx0 == 0 or gy0 == 0 or gx1 == W or gy1 == H
+            partial = ar < c.full_area_ratio or touches or len(group) > 1
+            box = (gx0, gy0, gx1 - gx0, gy1 - gy0)
+            if scanning:
+                if partial or not self._thick_enough(labels[gy0:gy1, gx0:gx1] == seed + 1):
+                    continue
+                uv = cents_full[j]
+            elif not partial:
+                uv = cents_full[j]
+            else:
+                fit = self._partial_centre(labels, [k + 1 for k in group], box, offset_px, mask.shape)
+                if fit is None:
+                    continue
+                uv = fit
+            return _Measurement(np.asarray(uv, float), math.sqrt(g_area / np.pi), ar, bool(partial))
+        return None
 
     def _thick_enough(self, blob: np.ndarray) -> bool:
         """A whole ball has an inscribed circle of ~r; a line of its colour does not."""
@@ -1068,7 +1103,7 @@ class BallTracker:
         return float(dist.max()) >= 0.65 * self.radius_px
 
     def _partial_centre(
-        self, labels: np.ndarray, lab: int, box: tuple[int, int, int, int], offset_px: np.ndarray, shape_hw
+        self, labels: np.ndarray, labs: list[int], box: tuple[int, int, int, int], offset_px: np.ndarray, shape_hw
     ) -> np.ndarray | None:
         """Centre of a partly hidden (or ROI-clipped) ball from its visible outline.
 
@@ -1078,11 +1113,11 @@ class BallTracker:
         edge, hence ``r − 0.5``.
         """
         x, y, w, h = box
-        sub = (labels[y : y + h, x : x + w] == lab).astype(np.uint8)
+        sub = np.isin(labels[y : y + h, x : x + w], labs).astype(np.uint8)
         cs, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         if not cs:
             return None
-        pts = max(cs, key=len).reshape(-1, 2).astype(float) + [x - 1, y - 1]
+        pts = np.vstack([cn.reshape(-1, 2) for cn in cs]).astype(float) + [x - 1, y - 1]
         H, W = shape_hw
         on_border = (pts[:, 0] <= 0) | (pts[:, 1] <= 0) | (pts[:, 0] >= W - 1) | (pts[:, 1] >= H - 1)
         pts = pts[~on_border]
@@ -1094,8 +1129,14 @@ class BallTracker:
         cm = np.array([mom["m10"] / mom["m00"] + x, mom["m01"] / mom["m00"] + y])
         if not np.all(np.isfinite(c0)) or np.hypot(*(c0 - cm)) > 1.5 * self.radius_px:
             c0 = cm
-        c, inl = _fit_circle_known_radius(pts, r_eff, c0)
-        if inl.sum() < 5 or _angular_span_deg(pts[inl], c) < 90.0:
+        best = None
+        for start in (c0, cm):
+            c, inl = _fit_circle_known_radius(pts, r_eff, start)
+            n_in = int(inl.sum())
+            if best is None or n_in > best[1]:
+                best = (c, n_in, inl)
+        c, n_in, inl = best
+        if n_in < 5 or _angular_span_deg(pts[inl], c) < 90.0:
             return None
         return c + offset_px
 

@@ -510,6 +510,8 @@ class _Searcher:
                 if not cr <= self.tol.cross_ratio_log:
                     continue
             idx_s = tuple(idx[k] for k in order)
+            if n >= 2 and self._part_of_longer_rod(idx_s, line, lt, hyp):
+                continue  # e.g. two men of a three-man rod are not this two-man rod
             score = (rms / lt if n >= 2 else 0.0) + off / off_tol
             if track is not None and np.isfinite(width_local) and width_local > 0:
                 x = np.cross(line, track)
@@ -537,6 +539,24 @@ class _Searcher:
             )
         out.sort(key=lambda h: h.score)
         return out[: self.tol.beam]
+
+    def _part_of_longer_rod(self, idx: tuple[int, ...], line: np.ndarray, lt: float, hyp: _Hyp) -> bool:
+        """Do free candidates on this line extend ``idx`` to a longer equally spaced rod?"""
+        dist = np.abs(self.p @ line[:2] + line[2])
+        extra = [i for i in np.nonzero(dist <= lt)[0] if i not in hyp.used and i not in idx]
+        if not extra:
+            return False
+        d = _line_direction(line)
+        for m in range(1, min(len(extra), 3) + 1):
+            for add in itertools.combinations(extra, m):
+                Q = self.p[list(idx) + list(add)]
+                c = Q.mean(axis=0)
+                t = np.sort((Q - c) @ d)
+                if len(t) < 3 or np.min(np.diff(t)) <= 0:
+                    continue
+                if _equal_spacing_error(t, _v_on_line(hyp.v_h, c, d)) <= 0.5 * self.tol.cross_ratio_log:
+                    return True
+        return False
 
 
 def _pencil_ok(xs: list[float], qs: list[float], n_rods: int, max_step_ratio: float = 8.0) -> bool:
@@ -655,7 +675,7 @@ def _check_extra_men(s: _Searcher, hyp: _Hyp, layout: Layout) -> None:
                 if np.min(np.diff(t)) <= 0:
                     continue
                 err = _equal_spacing_error(t, _v_on_line(hyp.v_h, c, d))
-                if err <= s.tol.cross_ratio_log * 0.5:
+                if err <= s.tol.cross_ratio_log * 0.3:
                     raise TableLayoutError(
                         f"{rod.role} rod has {m} foosmen: this table breaks the 1-2-3-5-5-3-2-1 "
                         f"layout (METHOD §2) or its layout ({rod.n_men} on the {rod.role} rod); "

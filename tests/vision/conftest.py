@@ -1,0 +1,8 @@
+"""Make the synthetic-scene helper (``vision_synth``) importable by the vision tests."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))

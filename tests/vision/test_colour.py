@@ -1,0 +1,81 @@
+"""ColourModel: hue wrap-around, robust learning, light tolerance, distances (METHOD §5)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from foosworld.vision.colour import ColourModel, hue_difference
+
+
+def _hsv_image(h: float, s: float, v: float, shape: tuple[int, int] = (4, 4)) -> np.ndarray:
+    return np.full((*shape, 3), (h, s, v), np.uint8)
+
+
+def _bgr_of(h: float, s: float, v: float) -> np.ndarray:
+    return cv2.cvtColor(_hsv_image(h, s, v, (1, 1)), cv2.COLOR_HSV2BGR)
+
+
+def test_hue_difference_wraps() -> None:
+    assert hue_difference(178, 2) == pytest.approx(-4)
+    assert hue_difference(2, 178) == pytest.approx(4)
+    assert hue_difference(90, 0) == pytest.approx(-90)
+
+
+def test_red_mask_spans_the_hue_wrap() -> None:
+    red = ColourModel.from_hex("#c62828")
+    assert red.hue_mean < 5 or red.hue_mean > 175
+    for h in (176, 179, 0, 3):
+        assert red.mask_hsv(_hsv_image(h, 200, 180)).all(), h
+    assert not red.mask_hsv(_hsv_image(30, 200, 180)).any()  # yellow
+    assert not red.mask_hsv(_hsv_image(0, 10, 180)).any()  # grey-pink, no saturation
+
+
+def test_mask_survives_shadow_but_rejects_other_hues() -> None:
+    blue = ColourModel.from_hex("#1565c0")
+    img = np.concatenate([_bgr_of(105, 220, 200), _bgr_of(105, 220, 80), _bgr_of(60, 220, 200)], axis=1)
+    assert blue.mask(img).ravel().tolist() == [255, 255, 0]
+
+
+def test_from_pixels_is_robust_to_outliers() -> None:
+    rng = np.random.default_rng(0)
+    hsv = np.column_stack([
+        rng.normal(120, 2.0, 2000) % 180, rng.normal(200, 15, 2000), rng.uniform(60, 240, 2000)
+    ]).clip(0, 255)
+    hsv[:40, 0] = 30  # 2% of another colour (a reflection, a neighbour's edge)
+    m = ColourModel.from_pixels(hsv.astype(np.uint8), space="hsv")
+    assert m.hue_mean == pytest.approx(120, abs=1.0)
+    assert m.hue_spread < 15
+    assert m.contains_hsv(np.array([120, 200, 40])).item()  # darker than every example
+    assert not m.contains_hsv(np.array([30, 200, 150])).item()
+
+
+def test_from_pixels_near_red_wrap() -> None:
+    rng = np.random.default_rng(1)
+    h = rng.normal(0, 3, 1000) % 180
+    hsv = np.column_stack([h, np.full(1000, 210), np.full(1000, 180)]).astype(np.uint8)
+    m = ColourModel.from_pixels(hsv, space="hsv")
+    assert abs(hue_difference(m.hue_mean, 0)) < 1.5
+    assert m.mask_hsv(hsv.reshape(-1, 1, 3)).mean() > 250
+
+
+def test_achromatic_teams() -> None:
+    white = ColourModel.from_hex("#f0f0f0")
+    black = ColourModel.from_hex("#202020")
+    assert white.achromatic and black.achromatic
+    assert white.mask_hsv(_hsv_image(77, 5, 235)).all()
+    assert not white.mask_hsv(_hsv_image(0, 200, 235)).any()
+    assert white.distance(black) > 1 and white.distance(white) < 1
+
+
+def test_distance_orders_colours() -> None:
+    red, orange, blue = (ColourModel.from_hex(c) for c in ("#c62828", "#ef6c00", "#1565c0"))
+    assert red.distance(red) == 0
+    assert red.distance(blue) > red.distance(orange) > 0
+    assert red.distance(blue) == pytest.approx(blue.distance(red))
+
+
+def test_from_hex_rejects_bad_input() -> None:
+    with pytest.raises(ValueError, match="#rrggbb"):
+        ColourModel.from_hex("red")
