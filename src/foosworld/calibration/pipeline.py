@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -27,15 +27,16 @@ from foosworld.calibration.distortion import DistortionEstimate, estimate_distor
 from foosworld.calibration.encoders import EncoderCalibration, SweepSettings, calibrate_encoders
 from foosworld.calibration.focal import FocalEstimate, estimate_focal
 from foosworld.calibration.pose import PoseEstimate, intrinsic_matrix, solve_pose
-from foosworld.calibration.ratios import estimate_ratios
+from foosworld.calibration.refine import MenObservations, RefineResult, RefineSettings, refine
+from foosworld.calibration.sightings import centred_keeper, fit_sightings
 from foosworld.camera import Camera, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Clock, FrameSource, Rods
-from foosworld.topology import DEFAULT_LAYOUT, Layout, TableLayoutError, TopologyRatios
+from foosworld.topology import DEFAULT_LAYOUT, ROLE_KEYS, Layout, TableLayoutError, TopologyRatios
 from foosworld.vision.blobs import detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen, y_directions_from_sweep
-from foosworld.world import WorldModel, default_blob_depth
+from foosworld.world import BLOB_DEPTH_OF_D_R, WorldModel, default_blob_depth
 
 Progress = Callable[[str], None]
 
@@ -48,7 +49,8 @@ class CalibrationSettings:
     focal_px: float | None = None  # a known focal length (e.g. from the camera's data sheet)
     team_colour: str | None = None  # '#rrggbb'; None: learn it from the motion
     sweep: SweepSettings = field(default_factory=SweepSettings)
-    alphas: tuple[float, ...] = (0.0, 1.0, 0.5)  # L, R first; more positions add PnP data
+    alphas: tuple[float, ...] = (0.0, 1.0, 0.15, 0.35, 0.5, 0.65, 0.85)  # L and R, then more data
+    refine: bool = False  # joint least squares over every position (METHOD §8, Beyond)
     frames_per_position: int = 1
     distortion_frames: int = 6
     settle_timeout_s: float = 3.0
@@ -76,6 +78,7 @@ class CalibrationResult:
     focal: FocalEstimate
     focal_used: str  # "estimated", "known" or "unobservable (nominal guess)"
     pose: PoseEstimate
+    refined: RefineResult | None
     observations: tuple[Observation, ...]
     compute_s: float  # our own computation, excluding waiting for rods and frames
     total_s: float
@@ -99,7 +102,7 @@ class CalibrationResult:
             "ratios": self.world.ratios.as_dict(),
             "rvec": cam.rvec.tolist(),
             "tvec": cam.tvec.tolist(),
-            "reprojection_px": float(self.pose.rms_px),
+            "reprojection_px": float(self.refined.rms_px if self.refined else self.pose.rms_px),
             "team_colour_hsv": [self.team_colour.hue_mean, self.team_colour.hue_spread],
         }
 
@@ -207,19 +210,31 @@ def calibrate(
 
         say("identification: matching foosmen to rods by collinearity and cross-ratios (METHOD §5)")
         idents: dict[float, FoosmenIdentification] = {}
+        areas: dict[float, np.ndarray] = {}
         for a, imgs in images.items():
-            idents[a] = _identify(imgs[0], colour, undistort, layout, f"α = {a:g}")
+            idents[a], areas[a] = _identify(imgs[0], colour, undistort, layout, f"α = {a:g}")
         ydirs = y_directions_from_sweep(idents[0.0], idents[1.0])
         idents = {a: ident.with_y_direction(ydirs) for a, ident in idents.items()}
         obs = tuple(Observation(a, idents[a].uv_px, idents[a]) for a in cfg.alphas)
-        uv_L = undistort(idents[0.0].uv_px)
-        uv_R = undistort(idents[1.0].uv_px)
+        hidden = _partly_hidden(np.stack([areas[a][idents[a].candidate_index] for a in cfg.alphas]))
+        uv_und = np.stack([undistort(o.uv_px) for o in obs])
+        notes: list[str] = []
+        if hidden.any():
+            notes.append(f"{int(hidden.sum())} partly hidden foosman sightings (at a wall, behind a rod) "
+                         "left out")
 
-        # 4. focal length and d_l (eq. 7–9, 15–16) --------------------------------
+        # 4. ratios from cross-ratios over every position (eq. 10–14, Beyond) ------------
+        say("topology ratios from cross-ratios over every rod position (eq. 10–14)")
+        fit = fit_sightings(np.array(cfg.alphas), uv_und, hidden, layout)
+
+        # 5. focal length and d_l (eq. 7–9, 15–16) on the virtual L/R images -------------
         say("focal length and table length from the L/R rectangles (eq. 7–9, 16)")
+        # Real L/R sightings where fully visible; the homography's prediction where hidden.
+        i_L, i_R = cfg.alphas.index(0.0), cfg.alphas.index(1.0)
+        uv_L = np.where(hidden[i_L][:, None], fit.uv_L_px, uv_und[i_L])
+        uv_R = np.where(hidden[i_R][:, None], fit.uv_R_px, uv_und[i_R])
         focal = estimate_focal(uv_L, uv_R, tuple(pp), layout=layout, noise_px=cfg.noise_px,
                                known_focal_px=cfg.focal_px)
-        notes: list[str] = []
         if cfg.focal_px is not None:
             f_px, focal_used = float(cfg.focal_px), "known"
         elif focal.focal_observable:
@@ -235,12 +250,12 @@ def calibrate(
         if not np.isfinite(d_l):
             raise CalibrationError("could not estimate the table length d_l/d_w from the L/R images")
         K = intrinsic_matrix(f_px, pp)
-
-        # 5. ratios (eq. 10–14), keeper by PnP ------------------------------------------
-        say("topology ratios from cross-ratios (eq. 10–14); keeper by PnP")
-        ratios_est = estimate_ratios(uv_L, uv_R, d_l=d_l, K=K, layout=layout)
-        ratios: TopologyRatios = ratios_est.ratios
-        notes.extend(ratios_est.notes)
+        values = {"d_l": d_l}
+        for rod in layout.controlled:
+            key = ROLE_KEYS[rod.role]
+            values[f"s_{key}"] = fit.strokes[rod.role]
+            values[f"delta_{key}"] = fit.spacings[rod.role]
+        ratios = TopologyRatios(**values)
 
         # 6. extrinsics by SQPnP over every observation --------------------------------
         say("extrinsics by SQPnP on every observation")
@@ -250,17 +265,74 @@ def calibrate(
                             layout=layout, encoders=encoders, focal_observable=focal.focal_observable,
                             blob_depth_dw=default_blob_depth(ratios))
         xyz = np.vstack([world0.foosmen_xyz(dict.fromkeys(rods.roles, o.alpha)) for o in obs])
-        uv = np.vstack([undistort(o.uv_px) for o in obs])
-        pose = solve_pose(xyz, uv, K)
-        world = WorldModel(cam0.with_pose(pose.rvec, pose.tvec), ratios, world0.ball_radius_dw, layout,
-                           encoders, focal.focal_observable, world0.blob_depth_dw)
-    say(f"done: reprojection {pose.rms_px:.2f} px over {len(uv)} foosmen")
-    return CalibrationResult(world, encoders, colour, distortion, focal, focal_used, pose, obs,
+        seen = ~hidden.reshape(-1)
+        uv = uv_und.reshape(-1, 2)
+        k = _keeper_row(layout)
+        if k is not None:
+            # the keeper's depth may differ from the others': fix it by invariant 6, then PnP
+            others = seen & (np.arange(len(seen)) % layout.n_controlled_men != k)
+            pose = solve_pose(xyz[others], uv[others], K)
+            vis = ~hidden[:, k]
+            keeper = centred_keeper(K, pose.rvec, pose.tvec, np.array(cfg.alphas)[vis], uv_und[vis, k],
+                                    world0.blob_z_dw, 0.5 * ratios.d_r)
+            if keeper is not None:
+                ratios = replace(ratios, s_k=keeper[0], delta_k=keeper[1])
+                xyz = np.vstack([
+                    WorldModel(cam0, ratios, world0.ball_radius_dw, layout, blob_depth_dw=world0.blob_z_dw)
+                    .foosmen_xyz(dict.fromkeys(rods.roles, o.alpha)) for o in obs
+                ])
+            else:
+                notes.append("no blob depth centres the keeper's stroke (invariant 6); check the keeper")
+        pose = solve_pose(xyz[seen], uv[seen], K)
+        camera, refined = cam0.with_pose(pose.rvec, pose.tvec), None
+        rms = pose.rms_px
+        if cfg.refine:
+            say(f"joint refinement over {len(obs)} rod positions (METHOD §8, Beyond)")
+            men = MenObservations(
+                alphas=np.array([[o.alpha] * len(layout.controlled) for o in obs]),
+                uv_px=np.where(hidden[..., None], np.nan, np.stack([o.uv_px for o in obs])),
+            )
+            rs = RefineSettings(
+                fix_focal=focal_used != "estimated", fix_lam=True, blob_z_over_dr=BLOB_DEPTH_OF_D_R,
+                loss="soft_l1", noise_px=cfg.noise_px,
+            )
+            refined = refine(camera, ratios, men, settings=rs, layout=layout)
+            if refined.success:
+                camera, ratios, rms = refined.camera, refined.ratios, refined.rms_px
+                notes.extend(refined.notes)
+            else:
+                notes.append("joint refinement did not converge; keeping the closed-form estimates")
+        world = WorldModel(camera, ratios, world0.ball_radius_dw, layout, encoders, focal.focal_observable,
+                           default_blob_depth(ratios))
+    say(f"done: reprojection {rms:.2f} px over {int(seen.sum())} foosman sightings")
+    return CalibrationResult(world, encoders, colour, distortion, focal, focal_used, pose, refined, obs,
                              watch.total, time.perf_counter() - t_start, tuple(notes))
 
 
+def _keeper_row(layout: Layout) -> int | None:
+    """Row of the (single-man) keeper among the controlled foosmen, if the layout has one."""
+    row = 0
+    for rod in layout.controlled:
+        if rod.role == "keeper" and rod.n_men == 1:
+            return row
+        row += rod.n_men
+    return None
+
+
+def _partly_hidden(area_px: np.ndarray, keep_frac: float = 0.8) -> np.ndarray:
+    """Sightings whose blob is much smaller than the same foosman's usual blob, (M, 11) bool.
+
+    A foosman next to a wall, seen obliquely, is partly hidden by it: its blob centroid
+    is then off the foosman's axis. The same foosman away from the walls shows its
+    whole blob, so its median area over the positions is the reference.
+    """
+    ref = np.median(area_px, axis=0, keepdims=True)
+    return area_px < keep_frac * ref
+
+
 def _identify(image: np.ndarray, colour: ColourModel, undistort: Callable[[np.ndarray], np.ndarray],
-              layout: Layout, what: str) -> FoosmenIdentification:
+              layout: Layout, what: str) -> tuple[FoosmenIdentification, np.ndarray]:
+    """Foosmen in one image, and the area (px) of every candidate blob."""
     blobs = detect_colour_blobs(image, colour)
     if len(blobs) < layout.n_controlled_men:
         raise TableLayoutError(
@@ -268,7 +340,7 @@ def _identify(image: np.ndarray, colour: ColourModel, undistort: Callable[[np.nd
             "expected: is a foosman hidden (a hand over the table?), or the light too dim?"
         )
     try:
-        return identify_foosmen(blobs.uv_px, undistort=undistort, layout=layout)
+        return identify_foosmen(blobs.uv_px, undistort=undistort, layout=layout), blobs.area_px
     except TableLayoutError as exc:
         raise TableLayoutError(f"{what}: {exc}") from exc
 

@@ -8,7 +8,8 @@ with a margin. So the poses scale with the table and with the intrinsics.
 2. above the table, tilted ~15° and offset;
 3. little perspective: high, tilted only 4° about an axis parallel to the Y edges
    (the case where the focal length is unobservable, METHOD §8 Beyond);
-4. strongly oblique, 45° from beyond the corner (X < 0, Y < 0).
+4. strongly oblique, 35° from vertical, from beyond the corner (X < 0, Y < 0). Lower
+   (45°) the end and side walls hide the keeper and the foosmen at the near wall.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ _POSE_SPECS: dict[int, tuple[float, float, tuple[float, float], tuple[float, flo
     1: (0.0, 0.0, (0.0, 0.0), (1.0, 0.0, 0.0), 1.0),
     2: (15.0, 200.0, (0.04, 0.03), (1.0, 0.0, 0.0), 1.02),
     3: (4.0, 180.0, (0.0, 0.0), (1.0, 0.0, 0.0), 1.15),
-    4: (45.0, 225.0, (0.0, 0.0), (1.0, 0.0, 0.0), 1.02),
+    4: (35.0, 225.0, (0.0, 0.0), (1.0, 0.0, 0.0), 1.02),
 }
 
 

@@ -1,0 +1,203 @@
+"""Topology from many rod positions, robust to partly hidden foosmen (METHOD §6, Beyond).
+
+The closed forms of METHOD §6 use the L (α = 0) and R (α = 1) images only. In an oblique
+view exactly those are the worst: a foosman pressed against the near side wall is half
+hidden behind it, and its blob centroid moves off the foosman. Here every position of
+the rods is used, and a sighting whose blob has shrunk is left out:
+
+1. Per multi-man rod, cross-ratios (eq. 10) between any two positions α_a < α_b at which
+   the whole rod is visible. The rod moved by ``Δ = (α_b − α_a) s`` in between, so eq. 11
+   holds with ``s`` replaced by ``Δ``: ``δ/Δ`` follows as in eq. 13–14, and
+   ``δ/s = (α_b − α_a) δ/Δ``; eq. 12 then gives ``s`` and ``δ``.
+2. Every visible multi-man sighting now has known rod-plane coordinates (rod index, Y);
+   one homography maps them to (undistorted) pixels, fitted robustly.
+3. The keeper's sightings, mapped back through it, give ``Y = α s_k + δ_k`` at each
+   position: ``s_k`` and ``δ_k`` by least squares.
+4. The homography predicts where every foosman would be at α = 0 and α = 1, hidden or
+   not: these *virtual* L and R images feed the focal-length and aspect estimates
+   (eq. 7–9, 16) unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from foosworld.calibration.ratios import rod_ratios_from_cross_ratios
+from foosworld.errors import CalibrationError
+from foosworld.topology import DEFAULT_LAYOUT, Layout, men_y
+
+MIN_ALPHA_SPAN = 0.5  # cross-ratios over a shorter move are too noisy to trust
+
+
+@dataclass(frozen=True)
+class SightingsFit:
+    """Result of :func:`fit_sightings`.
+
+    ``strokes``/``spacings``: role → value in d_w (keeper: stopper distance).
+    ``homography``: (3, 3) rod plane (rod index, Y in d_w) → undistorted pixels.
+    ``uv_L_px``/``uv_R_px``: (11, 2) virtual undistorted L and R images.
+    ``spans``: role → the largest α span its cross-ratios used.
+    ``rms_px``: homography residual over the visible sightings used.
+    """
+
+    strokes: dict[str, float]
+    spacings: dict[str, float]
+    homography: np.ndarray
+    uv_L_px: np.ndarray
+    uv_R_px: np.ndarray
+    spans: dict[str, float]
+    rms_px: float
+    n_used: int
+
+
+def _slices(layout: Layout) -> dict[str, slice]:
+    out, start = {}, 0
+    for rod in layout.controlled:
+        out[rod.role] = slice(start, start + rod.n_men)
+        start += rod.n_men
+    return out
+
+
+def fit_sightings(
+    alphas: np.ndarray,
+    uv_px: np.ndarray,
+    hidden: np.ndarray,
+    layout: Layout = DEFAULT_LAYOUT,
+    ransac_px: float = 3.0,
+) -> SightingsFit:
+    """Strokes, spacings and the rod-plane homography from M rod positions.
+
+    Parameters
+    ----------
+    alphas : (M,) α of every controlled rod at each position (all rods move together).
+    uv_px : (M, 11, 2) undistorted pixels of the controlled foosmen, METHOD §3 order.
+    hidden : (M, 11) bool, sightings to leave out (partly hidden blobs).
+    """
+    alphas = np.asarray(alphas, float)
+    uv = np.asarray(uv_px, float)
+    hidden = np.asarray(hidden, bool) | ~np.all(np.isfinite(uv), axis=-1)
+    sl = _slices(layout)
+    strokes: dict[str, float] = {}
+    spacings: dict[str, float] = {}
+    spans: dict[str, float] = {}
+    order = np.argsort(alphas)
+
+    # 1. cross-ratios between any two positions with the whole rod in view ----------
+    for rod in layout.controlled:
+        if rod.n_men < 2:
+            continue
+        ok = [m for m in order if not hidden[m, sl[rod.role]].any()]
+        rhos, weights = [], []
+        for ia, a in enumerate(ok):
+            for b in ok[ia + 1 :]:
+                span = alphas[b] - alphas[a]
+                if span < MIN_ALPHA_SPAN:
+                    continue
+                est = rod_ratios_from_cross_ratios(uv[a], uv[b], layout)[rod.role]
+                rhos.append(span * est.spacing / est.stroke)  # δ/s = Δα · δ/Δ
+                weights.append(span**2)
+        if not rhos:
+            raise CalibrationError(
+                f"the {rod.role} rod was never fully visible at two positions at least "
+                f"{MIN_ALPHA_SPAN:g} apart in α: something hides its foosmen (a hand, the walls in a "
+                "very low view); clear the table or raise the camera"
+            )
+        rho = float(np.average(rhos, weights=weights))
+        s = 1.0 / (1.0 + (rod.n_men - 1) * rho)
+        strokes[rod.role], spacings[rod.role] = s, rho * s
+        spans[rod.role] = float(np.sqrt(max(weights)))
+
+    # 2. the rod-plane homography from every visible multi-man sighting --------------
+    src, dst = [], []
+    for rod in layout.controlled:
+        if rod.n_men < 2:
+            continue
+        for m in range(len(alphas)):
+            y = men_y(alphas[m], strokes[rod.role], spacings[rod.role], rod.n_men)
+            for j in range(rod.n_men):
+                if not hidden[m, sl[rod.role].start + j]:
+                    src.append((rod.index, y[j]))
+                    dst.append(uv[m, sl[rod.role].start + j])
+    src_a, dst_a = np.asarray(src, float), np.asarray(dst, float)
+    if len(src_a) < 8:
+        raise CalibrationError(f"only {len(src_a)} foosman sightings fit the rods; need at least 8")
+    H, inl = cv2.findHomography(src_a, dst_a, cv2.RANSAC, ransac_px)
+    if H is None:
+        raise CalibrationError("no rod-plane homography fits the foosmen; check their identification")
+    inl = inl.ravel().astype(bool)
+    H, _ = cv2.findHomography(src_a[inl], dst_a[inl], 0)
+    proj = cv2.perspectiveTransform(src_a[inl][None], H)[0]
+    rms = float(np.sqrt(np.mean(np.sum((proj - dst_a[inl]) ** 2, axis=1))))
+
+    # 3. single-man rods (the keeper): Y = α s + δ by least squares ---------------------
+    Hinv = np.linalg.inv(H)
+    for rod in layout.controlled:
+        if rod.n_men != 1:
+            continue
+        k = sl[rod.role].start
+        seen = ~hidden[:, k]
+        if len(np.unique(alphas[seen])) < 2:
+            raise CalibrationError(f"the {rod.role} was seen at fewer than two positions; is it hidden?")
+        y = cv2.perspectiveTransform(uv[seen, k][None], Hinv)[0][:, 1]
+        A = np.column_stack([alphas[seen], np.ones(int(seen.sum()))])
+        (s_k, d_k), *_ = np.linalg.lstsq(A, y, rcond=None)
+        strokes[rod.role], spacings[rod.role] = float(s_k), float(d_k)
+        spans[rod.role] = float(np.ptp(alphas[seen]))
+
+    # 4. virtual L and R images -------------------------------------------------------
+    virt = []
+    for a in (0.0, 1.0):
+        pts = []
+        for rod in layout.controlled:
+            y = men_y(a, strokes[rod.role], spacings[rod.role], rod.n_men)
+            pts += [(rod.index, yj) for yj in y]
+        virt.append(cv2.perspectiveTransform(np.asarray(pts, float)[None], H)[0])
+    return SightingsFit(strokes, spacings, H, virt[0], virt[1], spans, rms, int(inl.sum()))
+
+
+def centred_keeper(
+    camera_K: np.ndarray,
+    rvec: np.ndarray,
+    tvec: np.ndarray,
+    alphas: np.ndarray,
+    uv_px: np.ndarray,
+    z0_dw: float,
+    span_dw: float,
+) -> tuple[float, float, float] | None:
+    """Keeper stroke from its sightings, at the blob depth that centres it (invariant 6).
+
+    A foosman's blob centroid is not on the rod axis, and how far below it sits depends
+    on how much of the body the rod hides from this camera: the keeper's may differ from
+    the other rods'. Back-projected onto the wrong plane, its stroke scales by the depth
+    error. Invariant 6 says the stroke is centred between the stoppers (``δ_k = (1 − s_k)/2``),
+    so the right depth is the one where the fitted ``Y = α s_k + δ_k`` is centred.
+
+    ``uv_px`` (M, 2) undistorted keeper pixels at ``alphas`` (M,); the pose maps table
+    (d_w) to camera. Searches depths within ``z0_dw ± span_dw``. Returns
+    ``(s_k, δ_k, z_dw)``, or None when no depth centres the stroke.
+    """
+    from scipy.optimize import brentq
+
+    from foosworld.camera import Camera
+
+    cam = Camera(float(camera_K[0, 0]), (float(camera_K[0, 2]), float(camera_K[1, 2])), 0.0, rvec, tvec)
+    A = np.column_stack([alphas, np.ones(len(alphas))])
+
+    def fit(z: float) -> tuple[float, float]:
+        y = cam.backproject_to_plane(uv_px, z)[:, 1]
+        (s, d), *_ = np.linalg.lstsq(A, y, rcond=None)
+        return float(s), float(d)
+
+    def off_centre(z: float) -> float:
+        s, d = fit(z)
+        return d + 0.5 * s - 0.5
+
+    lo, hi = z0_dw - span_dw, z0_dw + span_dw
+    if off_centre(lo) * off_centre(hi) > 0:
+        return None
+    z = brentq(off_centre, lo, hi, xtol=1e-6)
+    s, d = fit(z)
+    return s, d, float(z)
