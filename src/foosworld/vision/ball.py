@@ -44,7 +44,14 @@ HUE_PERIOD = 180.0
 
 
 class BallIdentificationError(CalibrationError):
-    """The ball could not be identified by shape; the message says what was seen."""
+    """The ball could not be identified by shape; the message says what was seen.
+
+    ``candidates`` holds every round object considered, with why it was dropped.
+    """
+
+    def __init__(self, message: str, candidates: tuple = ()) -> None:
+        super().__init__(message)
+        self.candidates = tuple(candidates)
 
 
 class ColourMask(Protocol):
@@ -410,8 +417,10 @@ def identify_ball(
     # Each palette colour's mask is opened with a disc smaller than the ball and wider
     # than a line, so a ball touching a line of its own colour (white on white) stays round.
     min_area = 0.3 * np.pi * lo_r**2
+    # (A bigger disc would also cut a ball free from a touching rod, but opening rounds
+    # off everything it keeps: rod pieces between foosmen start to look like balls.)
     k_open = max(3, int(round(1.6 * lo_r)) | 1)
-    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k_open, k_open))
+    discs = [cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k_open, k_open))]
     # Shading splits one ball colour over neighbouring palette colours: also try the
     # union of each pair of palette colours with the same chromaticity.
     groups = [[k] for k in range(n_colours) if k != field_label]
@@ -431,16 +440,17 @@ def identify_ball(
         # Fill holes first (a specular highlight is another palette colour inside the ball).
         outer, _ = cv2.findContours(sel, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         cv2.drawContours(sel, outer, -1, 1, -1)
-        mk = cv2.morphologyEx(sel, cv2.MORPH_OPEN, disc)
-        n, lab_k, stats, _ = cv2.connectedComponentsWithStats(mk, connectivity=8)
-        for i in range(1, n):
-            x, y, w, h, a = stats[i]
-            if a < min_area or max(w, h) > 2.6 * hi_r + 2:
-                continue
-            sub = (lab_k[y : y + h, x : x + w] == i).astype(np.uint8)
-            cs, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-            if cs:
-                consider(max(cs, key=cv2.contourArea) + np.array([x - 1, y - 1]), "region")
+        for disc in discs:
+            mk = cv2.morphologyEx(sel, cv2.MORPH_OPEN, disc)
+            n, lab_k, stats, _ = cv2.connectedComponentsWithStats(mk, connectivity=8)
+            for i in range(1, n):
+                x, y, w, h, a = stats[i]
+                if a < min_area or max(w, h) > 2.6 * hi_r + 2:
+                    continue
+                sub = (lab_k[y : y + h, x : x + w] == i).astype(np.uint8)
+                cs, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+                if cs:
+                    consider(max(cs, key=cv2.contourArea) + np.array([x - 1, y - 1]), "region")
 
     # -- verification ---------------------------------------------------------------
     edge_near = cv2.dilate(edges, np.ones((3, 3), np.uint8)) > 0
@@ -527,7 +537,8 @@ def identify_ball(
         seen = ", ".join(f"{n} {k}" for k, n in sorted(why.items(), key=lambda kv: -kv[1])) or "none"
         raise BallIdentificationError(
             f"no round object of the expected size (radius ≈ {r_exp:.1f} px) found inside the field: "
-            f"is the ball on the table and in view? Saw {len(cands)} round candidates; rejected: {seen}"
+            f"is the ball on the table and in view? Saw {len(cands)} round candidates; rejected: {seen}",
+            tuple(cands),
         )
     best = distinct[0]
     if len(distinct) > 1 and distinct[1].score >= ambiguity_ratio * best.score:
@@ -536,7 +547,8 @@ def identify_ball(
         )
         raise BallIdentificationError(
             f"{len(distinct)} equally good round objects of the ball's size inside the field: {listing}. "
-            "Remove stray objects from the field, or give the team colours / markings to exclude"
+            "Remove stray objects from the field, or give the team colours / markings to exclude",
+            tuple(cands),
         )
     margin = 1.0 if len(distinct) == 1 else 1.0 - distinct[1].score / best.score
     uv, r_px, colour = _refine(img, best.uv_px, best.radius_px)

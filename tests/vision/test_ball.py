@@ -1,0 +1,380 @@
+"""Ball vision (METHOD §5): first identification by shape, then ROI tracking by colour.
+
+Round trips on synthetic frames (:mod:`foosworld.vision.ball_synthetic`): paint a table
+with a Camera (pose + barrel distortion), place the ball at a known table position,
+compare the pixel the vision reports with the projection of the ball's centre.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from foosworld.errors import CalibrationError
+from foosworld.interfaces import Frame
+from foosworld.vision.ball import (
+    BallColour,
+    BallIdentificationError,
+    BallState,
+    BallTracker,
+    BallTrackerConfig,
+    centre_markings_px,
+    identify_ball,
+)
+from foosworld.vision.ball_synthetic import (
+    ListFrameSource,
+    SyntheticRenderer,
+    SyntheticTable,
+    default_camera,
+    hex_bgr,
+)
+
+WHITE, ORANGE, YELLOW = "#fafafa", "#ff7f00", "#ffd600"
+
+
+@functools.lru_cache(maxsize=None)
+def renderer(pose: str, ball_color: str, size=(640, 480), seed: int = 3, **table_kw) -> SyntheticRenderer:
+    table = SyntheticTable(ball_color=ball_color, **table_kw)
+    return SyntheticRenderer(default_camera(pose, size), table, seed=seed)
+
+
+def team_colours(r: SyntheticRenderer) -> list[BallColour]:
+    """Team colour models learned from the painted foosmen (what §5's foosmen step gives)."""
+    bg = r.background_bgr
+    out = []
+    for hx in r.table.team_colors:
+        ref = np.array(hex_bgr(hx), float)
+        sel = (r._cov > 0.99) & (np.abs(bg.astype(float) - ref * r._gain[..., None]).max(axis=2) < 40)
+        out.append(BallColour.from_pixels_bgr(bg[sel]))
+    return out
+
+
+def markings(r: SyntheticRenderer):
+    t = r.table
+    return centre_markings_px(
+        r.camera, t.ratios, spot_radius_dw=t.centre_spot_radius_dw, circle_radius_dw=t.centre_circle_radius_dw
+    )
+
+
+def identify(r: SyntheticRenderer, xy, **kw):
+    xy = np.asarray(xy, float)
+    return identify_ball(
+        r.render(xy),
+        r.field_polygon_px(),
+        1.1 * r.ball_radius_px(xy),  # a foosman's width is only close to the ball's (invariant 8)
+        markings=markings(r),
+        exclude_colours=team_colours(r),
+        **kw,
+    )
+
+
+# -- first identification by shape ------------------------------------------------------
+
+
+WHITE_KNOWN_HARD = {("side", (1.05, 0.2)), ("oblique", (0.6, 0.5))}
+"""White ball whose shaded side shares the grey palette colour of a rod it touches in the
+image: the region is not round and the edge contour merges (see the module docstring of
+foosworld.vision.ball: known limitation)."""
+
+
+@pytest.mark.parametrize("pose", ["top", "oblique", "side"])
+@pytest.mark.parametrize("color", [WHITE, ORANGE, YELLOW])
+@pytest.mark.parametrize("xy", [(1.05, 0.2), (1.29, 0.6), (0.6, 0.5)])
+def test_identify_finds_the_ball_sub_pixel(pose, color, xy):
+    if color == WHITE and (pose, xy) in WHITE_KNOWN_HARD:
+        pytest.xfail("white ball touching a grey rod in the image (known limitation)")
+    r = renderer(pose, color)
+    assert r.ball_visibility(np.array(xy)) > 0.999
+    res = identify(r, xy)
+    err = np.linalg.norm(res.uv_px - r.ball_px(np.array(xy)))
+    assert err < 1.0, f"{pose} {color} {xy}: {err:.2f} px"
+    assert abs(res.radius_px / r.ball_radius_px(np.array(xy)) - 1) < 0.15
+    assert 0 < res.confidence <= 1
+
+
+def test_identify_large_portrait_frame_with_strong_barrel():
+    r = renderer("oblique", ORANGE, size=(1080, 1440))
+    xy = np.array([1.29, 0.6])
+    res = identify(r, xy)
+    assert np.linalg.norm(res.uv_px - r.ball_px(xy)) < 1.0
+
+
+def test_identify_ball_on_centre_spot_at_kickoff():
+    """The ball on the centre spot is the ball, not the spot: its size differs."""
+    r = renderer("top", ORANGE)
+    xy = r.table.centre_xy_dw
+    res = identify(r, xy)
+    assert np.linalg.norm(res.uv_px - r.ball_px(xy)) < 1.0
+
+
+def test_white_ball_is_not_the_ball_sized_white_centre_spot():
+    """A white spot exactly the ball's size: the given marking excludes it; without it, ambiguity."""
+    r = renderer("top", WHITE, centre_spot_radius_dw=0.0234)
+    xy = np.array([1.05, 0.2])
+    res = identify(r, xy)
+    assert np.linalg.norm(res.uv_px - r.ball_px(xy)) < 1.0
+    spot = r.camera.project(np.array([[*r.table.centre_xy_dw, r.table.field_z_dw]]))[0]
+    assert any(c.rejected == "at the centre spot" and np.hypot(*(c.uv_px - spot)) < 3 for c in res.candidates)
+
+
+def test_two_equally_good_balls_are_an_error_not_a_guess():
+    r = renderer("top", ORANGE)
+    a, b = np.array([1.05, 0.2]), np.array([1.29, 0.6])
+    img = r.render(a)
+    img_b = r.render(b)
+    u, v = np.round(r.ball_px(b)).astype(int)
+    img[v - 12 : v + 13, u - 12 : u + 13] = img_b[v - 12 : v + 13, u - 12 : u + 13]
+    with pytest.raises(BallIdentificationError, match="equally good round objects") as info:
+        identify_ball(img, r.field_polygon_px(), 1.1 * r.ball_radius_px(a), exclude_colours=team_colours(r))
+    assert len(info.value.candidates) > 2
+
+
+def test_no_ball_gives_a_clear_error():
+    r = renderer("oblique", ORANGE)
+    with pytest.raises(BallIdentificationError, match="no round object of the expected size .* is the ball on the table"):
+        identify_ball(r.render(None), r.field_polygon_px(), 8.0, markings=markings(r), exclude_colours=team_colours(r))
+    assert issubclass(BallIdentificationError, CalibrationError)
+
+
+def test_wrong_expected_size_is_reported():
+    r = renderer("top", ORANGE)
+    xy = np.array([1.05, 0.2])
+    with pytest.raises(BallIdentificationError, match="expected size"):
+        identify_ball(r.render(xy), r.field_polygon_px(), 4.0 * r.ball_radius_px(xy), exclude_colours=team_colours(r))
+
+
+def test_ball_outside_the_field_polygon_is_dropped():
+    r = renderer("top", ORANGE)
+    xy = np.array([1.05, 0.2])
+    img = r.render(xy)
+    uv = r.ball_px(xy)
+    # A field polygon that excludes the ball's half of the table.
+    poly = r.field_polygon_px()
+    keep = poly[np.linalg.norm(poly - uv, axis=1) > 0]
+    cut = np.array([[0, 0], [uv[0] - 40, 0], [uv[0] - 40, 480], [0, 480]], float)
+    with pytest.raises(BallIdentificationError, match="no round object"):
+        identify_ball(img, cut, 1.1 * r.ball_radius_px(xy), exclude_colours=team_colours(r))
+    assert len(keep) > 0
+
+
+def test_identification_is_deterministic():
+    r = renderer("side", YELLOW)
+    img = r.render(np.array([1.29, 0.6]))
+    a = identify_ball(img, r.field_polygon_px(), 8.0, rng=7)
+    b = identify_ball(img, r.field_polygon_px(), 8.0, rng=np.random.default_rng(7))
+    assert np.array_equal(a.uv_px, b.uv_px) and a.colour == b.colour
+
+
+# -- colour model ------------------------------------------------------------------------
+
+
+@settings(max_examples=40, deadline=None)
+@given(hue=st.integers(0, 179), sat=st.integers(90, 255), val=st.integers(120, 255), seed=st.integers(0, 2**16))
+def test_colour_model_holds_its_own_shaded_pixels_across_hue_wrap(hue, sat, val, seed):
+    """Learned from a shaded disc of one hue (incl. reds across 0/180), the mask keeps ≥ 90 %."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    shade = rng.uniform(0.55, 1.0, 400)
+    h = (hue + rng.normal(0, 1.5, 400)) % 180
+    hsv = np.column_stack([h, np.full(400, sat), val * shade]).clip(0, 255).astype(np.uint8)
+    bgr = cv2.cvtColor(hsv.reshape(-1, 1, 3), cv2.COLOR_HSV2BGR)
+    model = BallColour.from_pixels_bgr(bgr)
+    back = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
+    assert np.mean(model.mask_hsv(back) > 0) >= 0.9
+    if not model.achromatic:
+        far = back.copy()
+        far[..., 0] = (far[..., 0].astype(int) + 60) % 180  # another team's hue
+        assert np.mean(model.mask_hsv(far) > 0) < 0.05
+
+
+# -- tracking ------------------------------------------------------------------------------
+
+
+def _path(p0, p1, n):
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    return [p0 + (p1 - p0) * i / (n - 1) for i in range(n)]
+
+
+def _tracker_for(r, xy0, **cfg):
+    res = identify(r, xy0)
+    return BallTracker.from_identification(
+        res, r.field_polygon_px(), r.camera.image_size_px, timestamp_s=0.0, config=BallTrackerConfig(**cfg)
+    )
+
+
+@pytest.mark.parametrize("pose", ["top", "side"])
+@pytest.mark.parametrize("color", [ORANGE, YELLOW])
+def test_tracking_follows_a_moving_ball(pose, color):
+    """~1.5 m/s diagonally across rods, foosmen and lines at 100 Hz."""
+    r = renderer(pose, color)
+    path = _path((0.35, 0.2), (1.4, 0.85), 60)
+    images = [r.render(p) for p in path]
+    src = ListFrameSource(images, period_s=0.01)
+    src.index = 1
+    tr = _tracker_for(r, path[0])
+    full_err, seen = [], 0
+    for i in range(1, len(path)):
+        ob = tr.step(src)
+        truth = r.ball_px(path[i])
+        if ob.visible:
+            seen += 1
+            assert np.linalg.norm(ob.uv_px - truth) < 8.0  # also when partly hidden
+            if r.ball_visibility(path[i]) > 0.999:
+                full_err.append(np.linalg.norm(ob.uv_px - truth))
+                assert not ob.partial
+        assert ob.state in (BallState.TRACKING, BallState.OCCLUDED)
+    assert max(full_err) < 0.5, f"max error {max(full_err):.3f} px"
+    assert seen >= 0.85 * (len(path) - 1)  # the rest: (almost) hidden under rods
+
+
+def test_white_ball_tracked_along_a_path_clear_of_lines():
+    r = renderer("oblique", WHITE)
+    path = _path((1.05, 0.2), (1.29, 0.6), 30)
+    src = ListFrameSource([r.render(p) for p in path], period_s=0.005)
+    src.index = 1
+    tr = _tracker_for(r, path[0], nominal_period_s=0.005)
+    for i in range(1, len(path)):
+        ob = tr.step(src)
+        if r.ball_visibility(path[i]) > 0.999:
+            assert ob.visible and np.linalg.norm(ob.uv_px - r.ball_px(path[i])) < 0.5
+
+
+def test_velocity_and_prediction_from_timestamps():
+    r = renderer("top", ORANGE)
+    path = _path((1.0, 0.15), (1.1, 0.3), 20)  # between rods 4 and 5: fully visible
+    assert all(r.ball_visibility(p) > 0.999 for p in path)
+    period = 0.004  # 250 Hz
+    src = ListFrameSource([r.render(p) for p in path], period_s=period)
+    src.index = 1
+    tr = _tracker_for(r, path[0], nominal_period_s=period)
+    for _ in range(1, len(path)):
+        ob = tr.step(src)
+    v_true = (r.ball_px(path[-1]) - r.ball_px(path[-2])) / period
+    assert np.linalg.norm(ob.velocity_px_s - v_true) < 0.05 * np.linalg.norm(v_true)
+    assert abs(tr.period_s - period) < 1e-4
+    nxt = path[-1] + (path[-1] - path[-2])
+    assert np.linalg.norm(ob.predicted_uv_px - r.ball_px(nxt)) < 1.0
+
+
+def test_lost_after_a_jump_then_found_by_the_roi_scan():
+    r = renderer("top", ORANGE)
+    a, b = np.array([0.35, 0.3]), np.array([1.29, 0.6])  # far apart; both fully visible
+    n_before, n_after = 3, 80
+    images = [r.render(a)] * n_before + [r.render(b)] * n_after
+    src = ListFrameSource(images, period_s=0.01)
+    src.index = 1
+    cfg = dict(occluded_frames=5)
+    tr = _tracker_for(r, a, **cfg)
+    n_tiles = len(tr.scan_tiles_px)
+    states = []
+    for _ in range(n_before + n_after - 1):
+        ob = tr.step(src)
+        states.append(ob.state)
+        if ob.state == BallState.FOUND:
+            break
+    assert BallState.OCCLUDED in states and BallState.LOST in states
+    i_jump = n_before - 1
+    assert states[i_jump : i_jump + 5] == [BallState.OCCLUDED] * 5
+    assert states[-1] == BallState.FOUND
+    bound = 5 + n_tiles + n_tiles // tr.config.revisit_every + 2
+    assert len(states) - i_jump <= bound, f"found after {len(states) - i_jump} frames (bound {bound})"
+    assert np.linalg.norm(ob.uv_px - r.ball_px(b)) < 0.5
+    ob = tr.step(src)
+    assert ob.state == BallState.TRACKING
+
+
+def test_hidden_behind_a_foosman_is_occluded_then_recovered():
+    """A big foosman painted over the ball's path hides it completely for several frames."""
+    from foosworld.vision.ball_synthetic import SyntheticRenderer as SR
+
+    base = renderer("top", ORANGE)
+    hide_xy = np.array([1.05, 0.35])
+    a = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    z = base.table.ratios.d_r * 0.25
+    outline = np.column_stack([hide_xy[0] + 0.04 * np.cos(a), hide_xy[1] + 0.06 * np.sin(a), np.full(48, z)])
+    r = SR(base.camera, base.table, seed=3, extra_occluders=[(outline, base.table.team_colors[1])])
+    path = _path((1.05, 0.15), (1.05, 0.55), 41)
+    vis = np.array([r.ball_visibility(p) for p in path])
+    assert (vis == 0).sum() >= 4
+    src = ListFrameSource([r.render(p) for p in path], period_s=0.01)
+    src.index = 1
+    tr = _tracker_for(r, path[0], occluded_frames=30)
+    obs = [tr.step(src) for _ in range(1, len(path))]
+    hidden = [ob for ob, v in zip(obs, vis[1:], strict=True) if v == 0]
+    assert all(ob.state == BallState.OCCLUDED and not ob.visible for ob in hidden)
+    held = hidden[0].uv_px
+    assert all(np.array_equal(ob.uv_px, held) for ob in hidden)  # last position kept
+    assert any(ob.partial for ob, v in zip(obs, vis[1:], strict=True) if 0.3 < v < 0.95)
+    last = obs[-1]
+    assert last.state == BallState.TRACKING and last.visible
+    assert np.linalg.norm(last.uv_px - r.ball_px(path[-1])) < 0.5
+
+
+def test_unreadable_frame_is_skipped_with_a_warning(caplog):
+    r = renderer("top", ORANGE)
+    path = _path((1.0, 0.15), (1.1, 0.3), 8)
+    images = [r.render(p) for p in path]
+    images[4] = None  # the camera returns garbage once
+    src = ListFrameSource(images, period_s=0.01)
+    src.index = 1
+    tr = _tracker_for(r, path[0])
+    with caplog.at_level(logging.WARNING, logger="foosworld.vision.ball"):
+        obs = [tr.step(src) for _ in range(1, len(path))]
+    bad = obs[3]
+    assert bad.skipped and bad.state == BallState.TRACKING
+    assert np.array_equal(bad.uv_px, obs[2].uv_px)
+    assert "unreadable" in caplog.text
+    assert all(ob.visible and ob.state == BallState.TRACKING for i, ob in enumerate(obs) if i != 3)
+    assert np.linalg.norm(obs[-1].uv_px - r.ball_px(path[-1])) < 0.5
+    # An empty image or None handed to update() is skipped the same way.
+    before = tr.state, tr.uv_px
+    tr.next_roi()
+    assert tr.update(Frame(np.zeros((0, 0, 3), np.uint8), 1.0, (0, 0, 0, 0))).skipped
+    assert tr.update(None).skipped
+    assert (tr.state, tuple(tr.uv_px)) == (before[0], tuple(before[1]))
+
+
+def test_update_with_a_full_frame_crops_to_the_roi():
+    r = renderer("side", YELLOW)
+    xy = np.array([1.29, 0.6])
+    tr = _tracker_for(r, xy)
+    roi = tr.next_roi()
+    ob = tr.update(Frame(r.render(xy), 0.01, (0, 0, 640, 480)))
+    assert ob.roi_px == roi and ob.visible
+    assert np.linalg.norm(ob.uv_px - r.ball_px(xy)) < 0.5
+
+
+def test_scan_tiles_cover_the_field_and_stay_small():
+    r = renderer("oblique", ORANGE)
+    tr = _tracker_for(r, np.array([1.29, 0.6]))
+    rad = tr.radius_px
+    poly = r.field_polygon_px()
+    lo, hi = poly.min(0), poly.max(0)
+    rng = np.random.default_rng(0)
+    import cv2
+
+    for _ in range(300):
+        p = lo + rng.random(2) * (hi - lo)
+        if cv2.pointPolygonTest(poly.astype(np.float32), (float(p[0]), float(p[1])), False) < 0:
+            continue
+        # some tile contains the whole ball disc around p
+        assert any(x + rad <= p[0] <= x + w - rad and y + rad <= p[1] <= y + h - rad for x, y, w, h in tr.scan_tiles_px) or (
+            p[0] < rad or p[1] < rad
+        )
+    assert all(w * h <= 320 * 320 for _, _, w, h in tr.scan_tiles_px)
+
+
+def test_roi_is_small_and_contains_the_next_position():
+    r = renderer("top", ORANGE)
+    tr = _tracker_for(r, np.array([1.05, 0.2]))
+    x, y, w, h = tr.next_roi()
+    # ball radius ~7 px, max speed 180 diameters/s at 100 Hz: ±(1.6 r + 1.8 · 2r)
+    assert w * h < 100 * 100
+    uv = tr.uv_px
+    assert x <= uv[0] <= x + w and y <= uv[1] <= y + h
