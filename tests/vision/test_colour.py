@@ -40,9 +40,9 @@ def test_mask_survives_shadow_but_rejects_other_hues() -> None:
 
 def test_from_pixels_is_robust_to_outliers() -> None:
     rng = np.random.default_rng(0)
-    hsv = np.column_stack([
-        rng.normal(120, 2.0, 2000) % 180, rng.normal(200, 15, 2000), rng.uniform(60, 240, 2000)
-    ]).clip(0, 255)
+    hsv = np.column_stack(
+        [rng.normal(120, 2.0, 2000) % 180, rng.normal(200, 15, 2000), rng.uniform(60, 240, 2000)]
+    ).clip(0, 255)
     hsv[:40, 0] = 30  # 2% of another colour (a reflection, a neighbour's edge)
     m = ColourModel.from_pixels(hsv.astype(np.uint8), space="hsv")
     assert m.hue_mean == pytest.approx(120, abs=1.0)

@@ -133,9 +133,16 @@ def test_three_man_keeper_rod_breaks_the_layout() -> None:
 
 def test_a_described_three_man_keeper_layout_works() -> None:
     """**Beyond**: with the layout as data, a 3-man goalie table is identified too."""
-    rods = [("controlled", "keeper", 3), ("controlled", "defence", 2), ("opponent", "attack", 3),
-            ("controlled", "midfield", 5), ("opponent", "midfield", 5), ("controlled", "attack", 3),
-            ("opponent", "defence", 2), ("opponent", "keeper", 3)]
+    rods = [
+        ("controlled", "keeper", 3),
+        ("controlled", "defence", 2),
+        ("opponent", "attack", 3),
+        ("controlled", "midfield", 5),
+        ("opponent", "midfield", 5),
+        ("controlled", "attack", 3),
+        ("opponent", "defence", 2),
+        ("opponent", "keeper", 3),
+    ]
     layout = Layout(tuple(RodSpec(i, t, r, n) for i, (t, r, n) in enumerate(rods)))
     from foosworld.topology import TopologyRatios
 

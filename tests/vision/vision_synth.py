@@ -103,8 +103,12 @@ def render_scene(
     img = np.full((H, W, 3), (60, 70, 80), np.uint8)
     d_l = ratios.d_l
     field = []
-    for a, b in (((-0.25, 0), (d_l + 0.25, 0)), ((d_l + 0.25, 0), (d_l + 0.25, 1)),
-                 ((d_l + 0.25, 1), (-0.25, 1)), ((-0.25, 1), (-0.25, 0))):
+    for a, b in (
+        ((-0.25, 0), (d_l + 0.25, 0)),
+        ((d_l + 0.25, 0), (d_l + 0.25, 1)),
+        ((d_l + 0.25, 1), (-0.25, 1)),
+        ((-0.25, 1), (-0.25, 0)),
+    ):
         t = np.linspace(0, 1, 40)[:, None]
         field.append(np.column_stack([(1 - t) * np.array(a) + t * np.array(b), np.zeros(40)]))
     _fill(img, cam.project(np.vstack(field)), FIELD_BGR)
@@ -157,11 +161,16 @@ def render_scene(
         ax = d_l - rng.uniform(0.05, 0.2)
         if arm_x_dw is not None:
             ax = arm_x_dw
-        arm = np.array([[ax - 0.06, -0.5, 0], [ax + 0.06, -0.5, 0], [ax + 0.05, 0.35, 0], [ax - 0.05, 0.35, 0]])
+        arm = np.array(
+            [[ax - 0.06, -0.5, 0], [ax + 0.06, -0.5, 0], [ax + 0.05, 0.35, 0], [ax - 0.05, 0.35, 0]]
+        )
         _fill(img, cam.project(arm), SKIN_BGR)
         # Team-coloured stickers off the field, and specks of every colour.
         for _ in range(2):
-            sx, sy = rng.uniform(-0.2, d_l + 0.2), rng.choice([rng.uniform(-0.3, -0.2), rng.uniform(1.2, 1.3)])
+            sx, sy = (
+                rng.uniform(-0.2, d_l + 0.2),
+                rng.choice([rng.uniform(-0.3, -0.2), rng.uniform(1.2, 1.3)]),
+            )
             _fill(img, cam.project(_ellipse_xy(sx, sy, man_radius_dw, man_radius_dw)), team_bgr)
         for _ in range(40):
             u, v = rng.uniform(0, W), rng.uniform(0, H)

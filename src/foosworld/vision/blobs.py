@@ -124,7 +124,9 @@ def mean_hsv_of(pixels_hsv: np.ndarray) -> np.ndarray:
     return np.array([hue, px[:, 1].mean(), px[:, 2].mean()])
 
 
-def filter_by_size(blobs: Blobs, rel_min: float = 0.3, rel_max: float = 3.0, reference_area_px: float | None = None) -> Blobs:
+def filter_by_size(
+    blobs: Blobs, rel_min: float = 0.3, rel_max: float = 3.0, reference_area_px: float | None = None
+) -> Blobs:
     """Keep blobs whose area lies within ``[rel_min, rel_max] ×`` a reference area.
 
     The reference is the median blob area unless given: with the 11 foosmen the

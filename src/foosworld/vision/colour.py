@@ -115,8 +115,15 @@ class ColourModel:
         r, g, b = (int(c[i : i + 2], 16) for i in (1, 3, 5))
         h, s, v = cv2.cvtColor(np.array([[[b, g, r]]], np.uint8), cv2.COLOR_BGR2HSV)[0, 0].astype(float)
         if s < ACHROMATIC_SAT:
-            return cls(0.0, 90.0, (0.0, max(s * 1.5 + 15.0, 40.0)), (max(0.0, v * 0.6 - 10), min(255.0, v * 1.4 + 20)))
-        return cls(float(h), hue_spread, (max(ACHROMATIC_SAT * 0.6, 0.5 * s), 255.0), (max(20.0, v / 3.0), 255.0))
+            return cls(
+                0.0,
+                90.0,
+                (0.0, max(s * 1.5 + 15.0, 40.0)),
+                (max(0.0, v * 0.6 - 10), min(255.0, v * 1.4 + 20)),
+            )
+        return cls(
+            float(h), hue_spread, (max(ACHROMATIC_SAT * 0.6, 0.5 * s), 255.0), (max(20.0, v / 3.0), 255.0)
+        )
 
     # -- use -----------------------------------------------------------------------
     @property

@@ -131,7 +131,9 @@ class FoosmenIdentification:
     quality: float
     layout: Layout = field(default=DEFAULT_LAYOUT, repr=False)
 
-    def with_y_direction(self, y_direction_px: np.ndarray | Mapping[str, np.ndarray]) -> FoosmenIdentification:
+    def with_y_direction(
+        self, y_direction_px: np.ndarray | Mapping[str, np.ndarray]
+    ) -> FoosmenIdentification:
         """Re-order each rod so its men run along ``y_direction_px`` (one (2,) or role → (2,))."""
         rods: dict[str, RodFit] = {}
         ydirs: dict[str, np.ndarray] = {}
@@ -470,9 +472,15 @@ class _Searcher:
             q_pred, dq = pred(float(spec.index))
             step = abs(dq)
             # Centre track: through the men centroids of the first two rods (both near Y = 1/2).
-            r1 = next(r for r in known if r.spec.index != first.index and len(r.idx) == max(
-                len(k.idx) for k in known if k.spec.index != first.index))
-            track = np.cross(np.append(P0.mean(axis=0), 1.0), np.append(self.p[list(r1.idx)].mean(axis=0), 1.0))
+            r1 = next(
+                r
+                for r in known
+                if r.spec.index != first.index
+                and len(r.idx) == max(len(k.idx) for k in known if k.spec.index != first.index)
+            )
+            track = np.cross(
+                np.append(P0.mean(axis=0), 1.0), np.append(self.p[list(r1.idx)].mean(axis=0), 1.0)
+            )
             rho = np.sqrt(step / abs(pred(float(first.index))[1]))
             width_local = self.tol.width_over_first_extent * (len(P0) - 1) * spacing0 * rho
         out: list[_Hyp] = []
@@ -703,7 +711,9 @@ def _finish(
     other = max((r for r in hyp.rods.values() if r is not r_first), key=lambda r: abs(r.q))
     x_dir = hyp.n0 * np.sign(other.q) * np.sign(other.spec.index - first.index)
     if y_direction_px is None:
-        y_ref: np.ndarray | Mapping[str, np.ndarray] = np.array([-x_dir[1], x_dir[0]]) * (-1.0 if mirrored else 1.0)
+        y_ref: np.ndarray | Mapping[str, np.ndarray] = np.array([-x_dir[1], x_dir[0]]) * (
+            -1.0 if mirrored else 1.0
+        )
     else:
         y_ref = y_direction_px
     rods: dict[str, RodFit] = {}

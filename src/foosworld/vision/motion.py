@@ -60,7 +60,9 @@ def median_background(images: Sequence[np.ndarray], max_frames: int = 25) -> np.
     return np.median(stack, axis=0).astype(np.uint8)
 
 
-def moving_mask(image: np.ndarray, background: np.ndarray, threshold: int = 30, open_px: int = 3) -> np.ndarray:
+def moving_mask(
+    image: np.ndarray, background: np.ndarray, threshold: int = 30, open_px: int = 3
+) -> np.ndarray:
     """Pixels (h, w) uint8 ∈ {0, 255} whose largest channel difference to the background exceeds ``threshold``."""
     diff = cv2.absdiff(image, background).max(axis=2)
     return clean_mask(((diff > threshold) * 255).astype(np.uint8), open_px, 0)
@@ -133,9 +135,9 @@ def identify_team_by_motion(
     best_i = -1
     best_counts = np.zeros(len(full), int)
     for mi, model in enumerate(models):
-        counts = np.array([
-            len(_moving_blobs(model, h, m, min_area)) for h, m in zip(hsv, moving, strict=True)
-        ])
+        counts = np.array(
+            [len(_moving_blobs(model, h, m, min_area)) for h, m in zip(hsv, moving, strict=True)]
+        )
         hit = float(np.mean(counts == expected_count))
         miss = float(np.mean(np.abs(counts - expected_count)))
         key = (hit, -miss, -mi)

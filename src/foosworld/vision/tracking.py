@@ -12,12 +12,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from foosworld.interfaces import Frame
-from foosworld.vision.blobs import clean_mask
+from foosworld.vision.blobs import find_blobs
 from foosworld.vision.colour import ColourModel
 
 
@@ -82,7 +81,10 @@ class FoosmenTracker:
         img = frame.image
         h, w = img.shape[:2]
         off = frame.offset_px
-        r = int(np.ceil(self.radius_px))
+        # Windows reach a blob's size beyond the search radius, so a blob near the edge is
+        # not cut (a biased centroid); fragments split by the rod are merged (blobs.find_blobs).
+        size = float(np.sqrt(np.nanmedian(self.area_px))) if self.area_px is not None else self.radius_px
+        r = int(np.ceil(self.radius_px + size))
         cand_uv: list[np.ndarray] = []
         cand_area: list[float] = []
         for p in pred:
@@ -92,12 +94,16 @@ class FoosmenTracker:
             x0, y0, x1, y1 = max(cu - r, 0), max(cv - r, 0), min(cu + r + 1, w), min(cv + r + 1, h)
             if x1 <= x0 or y1 <= y0:
                 continue
-            mask = self.colour.mask(img[y0:y1, x0:x1])
-            mask = clean_mask(mask, self.open_px, self.close_px)
-            n, _, stats, cent = cv2.connectedComponentsWithStats(mask, connectivity=8)
-            for k in range(1, n):
-                cand_uv.append(cent[k] + (x0, y0) + off)
-                cand_area.append(float(stats[k, cv2.CC_STAT_AREA]))
+            blobs = find_blobs(
+                self.colour.mask(img[y0:y1, x0:x1]),
+                open_px=self.open_px,
+                close_px=self.close_px,
+                min_area_px=4.0,
+                merge_gap_px=0.5 * size,
+            )
+            for uv_b, a_b in zip(blobs.uv_px, blobs.area_px, strict=True):
+                cand_uv.append(uv_b + (x0, y0) + off)
+                cand_area.append(float(a_b))
         m = len(pred)
         uv = np.full((m, 2), np.nan)
         area = np.full(m, np.nan)

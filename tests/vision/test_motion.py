@@ -1,0 +1,85 @@
+"""First identification by motion during the encoder-calibration sweep (METHOD §5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from vision_synth import COLOURS_BGR, camera_pose, render_scene
+
+from foosworld.camera import Camera
+from foosworld.errors import CalibrationError
+from foosworld.vision.foosmen import identify_foosmen
+from foosworld.vision.motion import identify_team_by_motion
+
+
+def _small_camera(pose: str) -> Camera:
+    """Half-size camera (540 × 720, f = 576) with the same field of view: faster tests."""
+    c = camera_pose(pose)
+    return Camera(576.0, (270.0, 360.0), -153e-9 * 4, c.rvec, c.tvec, (540, 720))
+
+
+def _sweep(cam: Camera, team: str, seed: int, n: int = 12, moving: bool = True):
+    """Rods drive to the left wall, then to the right one; an arm moves over the far end."""
+    start = {"keeper": 0.3, "defence": 0.7, "midfield": 0.5, "attack": 0.2}
+    noise = np.random.default_rng(seed + 1)
+    frames, truths = [], []
+    for i in range(n):
+        t = i / (n - 1) if moving else 0.0
+        alphas = {r: max(0.0, a - 3 * t) if t < 0.5 else min(1.0, 2.5 * (t - 0.5)) for r, a in start.items()}
+        s = render_scene(
+            cam,
+            team,
+            np.random.default_rng(seed),
+            alphas=alphas,
+            noise_rng=noise,
+            ball_xy_dw=(1.2, 0.3),
+            arm_x_dw=1.75 - 0.3 * t,
+        )
+        frames.append(s.image)
+        truths.append(s.truth_uv_px)
+    return frames, truths
+
+
+@pytest.mark.parametrize(
+    ("pose", "team"), [("top", "red"), ("oblique_end", "teal"), ("oblique_corner", "purple")]
+)
+def test_sweep_learns_the_team_colour_and_its_foosmen(pose: str, team: str) -> None:
+    cam = _small_camera(pose)
+    frames, truths = _sweep(cam, team, seed=3)
+    mi = identify_team_by_motion(frames)
+    # The learned model holds the team colour, not the moving (skin) arm.
+    team_hsv = np.array(
+        [[float(v) for v in __import__("cv2").cvtColor(np.uint8([[COLOURS_BGR[team]]]), 40)[0, 0]]]
+    )
+    assert mi.colour.contains_hsv(team_hsv).all()
+    assert not mi.colour.contains_hsv(np.array([[10.0, 100.0, 215.0]])).any()  # skin
+    assert (mi.counts == 11).mean() > 0.5
+    ident = identify_foosmen(mi.blobs.uv_px, undistort=cam.undistort)
+    assert np.linalg.norm(ident.uv_px - truths[mi.frame_index], axis=1).max() < 2.0
+
+
+def test_no_motion_is_a_clear_error() -> None:
+    frames, _ = _sweep(_small_camera("top"), "blue", seed=4, n=6, moving=False)
+    # Only sensor noise and the (static) arm: nothing moved.
+    frames = [f for f in frames]
+    with pytest.raises(CalibrationError, match="no motion seen during identification"):
+        identify_team_by_motion(frames)
+
+
+def test_only_a_hand_moving_is_not_a_team() -> None:
+    cam = _small_camera("top")
+    noise = np.random.default_rng(0)
+    frames = [
+        render_scene(
+            cam,
+            "yellow",
+            np.random.default_rng(5),
+            alphas=dict.fromkeys(("keeper", "defence", "midfield", "attack"), 0.4),
+            noise_rng=noise,
+            ball_xy_dw=(1.2, 0.3),
+            arm_x_dw=1.2 + 0.05 * i,
+        ).image
+        for i in range(8)
+    ]
+    with pytest.raises(CalibrationError, match="no colour moved as 11 blobs"):
+        identify_team_by_motion(frames)
