@@ -63,7 +63,7 @@ def median_background(images: Sequence[np.ndarray], max_frames: int = 25) -> np.
 def moving_mask(
     image: np.ndarray, background: np.ndarray, threshold: int = 30, open_px: int = 3
 ) -> np.ndarray:
-    """Pixels (h, w) uint8 ∈ {0, 255} whose largest channel difference to the background exceeds ``threshold``."""
+    """Pixels (h, w) uint8 ∈ {0, 255} differing from the background by more than ``threshold``."""
     diff = cv2.absdiff(image, background).max(axis=2)
     return clean_mask(((diff > threshold) * 255).astype(np.uint8), open_px, 0)
 
