@@ -1022,8 +1022,20 @@ class BallTracker:
             # white marking): an opening with a disc smaller than the ball but wider than a
             # line splits them. Only when needed, so the usual frame stays cheap.
             k = max(3, int(round(1.1 * self.radius_px)) | 1)
-            opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
-            m2 = self._best_blob(opened, offset_px, scanning, opened=True)
+            kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+            sub, sub_off = mask, offset_px
+            centre = m.uv_px if m is not None else (None if scanning else self.predicted_uv_px())
+            if centre is not None:
+                # Only around the candidate: an opening costs ~k² per pixel.
+                H, W = mask.shape
+                half = int(np.ceil(2.5 * self.radius_px)) + k
+                cu, cv_ = (np.asarray(centre) - offset_px).astype(int)
+                x0, y0 = max(cu - half, 0), max(cv_ - half, 0)
+                x1, y1 = min(cu + half + 1, W), min(cv_ + half + 1, H)
+                if x1 > x0 and y1 > y0:
+                    sub, sub_off = mask[y0:y1, x0:x1], offset_px + [x0, y0]
+            opened = cv2.morphologyEx(sub, cv2.MORPH_OPEN, kernel)
+            m2 = self._best_blob(opened, sub_off, scanning, opened=True)
             if m2 is not None and not m2.partial:
                 if m is None or m.partial or abs(math.log(m2.area_ratio)) < abs(math.log(m.area_ratio)):
                     return m2
