@@ -87,7 +87,7 @@ def find_blobs(
         grouped = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
         n, labels, stats, _ = cv2.connectedComponentsWithStats(grouped, connectivity=8)
         labels = np.where(m > 0, labels, 0).astype(np.int32)
-        centroids = np.zeros((n, 2))
+        centroids: np.ndarray = np.zeros((n, 2))
         tight = np.zeros((n, 4), int)
         for g in range(1, n):
             x0, y0, w, h = stats[g, :4]
@@ -108,10 +108,11 @@ def find_blobs(
     mean_hsv = np.full((len(keep), 3), np.nan)
     if (image_bgr is not None or hsv is not None) and len(keep):
         if hsv is None:
+            assert image_bgr is not None
             hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
-        for row, k in enumerate(keep):
-            x0, y0, w, h = bbox[row]
-            sel = labels[y0 : y0 + h, x0 : x0 + w] == k + 1
+        for row, lab in enumerate(keep):
+            x0, y0, w, h = (int(v) for v in bbox[row])
+            sel = labels[y0 : y0 + h, x0 : x0 + w] == lab + 1
             mean_hsv[row] = mean_hsv_of(hsv[y0 : y0 + h, x0 : x0 + w][sel])
     return Blobs(uv, area[keep], bbox, mean_hsv)
 

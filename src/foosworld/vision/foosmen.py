@@ -372,7 +372,7 @@ class _Searcher:
         sets: set[tuple[int, ...]] = set()
         for i, j in itertools.combinations(range(self.n), 2):
             d = p[j] - p[i]
-            L = np.linalg.norm(d)
+            L = float(np.linalg.norm(d))
             if L == 0:
                 continue
             nrm = np.array([-d[1], d[0]]) / L
