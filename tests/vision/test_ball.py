@@ -37,7 +37,7 @@ from foosworld.vision.ball_synthetic import (
 WHITE, ORANGE, YELLOW = "#fafafa", "#ff7f00", "#ffd600"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def renderer(pose: str, ball_color: str, size=(640, 480), seed: int = 3, **table_kw) -> SyntheticRenderer:
     table = SyntheticTable(ball_color=ball_color, **table_kw)
     return SyntheticRenderer(default_camera(pose, size), table, seed=seed)
@@ -136,8 +136,12 @@ def test_two_equally_good_balls_are_an_error_not_a_guess():
 
 def test_no_ball_gives_a_clear_error():
     r = renderer("oblique", ORANGE)
-    with pytest.raises(BallIdentificationError, match="no round object of the expected size .* is the ball on the table"):
-        identify_ball(r.render(None), r.field_polygon_px(), 8.0, markings=markings(r), exclude_colours=team_colours(r))
+    with pytest.raises(
+        BallIdentificationError, match="no round object of the expected size .* is the ball on the table"
+    ):
+        identify_ball(
+            r.render(None), r.field_polygon_px(), 8.0, markings=markings(r), exclude_colours=team_colours(r)
+        )
     assert issubclass(BallIdentificationError, CalibrationError)
 
 
@@ -145,7 +149,9 @@ def test_wrong_expected_size_is_reported():
     r = renderer("top", ORANGE)
     xy = np.array([1.05, 0.2])
     with pytest.raises(BallIdentificationError, match="expected size"):
-        identify_ball(r.render(xy), r.field_polygon_px(), 4.0 * r.ball_radius_px(xy), exclude_colours=team_colours(r))
+        identify_ball(
+            r.render(xy), r.field_polygon_px(), 4.0 * r.ball_radius_px(xy), exclude_colours=team_colours(r)
+        )
 
 
 def test_ball_outside_the_field_polygon_is_dropped():
@@ -174,7 +180,9 @@ def test_identification_is_deterministic():
 
 
 @settings(max_examples=40, deadline=None)
-@given(hue=st.integers(0, 179), sat=st.integers(90, 255), val=st.integers(120, 255), seed=st.integers(0, 2**16))
+@given(
+    hue=st.integers(0, 179), sat=st.integers(90, 255), val=st.integers(120, 255), seed=st.integers(0, 2**16)
+)
 def test_colour_model_holds_its_own_shaded_pixels_across_hue_wrap(hue, sat, val, seed):
     """Learned from a shaded disc of one hue (incl. reds across 0/180), the mask keeps ≥ 90 %."""
     import cv2
@@ -364,9 +372,10 @@ def test_scan_tiles_cover_the_field_and_stay_small():
         if cv2.pointPolygonTest(poly.astype(np.float32), (float(p[0]), float(p[1])), False) < 0:
             continue
         # some tile contains the whole ball disc around p
-        assert any(x + rad <= p[0] <= x + w - rad and y + rad <= p[1] <= y + h - rad for x, y, w, h in tr.scan_tiles_px) or (
-            p[0] < rad or p[1] < rad
-        )
+        assert any(
+            x + rad <= p[0] <= x + w - rad and y + rad <= p[1] <= y + h - rad
+            for x, y, w, h in tr.scan_tiles_px
+        ) or (p[0] < rad or p[1] < rad)
     assert all(w * h <= 320 * 320 for _, _, w, h in tr.scan_tiles_px)
 
 

@@ -28,7 +28,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Protocol
 
 import cv2
@@ -40,7 +40,6 @@ from foosworld.interfaces import Frame, FrameError, FrameSource
 log = logging.getLogger(__name__)
 
 HUE_PERIOD = 180.0
-
 
 
 class BallIdentificationError(CalibrationError):
@@ -468,12 +467,17 @@ def identify_ball(
         q = r_full / r_exp
         if not radius_range[0] <= q <= radius_range[1]:
             reason = f"radius {r_full:.1f} px is {q:.2f}× the expected {r_exp:.1f} px"
-        elif cv2.pointPolygonTest(poly.astype(np.float32), (float(uv[0]), float(uv[1])), True) < -0.25 * r_full:
+        elif (
+            cv2.pointPolygonTest(poly.astype(np.float32), (float(uv[0]), float(uv[1])), True) < -0.25 * r_full
+        ):
             reason = "outside the field"
         else:
             for mk in marks:
                 dist = float(np.hypot(uv[0] - mk.uv_px[0], uv[1] - mk.uv_px[1]))
-                if dist < max(0.5 * r_full, 0.35 * mk.radius_px) and abs(r_full - mk.radius_px) < 0.3 * mk.radius_px:
+                if (
+                    dist < max(0.5 * r_full, 0.35 * mk.radius_px)
+                    and abs(r_full - mk.radius_px) < 0.3 * mk.radius_px
+                ):
                     reason = f"at the {mk.name}"
                     break
         if not reason:
@@ -495,7 +499,9 @@ def identify_ball(
                 sc["contrast"] = float(np.clip((contrast - 10.0) / 30.0, 0.0, 1.0))
                 sc["not_field"] = float(np.clip((np.linalg.norm(med - field_lab) - 8.0) / 20.0, 0.0, 1.0))
                 # A disc fills its enclosing circle (a square 64 %) and fits a circle closely.
-                sc["shape"] = float(np.clip(1.0 - rel_rms / 0.15, 0.0, 1.0) * np.clip((fill - 0.6) / 0.25, 0.0, 1.0))
+                sc["shape"] = float(
+                    np.clip(1.0 - rel_rms / 0.15, 0.0, 1.0) * np.clip((fill - 0.6) / 0.25, 0.0, 1.0)
+                )
                 sc["size"] = float(np.exp(-0.5 * (math.log(q) / 0.3) ** 2))
                 # A sphere images as a near-circle (elongated by at most ~1/cos of the view
                 # angle off the optical axis); a foosman from above is clearly elongated.
@@ -543,7 +549,8 @@ def identify_ball(
     best = distinct[0]
     if len(distinct) > 1 and distinct[1].score >= ambiguity_ratio * best.score:
         listing = "; ".join(
-            f"({c.uv_px[0]:.0f}, {c.uv_px[1]:.0f}) r={c.radius_px:.1f} score {c.score:.2f}" for c in distinct[:4]
+            f"({c.uv_px[0]:.0f}, {c.uv_px[1]:.0f}) r={c.radius_px:.1f} score {c.score:.2f}"
+            for c in distinct[:4]
         )
         raise BallIdentificationError(
             f"{len(distinct)} equally good round objects of the ball's size inside the field: {listing}. "
@@ -572,7 +579,9 @@ def _uniformity_lab(lab_px: np.ndarray, med: np.ndarray) -> float:
     if c0 < 12.0:
         ok = (chroma < 18.0) & (dl < 80.0)
     else:
-        ang = np.abs((np.arctan2(ab[:, 1], ab[:, 0]) - np.arctan2(ab0[1], ab0[0]) + np.pi) % (2 * np.pi) - np.pi)
+        ang = np.abs(
+            (np.arctan2(ab[:, 1], ab[:, 0]) - np.arctan2(ab0[1], ab0[0]) + np.pi) % (2 * np.pi) - np.pi
+        )
         ok = (ang < np.radians(20.0)) & (chroma > 0.4 * c0) & (chroma < 2.5 * c0) & (dl < 100.0)
     return float(np.mean(ok))
 
@@ -616,7 +625,9 @@ def _refine(img: np.ndarray, uv0: np.ndarray, r0: float) -> tuple[np.ndarray, fl
     return uv, r, colour
 
 
-def _blob_at(img: np.ndarray, colour: BallColour, uv: np.ndarray, r: float) -> tuple[np.ndarray, float] | None:
+def _blob_at(
+    img: np.ndarray, colour: BallColour, uv: np.ndarray, r: float
+) -> tuple[np.ndarray, float] | None:
     """Centroid and area radius of the ball-coloured blob nearest ``uv`` (holes filled)."""
     H, W = img.shape[:2]
     m = int(np.ceil(2.0 * r)) + 2
@@ -666,7 +677,7 @@ def _distractors(
 # ---------------------------------------------------------------------------------------
 
 
-class BallState(str, Enum):
+class BallState(StrEnum):
     """Where the tracker stands (METHOD §5, §7 step 2)."""
 
     TRACKING = "tracking"  # seen in the ROI around the prediction
@@ -807,7 +818,9 @@ class BallTracker:
     @property
     def max_speed_px_s(self) -> float:
         c = self.config
-        return c.max_speed_px_s if c.max_speed_px_s is not None else c.max_speed_diameters_s * 2 * self.radius_px
+        return (
+            c.max_speed_px_s if c.max_speed_px_s is not None else c.max_speed_diameters_s * 2 * self.radius_px
+        )
 
     @property
     def uv_px(self) -> np.ndarray | None:
@@ -940,7 +953,9 @@ class BallTracker:
         return self._advance(meas, t, used_roi)
 
     def _skip(self, why: str) -> BallObservation:
-        log.warning("ball tracker: skipping an unreadable frame (%s); keeping state %s", why, self.state.value)
+        log.warning(
+            "ball tracker: skipping an unreadable frame (%s); keeping state %s", why, self.state.value
+        )
         self._pending_roi = None
         if self._pending_scan:  # that tile was never looked at: look at it next time
             self._scan_i = max(self._scan_i - 1, 0)
@@ -957,7 +972,9 @@ class BallTracker:
             skipped=True,
         )
 
-    def _advance(self, meas: _Measurement | None, t: float, roi: tuple[int, int, int, int]) -> BallObservation:
+    def _advance(
+        self, meas: _Measurement | None, t: float, roi: tuple[int, int, int, int]
+    ) -> BallObservation:
         c = self.config
         if self._t is not None and t > self._t:
             self._period += 0.2 * (min(t - self._t, 0.1) - self._period)
@@ -984,8 +1001,15 @@ class BallTracker:
                 self.radius_px += 0.1 * (meas.radius_px - self.radius_px)
             self.state = BallState.FOUND if was_lost else BallState.TRACKING
             return BallObservation(
-                self.state, meas.uv_px.copy(), True, meas.partial, meas.radius_px,
-                self.velocity_px_s, self.predicted_uv_px(), t, roi,
+                self.state,
+                meas.uv_px.copy(),
+                True,
+                meas.partial,
+                meas.radius_px,
+                self.velocity_px_s,
+                self.predicted_uv_px(),
+                t,
+                roi,
             )
         self._misses += 1
         if self.state != BallState.LOST:
@@ -1000,8 +1024,15 @@ class BallTracker:
                 self._t = t
             self._v = np.zeros(2) if self.state == BallState.LOST else self._v * 0.5
         return BallObservation(
-            self.state, self.uv_px, False, False, self.radius_px, self.velocity_px_s,
-            self.predicted_uv_px(), t, roi,
+            self.state,
+            self.uv_px,
+            False,
+            False,
+            self.radius_px,
+            self.velocity_px_s,
+            self.predicted_uv_px(),
+            t,
+            roi,
         )
 
     def _nearest_tile(self) -> int:
@@ -1062,7 +1093,11 @@ class BallTracker:
         x1s, y1s = x0s + stats[1:, cv2.CC_STAT_WIDTH], y0s + stats[1:, cv2.CC_STAT_HEIGHT]
         wh = np.column_stack([x1s - x0s, y1s - y0s]).astype(float)
         extent = 2.0 * r * 1.3 + 2  # a (slightly elongated) ball's bounding box side
-        ok = (wh.max(axis=1) <= extent) & (areas >= 0.4 * wh[:, 0] * wh[:, 1]) & (areas <= c.max_area_ratio * a_exp)
+        ok = (
+            (wh.max(axis=1) <= extent)
+            & (areas >= 0.4 * wh[:, 0] * wh[:, 1])
+            & (areas <= c.max_area_ratio * a_exp)
+        )
         if scanning:
             lo, hi = c.acquire_area_ratio
             ok &= (areas >= lo * a_exp) & (areas <= hi * a_exp)
@@ -1127,7 +1162,12 @@ class BallTracker:
         return float(dist.max()) >= 0.65 * self.radius_px
 
     def _partial_centre(
-        self, labels: np.ndarray, labs: list[int], box: tuple[int, int, int, int], offset_px: np.ndarray, shape_hw
+        self,
+        labels: np.ndarray,
+        labs: list[int],
+        box: tuple[int, int, int, int],
+        offset_px: np.ndarray,
+        shape_hw,
     ) -> np.ndarray | None:
         """Centre of a partly hidden (or ROI-clipped) ball from its visible outline.
 
@@ -1177,7 +1217,9 @@ def full_frame_search(
     tracker = BallTracker(
         colour,
         radius_px,
-        field_polygon_px if field_polygon_px is not None else np.array([[0, 0], [W, 0], [W, H], [0, H]], float),
+        field_polygon_px
+        if field_polygon_px is not None
+        else np.array([[0, 0], [W, 0], [W, H], [0, H]], float),
         (W, H),
     )
     m = tracker._measure(image_bgr, np.zeros(2), scanning=True)

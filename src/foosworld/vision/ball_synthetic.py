@@ -210,15 +210,26 @@ class SyntheticRenderer:
             _fill(img, _project_poly(cam, _rect_outline(gx0, 0.3, gx1, 0.7), z), line)
             _fill(
                 img,
-                _project_poly(cam, _rect_outline(gx0 + (lw if gx0 > x0 + 0.05 else 0.0),
-                                                 0.3 + lw, gx1 - (lw if gx1 < x1 - 0.05 else 0.0),
-                                                 0.7 - lw), z),
+                _project_poly(
+                    cam,
+                    _rect_outline(
+                        gx0 + (lw if gx0 > x0 + 0.05 else 0.0),
+                        0.3 + lw,
+                        gx1 - (lw if gx1 < x1 - 0.05 else 0.0),
+                        0.7 - lw,
+                    ),
+                    z,
+                ),
                 field_c,
             )
         c = t.centre_xy_dw
         _fill(img, _project_poly(cam, _circle_outline(c, t.centre_circle_radius_dw + lw / 2), z), line)
         _fill(img, _project_poly(cam, _circle_outline(c, t.centre_circle_radius_dw - lw / 2), z), field_c)
-        _fill(img, _project_poly(cam, _rect_outline(c[0] - lw / 2, y0 + 0.02, c[0] + lw / 2, y1 - 0.02), z), line)
+        _fill(
+            img,
+            _project_poly(cam, _rect_outline(c[0] - lw / 2, y0 + 0.02, c[0] + lw / 2, y1 - 0.02), z),
+            line,
+        )
         _fill(img, _project_poly(cam, _circle_outline(c, t.centre_spot_radius_dw, 48), z), line)
         # Uneven light: a smooth multiplicative ramp across the image.
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
