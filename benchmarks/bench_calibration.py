@@ -59,13 +59,14 @@ def main() -> int:
     ap.add_argument("--poses", nargs="+", type=int, default=[1, 2, 3, 4])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     ap.add_argument("--light", default="bright", choices=["bright", "dim"])
-    ap.add_argument("--no-refine", action="store_true", help="closed-form estimates only")
+    ap.add_argument("--refine", action="store_true",
+                    help="add the joint least-squares refinement (METHOD §8 Beyond; off by default)")
     ap.add_argument("--colour", default="motion", choices=["motion", "given"],
                     help="learn the team colour from motion (default) or give the profile's")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--json", type=Path, help="write every run to this file")
     args = ap.parse_args()
-    jobs = [(t, p, s, args.light, not args.no_refine, args.colour)
+    jobs = [(t, p, s, args.light, args.refine, args.colour)
             for t in args.tables for p in args.poses for s in args.seeds]
     results = []
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:

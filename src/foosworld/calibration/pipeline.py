@@ -52,7 +52,7 @@ class CalibrationSettings:
     alphas: tuple[float, ...] = (0.0, 1.0, 0.15, 0.35, 0.5, 0.65, 0.85)  # L and R, then more data
     refine: bool = False  # joint least squares over every position (METHOD §8, Beyond)
     frames_per_position: int = 1
-    distortion_frames: int = 6
+    distortion_frames: int = 2  # sweep frames added to L and R; each costs ~0.4 s of arc fitting
     settle_timeout_s: float = 3.0
     capture_period_s: float = 0.08  # frames grabbed during the sweep, for motion
     noise_px: float = 0.3  # detection noise assumed for the focal-length uncertainty
@@ -140,9 +140,10 @@ def _wait_settled(rods: Rods, clock: Clock, targets: dict[str, float], timeout_s
 
 
 def _team_colour(background: np.ndarray, sweep: Sequence[np.ndarray], layout: Layout) -> ColourModel:
-    from foosworld.vision.motion import learn_team_colour
+    """The team colour: the one colour that moved as 11 blobs during the sweep (METHOD §5)."""
+    from foosworld.vision.motion import identify_team_by_motion
 
-    return learn_team_colour(background, list(sweep), n_men=layout.n_controlled_men)
+    return identify_team_by_motion([background, *sweep], expected_count=layout.n_controlled_men).colour
 
 
 def calibrate(

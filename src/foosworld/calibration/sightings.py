@@ -166,6 +166,7 @@ def centred_keeper(
     uv_px: np.ndarray,
     z0_dw: float,
     span_dw: float,
+    tol_dw: float = 0.002,
 ) -> tuple[float, float, float] | None:
     """Keeper stroke from its sightings, at the blob depth that centres it (invariant 6).
 
@@ -177,7 +178,9 @@ def centred_keeper(
 
     ``uv_px`` (M, 2) undistorted keeper pixels at ``alphas`` (M,); the pose maps table
     (d_w) to camera. Searches depths within ``z0_dw ± span_dw``. Returns
-    ``(s_k, δ_k, z_dw)``, or None when no depth centres the stroke.
+    ``(s_k, δ_k, z_dw)``, or None when no depth centres the stroke. A stroke already
+    centred within ``tol_dw`` at ``z0_dw`` is kept: seen from straight above (camera over
+    the middle of the table), centring hardly depends on depth and would only add noise.
     """
     from scipy.optimize import brentq
 
@@ -195,6 +198,9 @@ def centred_keeper(
         s, d = fit(z)
         return d + 0.5 * s - 0.5
 
+    if abs(off_centre(z0_dw)) <= tol_dw:
+        s0, d0 = fit(z0_dw)
+        return s0, d0, z0_dw
     lo, hi = z0_dw - span_dw, z0_dw + span_dw
     if off_centre(lo) * off_centre(hi) > 0:
         return None
