@@ -780,6 +780,7 @@ class BallTracker:
         )
         self._x = None if uv_px is None else np.asarray(uv_px, float).copy()  # filtered position
         self._v = np.zeros(2)
+        self._v_seen = np.zeros(2)
         self._t = timestamp_s
         self._t_seen = timestamp_s
         self._last_uv = None if uv_px is None else self._x.copy()
@@ -950,6 +951,18 @@ class BallTracker:
         used_roi = (ax0, ay0, ax1 - ax0, ay1 - ay0)
         t = float(frame.timestamp_s)
         meas = self._measure(sub, np.array([ax0, ay0], float), scanning)
+        if (
+            meas is not None
+            and meas.partial
+            and self.state == BallState.OCCLUDED
+            and self._x is not None
+            and float(np.hypot(*(meas.uv_px - self._x)))
+            > 2.0 * self.radius_px + 1.2 * float(np.hypot(*self._v_seen)) * max(t - (self._t_seen or t), 0.0)
+        ):
+            # While the ball is hidden the ROI grows; a fragment farther from where it
+            # vanished than it could have rolled is more likely a piece of a line or rod
+            # of its colour than the ball: wait for a whole ball there.
+            meas = None
         return self._advance(meas, t, used_roi)
 
     def _skip(self, why: str) -> BallObservation:
@@ -995,6 +1008,7 @@ class BallTracker:
                     self._v *= vmax / sp
             self._t = t
             self._t_seen = t
+            self._v_seen = self._v.copy()
             self._last_uv = meas.uv_px.copy()
             self._misses = 0
             if not meas.partial and 0.85 < meas.area_ratio < 1.2:
