@@ -17,6 +17,14 @@ radius fitted to the visible outline (flagged ``partial``). A ball not seen is h
 its last position for a few frames (``occluded``), then searched for by cycling the ROI
 over tiles covering the field (``lost``) until seen again (``found``).
 
+Known limitations (measured on synthetic frames and the MuJoCo sim, see the report in
+``benchmarks/bench_ball.py``): a *white* ball is the hard case. Its shaded side has the
+palette colour of grey rods, so when it touches a rod in the image its region is not
+round (identification may fail with a clear error); when it crosses a white line the
+blob merges and the centre can be off by 1–3 px, rarely more; light-grey rods hide it
+entirely (occluded) while it passes under them. Chromatic balls (orange, yellow) do not
+have these problems.
+
 Pixels: OpenCV's convention, centres of pixels at integer ``(u, v)``, full-frame
 coordinates unless a name says otherwise (``_roi``). Colours: OpenCV 8-bit HSV, hue in
 [0, 180) (wraps at 180), saturation and value in [0, 255].
