@@ -1,0 +1,482 @@
+"""Record a session's frames, encoder readings and commands; replay it deterministically.
+
+:class:`Recorder` wraps a :class:`FrameSource` and a :class:`Rods` (:class:`RecordingFrames`,
+:class:`RecordingRods`) and writes everything that passes through them to a folder;
+:class:`Replay` reads the folder back as a FrameSource + Rods + Clock, so calibration (or
+tracking) runs offline on a live session, with the same results.
+
+Format (version 1; docs/hardware.md has it in full)::
+
+    DIR/meta.json        {"format": "foosworld-recording", "format_version": 1, "software": …,
+                          "image_size_px": [W, H], "roles": [...], "image_format": "png",
+                          "t_start": …, "t_end": …, "counts": {kind: n}, …}
+    DIR/events.jsonl     one JSON object a line, in the order things happened; every one has
+                         "t" (the session clock, seconds, when the call returned) and "kind":
+      frame        {"seq", "index", "timestamp_s", "roi_px": [0, 0, W, H], "file"}
+      roi          same, "roi_px" the clipped region, plus "request_px" as asked
+      frame_error  {"request": "grab"|"roi", "request_px"?, "message"}
+      encoders     {"counts": {role: raw counts}}
+      command      {"op": "drive"|"move_to"|"set_angle"|"stop", "role", "value"}
+      error        {"op", "message"}   (a rod call that raised)
+    DIR/frames/000000.png …   one image per frame event ("file" is relative to DIR)
+
+Replay semantics. The replay clock starts at ``t_start`` and advances only as the consumer
+sleeps (and, if a looked-up event lies later than now, to that event: the live call took
+that long). ``grab`` returns the recorded full frame nearest in time, ``grab_roi`` the
+nearest recorded frame or ROI that contains the request, cropped to it; ``read_encoders`` the
+nearest reading. Several events at one instant (the simulator grabs and reads without time
+passing) are handed out in their recorded order. Commands are accepted, checked and logged,
+never acted on. A simulator recording therefore replays exactly; a wall-clock one replays
+the same data at nearly the same moments.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import shutil
+import threading
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TextIO
+
+import cv2
+import numpy as np
+
+from foosworld.hardware.cameras import clip_roi_px, crop_frame
+from foosworld.interfaces import Clock, Frame, FrameError, FrameSource, Rods
+
+FORMAT_NAME = "foosworld-recording"
+FORMAT_VERSION = 1
+TIE_S = 1e-6  # events closer than this count as simultaneous
+SNAP_S = 4e-4  # a slept-to time this close to a recorded one becomes that one (under a sim step)
+
+
+def _software() -> str:
+    from foosworld import __version__
+
+    return f"foosworld {__version__}"
+
+
+class _EventLog:
+    """The open events.jsonl and frames/ of a recording (thread-safe appends)."""
+
+    def __init__(self, directory: Path, clock: Clock, image_format: str, jpeg_quality: int,
+                 png_compression: int) -> None:
+        self.directory = directory
+        self.clock = clock
+        self.ext = {"png": ".png", "jpeg": ".jpg", "jpg": ".jpg"}[image_format]
+        self.params = (
+            [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)] if self.ext == ".png"
+            else [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]
+        )
+        (directory / "frames").mkdir(parents=True, exist_ok=True)
+        self._file: TextIO = open(directory / "events.jsonl", "w", buffering=1, encoding="utf-8")  # noqa: SIM115
+        self._lock = threading.Lock()
+        self._seq = 0
+        self.counts: dict[str, int] = {}
+
+    def write(self, kind: str, **fields: Any) -> None:
+        event = {"t": float(self.clock.now()), "kind": kind, **fields}
+        with self._lock:
+            self._file.write(json.dumps(event, separators=(",", ":")) + "\n")
+            self.counts[kind] = self.counts.get(kind, 0) + 1
+
+    def frame(self, kind: str, frame: Frame, **extra: Any) -> None:
+        with self._lock:
+            seq = self._seq
+            self._seq += 1
+        name = f"frames/{seq:06d}{self.ext}"
+        if not cv2.imwrite(str(self.directory / name), frame.image, self.params):
+            raise OSError(f"could not write {self.directory / name}: is the disk full?")
+        self.write(kind, seq=seq, index=int(frame.index), timestamp_s=float(frame.timestamp_s),
+                   roi_px=[int(v) for v in frame.roi_px], file=name, **extra)
+
+    def close(self) -> None:
+        with self._lock:
+            self._file.close()
+
+
+class RecordingFrames:
+    """A :class:`FrameSource` that records every frame (and every failure) it passes on."""
+
+    def __init__(self, inner: FrameSource, log: _EventLog) -> None:
+        self.inner = inner
+        self._log = log
+
+    @property
+    def image_size_px(self) -> tuple[int, int]:
+        return self.inner.image_size_px
+
+    def grab(self) -> Frame:
+        try:
+            frame = self.inner.grab()
+        except FrameError as exc:
+            self._log.write("frame_error", request="grab", message=str(exc))
+            raise
+        self._log.frame("frame", frame)
+        return frame
+
+    def grab_roi(self, x0: int, y0: int, w: int, h: int) -> Frame:
+        request = [int(x0), int(y0), int(w), int(h)]
+        try:
+            frame = self.inner.grab_roi(x0, y0, w, h)
+        except FrameError as exc:
+            self._log.write("frame_error", request="roi", request_px=request, message=str(exc))
+            raise
+        self._log.frame("roi", frame, request_px=request)
+        return frame
+
+
+class RecordingRods:
+    """A :class:`Rods` that records every encoder reading and command it passes on."""
+
+    def __init__(self, inner: Rods, log: _EventLog) -> None:
+        self.inner = inner
+        self._log = log
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        return tuple(self.inner.roles)
+
+    def _call(self, op: str, fn: Callable[[], Any], role: str | None = None, value: float | None = None) -> Any:
+        try:
+            out = fn()
+        except Exception as exc:
+            self._log.write("error", op=op, role=role, value=value, message=str(exc))
+            raise
+        if op != "read_encoders":
+            self._log.write("command", op=op, role=role, value=value)
+        return out
+
+    def read_encoders(self) -> dict[str, float]:
+        counts = self._call("read_encoders", self.inner.read_encoders)
+        self._log.write("encoders", counts={r: float(c) for r, c in counts.items()})
+        return counts
+
+    def drive(self, role: str, velocity: float) -> None:
+        self._call("drive", lambda: self.inner.drive(role, velocity), role, float(velocity))
+
+    def move_to(self, role: str, counts: float) -> None:
+        self._call("move_to", lambda: self.inner.move_to(role, counts), role, float(counts))
+
+    def set_angle(self, role: str, angle_rad: float) -> None:
+        self._call("set_angle", lambda: self.inner.set_angle(role, angle_rad), role, float(angle_rad))
+
+    def stop(self) -> None:
+        self._call("stop", self.inner.stop)
+
+
+class Recorder:
+    """Records a session to ``directory``: use ``.frames``, ``.rods`` and ``.clock`` in its place.
+
+    Parameters
+    ----------
+    directory
+        Where to write; created if missing, must be empty unless ``overwrite``.
+    frames, rods, clock
+        The live session (``rods`` may be None for a camera-only recording).
+    image_format
+        ``"png"`` (lossless: replay gives exactly the live results) or ``"jpeg"``.
+    jpeg_quality
+        0–100, for JPEG.
+    png_compression
+        0–9, for PNG (1: fast, a little larger).
+    overwrite
+        Replace an existing recording in ``directory``.
+
+    Examples
+    --------
+    >>> with Recorder("runs/today", cam, rods, WallClock()) as rec:      # doctest: +SKIP
+    ...     calibrate(rec.frames, rec.rods, rec.clock)
+    >>> replay = Replay("runs/today")                                     # doctest: +SKIP
+    >>> calibrate(replay.frames, replay.rods, replay.clock)               # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        directory: str | Path,
+        frames: FrameSource,
+        rods: Rods | None,
+        clock: Clock,
+        image_format: str = "png",
+        jpeg_quality: int = 95,
+        png_compression: int = 1,
+        overwrite: bool = False,
+    ) -> None:
+        self.directory = Path(directory)
+        fmt = image_format.lower()
+        if fmt not in ("png", "jpeg", "jpg"):
+            raise ValueError(f"image_format must be 'png' or 'jpeg', got {image_format!r}")
+        if not 0 <= jpeg_quality <= 100:
+            raise ValueError(f"jpeg_quality must be in 0..100, got {jpeg_quality}")
+        if self.directory.exists() and any(self.directory.iterdir()):
+            if not overwrite:
+                raise FileExistsError(f"recording folder {self.directory} is not empty: choose a new folder "
+                                      "or pass overwrite=True")
+            for name in ("frames", "events.jsonl", "meta.json"):
+                p = self.directory / name
+                shutil.rmtree(p) if p.is_dir() else p.unlink(missing_ok=True)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.clock = clock
+        self._log = _EventLog(self.directory, clock, fmt, jpeg_quality, png_compression)
+        self.frames = RecordingFrames(frames, self._log)
+        self.rods = RecordingRods(rods, self._log) if rods is not None else None
+        self.meta: dict[str, Any] = {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "software": _software(),
+            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+            "image_size_px": [int(v) for v in frames.image_size_px],
+            "roles": list(rods.roles) if rods is not None else [],
+            "image_format": "jpeg" if fmt in ("jpeg", "jpg") else "png",
+            "jpeg_quality": int(jpeg_quality),
+            "clock": type(clock).__name__,
+            "t_start": float(clock.now()),
+            "t_end": None,
+            "counts": {},
+        }
+        self._write_meta()
+        self._closed = False
+
+    def _write_meta(self) -> None:
+        (self.directory / "meta.json").write_text(json.dumps(self.meta, indent=2) + "\n")
+
+    def note(self, message: str) -> None:
+        """Add a free-text note to the events (e.g. "camera bumped here")."""
+        self._log.write("note", message=str(message))
+
+    def close(self) -> None:
+        """Finish the recording (writes the end time and event counts to meta.json)."""
+        if self._closed:
+            return
+        self._closed = True
+        self.meta["t_end"] = float(self.clock.now())
+        self.meta["counts"] = dict(self._log.counts)
+        self._log.close()
+        self._write_meta()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# -- replay ---------------------------------------------------------------------------
+class ReplayClock:
+    """A :class:`Clock` that moves only when slept on (or to a later looked-up event).
+
+    After a sleep the time snaps to a recorded event time within :data:`SNAP_S`: the live
+    clock summed its steps in another order, and a consumer comparing times (``now − last ≥
+    period``) must see the very same floats to take the same decisions.
+    """
+
+    def __init__(self, t_start: float, recorded_times_s: list[float] | None = None) -> None:
+        self._t = float(t_start)
+        self._times = sorted(recorded_times_s or [])
+
+    def now(self) -> float:
+        return self._t
+
+    def sleep(self, dt_s: float) -> None:
+        if dt_s <= 0:
+            return
+        t = self._t + float(dt_s)
+        i = bisect.bisect_left(self._times, t)
+        near = [self._times[j] for j in (i - 1, i) if 0 <= j < len(self._times)]
+        snap = min(near, key=lambda x: abs(x - t), default=None)
+        if snap is not None and abs(snap - t) <= SNAP_S and snap > self._t:
+            t = snap
+        self._t = t
+
+    def advance_to(self, t: float) -> None:
+        self._t = max(self._t, float(t))
+
+
+class _Track:
+    """Events of one kind, sorted by time; nearest-in-time lookup, simultaneous ones in order."""
+
+    def __init__(self, events: list[dict[str, Any]]) -> None:
+        self.events = sorted(events, key=lambda e: e["t"])  # stable: recorded order within a time
+        self.times = [float(e["t"]) for e in self.events]
+        self.used = [False] * len(self.events)
+
+    def nearest(self, t: float, ok: Callable[[dict[str, Any]], bool] | None = None) -> int | None:
+        """Index of the nearest event accepted by ``ok`` (not yet marked used)."""
+        n = len(self.times)
+        if n == 0:
+            return None
+        i = bisect.bisect_left(self.times, t)
+        best: int | None = None
+        for j in range(i - 1, -1, -1):  # nearest acceptable on the left
+            if ok is None or ok(self.events[j]):
+                best = j
+                break
+        for j in range(i, n):  # … and on the right
+            if ok is None or ok(self.events[j]):
+                if best is None or abs(self.times[j] - t) < abs(self.times[best] - t) - TIE_S:
+                    best = j
+                break
+        if best is None:
+            return None
+        # among simultaneous acceptable events, the first not handed out yet (else the last)
+        t_best = self.times[best]
+        lo = bisect.bisect_left(self.times, t_best - TIE_S)
+        hi = bisect.bisect_right(self.times, t_best + TIE_S)
+        block = [j for j in range(lo, hi) if ok is None or ok(self.events[j])]
+        return next((j for j in block if not self.used[j]), block[-1])
+
+
+class ReplayFrames:
+    """The frames of a recording as a :class:`FrameSource` on a :class:`ReplayClock`."""
+
+    def __init__(self, replay: Replay) -> None:
+        self._r = replay
+        self._cache: dict[str, np.ndarray] = {}
+
+    @property
+    def image_size_px(self) -> tuple[int, int]:
+        return self._r.image_size_px
+
+    def _load(self, event: dict[str, Any]) -> Frame:
+        name = event["file"]
+        image = self._cache.get(name)
+        if image is None:
+            path = self._r.directory / name
+            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if image is None:
+                raise FrameError(f"recording {self._r.directory}: could not read {path}; is the recording "
+                                 "complete?")
+            if len(self._cache) > 8:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[name] = image
+        return Frame(image, float(event["timestamp_s"]), tuple(event["roi_px"]), int(event["index"]))
+
+    def _take(self, track: _Track, j: int) -> dict[str, Any]:
+        track.used[j] = True
+        event = track.events[j]
+        self._r.clock.advance_to(event["t"])
+        if event["kind"] == "frame_error":
+            raise FrameError(f"{event['message']} (recorded at t = {event['t']:.3f} s)")
+        return event
+
+    def grab(self) -> Frame:
+        track = self._r.tracks["grab"]
+        j = track.nearest(self._r.clock.now())
+        if j is None:
+            raise FrameError(f"recording {self._r.directory} has no full frames")
+        return self._load(self._take(track, j))
+
+    def grab_roi(self, x0: int, y0: int, w: int, h: int) -> Frame:
+        req = clip_roi_px(x0, y0, w, h, self.image_size_px)
+        request = [int(x0), int(y0), int(w), int(h)]
+
+        def holds(e: dict[str, Any]) -> bool:
+            if e["kind"] == "frame_error":
+                return e.get("request_px") == request
+            rx, ry, rw, rh = e["roi_px"]
+            return rx <= req[0] and ry <= req[1] and req[0] + req[2] <= rx + rw and req[1] + req[3] <= ry + rh
+
+        now = self._r.clock.now()
+        options = []
+        for name in ("roi", "grab"):
+            track = self._r.tracks[name]
+            j = track.nearest(now, holds if name == "roi" else (lambda e: e["kind"] == "frame"))
+            if j is not None:
+                options.append((abs(track.times[j] - now), name != "roi", track, j))
+        if not options:
+            raise FrameError(f"recording {self._r.directory} has no frame holding the region {tuple(req)}")
+        _, _, track, j = min(options, key=lambda o: (o[0], o[1]))
+        return crop_frame(self._load(self._take(track, j)), *req)
+
+
+class ReplayRods:
+    """The rods of a recording: recorded encoder readings; commands checked and logged only."""
+
+    def __init__(self, replay: Replay) -> None:
+        self._r = replay
+        self.commands: list[tuple[float, str, str | None, float | None]] = []  # (t, op, role, value)
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        return self._r.roles
+
+    def read_encoders(self) -> dict[str, float]:
+        track = self._r.tracks["encoders"]
+        j = track.nearest(self._r.clock.now())
+        if j is None:
+            raise ValueError(f"recording {self._r.directory} has no encoder readings (it was made without "
+                             "rods); calibration needs them")
+        track.used[j] = True
+        event = track.events[j]
+        self._r.clock.advance_to(event["t"])
+        return {r: float(event["counts"][r]) for r in self.roles}
+
+    def _log(self, op: str, role: str | None, value: float | None) -> None:
+        if role is not None and role not in self.roles:
+            raise ValueError(f"unknown rod {role!r}: the recording's rods are {', '.join(self.roles)}")
+        self.commands.append((self._r.clock.now(), op, role, None if value is None else float(value)))
+
+    def drive(self, role: str, velocity: float) -> None:
+        self._log("drive", role, velocity)
+
+    def move_to(self, role: str, counts: float) -> None:
+        self._log("move_to", role, counts)
+
+    def set_angle(self, role: str, angle_rad: float) -> None:
+        self._log("set_angle", role, angle_rad)
+
+    def stop(self) -> None:
+        self._log("stop", None, None)
+
+
+class Replay:
+    """A recording played back: ``.frames`` (FrameSource), ``.rods`` (Rods), ``.clock`` (Clock).
+
+    Raises
+    ------
+    FileNotFoundError, ValueError
+        Not a recording, or one of an unknown format version.
+    """
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+        meta_path, events_path = self.directory / "meta.json", self.directory / "events.jsonl"
+        if not meta_path.is_file() or not events_path.is_file():
+            raise FileNotFoundError(f"{self.directory} is not a foosworld recording (no meta.json and "
+                                    "events.jsonl); record one with foosworld.hardware.recording.Recorder")
+        self.meta: dict[str, Any] = json.loads(meta_path.read_text())
+        if self.meta.get("format") != FORMAT_NAME or self.meta.get("format_version") != FORMAT_VERSION:
+            raise ValueError(f"{meta_path}: format {self.meta.get('format')!r} version "
+                             f"{self.meta.get('format_version')!r}; this foosworld reads {FORMAT_NAME} "
+                             f"version {FORMAT_VERSION}")
+        self.events: list[dict[str, Any]] = []
+        for k, line in enumerate(events_path.read_text(encoding="utf-8").splitlines(), 1):
+            if not line.strip():
+                continue
+            try:
+                self.events.append(json.loads(line))
+            except json.JSONDecodeError:
+                if k == len(events_path.read_text(encoding="utf-8").splitlines()):
+                    break  # a session cut off mid-line: keep everything before
+                raise ValueError(f"{events_path}, line {k}: not valid JSON") from None
+        self.image_size_px: tuple[int, int] = tuple(self.meta["image_size_px"])  # type: ignore[assignment]
+        self.roles: tuple[str, ...] = tuple(self.meta["roles"])
+        by = lambda pred: [e for e in self.events if pred(e)]  # noqa: E731
+        self.tracks = {
+            "grab": _Track(by(lambda e: e["kind"] == "frame" or (e["kind"] == "frame_error"
+                                                                  and e.get("request") == "grab"))),
+            "roi": _Track(by(lambda e: e["kind"] == "roi" or (e["kind"] == "frame_error"
+                                                               and e.get("request") == "roi"))),
+            "encoders": _Track(by(lambda e: e["kind"] == "encoders")),
+        }
+        self.recorded_commands = [(e["t"], e["op"], e.get("role"), e.get("value"))
+                                  for e in self.events if e["kind"] == "command"]
+        t_start = self.meta.get("t_start")
+        if t_start is None:
+            t_start = self.events[0]["t"] if self.events else 0.0
+        self.clock = ReplayClock(float(t_start), [float(e["t"]) for e in self.events])
+        self.frames = ReplayFrames(self)
+        self.rods = ReplayRods(self)
