@@ -69,7 +69,9 @@ class _EventLog:
         self.ext = {"png": ".png", "jpeg": ".jpg", "jpg": ".jpg"}[image_format]
         self.params = (
             [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)] if self.ext == ".png"
-            else [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]
+            # full-resolution chroma: 4:2:0 subsampling smears the team colour at blob edges
+            else [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality),
+                  cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
         )
         (directory / "frames").mkdir(parents=True, exist_ok=True)
         self._file: TextIO = open(directory / "events.jsonl", "w", buffering=1, encoding="utf-8")  # noqa: SIM115

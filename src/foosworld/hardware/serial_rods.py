@@ -143,8 +143,12 @@ class SerialRods:
                     return buf.decode("ascii", errors="replace").strip() + "…(no end of line)"
                 return ""
 
-    def transact(self, line: str) -> str:
+    def transact(self, line: str, expect: tuple[str, ...] = ()) -> str:
         """Send one command line and return the driver's reply line.
+
+        Input waiting before the write can only be a reply that came too late for an
+        earlier command, so it is discarded. A reply that does not start with one of
+        ``expect`` (e.g. a late ``E …`` racing an ``M``) is set aside for one more line.
 
         Raises
         ------
@@ -152,10 +156,13 @@ class SerialRods:
             No complete reply within ``timeout_s`` (after ``retries`` re-sends).
         """
         with self._lock:
-            for attempt in range(self.retries + 1):
+            for _attempt in range(self.retries + 1):
                 try:
+                    self._discard_input()
                     self._ser.write((line + "\n").encode("ascii"))
                     reply = self._readline()
+                    if expect and reply and not reply.startswith(expect):
+                        reply = self._readline() or reply
                 except Exception as exc:  # pyserial: SerialException, SerialTimeoutException, OSError
                     self.consecutive_failures += 1
                     raise DeviceError(
@@ -187,7 +194,7 @@ class SerialRods:
             pass
 
     def _command(self, line: str) -> None:
-        reply = self.transact(line)
+        reply = self.transact(line, expect=("OK", "ERR"))
         if reply == "OK":
             return
         if reply.startswith("ERR"):
@@ -202,7 +209,7 @@ class SerialRods:
         self._discard_input()
         while True:
             try:
-                reply = self.transact("P")
+                reply = self.transact("P", expect=("P ", "ERR"))
                 break
             except DeviceError:
                 if time.monotonic() >= deadline:
@@ -250,7 +257,7 @@ class SerialRods:
         """Raw counts of every rod (held-back commands are sent first)."""
         with self._lock:
             self._limiter.flush()
-            reply = self.transact("E?")
+            reply = self.transact("E?", expect=("E ", "ERR"))
             parts = reply.split()
             n = len(self._roles)
             if reply.startswith("ERR"):
