@@ -1,0 +1,164 @@
+"""Recording and replay: format, replay semantics, and calibration live vs. from a recording."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from foosworld.hardware.recording import FORMAT_NAME, Recorder, Replay
+from foosworld.hardware.serial_rods import NoRods
+from foosworld.interfaces import Clock, Frame, FrameError, FrameSource, Rods
+
+
+class CountingSource:
+    """Frames whose pixel value is the sim time in centiseconds; fails on request."""
+
+    def __init__(self, clock: Clock, size=(40, 30)) -> None:
+        self.clock, self.size, self.fail, self.n = clock, size, False, 0
+
+    @property
+    def image_size_px(self) -> tuple[int, int]:
+        return self.size
+
+    def _image(self) -> np.ndarray:
+        img = np.zeros((self.size[1], self.size[0], 3), np.uint8)
+        img[:] = int(round(self.clock.now() * 100)) % 256
+        img[0, :, 2] = np.arange(self.size[0])  # a ramp, to check crops
+        return img
+
+    def grab(self) -> Frame:
+        if self.fail:
+            raise FrameError("camera unplugged")
+        self.n += 1
+        return Frame(self._image(), self.clock.now(), (0, 0, *self.size), self.n)
+
+    def grab_roi(self, x0: int, y0: int, w: int, h: int) -> Frame:
+        f = self.grab()
+        return Frame(f.image[y0:y0 + h, x0:x0 + w].copy(), f.timestamp_s, (x0, y0, w, h), f.index)
+
+
+class CountingRods(NoRods):
+    """Encoders that report the time in milliseconds."""
+
+    def __init__(self, clock: Clock) -> None:
+        super().__init__()
+        self.clock = clock
+
+    def read_encoders(self) -> dict[str, float]:
+        return dict.fromkeys(self.roles, round(self.clock.now() * 1000.0))
+
+
+def _session(tmp_path, clock, **kw):
+    src, rods = CountingSource(clock), CountingRods(clock)
+    rec = Recorder(tmp_path / "rec", src, rods, clock, **kw)
+    return rec, src
+
+
+def test_format_and_replay_semantics(tmp_path, clock):
+    rec, src = _session(tmp_path, clock)
+    with rec:
+        rec.frames.grab()                       # t = 0
+        rec.rods.read_encoders()
+        rec.rods.drive("keeper", -0.25)
+        clock.sleep(0.1)
+        rec.frames.grab_roi(5, 5, 10, 10)       # t = 0.1, an ROI only
+        rec.frames.grab()                       # t = 0.1, twice at one instant
+        rec.frames.grab()
+        clock.sleep(0.1)
+        rec.rods.read_encoders()                # t = 0.2
+        rec.rods.move_to("attack", 123.0)
+        src.fail = True
+        with pytest.raises(FrameError):
+            rec.frames.grab()
+        rec.rods.stop()
+    meta = json.loads((tmp_path / "rec" / "meta.json").read_text())
+    assert meta["format"] == FORMAT_NAME and meta["image_size_px"] == [40, 30]
+    assert meta["roles"] == ["keeper", "defence", "midfield", "attack"] and meta["t_end"] == pytest.approx(0.2)
+    assert meta["counts"] == {"frame": 3, "roi": 1, "encoders": 2, "command": 3, "frame_error": 1}
+    events = [json.loads(line) for line in (tmp_path / "rec" / "events.jsonl").read_text().splitlines()]
+    assert [e["kind"] for e in events][:3] == ["frame", "encoders", "command"]
+    assert events[3]["roi_px"] == [5, 5, 10, 10] and (tmp_path / "rec" / events[3]["file"]).is_file()
+
+    rp = Replay(tmp_path / "rec")
+    assert isinstance(rp.frames, FrameSource) and isinstance(rp.rods, Rods)
+    assert rp.frames.image_size_px == (40, 30) and rp.clock.now() == 0.0
+    f = rp.frames.grab()
+    assert f.timestamp_s == 0.0 and f.image[5, 5, 0] == 0
+    assert rp.rods.read_encoders()["keeper"] == 0.0
+    rp.rods.drive("keeper", -0.25)
+    rp.clock.sleep(0.1)
+    roi = rp.frames.grab_roi(6, 6, 4, 4)        # inside the recorded ROI
+    assert roi.roi_px == (6, 6, 4, 4) and roi.image[0, 0, 0] == 10
+    a, b = rp.frames.grab(), rp.frames.grab()    # simultaneous frames in recorded order
+    assert (a.index, b.index) == (3, 4)  # (the ROI was index 2)
+    c = rp.frames.grab_roi(30, 0, 20, 3)         # not in the ROI: cropped from a full frame, clipped
+    assert c.roi_px == (30, 0, 10, 3) and list(c.image[0, :, 2]) == list(range(30, 40))
+    rp.clock.sleep(0.04)                          # t = 0.14: the reading at 0.2 is nearer than 0.0
+    assert rp.rods.read_encoders()["keeper"] == 200.0
+    assert rp.clock.now() == pytest.approx(0.2)  # the call "took" until the recorded reading
+    with pytest.raises(FrameError, match=r"camera unplugged \(recorded at t = 0.200 s\)"):
+        rp.frames.grab()
+    with pytest.raises(ValueError, match="unknown rod"):
+        rp.rods.move_to("striker", 1.0)
+    assert [c[1:] for c in rp.recorded_commands] == [("drive", "keeper", -0.25), ("move_to", "attack", 123.0),
+                                                     ("stop", None, None)]
+    assert rp.rods.commands[0][1:] == ("drive", "keeper", -0.25)
+
+
+def test_recorder_refuses_a_used_folder_and_replay_checks_the_format(tmp_path, clock):
+    rec, _ = _session(tmp_path, clock, image_format="jpeg", jpeg_quality=80)
+    rec.frames.grab()
+    rec.close()
+    assert next((tmp_path / "rec" / "frames").iterdir()).suffix == ".jpg"
+    with pytest.raises(FileExistsError, match="not empty: choose a new folder"):
+        _session(tmp_path, clock)
+    _session(tmp_path, clock, overwrite=True)[0].close()
+    with pytest.raises(FileNotFoundError, match="not a foosworld recording"):
+        Replay(tmp_path)
+    meta = tmp_path / "rec" / "meta.json"
+    meta.write_text(json.dumps({**json.loads(meta.read_text()), "format_version": 99}))
+    with pytest.raises(ValueError, match="version 99; this foosworld reads foosworld-recording version 1"):
+        Replay(tmp_path / "rec")
+    with pytest.raises(ValueError, match="image_format"):
+        _session(tmp_path / "x", clock, image_format="gif")
+
+
+def test_a_missing_frame_file_is_a_frame_error(tmp_path, clock):
+    rec, _ = _session(tmp_path, clock)
+    with rec:
+        rec.frames.grab()
+    for p in (tmp_path / "rec" / "frames").iterdir():
+        p.unlink()
+    with pytest.raises(FrameError, match="could not read .*000000.png; is the recording complete"):
+        Replay(tmp_path / "rec").frames.grab()
+
+
+def test_calibration_live_and_from_its_recording_agree(tmp_path):
+    """Acceptance: calibrate a simulated table through the recorder, then from the replay."""
+    pytest.importorskip("mujoco")
+    from foosworld.calibration.pipeline import calibrate
+    from foosworld.sim.poses import reference_pose
+    from foosworld.sim.profiles import load_profile
+    from foosworld.sim.table import SimTable
+
+    profile = load_profile("eutaft")
+    sim = SimTable("eutaft", reference_pose(2, profile), seed=0)
+    try:
+        with Recorder(tmp_path / "session", sim.frames, sim.rods, sim.clock) as rec:
+            live = calibrate(rec.frames, rec.rods, rec.clock)
+    finally:
+        sim.close()
+    replay = Replay(tmp_path / "session")
+    again = calibrate(replay.frames, replay.rods, replay.clock)
+
+    a, b = live.world, again.world
+    assert b.camera.focal_px == pytest.approx(a.camera.focal_px, rel=0.01)
+    assert b.camera.lam == pytest.approx(a.camera.lam, rel=0.02)
+    ra, rb = a.ratios.as_dict(), b.ratios.as_dict()
+    assert max(abs(ra[k] - rb[k]) for k in ra) < 0.002
+    assert live.encoders.p_left == pytest.approx(again.encoders.p_left)
+    # the consumer asked the replay for the same things at the same times as the live table
+    assert [c[1:] for c in replay.rods.commands] == [c[1:] for c in replay.recorded_commands]
+    assert np.allclose([c[0] for c in replay.rods.commands], [c[0] for c in replay.recorded_commands])
