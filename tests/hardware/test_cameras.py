@@ -127,5 +127,7 @@ def test_open_camera_specs(folder, video, tmp_path):
 
 
 def test_missing_device_index_is_a_clear_error():
-    with pytest.raises(FrameError, match="could not open camera 57: is it connected and not used by another program"):
+    with pytest.raises(
+        FrameError, match="could not open camera 57: is it connected and not used by another program"
+    ):
         OpenCVCamera(57)

@@ -36,7 +36,7 @@ class CountingSource:
 
     def grab_roi(self, x0: int, y0: int, w: int, h: int) -> Frame:
         f = self.grab()
-        return Frame(f.image[y0:y0 + h, x0:x0 + w].copy(), f.timestamp_s, (x0, y0, w, h), f.index)
+        return Frame(f.image[y0 : y0 + h, x0 : x0 + w].copy(), f.timestamp_s, (x0, y0, w, h), f.index)
 
 
 class CountingRods(NoRods):
@@ -59,15 +59,15 @@ def _session(tmp_path, clock, **kw):
 def test_format_and_replay_semantics(tmp_path, clock):
     rec, src = _session(tmp_path, clock)
     with rec:
-        rec.frames.grab()                       # t = 0
+        rec.frames.grab()  # t = 0
         rec.rods.read_encoders()
         rec.rods.drive("keeper", -0.25)
         clock.sleep(0.1)
-        rec.frames.grab_roi(5, 5, 10, 10)       # t = 0.1, an ROI only
-        rec.frames.grab()                       # t = 0.1, twice at one instant
+        rec.frames.grab_roi(5, 5, 10, 10)  # t = 0.1, an ROI only
+        rec.frames.grab()  # t = 0.1, twice at one instant
         rec.frames.grab()
         clock.sleep(0.1)
-        rec.rods.read_encoders()                # t = 0.2
+        rec.rods.read_encoders()  # t = 0.2
         rec.rods.move_to("attack", 123.0)
         src.fail = True
         with pytest.raises(FrameError):
@@ -75,7 +75,9 @@ def test_format_and_replay_semantics(tmp_path, clock):
         rec.rods.stop()
     meta = json.loads((tmp_path / "rec" / "meta.json").read_text())
     assert meta["format"] == FORMAT_NAME and meta["image_size_px"] == [40, 30]
-    assert meta["roles"] == ["keeper", "defence", "midfield", "attack"] and meta["t_end"] == pytest.approx(0.2)
+    assert meta["roles"] == ["keeper", "defence", "midfield", "attack"] and meta["t_end"] == pytest.approx(
+        0.2
+    )
     assert meta["counts"] == {"frame": 3, "roi": 1, "encoders": 2, "command": 3, "frame_error": 1}
     events = [json.loads(line) for line in (tmp_path / "rec" / "events.jsonl").read_text().splitlines()]
     assert [e["kind"] for e in events][:3] == ["frame", "encoders", "command"]
@@ -89,21 +91,24 @@ def test_format_and_replay_semantics(tmp_path, clock):
     assert rp.rods.read_encoders()["keeper"] == 0.0
     rp.rods.drive("keeper", -0.25)
     rp.clock.sleep(0.1)
-    roi = rp.frames.grab_roi(6, 6, 4, 4)        # inside the recorded ROI
+    roi = rp.frames.grab_roi(6, 6, 4, 4)  # inside the recorded ROI
     assert roi.roi_px == (6, 6, 4, 4) and roi.image[0, 0, 0] == 10
-    a, b = rp.frames.grab(), rp.frames.grab()    # simultaneous frames in recorded order
+    a, b = rp.frames.grab(), rp.frames.grab()  # simultaneous frames in recorded order
     assert (a.index, b.index) == (3, 4)  # (the ROI was index 2)
-    c = rp.frames.grab_roi(30, 0, 20, 3)         # not in the ROI: cropped from a full frame, clipped
+    c = rp.frames.grab_roi(30, 0, 20, 3)  # not in the ROI: cropped from a full frame, clipped
     assert c.roi_px == (30, 0, 10, 3) and list(c.image[0, :, 2]) == list(range(30, 40))
-    rp.clock.sleep(0.04)                          # t = 0.14: the reading at 0.2 is nearer than 0.0
+    rp.clock.sleep(0.04)  # t = 0.14: the reading at 0.2 is nearer than 0.0
     assert rp.rods.read_encoders()["keeper"] == 200.0
     assert rp.clock.now() == pytest.approx(0.2)  # the call "took" until the recorded reading
     with pytest.raises(FrameError, match=r"camera unplugged \(recorded at t = 0.200 s\)"):
         rp.frames.grab()
     with pytest.raises(ValueError, match="unknown rod"):
         rp.rods.move_to("striker", 1.0)
-    assert [c[1:] for c in rp.recorded_commands] == [("drive", "keeper", -0.25), ("move_to", "attack", 123.0),
-                                                     ("stop", None, None)]
+    assert [c[1:] for c in rp.recorded_commands] == [
+        ("drive", "keeper", -0.25),
+        ("move_to", "attack", 123.0),
+        ("stop", None, None),
+    ]
     assert rp.rods.commands[0][1:] == ("drive", "keeper", -0.25)
 
 

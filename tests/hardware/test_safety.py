@@ -33,9 +33,13 @@ def test_ranges_are_clipped(clock):
     rods.set_counts_range(counts_range_from_walls({"attack": 4000.0}, {"attack": 100.0}))
     rods.move_to("attack", 1e9)
     rods.move_to("attack", -1e9)
-    assert _moves(inner) == [("drive", "keeper", -1.0), ("set_angle", "defence", -math.pi),
-                             ("move_to", "attack", 1e9), ("move_to", "attack", 4000.0),
-                             ("move_to", "attack", 100.0)]
+    assert _moves(inner) == [
+        ("drive", "keeper", -1.0),
+        ("set_angle", "defence", -math.pi),
+        ("move_to", "attack", 1e9),
+        ("move_to", "attack", 4000.0),
+        ("move_to", "attack", 100.0),
+    ]
     assert rods.limiter.n_clipped == 4
     with pytest.raises(ValueError, match="unknown rod 'goalie': this table's controlled rods are keeper"):
         rods.drive("goalie", 0.1)
@@ -64,8 +68,11 @@ def test_rate_limit_holds_back_and_coalesces(clock):
     rods.drive("keeper", 0.3)  # the same slide axis: replaces the held-back move
     rods.set_angle("keeper", 0.5)  # the angle axis is free
     rods.move_to("defence", 7.0)  # another rod is free
-    assert _moves(inner) == [("move_to", "keeper", 1.0), ("set_angle", "keeper", 0.5),
-                             ("move_to", "defence", 7.0)]
+    assert _moves(inner) == [
+        ("move_to", "keeper", 1.0),
+        ("set_angle", "keeper", 0.5),
+        ("move_to", "defence", 7.0),
+    ]
     assert rods.limiter.pending == {("keeper", "slide"): ("drive", 0.3)}
     clock.sleep(0.006)
     rods.flush()

@@ -78,8 +78,11 @@ def test_a_device_that_stops_answering_is_a_clear_error(device):
     rods = _open(device)
     rods.read_encoders()
     device.silent = True
-    with pytest.raises(DeviceError, match=rf"motor driver on {device.port} did not answer 'E\?' within 50 ms "
-                                          r"\(2 tries\): check the cable and the firmware"):
+    with pytest.raises(
+        DeviceError,
+        match=rf"motor driver on {device.port} did not answer 'E\?' within 50 ms "
+        r"\(2 tries\): check the cable and the firmware",
+    ):
         rods.read_encoders()
     with pytest.raises(DeviceError, match="did not answer 'V 0 500'"):
         rods.drive("keeper", 0.5)

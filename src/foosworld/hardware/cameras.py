@@ -129,8 +129,11 @@ class OpenCVCamera:
         self._size = (int(first.image.shape[1]), int(first.image.shape[0]))
         self._pending: Frame | None = first if self._is_file else None
         if size_px is not None and tuple(size_px) != self._size:
-            warnings.warn(f"{self.name} delivers {self._size[0]}×{self._size[1]} px, not the requested "
-                          f"{size_px[0]}×{size_px[1]}", stacklevel=2)
+            warnings.warn(
+                f"{self.name} delivers {self._size[0]}×{self._size[1]} px, not the requested "
+                f"{size_px[0]}×{size_px[1]}",
+                stacklevel=2,
+            )
 
     def _hint(self) -> str:
         if self._is_file:
@@ -233,10 +236,14 @@ class ImageFolderSource:
             raise FileNotFoundError(f"image folder {self.directory} does not exist")
         self.files = sorted(p for p in self.directory.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not self.files:
-            raise FileNotFoundError(f"image folder {self.directory} has no images ({', '.join(IMAGE_SUFFIXES)})")
+            raise FileNotFoundError(
+                f"image folder {self.directory} has no images ({', '.join(IMAGE_SUFFIXES)})"
+            )
         if fps <= 0:
             raise ValueError(f"fps must be positive, got {fps}")
-        stamp_file = next((self.directory / n for n in TIMESTAMP_FILES if (self.directory / n).is_file()), None)
+        stamp_file = next(
+            (self.directory / n for n in TIMESTAMP_FILES if (self.directory / n).is_file()), None
+        )
         names = [p.name for p in self.files]
         self.timestamps_s = (
             _read_timestamps(stamp_file, names) if stamp_file else [i / fps for i in range(len(self.files))]
@@ -269,8 +276,10 @@ class ImageFolderSource:
         self._next += 1
         image = self._load(i)
         if (image.shape[1], image.shape[0]) != self._size:
-            raise FrameError(f"image {self.files[i]} is {image.shape[1]}×{image.shape[0]} px, the first "
-                             f"image {self._size[0]}×{self._size[1]}: a folder must hold one camera's frames")
+            raise FrameError(
+                f"image {self.files[i]} is {image.shape[1]}×{image.shape[0]} px, the first "
+                f"image {self._size[0]}×{self._size[1]}: a folder must hold one camera's frames"
+            )
         return Frame(image, float(self.timestamps_s[i]), (0, 0, *self._size), i)
 
     def grab_roi(self, x0: int, y0: int, w: int, h: int) -> Frame:
@@ -300,8 +309,9 @@ class GenICamCamera:
         try:
             from harvesters.core import Harvester  # type: ignore[import-not-found]
         except ImportError:
-            raise FrameError("GenICam cameras need the optional 'harvesters' package: pip install harvesters") \
-                from None
+            raise FrameError(
+                "GenICam cameras need the optional 'harvesters' package: pip install harvesters"
+            ) from None
         if not Path(cti_path).is_file():
             raise FrameError(f"GenTL producer {cti_path} does not exist: give the vendor's .cti file")
         self._clock = clock or WallClock()
@@ -353,11 +363,16 @@ class GenICamCamera:
             raise FrameError(f"GenICam camera returned no frame: {exc}; is it still connected?") from exc
         t = self._clock.now()
         if fmt.startswith("Bayer"):
-            code = {"BayerRG8": cv2.COLOR_BayerRG2BGR, "BayerGR8": cv2.COLOR_BayerGR2BGR,
-                    "BayerBG8": cv2.COLOR_BayerBG2BGR, "BayerGB8": cv2.COLOR_BayerGB2BGR}.get(fmt)
+            code = {
+                "BayerRG8": cv2.COLOR_BayerRG2BGR,
+                "BayerGR8": cv2.COLOR_BayerGR2BGR,
+                "BayerBG8": cv2.COLOR_BayerBG2BGR,
+                "BayerGB8": cv2.COLOR_BayerGB2BGR,
+            }.get(fmt)
             if code is None:
-                raise FrameError(f"GenICam pixel format {fmt} is not supported: set PixelFormat to BayerRG8, "
-                                 "BGR8 or Mono8")
+                raise FrameError(
+                    f"GenICam pixel format {fmt} is not supported: set PixelFormat to BayerRG8, BGR8 or Mono8"
+                )
             image = cv2.cvtColor(image[..., 0], code)
         elif fmt.startswith("RGB"):
             image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
@@ -399,10 +414,12 @@ def open_camera(
     """
     s = spec.strip()
     if not s:
-        raise ValueError("empty camera spec: give a device index (0), a video file, an image folder, "
-                         "genicam:PATH.cti or a stream URL")
+        raise ValueError(
+            "empty camera spec: give a device index (0), a video file, an image folder, "
+            "genicam:PATH.cti or a stream URL"
+        )
     if s.lower().startswith("genicam:"):
-        rest = s[len("genicam:"):]
+        rest = s[len("genicam:") :]
         cti, _, serial = rest.partition("@") if "@" in rest else (rest, "", "")
         return GenICamCamera(cti, serial or None, clock=clock)
     if s.isdigit() or s.startswith(URL_SCHEMES) or s.startswith("/dev/") or " ! " in s:
@@ -410,11 +427,15 @@ def open_camera(
     path = Path(s)
     if path.is_dir():
         if (path / "events.jsonl").is_file() and (path / "meta.json").is_file():
-            raise ValueError(f"{path} is a foosworld recording, not a camera: replay it with --recording {path}")
+            raise ValueError(
+                f"{path} is a foosworld recording, not a camera: replay it with --recording {path}"
+            )
         return ImageFolderSource(path, fps=fps or 30.0)
     if path.is_file():
         if path.suffix.lower() in IMAGE_SUFFIXES:
             raise ValueError(f"camera {s} is a single image: put it in a folder and give the folder")
         return OpenCVCamera(s, size_px=size_px, fps=fps, clock=clock)
-    raise FileNotFoundError(f"camera {s!r}: no such file or folder; give a device index (0), a video file, "
-                            "an image folder, genicam:PATH.cti or a stream URL (rtsp://…)")
+    raise FileNotFoundError(
+        f"camera {s!r}: no such file or folder; give a device index (0), a video file, "
+        "an image folder, genicam:PATH.cti or a stream URL (rtsp://…)"
+    )

@@ -64,7 +64,9 @@ class FakeMotorDriver:
 
     def __post_init__(self) -> None:
         if not self.rods:
-            self.rods = [FakeRod(lo=-1000 * i, hi=3000 + 500 * i, position=1000.0) for i in range(self.n_rods)]
+            self.rods = [
+                FakeRod(lo=-1000 * i, hi=3000 + 500 * i, position=1000.0) for i in range(self.n_rods)
+            ]
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)  # no echo, no line editing: bytes as sent
         self.port = os.ttyname(self._slave)

@@ -62,16 +62,22 @@ def _software() -> str:
 class _EventLog:
     """The open events.jsonl and frames/ of a recording (thread-safe appends)."""
 
-    def __init__(self, directory: Path, clock: Clock, image_format: str, jpeg_quality: int,
-                 png_compression: int) -> None:
+    def __init__(
+        self, directory: Path, clock: Clock, image_format: str, jpeg_quality: int, png_compression: int
+    ) -> None:
         self.directory = directory
         self.clock = clock
         self.ext = {"png": ".png", "jpeg": ".jpg", "jpg": ".jpg"}[image_format]
         self.params = (
-            [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)] if self.ext == ".png"
+            [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)]
+            if self.ext == ".png"
             # full-resolution chroma: 4:2:0 subsampling smears the team colour at blob edges
-            else [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality),
-                  cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
+            else [
+                cv2.IMWRITE_JPEG_QUALITY,
+                int(jpeg_quality),
+                cv2.IMWRITE_JPEG_SAMPLING_FACTOR,
+                cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444,
+            ]
         )
         (directory / "frames").mkdir(parents=True, exist_ok=True)
         self._file: TextIO = open(directory / "events.jsonl", "w", buffering=1, encoding="utf-8")  # noqa: SIM115
@@ -92,8 +98,15 @@ class _EventLog:
         name = f"frames/{seq:06d}{self.ext}"
         if not cv2.imwrite(str(self.directory / name), frame.image, self.params):
             raise OSError(f"could not write {self.directory / name}: is the disk full?")
-        self.write(kind, seq=seq, index=int(frame.index), timestamp_s=float(frame.timestamp_s),
-                   roi_px=[int(v) for v in frame.roi_px], file=name, **extra)
+        self.write(
+            kind,
+            seq=seq,
+            index=int(frame.index),
+            timestamp_s=float(frame.timestamp_s),
+            roi_px=[int(v) for v in frame.roi_px],
+            file=name,
+            **extra,
+        )
 
     def close(self) -> None:
         with self._lock:
@@ -142,7 +155,9 @@ class RecordingRods:
     def roles(self) -> tuple[str, ...]:
         return tuple(self.inner.roles)
 
-    def _call(self, op: str, fn: Callable[[], Any], role: str | None = None, value: float | None = None) -> Any:
+    def _call(
+        self, op: str, fn: Callable[[], Any], role: str | None = None, value: float | None = None
+    ) -> Any:
         try:
             out = fn()
         except Exception as exc:
@@ -215,8 +230,10 @@ class Recorder:
             raise ValueError(f"jpeg_quality must be in 0..100, got {jpeg_quality}")
         if self.directory.exists() and any(self.directory.iterdir()):
             if not overwrite:
-                raise FileExistsError(f"recording folder {self.directory} is not empty: choose a new folder "
-                                      "or pass overwrite=True")
+                raise FileExistsError(
+                    f"recording folder {self.directory} is not empty: choose a new folder "
+                    "or pass overwrite=True"
+                )
             for name in ("frames", "events.jsonl", "meta.json"):
                 p = self.directory / name
                 shutil.rmtree(p) if p.is_dir() else p.unlink(missing_ok=True)
@@ -349,8 +366,9 @@ class ReplayFrames:
             path = self._r.directory / name
             image = cv2.imread(str(path), cv2.IMREAD_COLOR)
             if image is None:
-                raise FrameError(f"recording {self._r.directory}: could not read {path}; is the recording "
-                                 "complete?")
+                raise FrameError(
+                    f"recording {self._r.directory}: could not read {path}; is the recording complete?"
+                )
             if len(self._cache) > 8:
                 self._cache.pop(next(iter(self._cache)))
             self._cache[name] = image
@@ -409,8 +427,10 @@ class ReplayRods:
         track = self._r.tracks["encoders"]
         j = track.nearest(self._r.clock.now())
         if j is None:
-            raise ValueError(f"recording {self._r.directory} has no encoder readings (it was made without "
-                             "rods); calibration needs them")
+            raise ValueError(
+                f"recording {self._r.directory} has no encoder readings (it was made without "
+                "rods); calibration needs them"
+            )
         track.used[j] = True
         event = track.events[j]
         self._r.clock.advance_to(event["t"])
@@ -447,13 +467,17 @@ class Replay:
         self.directory = Path(directory)
         meta_path, events_path = self.directory / "meta.json", self.directory / "events.jsonl"
         if not meta_path.is_file() or not events_path.is_file():
-            raise FileNotFoundError(f"{self.directory} is not a foosworld recording (no meta.json and "
-                                    "events.jsonl); record one with foosworld.hardware.recording.Recorder")
+            raise FileNotFoundError(
+                f"{self.directory} is not a foosworld recording (no meta.json and "
+                "events.jsonl); record one with foosworld.hardware.recording.Recorder"
+            )
         self.meta: dict[str, Any] = json.loads(meta_path.read_text())
         if self.meta.get("format") != FORMAT_NAME or self.meta.get("format_version") != FORMAT_VERSION:
-            raise ValueError(f"{meta_path}: format {self.meta.get('format')!r} version "
-                             f"{self.meta.get('format_version')!r}; this foosworld reads {FORMAT_NAME} "
-                             f"version {FORMAT_VERSION}")
+            raise ValueError(
+                f"{meta_path}: format {self.meta.get('format')!r} version "
+                f"{self.meta.get('format_version')!r}; this foosworld reads {FORMAT_NAME} "
+                f"version {FORMAT_VERSION}"
+            )
         self.events: list[dict[str, Any]] = []
         for k, line in enumerate(events_path.read_text(encoding="utf-8").splitlines(), 1):
             if not line.strip():
@@ -468,14 +492,21 @@ class Replay:
         self.roles: tuple[str, ...] = tuple(self.meta["roles"])
         by = lambda pred: [e for e in self.events if pred(e)]  # noqa: E731
         self.tracks = {
-            "grab": _Track(by(lambda e: e["kind"] == "frame" or (e["kind"] == "frame_error"
-                                                                  and e.get("request") == "grab"))),
-            "roi": _Track(by(lambda e: e["kind"] == "roi" or (e["kind"] == "frame_error"
-                                                               and e.get("request") == "roi"))),
+            "grab": _Track(
+                by(
+                    lambda e: (
+                        e["kind"] == "frame" or (e["kind"] == "frame_error" and e.get("request") == "grab")
+                    )
+                )
+            ),
+            "roi": _Track(
+                by(lambda e: e["kind"] == "roi" or (e["kind"] == "frame_error" and e.get("request") == "roi"))
+            ),
             "encoders": _Track(by(lambda e: e["kind"] == "encoders")),
         }
-        self.recorded_commands = [(e["t"], e["op"], e.get("role"), e.get("value"))
-                                  for e in self.events if e["kind"] == "command"]
+        self.recorded_commands = [
+            (e["t"], e["op"], e.get("role"), e.get("value")) for e in self.events if e["kind"] == "command"
+        ]
         t_start = self.meta.get("t_start")
         if t_start is None:
             t_start = self.events[0]["t"] if self.events else 0.0

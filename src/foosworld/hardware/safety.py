@@ -47,8 +47,9 @@ class RodLimits:
 
     def __post_init__(self) -> None:
         if self.min_interval_s < 0 or not 0 < self.max_velocity <= 1 or self.max_angle_rad <= 0:
-            raise ValueError(f"invalid rod limits {self}: need min_interval_s ≥ 0, 0 < max_velocity ≤ 1, "
-                             "max_angle_rad > 0")
+            raise ValueError(
+                f"invalid rod limits {self}: need min_interval_s ≥ 0, 0 < max_velocity ≤ 1, max_angle_rad > 0"
+            )
 
 
 def counts_range_from_walls(
@@ -102,7 +103,9 @@ class CommandLimiter:
         for role, (lo, hi) in ranges.items():
             self._check_role(role)
             if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
-                raise ValueError(f"counts range of the {role} rod must be finite with min < max, got {(lo, hi)}")
+                raise ValueError(
+                    f"counts range of the {role} rod must be finite with min < max, got {(lo, hi)}"
+                )
             self.counts_range[role] = (float(lo), float(hi))
 
     def note_encoders(self, counts: Mapping[str, float]) -> None:
@@ -111,7 +114,9 @@ class CommandLimiter:
 
     def _check_role(self, role: str) -> None:
         if role not in self.roles:
-            raise ValueError(f"unknown rod {role!r}: this table's controlled rods are {', '.join(self.roles)}")
+            raise ValueError(
+                f"unknown rod {role!r}: this table's controlled rods are {', '.join(self.roles)}"
+            )
 
     def limit(self, kind: str, role: str, value: float) -> float:
         """The command's value clipped to the limits (ValueError for NaN or an unknown rod/kind)."""
@@ -228,8 +233,11 @@ class Watchdog:
                 self.tripped = True
                 self.n_trips += 1
         if late:
-            log.warning("watchdog: no kick for %.0f ms (limit %.0f ms): stopping every rod",
-                        1000 * (now - self._last_kick), 1000 * self.timeout_s)
+            log.warning(
+                "watchdog: no kick for %.0f ms (limit %.0f ms): stopping every rod",
+                1000 * (now - self._last_kick),
+                1000 * self.timeout_s,
+            )
             self._rods._stop_inner()
         return self.tripped
 
@@ -378,4 +386,6 @@ class SafeRods:
         except Exception:
             if exc is None:
                 raise
-            log.exception("could not stop the rods while handling %s", exc_type.__name__ if exc_type else "exit")
+            log.exception(
+                "could not stop the rods while handling %s", exc_type.__name__ if exc_type else "exit"
+            )

@@ -117,7 +117,9 @@ class SerialRods:
             except ImportError:
                 raise DeviceError("serial motor drivers need pyserial: pip install pyserial") from None
             try:
-                self._ser = serial.Serial(port, baudrate, timeout=self.timeout_s, write_timeout=self.timeout_s)
+                self._ser = serial.Serial(
+                    port, baudrate, timeout=self.timeout_s, write_timeout=self.timeout_s
+                )
             except (serial.SerialException, OSError) as exc:
                 raise DeviceError(
                     f"could not open the motor driver port {port}: {exc}; is it plugged in, and may you use "
@@ -166,8 +168,7 @@ class SerialRods:
                 except Exception as exc:  # pyserial: SerialException, SerialTimeoutException, OSError
                     self.consecutive_failures += 1
                     raise DeviceError(
-                        f"motor driver on {self.port} failed while sending {line!r}: {exc}; "
-                        "was it unplugged?"
+                        f"motor driver on {self.port} failed while sending {line!r}: {exc}; was it unplugged?"
                     ) from exc
                 if reply and not reply.endswith("(no end of line)"):
                     self.consecutive_failures = 0
@@ -178,8 +179,10 @@ class SerialRods:
                 self._discard_input()
                 if reply:  # garbage that never ended: do not retry into a confused device
                     self.consecutive_failures += 1
-                    raise DeviceError(f"motor driver on {self.port} answered {line!r} with {reply!r}: a reply "
-                                      "must be one line ending in a newline; check the baud rate and firmware")
+                    raise DeviceError(
+                        f"motor driver on {self.port} answered {line!r} with {reply!r}: a reply "
+                        "must be one line ending in a newline; check the baud rate and firmware"
+                    )
             self.consecutive_failures += 1
             tries = f" ({self.retries + 1} tries)" if self.retries else ""
             raise DeviceError(
@@ -200,9 +203,11 @@ class SerialRods:
         if reply.startswith("ERR"):
             reason = reply[3:].strip() or "no reason given"
             raise DeviceError(f"motor driver on {self.port} refused {line!r}: {reason}")
-        raise DeviceError(f"motor driver on {self.port} answered {line!r} with {reply!r}; expected 'OK' or "
-                          "'ERR <reason>' (is another program talking to it, or is the firmware another "
-                          "protocol?)")
+        raise DeviceError(
+            f"motor driver on {self.port} answered {line!r} with {reply!r}; expected 'OK' or "
+            "'ERR <reason>' (is another program talking to it, or is the firmware another "
+            "protocol?)"
+        )
 
     def _handshake(self, connect_timeout_s: float) -> str:
         deadline = time.monotonic() + connect_timeout_s
@@ -220,20 +225,28 @@ class SerialRods:
                     ) from None
         parts = reply.split()
         if len(parts) < 3 or parts[0] != "P" or parts[1] != PROTOCOL_NAME:
-            raise DeviceError(f"the device on {self.port} answered 'P' with {reply!r}, not "
-                              f"'P {PROTOCOL_NAME} {PROTOCOL_VERSION} <n_rods>': is it a foosworld motor driver?")
+            raise DeviceError(
+                f"the device on {self.port} answered 'P' with {reply!r}, not "
+                f"'P {PROTOCOL_NAME} {PROTOCOL_VERSION} <n_rods>': is it a foosworld motor driver?"
+            )
         if parts[2] != str(PROTOCOL_VERSION):
-            raise DeviceError(f"motor driver on {self.port} speaks foosworld protocol {parts[2]}; this foosworld "
-                              f"speaks {PROTOCOL_VERSION}: update the firmware or foosworld")
+            raise DeviceError(
+                f"motor driver on {self.port} speaks foosworld protocol {parts[2]}; this foosworld "
+                f"speaks {PROTOCOL_VERSION}: update the firmware or foosworld"
+            )
         if len(parts) >= 4:
             try:
                 n = int(parts[3])
             except ValueError:
-                raise DeviceError(f"motor driver on {self.port} gave rod count {parts[3]!r} in {reply!r}") from None
+                raise DeviceError(
+                    f"motor driver on {self.port} gave rod count {parts[3]!r} in {reply!r}"
+                ) from None
             if n < len(self._roles):
-                raise DeviceError(f"motor driver on {self.port} drives {n} rods but {len(self._roles)} are "
-                                  f"configured ({', '.join(self._roles)}): configure fewer roles or fix the "
-                                  "firmware")
+                raise DeviceError(
+                    f"motor driver on {self.port} drives {n} rods but {len(self._roles)} are "
+                    f"configured ({', '.join(self._roles)}): configure fewer roles or fix the "
+                    "firmware"
+                )
         return reply
 
     def _send_command(self, kind: str, role: str, value: float) -> None:
@@ -261,15 +274,20 @@ class SerialRods:
             parts = reply.split()
             n = len(self._roles)
             if reply.startswith("ERR"):
-                raise DeviceError(f"motor driver on {self.port} could not read the encoders: {reply[3:].strip()}")
+                raise DeviceError(
+                    f"motor driver on {self.port} could not read the encoders: {reply[3:].strip()}"
+                )
             if len(parts) < n + 1 or parts[0] != "E":
-                raise DeviceError(f"motor driver on {self.port} answered 'E?' with {reply!r}; expected "
-                                  f"'E' and {n} encoder counts")
+                raise DeviceError(
+                    f"motor driver on {self.port} answered 'E?' with {reply!r}; expected "
+                    f"'E' and {n} encoder counts"
+                )
             try:
                 values = [float(p) for p in parts[1 : n + 1]]
             except ValueError:
-                raise DeviceError(f"motor driver on {self.port} answered 'E?' with {reply!r}: the counts must "
-                                  "be numbers") from None
+                raise DeviceError(
+                    f"motor driver on {self.port} answered 'E?' with {reply!r}: the counts must be numbers"
+                ) from None
             if not all(math.isfinite(v) for v in values):
                 raise DeviceError(f"motor driver on {self.port} reported non-finite encoder counts {reply!r}")
             counts = dict(zip(self._roles, values, strict=True))
@@ -341,7 +359,9 @@ class NoRods:
 
     def _check(self, role: str) -> None:
         if role not in self._roles:
-            raise ValueError(f"unknown rod {role!r}: this table's controlled rods are {', '.join(self._roles)}")
+            raise ValueError(
+                f"unknown rod {role!r}: this table's controlled rods are {', '.join(self._roles)}"
+            )
 
     def read_encoders(self) -> dict[str, float]:
         return dict(self._counts)
@@ -374,13 +394,17 @@ def open_rods(
     if s.lower() == "none":
         return NoRods(roles)
     if s.lower().startswith("serial:"):
-        rest = s[len("serial:"):]
+        rest = s[len("serial:") :]
         port, _, baud = rest.rpartition("@") if "@" in rest else (rest, "", "")
         if not port:
             raise ValueError(f"--rods {spec!r}: give the port, e.g. serial:/dev/ttyUSB0")
         try:
             baudrate = int(baud) if baud else 115200
         except ValueError:
-            raise ValueError(f"--rods {spec!r}: baud rate {baud!r} is not a number (serial:PORT@115200)") from None
+            raise ValueError(
+                f"--rods {spec!r}: baud rate {baud!r} is not a number (serial:PORT@115200)"
+            ) from None
         return SerialRods(port, baudrate, roles=roles, timeout_s=timeout_s, clock=clock)
-    raise ValueError(f"--rods {spec!r}: use 'none' (no motors) or 'serial:PORT[@BAUD]', e.g. serial:/dev/ttyUSB0")
+    raise ValueError(
+        f"--rods {spec!r}: use 'none' (no motors) or 'serial:PORT[@BAUD]', e.g. serial:/dev/ttyUSB0"
+    )
