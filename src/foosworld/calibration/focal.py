@@ -190,7 +190,7 @@ def estimate_focal(
     elif one_edge and not (np.any(usable) and f_std / f_px <= rel_std_max):
         axis = "X (across the rods)" if np.all(flat[:, 0]) else "Y (along the rods)"
         reason = (
-            f"camera tilted only about an axis parallel to the table's {axis} edge: that "
+            f"camera perpendicular, or tilted only about an axis parallel to the table's {axis} edge: that "
             "vanishing point is at infinity, so eq. 7 no longer depends on f; give a known "
             "focal length, or add off-plane features (calibration.refine)"
         )

@@ -21,6 +21,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
+import cv2
 import numpy as np
 
 from foosworld.calibration.distortion import DistortionEstimate, estimate_distortion
@@ -31,11 +32,12 @@ from foosworld.calibration.refine import MenObservations, RefineResult, RefineSe
 from foosworld.calibration.sightings import centred_keeper, fit_sightings
 from foosworld.camera import Camera, undistort_px
 from foosworld.errors import CalibrationError
-from foosworld.interfaces import Clock, FrameSource, Rods
+from foosworld.interfaces import Clock, Frame, FrameSource, Rods
 from foosworld.topology import DEFAULT_LAYOUT, ROLE_KEYS, Layout, TableLayoutError, TopologyRatios
 from foosworld.vision.blobs import detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen, y_directions_from_sweep
+from foosworld.vision.tracking import FoosmenTracker
 from foosworld.world import BLOB_DEPTH_OF_D_R, WorldModel, default_blob_depth
 
 Progress = Callable[[str], None]
@@ -55,7 +57,7 @@ class CalibrationSettings:
     distortion_frames: int = 2  # sweep frames added to L and R; each costs ~0.4 s of arc fitting
     settle_timeout_s: float = 3.0
     capture_period_s: float = 0.08  # frames grabbed during the sweep, for motion
-    noise_px: float = 0.3  # detection noise assumed for the focal-length uncertainty
+    noise_px: float = 0.3  # least detection noise assumed for the focal-length uncertainty
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,7 @@ class Observation:
 
     alpha: float
     uv_px: np.ndarray  # (11, 2) distorted, METHOD §3 order
-    identification: FoosmenIdentification
+    identification: FoosmenIdentification | None  # None: found by tracking from other positions
 
 
 @dataclass(frozen=True)
@@ -143,7 +145,9 @@ def _team_colour(background: np.ndarray, sweep: Sequence[np.ndarray], layout: La
     """The team colour: the one colour that moved as 11 blobs during the sweep (METHOD §5)."""
     from foosworld.vision.motion import identify_team_by_motion
 
-    return identify_team_by_motion([background, *sweep], expected_count=layout.n_controlled_men).colour
+    return identify_team_by_motion(
+        [background, *sweep], expected_count=layout.n_controlled_men, need_candidates=False
+    ).colour
 
 
 def calibrate(
@@ -187,14 +191,22 @@ def calibrate(
         else:
             colour = _team_colour(background, sweep_frames, layout)
 
+        # Team-coloured things that never moved (a wooden wall the colour of the team)
+        # are not foosmen: blank them out before looking for foosmen by colour.
+        static = _static_colour_mask(colour, sweep_frames)
+
     # 2. the rods at L, R and between; foosmen by colour + invariants -------------------
     images: dict[float, list[np.ndarray]] = {}
+    raw: dict[float, np.ndarray] = {}  # unblanked, for the lens: blanking would add edges
     for a in cfg.alphas:
         targets = {r: encoders.counts(r, a) for r in rods.roles}
         for r, c in targets.items():
             rods.move_to(r, c)
         _wait_settled(rods, clock, targets, cfg.settle_timeout_s)
-        images[a] = [frames.grab().image for _ in range(cfg.frames_per_position)]
+        raw[a] = frames.grab().image
+        images[a] = [_blank(raw[a], static)] + [
+            _blank(frames.grab().image, static) for _ in range(cfg.frames_per_position - 1)
+        ]
     if 0.0 not in images or 1.0 not in images:
         raise CalibrationError("calibration needs the L (α = 0) and R (α = 1) positions in settings.alphas")
 
@@ -202,7 +214,7 @@ def calibrate(
     say("distortion: fitting circles to the curved images of straight edges (eq. 6)")
     with watch:
         pick = np.linspace(0, len(sweep_frames) - 1, min(len(sweep_frames), cfg.distortion_frames))
-        lam_frames = [images[0.0][0], images[1.0][0]] + [sweep_frames[int(i)] for i in pick]
+        lam_frames = [raw[0.0], raw[1.0]] + [sweep_frames[int(i)] for i in pick]
         distortion = estimate_distortion(lam_frames, tuple(pp))
         lam = distortion.lam
 
@@ -210,15 +222,10 @@ def calibrate(
             return undistort_px(uv, lam, pp)
 
         say("identification: matching foosmen to rods by collinearity and cross-ratios (METHOD §5)")
-        idents: dict[float, FoosmenIdentification] = {}
-        areas: dict[float, np.ndarray] = {}
-        for a, imgs in images.items():
-            idents[a], areas[a] = _identify(imgs[0], colour, undistort, layout, f"α = {a:g}")
-        ydirs = y_directions_from_sweep(idents[0.0], idents[1.0])
-        idents = {a: ident.with_y_direction(ydirs) for a, ident in idents.items()}
-        obs = tuple(Observation(a, idents[a].uv_px, idents[a]) for a in cfg.alphas)
-        hidden = _partly_hidden(np.stack([areas[a][idents[a].candidate_index] for a in cfg.alphas]))
-        uv_und = np.stack([undistort(o.uv_px) for o in obs])
+        uv_all, area_all, idents = _find_foosmen(images, colour, undistort, layout)
+        obs = tuple(Observation(a, uv_all[i], idents.get(a)) for i, a in enumerate(cfg.alphas))
+        hidden = ~np.all(np.isfinite(uv_all), axis=-1) | _partly_hidden(area_all)
+        uv_und = undistort(uv_all)
         notes: list[str] = []
         if hidden.any():
             notes.append(f"{int(hidden.sum())} partly hidden foosman sightings (at a wall, behind a rod) "
@@ -234,7 +241,10 @@ def calibrate(
         i_L, i_R = cfg.alphas.index(0.0), cfg.alphas.index(1.0)
         uv_L = np.where(hidden[i_L][:, None], fit.uv_L_px, uv_und[i_L])
         uv_R = np.where(hidden[i_R][:, None], fit.uv_R_px, uv_und[i_R])
-        focal = estimate_focal(uv_L, uv_R, tuple(pp), layout=layout, noise_px=cfg.noise_px,
+        # The detection noise is measured, not assumed: the homography residual of the
+        # sightings bounds it from below by what the images actually show.
+        noise_px = cfg.noise_px
+        focal = estimate_focal(uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px,
                                known_focal_px=cfg.focal_px)
         if cfg.focal_px is not None:
             f_px, focal_used = float(cfg.focal_px), "known"
@@ -262,7 +272,7 @@ def calibrate(
         say("extrinsics by SQPnP on every observation")
         cam0 = Camera(f_px, (float(pp[0]), float(pp[1])), lam, image_size_px=(W, H))
         world0 = WorldModel(cam0, ratios, ball_radius_dw=_ball_radius_guess(idents, ratios, cam0, colour,
-                                                                            images[0.0][0]),
+                                                                            images[0.5 if 0.5 in images else 0.0][0]),
                             layout=layout, encoders=encoders, focal_observable=focal.focal_observable,
                             blob_depth_dw=default_blob_depth(ratios))
         xyz = np.vstack([world0.foosmen_xyz(dict.fromkeys(rods.roles, o.alpha)) for o in obs])
@@ -308,6 +318,79 @@ def calibrate(
     say(f"done: reprojection {rms:.2f} px over {int(seen.sum())} foosman sightings")
     return CalibrationResult(world, encoders, colour, distortion, focal, focal_used, pose, refined, obs,
                              watch.total, time.perf_counter() - t_start, tuple(notes))
+
+
+def _static_colour_mask(colour: ColourModel, sweep: Sequence[np.ndarray], frac: float = 0.95) -> np.ndarray:
+    """Pixels (H, W) bool that show the team colour in nearly every frame of the sweep.
+
+    Every foosman moves during the sweep, so no foosman pixel stays team-coloured
+    throughout; what does is scenery (walls, stickers, a team-coloured table edge).
+    """
+    count = np.zeros(sweep[0].shape[:2], np.uint16)
+    for img in sweep:
+        count += colour.mask(img) > 0
+    static = (count >= frac * len(sweep)).astype(np.uint8)
+    return cv2.dilate(static, np.ones((5, 5), np.uint8)) > 0
+
+
+def _blank(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    if not mask.any():
+        return image
+    out = image.copy()
+    out[mask] = 0
+    return out
+
+
+def _find_foosmen(
+    images: dict[float, list[np.ndarray]],
+    colour: ColourModel,
+    undistort: Callable[[np.ndarray], np.ndarray],
+    layout: Layout,
+) -> tuple[np.ndarray, np.ndarray, dict[float, FoosmenIdentification]]:
+    """The controlled foosmen at every rod position, in METHOD §3 order.
+
+    Identification by invariants runs on every image; where it fails (a foosman merged
+    with a wall in the picture, one hidden by a hand) the foosmen are predicted from the
+    positions where it worked and looked for by colour near there. Returns pixels
+    (M, 11, 2) with NaN where a foosman was not found, blob areas (M, 11), and the
+    identifications that succeeded.
+    """
+    alphas = list(images)
+    idents: dict[float, FoosmenIdentification] = {}
+    areas: dict[float, np.ndarray] = {}
+    failures: dict[float, TableLayoutError] = {}
+    for a in alphas:
+        try:
+            idents[a], area = _identify(images[a][0], colour, undistort, layout, f"α = {a:g}")
+            areas[a] = area
+        except TableLayoutError as exc:
+            failures[a] = exc
+    ok = sorted(idents)
+    if len(ok) < 2 or ok[-1] - ok[0] < 0.3:
+        worst = failures.get(0.5) or next(iter(failures.values()))
+        raise TableLayoutError(f"{worst} (the foosmen were identified at only {len(ok)} of "
+                               f"{len(alphas)} rod positions)") from worst
+    # α increases towards +Y: orders each rod's men (the mirror ambiguity, METHOD §5)
+    ydirs = y_directions_from_sweep(idents[ok[0]], idents[ok[-1]])
+    idents = {a: ident.with_y_direction(ydirs) for a, ident in idents.items()}
+    n = layout.n_controlled_men
+    uv = np.full((len(alphas), n, 2), np.nan)
+    area = np.full((len(alphas), n), np.nan)
+    known_a = np.array(ok)
+    known_uv = np.stack([idents[a].uv_px for a in ok])
+    for i, a in enumerate(alphas):
+        if a in idents:
+            uv[i] = idents[a].uv_px
+            area[i] = areas[a][idents[a].candidate_index]
+            continue
+        # predict every foosman by interpolating (or extrapolating) its track in α
+        j = int(np.clip(np.searchsorted(known_a, a), 1, len(known_a) - 1))
+        w = (a - known_a[j - 1]) / (known_a[j] - known_a[j - 1])
+        pred = (1 - w) * known_uv[j - 1] + w * known_uv[j]
+        tracker = FoosmenTracker(colour, pred)
+        res = tracker.update(Frame(images[a][0], 0.0, (0, 0, *images[a][0].shape[1::-1])), pred)
+        uv[i], area[i] = res.uv_px, res.area_px
+    return uv, area, idents
 
 
 def _keeper_row(layout: Layout) -> int | None:
@@ -368,7 +451,7 @@ def _ball_radius_guess(idents: dict[float, FoosmenIdentification], ratios: Topol
         return 0.02
     w_px = float(np.median(np.minimum(blobs.bbox_px[:, 2], blobs.bbox_px[:, 3])))
     # pixels per d_w along a rod, from the midfield: 4 spacings between its outer men
-    mid = idents[0.0].rods.get("midfield")
+    mid = (idents.get(0.5) or next(iter(idents.values()))).rods.get("midfield")
     if mid is None or len(mid.uv_px) < 2:
         return 0.02
     und = cam.undistort(mid.uv_px)

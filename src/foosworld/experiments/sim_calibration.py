@@ -78,7 +78,7 @@ def run(
         sim.close()
     out = {
         "table": profile.name,
-        "pose": pose if camera is None else None,
+        "pose": pose,
         "light": light,
         "seed": seed,
         "estimate": result.estimate_dict(),

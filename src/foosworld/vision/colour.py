@@ -23,6 +23,9 @@ HUE_PERIOD = 180.0
 ACHROMATIC_SAT = 45.0
 """Median saturation below which a colour is treated as achromatic (hue meaningless)."""
 
+MIN_CHROMATIC_VALUE = 16.0
+"""Darkest value (0-255) whose hue still means something: deep shadow on a coloured foosman."""
+
 
 def hue_difference(h1: np.ndarray | float, h2: np.ndarray | float) -> np.ndarray:
     """Signed circular difference ``h1 − h2`` in OpenCV hue units, in ``[−90, 90)``."""
@@ -63,7 +66,7 @@ class ColourModel:
         hue_scale: float = 1.5,
         min_hue_spread: float = 7.0,
         max_hue_spread: float = 20.0,
-        val_slack: float = 0.45,
+        val_slack: float = 0.8,
     ) -> ColourModel:
         """Learn a model from example pixels with robust statistics.
 
@@ -100,7 +103,7 @@ class ColourModel:
         spread = hue_scale * float(np.percentile(dev, 90)) + hue_margin
         spread = float(np.clip(spread, min_hue_spread, max_hue_spread))
         s_lo = max(ACHROMATIC_SAT * 0.6, 0.6 * float(np.percentile(s, 5)))
-        return cls(mean, spread, (s_lo, 255.0), (max(v_lo, 20.0), v_hi))
+        return cls(mean, spread, (s_lo, 255.0), (max(v_lo, MIN_CHROMATIC_VALUE), v_hi))
 
     @classmethod
     def from_hex(cls, color: str, *, hue_spread: float = 10.0) -> ColourModel:

@@ -77,6 +77,7 @@ def identify_team_by_motion(
     min_moving_fraction: float = 2e-4,
     max_clusters: int = 6,
     seed: int = 0,
+    need_candidates: bool = True,
 ) -> MotionIdentification:
     """Learn the team colour from frames of the encoder-calibration sweep (METHOD §5).
 
@@ -87,6 +88,8 @@ def identify_team_by_motion(
     work_width_px : images are reduced to this width for background and clustering.
     diff_threshold : colour difference (0–255) that counts as motion.
     seed : seeds OpenCV's k-means, so the same frames give the same model.
+    need_candidates : raise when no frame shows all the team's blobs whole; with False
+        the colour is returned all the same, with empty ``blobs`` (``frame_index`` −1).
 
     Raises
     ------
@@ -177,7 +180,7 @@ def identify_team_by_motion(
         uniformity = float(a.min() / a.max())
         if uniformity > best_uniformity:
             ref, blobs, best_uniformity = int(i), cand, uniformity
-    if ref < 0:
+    if ref < 0 and need_candidates:
         raise CalibrationError(
             f"the team colour moved as {expected_count} blobs, but no frame shows them whole; "
             "is something covering the foosmen?"

@@ -1,0 +1,99 @@
+"""``foosworld calibrate``: from a cold start to a complete world model (METHOD §7, part 1)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+NAME = "calibrate"
+HELP = "work out camera and table geometry from the invariants (no checkerboard)"
+DESCRIPTION = """\
+Calibrate a table from scratch: drive every rod wall to wall (encoders, eq. 2), find the
+foosmen by their motion and the projective invariants, then estimate the lens distortion
+(eq. 6), focal length (eq. 7-9), topology ratios (eq. 10-14), table length (eq. 16) and the
+camera pose (SQPnP). Nothing is measured by hand.
+
+On the simulator (--sim) the estimate is compared with the ground truth afterwards;
+the calibration itself never sees it. Examples:
+
+  foosworld calibrate --sim --table eutaft --pose 2
+  foosworld calibrate --sim --table b --pose 4 --light dim --seed 3 --json
+  foosworld calibrate --sim --pose 3 --known-focal-px 1152
+
+Note: --focal-px sets the *simulated* camera's focal length; --known-focal-px tells
+the calibration a focal length it may assume (as from a lens data sheet).
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from foosworld.sim.options import add_scene_arguments
+
+    src = parser.add_argument_group("source")
+    src.add_argument("--sim", action="store_true", help="calibrate the built-in simulator")
+    add_scene_arguments(parser)
+    cal = parser.add_argument_group("calibration")
+    cal.add_argument("--known-focal-px", type=float, default=None,
+                     help="assume this focal length instead of estimating it")
+    cal.add_argument("--team-color", default="auto", metavar="auto|#RRGGBB",
+                     help="colour of the controlled team (default: learn it from the rods' motion)")
+    cal.add_argument("--refine", action="store_true",
+                     help="add a joint least-squares refinement over every rod position")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+
+
+def _row(name: str, est: float | None, true: float | None, fmt: str) -> str:
+    e = "—" if est is None else format(est, fmt)
+    t = "—" if true is None else format(true, fmt)
+    d = "" if est is None or true is None else format(est - true, "+" + fmt)
+    return f"  {name:<18} {e:>12} {t:>12} {d:>12}"
+
+
+def print_table(r: dict) -> None:
+    est, tru, err = r["estimate"], r["truth"], r["error"]
+    print(f"\n{'':<20} {'estimate':>12} {'truth':>12} {'difference':>12}")
+    print(_row("focal length (px)", est["focal_px"], tru["focal_px"], ".1f"))
+    if not est["focal_observable"]:
+        print(f"  (!) focal length not observable: {est['focal_reason']}")
+    print(_row("lambda (1e-9/px²)", est["lambda"] * 1e9, tru["lambda"] * 1e9, ".1f"))
+    for k, v in est["ratios"].items():
+        print(_row(f"{k} / d_w", v, tru["ratios"][k], ".4f"))
+    print(f"\n  focal {err['focal_rel']:+.2%}, λ {err['lambda_rel']:+.2%}, worst ratio "
+          f"{err['ratios_max_abs']:.4f} d_w, d_l {err['d_l_rel']:+.2%}, reprojection "
+          f"{err['reprojection_px']:.2f} px, camera position {err['camera_position_cm']:.1f} cm")
+    print(f"  compute {r['timing_s']['compute']:.2f} s (total {r['timing_s']['total']:.2f} s, "
+          "including the simulator's rendering)")
+    for note in r["notes"]:
+        print(f"  note: {note}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from foosworld.calibration.pipeline import CalibrationSettings
+    from foosworld.experiments.sim_calibration import run as run_sim
+    from foosworld.sim.options import camera_from_args
+    from foosworld.sim.profiles import load_profile
+
+    if not args.sim:
+        raise ValueError("say where the frames come from: --sim (the simulator)")
+    if args.known_focal_px is not None and not args.known_focal_px > 0:
+        raise ValueError(f"--known-focal-px must be positive, got {args.known_focal_px}")
+    colour = None if args.team_color == "auto" else args.team_color
+    profile = load_profile(args.table)
+    camera = camera_from_args(args, profile)
+    settings = CalibrationSettings(layout=profile.layout, refine=args.refine)
+    t0 = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        if not args.json:
+            print(f"[{time.perf_counter() - t0:5.1f} s] {msg}", flush=True)
+
+    result = run_sim(profile, camera, pose=args.pose, light=args.light, seed=args.seed,
+                     focal_px=args.known_focal_px, team_colour=colour, settings=settings,
+                     progress=progress)
+    if args.json:
+        json.dump(result, sys.stdout, indent=1)
+        print()
+    else:
+        print_table(result)
+    return 0
