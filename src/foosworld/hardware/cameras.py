@@ -117,6 +117,9 @@ class OpenCVCamera:
             self._cap = cv2.VideoCapture(src)
         if not self._cap.isOpened():
             raise FrameError(f"could not open {self.name}: {self._hint()}")
+        if not self._is_file:
+            # keep at most one frame queued, so grab() returns the newest, not one 4 frames old
+            self._cap.set(cv2.CAP_PROP_BUFFERSIZE, 1.0)
         if size_px is not None:
             self._cap.set(cv2.CAP_PROP_FRAME_WIDTH, float(size_px[0]))
             self._cap.set(cv2.CAP_PROP_FRAME_HEIGHT, float(size_px[1]))
