@@ -14,5 +14,11 @@ class EncoderError(CalibrationError):
     """A rod's encoder never changed or never settled during encoder calibration."""
 
 
-UserError = (TableLayoutError, CalibrationError, FrameError, ValueError, FileNotFoundError)
+def _device_error() -> type[Exception]:
+    from foosworld.hardware.errors import DeviceError
+
+    return DeviceError
+
+
+UserError = (TableLayoutError, CalibrationError, FrameError, ValueError, FileNotFoundError, _device_error())
 """Exceptions the CLI reports as a one-line error instead of a traceback."""

@@ -85,6 +85,7 @@ class CalibrationResult:
     compute_s: float  # our own computation, excluding waiting for rods and frames
     total_s: float
     notes: tuple[str, ...] = ()
+    static_mask: np.ndarray | None = None  # (H, W) team-coloured scenery that never moved
 
     @property
     def focal_observable(self) -> bool:
@@ -317,7 +318,7 @@ def calibrate(
                            default_blob_depth(ratios))
     say(f"done: reprojection {rms:.2f} px over {int(seen.sum())} foosman sightings")
     return CalibrationResult(world, encoders, colour, distortion, focal, focal_used, pose, refined, obs,
-                             watch.total, time.perf_counter() - t_start, tuple(notes))
+                             watch.total, time.perf_counter() - t_start, tuple(notes), static)
 
 
 def _static_colour_mask(colour: ColourModel, sweep: Sequence[np.ndarray], frac: float = 0.95) -> np.ndarray:

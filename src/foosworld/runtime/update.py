@@ -47,7 +47,7 @@ class CheckResult:
 @dataclass(frozen=True)
 class UpdateSettings:
     period_s: float = 0.5  # 2 Hz
-    mismatch_px: float = 2.5  # median foosman offset that means "the camera moved"
+    mismatch_px: float = 4.0  # median foosman offset that means "the camera moved"
     min_seen: int = 6  # fewer visible foosmen (hands over the table): keep the model
     max_reprojection_px: float = 3.0  # a re-estimated pose must explain the detections this well
     latency_s: float = 0.05  # simulated compute latency of a check (DeferredUpdater)

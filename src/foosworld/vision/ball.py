@@ -1057,6 +1057,17 @@ class BallTracker:
             roi,
         )
 
+    def lose(self) -> None:
+        """Forget where the ball is (it was picked up and put down elsewhere): scan again.
+
+        The scan accepts only a whole ball, never a fragment near the old position.
+        """
+        self.state = BallState.LOST
+        self._scan_i = self._nearest_tile()
+        self._scan_calls = 0
+        self._misses = self.config.occluded_frames + 1
+        self._v = np.zeros(2)
+
     def _nearest_tile(self) -> int:
         """Start the scan at the tile holding the last position (the ball is most likely near)."""
         if self._x is None:

@@ -1,0 +1,93 @@
+"""The player on the simulator, judged by the simulator's truth (METHOD §8, Tables VI/VIII).
+
+Everything the player does goes through FrameSource and Rods; the truth (where the
+ball and the foosmen really are) is read only here, to score it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from foosworld.calibration.pipeline import CalibrationResult, CalibrationSettings, calibrate
+from foosworld.runtime.play import PlayLoop, PlaySettings, Tick
+from foosworld.runtime.session import start_play
+from foosworld.sim import scenarios
+from foosworld.sim.poses import reference_pose
+from foosworld.sim.profiles import TableProfile, load_profile
+from foosworld.sim.table import SimTable
+
+Progress = Callable[[str], None]
+
+
+@dataclass
+class Session:
+    """A calibrated simulated table with its player."""
+
+    sim: SimTable
+    calib: CalibrationResult
+    loop: PlayLoop
+    ticks: list[Tick] = field(default_factory=list)
+
+
+def new_session(
+    table: str | TableProfile = "eutaft",
+    pose: int = 2,
+    seed: int = 0,
+    *,
+    light: str = "bright",
+    focal_px: float | None = None,
+    play: PlaySettings | None = None,
+    progress: Progress | None = None,
+    camera=None,  # type: ignore[no-untyped-def]
+) -> Session:
+    """Build the scene, calibrate from scratch, put a ball down and identify it."""
+    profile = table if isinstance(table, TableProfile) else load_profile(table)
+    sim = SimTable(profile, camera if camera is not None else reference_pose(pose, profile), light=light, seed=seed)
+    calib = calibrate(sim.frames, sim.rods, sim.clock, CalibrationSettings(layout=profile.layout, focal_px=focal_px),
+                      progress=progress)
+    # the ball goes on the field where nothing hides it: in front of our midfield
+    sim.place_ball((3.5 * profile.ratios.d_r, 0.5))
+    sim.step(0.05)
+    loop, _ = start_play(sim.frames, sim.rods, sim.clock, calib, play)
+    return Session(sim, calib, loop)
+
+
+def static_ball_alignment(
+    table: str | TableProfile = "eutaft",
+    pose: int = 2,
+    seed: int = 0,
+    *,
+    focal_px: float | None = None,
+    light: str = "bright",
+    settle_s: float = 0.8,
+    session: Session | None = None,
+) -> dict[str, Any]:
+    """Rod alignment error with the ball still at six positions (METHOD §8, Table VI).
+
+    For each position the player runs ``settle_s`` of simulated time; then the distance
+    in Y between the ball and the nearest foosman of the rod in reach is measured from
+    the simulator's truth, in cm. The ball's estimated table position is reported too
+    (as the original's Fig. 11).
+    """
+    s = session or new_session(table, pose, seed, light=light, focal_px=focal_px)
+    out = []
+    for sb in scenarios.static_ball_positions(s.sim):
+        s.sim.place_ball(sb.xy_dw)
+        s.loop.tracker.lose()  # the ball was put down elsewhere: the player has to find it
+        s.loop.run(settle_s)
+        tk = s.loop.tick()
+        est = None if tk.ball_xy_dw is None else [float(v) for v in tk.ball_xy_dw]
+        true = [float(v) for v in s.sim.ball_xyz_dw()[:2]]
+        out.append({"ball_xy_true_dw": true, "ball_xy_est_dw": est, "rod": sb.role,
+                    "alignment_cm": scenarios.alignment_cm(s.sim, sb.role)})
+    errs = np.array([p["alignment_cm"] for p in out])
+    return {"table": s.sim.profile.name, "pose": pose, "seed": seed, "positions": out,
+            "mean_cm": float(errs.mean()), "max_cm": float(errs.max())}
+
+
+def with_play(settings: PlaySettings | None, **changes: Any) -> PlaySettings:
+    return replace(settings or PlaySettings(), **changes)

@@ -1,0 +1,157 @@
+"""Normal operation (METHOD §7, part 2): ROI → ball → table coordinates → rod commands.
+
+One :meth:`PlayLoop.tick` is one iteration of the ≥ 100 Hz loop:
+
+1. grab the region of interest the ball tracker asks for and locate the ball (METHOD §5);
+2. turn its pixel into table coordinates with the *current* world model (eq. 18–21) and
+   keep a smoothed velocity in d_w/s;
+3. read the encoders (α, eq. 2) and decide every controlled rod's α and angle (METHOD §6);
+4. every ``update_period_s``, hand a full frame to the world-model updater, which checks
+   the model and swaps in a new one when the camera moved (METHOD §7, part 3) — the loop
+   never waits for it.
+
+Time comes from the injected clock: in the simulator ``clock.sleep`` advances physics, so
+a run is deterministic per seed and faster than real time; on hardware it is the wall
+clock. ``processing_latency_s`` models, in simulated time, the delay between exposure and
+command (0 on hardware, where the computation itself takes that time).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from foosworld.calibration.encoders import EncoderCalibration
+from foosworld.control.response import RodCommand, respond
+from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
+from foosworld.runtime.model_ref import ModelRef
+from foosworld.vision.ball import BallObservation, BallState, BallTracker
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PlaySettings:
+    """Rates and delays of the play loop."""
+
+    rate_hz: float = 100.0
+    update_period_s: float = 0.5  # world-model check at 2 Hz
+    processing_latency_s: float = 0.002  # simulated exposure→command delay (0 on hardware)
+    velocity_gain: float = 0.5  # exponential smoothing of the table-frame velocity
+    horizon_s: float = 0.6  # how far ahead a ball's crossing of a rod is predicted
+    max_speed_dw_s: float = 15.0  # faster apparent jumps are misdetections, not balls
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class Tick:
+    """What one iteration saw and did."""
+
+    time_s: float
+    ball: BallObservation
+    ball_xy_dw: np.ndarray | None
+    ball_v_dw_s: np.ndarray | None
+    alphas: dict[str, float]
+    commands: dict[str, RodCommand]
+    model_version: int
+
+
+class Updater:
+    """What the loop needs of a world-model updater (see runtime.update)."""
+
+    def submit(self, image: np.ndarray, alphas: dict[str, float], time_s: float) -> None: ...
+
+    def poll(self, now_s: float) -> object: ...
+
+
+@dataclass
+class PlayLoop:
+    """The play loop over a FrameSource and Rods; never imports the simulator."""
+
+    frames: FrameSource
+    rods: Rods
+    clock: Clock
+    model: ModelRef
+    encoders: EncoderCalibration
+    tracker: BallTracker
+    updater: Updater | None = None
+    settings: PlaySettings = field(default_factory=PlaySettings)
+    ticks: int = 0
+    frame_errors: int = 0
+    _next_update_s: float = field(default=-np.inf, init=False)
+    _last_xy: np.ndarray | None = field(default=None, init=False)
+    _last_t: float | None = field(default=None, init=False)
+    _v: np.ndarray | None = field(default=None, init=False)
+    _last_alphas: dict[str, float] = field(default_factory=dict, init=False)
+
+    def _ball_state(self, obs: BallObservation, world_version: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        world = self.model.current
+        if not obs.visible or obs.uv_px is None:
+            if obs.state == BallState.LOST:
+                self._last_xy, self._v = None, None
+            return self._last_xy, self._v
+        xy = world.ball_xy(obs.uv_px[None])[0]
+        t = obs.timestamp_s
+        if self._last_xy is not None and self._last_t is not None and t > self._last_t:
+            v_new = (xy - self._last_xy) / (t - self._last_t)
+            if np.linalg.norm(v_new) > self.settings.max_speed_dw_s:
+                v_new = self._v if self._v is not None else np.zeros(2)
+            g = self.settings.velocity_gain
+            self._v = v_new if self._v is None else (1 - g) * self._v + g * v_new
+        self._last_xy, self._last_t = xy, t
+        return xy, self._v
+
+    def tick(self) -> Tick:
+        """One iteration of the loop (METHOD §7, part 2). Never raises on a bad frame."""
+        cfg = self.settings
+        t0 = self.clock.now()
+        world = self.model.current  # one model for the whole iteration
+        try:
+            obs = self.tracker.step(self.frames)
+        except FrameError as exc:  # a camera hiccup: skip this frame, keep the rods where they are
+            self.frame_errors += 1
+            log.warning("frame skipped at t=%.3f s: %s", t0, exc)
+            obs = self.tracker.update(None)
+        xy, v = self._ball_state(obs, world.version)
+        counts = self.rods.read_encoders()
+        alphas = self.encoders.alphas(counts)
+        self._last_alphas = alphas
+        commands: dict[str, RodCommand] = {}
+        if cfg.processing_latency_s > 0:
+            self.clock.sleep(cfg.processing_latency_s)
+        if xy is not None:
+            commands = respond(world, xy, alphas, v, cfg.horizon_s)
+            for role, cmd in commands.items():
+                self.rods.move_to(role, self.encoders.counts(role, cmd.alpha))
+                self.rods.set_angle(role, cmd.angle_rad)
+        if self.updater is not None:
+            now = self.clock.now()
+            if now >= self._next_update_s:
+                self._next_update_s = now + cfg.update_period_s
+                try:
+                    full = self.frames.grab()
+                    self.updater.submit(full.image, dict(alphas), full.timestamp_s)
+                except FrameError as exc:
+                    log.warning("world-model check skipped: %s", exc)
+            self.updater.poll(now)
+        self.ticks += 1
+        elapsed = self.clock.now() - t0
+        self.clock.sleep(max(0.0, cfg.period_s - elapsed))
+        return Tick(t0, obs, xy, v, alphas, commands, world.version)
+
+    def run(self, duration_s: float, on_tick=None) -> list[Tick]:  # type: ignore[no-untyped-def]
+        """Run for ``duration_s`` of clock time; returns every tick (or passes each to ``on_tick``)."""
+        out: list[Tick] = []
+        t_end = self.clock.now() + duration_s
+        while self.clock.now() < t_end:
+            tk = self.tick()
+            if on_tick is not None:
+                on_tick(tk)
+            else:
+                out.append(tk)
+        return out

@@ -1,0 +1,126 @@
+"""From a calibrated table to a running player: ball first, then the loop (METHOD §7).
+
+``start_play`` is what ``foosworld demo`` and ``foosworld play`` call after calibration:
+it identifies the ball by shape (learning its colour and size), then wires the ball
+tracker, the rod response and the world-model updater into a :class:`PlayLoop`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from foosworld.calibration.pipeline import CalibrationResult
+from foosworld.errors import CalibrationError
+from foosworld.interfaces import Clock, Frame, FrameSource, Rods
+from foosworld.runtime.model_ref import ModelRef
+from foosworld.runtime.play import PlayLoop, PlaySettings
+from foosworld.runtime.update import DeferredUpdater, FoosmenDetector, ThreadedUpdater, UpdateSettings
+from foosworld.topology import TableLayoutError
+from foosworld.vision.ball import BallIdentification, BallTracker, centre_markings_px, identify_ball
+from foosworld.vision.blobs import detect_colour_blobs
+from foosworld.vision.colour import ColourModel
+from foosworld.vision.foosmen import identify_foosmen
+from foosworld.vision.tracking import FoosmenTracker
+from foosworld.world import WorldModel
+
+
+def px_per_dw(world: WorldModel, xy_dw: np.ndarray) -> float:
+    """Image scale (px per d_w) on the ball plane near ``xy_dw`` (2,)."""
+    d = 0.01
+    pts = world.ball_px(np.array([xy_dw, xy_dw + [d, 0.0], xy_dw + [0.0, d]]))
+    return float(0.5 * (np.linalg.norm(pts[1] - pts[0]) + np.linalg.norm(pts[2] - pts[0])) / d)
+
+
+def find_ball(image: np.ndarray, calib: CalibrationResult) -> tuple[BallIdentification, WorldModel]:
+    """First identification of the ball by shape (METHOD §5), and its radius in d_w.
+
+    Returns the identification and the world model with the ball radius measured from
+    the image (the calibration only had the foosmen's width, invariant 8, to go by).
+    """
+    world = calib.world
+    centre = np.array([0.5 * world.ratios.d_l, 0.5])
+    expected_r_px = world.ball_radius_dw * px_per_dw(world, centre)
+    ident = identify_ball(
+        image,
+        world.field_corners_px(margin_dw=0.02),
+        expected_r_px,
+        markings=centre_markings_px(world.camera, world.ratios),
+        exclude_colours=[calib.team_colour],
+        radius_range=(0.5, 1.8),
+    )
+    r_dw = world.ball_radius_dw
+    for _ in range(2):  # the ball plane depends on the radius: two passes settle it
+        xy = world.ball_xy(ident.uv_px[None])[0]
+        r_dw = float(np.clip(ident.radius_px / px_per_dw(world, xy), 0.2 * world.ratios.d_h,
+                             0.9 * world.ratios.d_h))
+        world = replace(world, ball_radius_dw=r_dw)
+    return ident, world
+
+
+def foosmen_detector(colour: ColourModel, calib: CalibrationResult) -> FoosmenDetector:
+    """Detect the 11 controlled foosmen near where the model predicts them.
+
+    Near the predictions first (cheap); when too few are found there — the camera was
+    bumped and everything moved — identify them afresh by the invariants, ordering each
+    rod along the image direction the current model gives for +Y.
+    """
+    static = calib.static_mask
+    layout = calib.world.layout
+
+    def detect(image: np.ndarray, predicted_px: np.ndarray) -> np.ndarray:
+        if static is not None and static.shape == image.shape[:2] and static.any():
+            image = image.copy()
+            image[static] = 0
+        frame = Frame(image, 0.0, (0, 0, image.shape[1], image.shape[0]))
+        res = FoosmenTracker(colour, predicted_px).update(frame, predicted_px)
+        if res.found.sum() >= len(predicted_px) - 1:
+            return res.uv_px
+        blobs = detect_colour_blobs(image, colour)
+        world = calib.world
+        try:
+            ident = identify_foosmen(blobs.uv_px, undistort=world.camera.undistort, layout=layout)
+        except TableLayoutError:
+            return res.uv_px  # a hand over the table: report what was seen near the predictions
+        roles = [r.role for r in layout.controlled]
+        at0 = world.camera.undistort(world.predict_foosmen_px(dict.fromkeys(roles, 0.0)))
+        at1 = world.camera.undistort(world.predict_foosmen_px(dict.fromkeys(roles, 1.0)))
+        ydir: dict[str, np.ndarray] = {}
+        start = 0
+        for rod in layout.controlled:  # +Y in the image, per rod, as the model sees it
+            d = at1[start : start + rod.n_men].mean(axis=0) - at0[start : start + rod.n_men].mean(axis=0)
+            ydir[rod.role] = d / np.linalg.norm(d)
+            start += rod.n_men
+        return ident.with_y_direction(ydir).uv_px
+
+    return detect
+
+
+def start_play(
+    frames: FrameSource,
+    rods: Rods,
+    clock: Clock,
+    calib: CalibrationResult,
+    settings: PlaySettings | None = None,
+    update: UpdateSettings | None = None,
+    threaded_update: bool = False,
+) -> tuple[PlayLoop, BallIdentification]:
+    """Identify the ball and build the play loop with its world-model updater."""
+    frame = frames.grab()
+    image = frame.image
+    if calib.static_mask is not None and calib.static_mask.shape == image.shape[:2]:
+        image = image.copy()
+        image[calib.static_mask] = 0
+    try:
+        ident, world = find_ball(image, calib)
+    except CalibrationError:
+        raise
+    ref = ModelRef(world)
+    tracker = BallTracker.from_identification(
+        ident, world.field_corners_px(margin_dw=0.02), frames.image_size_px, timestamp_s=frame.timestamp_s
+    )
+    detect = foosmen_detector(calib.team_colour, calib)
+    updater = (ThreadedUpdater if threaded_update else DeferredUpdater)(ref, detect, update)
+    loop = PlayLoop(frames, rods, clock, ref, calib.encoders, tracker, updater, settings or PlaySettings())
+    return loop, ident
