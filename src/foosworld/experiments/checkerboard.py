@@ -66,16 +66,33 @@ def random_board_pose(camera: Camera, rng: np.random.Generator) -> tuple[np.ndar
         except ValueError:
             continue
         cam = camera.with_pose(rvec, tvec)
-        outline = np.array([[-MARGIN_SQ, -MARGIN_SQ, 0], [nx + 1 + MARGIN_SQ, -MARGIN_SQ, 0],
-                            [-MARGIN_SQ, ny + 1 + MARGIN_SQ, 0], [nx + 1 + MARGIN_SQ, ny + 1 + MARGIN_SQ, 0]])
+        outline = np.array(
+            [
+                [-MARGIN_SQ, -MARGIN_SQ, 0],
+                [nx + 1 + MARGIN_SQ, -MARGIN_SQ, 0],
+                [-MARGIN_SQ, ny + 1 + MARGIN_SQ, 0],
+                [nx + 1 + MARGIN_SQ, ny + 1 + MARGIN_SQ, 0],
+            ]
+        )
         uv = cam.project(outline)
-        if np.all(np.isfinite(uv)) and np.all(uv >= 5) and np.all(uv[:, 0] < W - 5) and np.all(uv[:, 1] < H - 5):
+        if (
+            np.all(np.isfinite(uv))
+            and np.all(uv >= 5)
+            and np.all(uv[:, 0] < W - 5)
+            and np.all(uv[:, 1] < H - 5)
+        ):
             return rvec, tvec
     raise RuntimeError("no board pose fits the image; is the camera's focal length plausible?")
 
 
-def render_board(camera: Camera, rvec: np.ndarray, tvec: np.ndarray, rng: np.random.Generator,
-                 noise_sigma: float = 2.0, supersample: int = 2) -> np.ndarray:
+def render_board(
+    camera: Camera,
+    rvec: np.ndarray,
+    tvec: np.ndarray,
+    rng: np.random.Generator,
+    noise_sigma: float = 2.0,
+    supersample: int = 2,
+) -> np.ndarray:
     """Image of the board seen by ``camera`` at pose ``board2cam = (rvec, tvec)``: (H, W) uint8.
 
     Each output pixel averages ``supersample²`` samples; each sample is undistorted (eq. 4–5),
@@ -88,7 +105,9 @@ def render_board(camera: Camera, rvec: np.ndarray, tvec: np.ndarray, rng: np.ran
     v = ((np.arange(H * s, dtype=np.float32) + 0.5) / s - 0.5)[:, None]
     cu, cv = (np.float32(c) for c in camera.center_px)
     du, dv = u - cu, v - cv
-    scale = np.float32(1.0 / camera.focal_px) / (np.float32(1.0) + np.float32(camera.lam) * (du * du + dv * dv))
+    scale = np.float32(1.0 / camera.focal_px) / (
+        np.float32(1.0) + np.float32(camera.lam) * (du * du + dv * dv)
+    )
     x, y = du * scale, dv * scale  # normalised undistorted coordinates (eq. 4–5, 18)
     # the board plane Z = 0 maps to normalised coordinates by the homography [r1 r2 t]
     R = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0]
@@ -100,8 +119,13 @@ def render_board(camera: Camera, rvec: np.ndarray, tvec: np.ndarray, rng: np.ran
     # b = depth · Hinv [x, y, 1] with b_3 = 1, so depth = 1 / w: w ≤ 0 is behind the camera
     depth_ok = w > 0
     nx, ny = PATTERN
-    on_board = depth_ok & (bx >= -MARGIN_SQ) & (bx <= nx + 1 + MARGIN_SQ) & \
-        (by >= -MARGIN_SQ) & (by <= ny + 1 + MARGIN_SQ)
+    on_board = (
+        depth_ok
+        & (bx >= -MARGIN_SQ)
+        & (bx <= nx + 1 + MARGIN_SQ)
+        & (by >= -MARGIN_SQ)
+        & (by <= ny + 1 + MARGIN_SQ)
+    )
     in_squares = (bx >= 0) & (bx < nx + 1) & (by >= 0) & (by < ny + 1)
     dark = ((np.floor(bx) + np.floor(by)) % 2 == 0) & in_squares
     val = np.where(on_board, np.where(dark, np.float32(DARK), np.float32(LIGHT)), np.float32(BACKGROUND))
@@ -113,20 +137,23 @@ def render_board(camera: Camera, rvec: np.ndarray, tvec: np.ndarray, rng: np.ran
 def detect_corners(image: np.ndarray) -> np.ndarray | None:
     """Inner corners to sub-pixel accuracy, (N, 1, 2) float32, or None when not found."""
     found, corners = cv2.findChessboardCorners(
-        image, PATTERN, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+        image, PATTERN, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    )
     if not found:
         return None
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-4)
     return cv2.cornerSubPix(image, corners, (11, 11), (-1, -1), criteria)
 
 
-def lambda_equivalent(K: np.ndarray, dist: np.ndarray, image_size_px: tuple[int, int],
-                      max_radius_px: float | None = None) -> dict[str, float]:
+def lambda_equivalent(
+    K: np.ndarray, dist: np.ndarray, image_size_px: tuple[int, int], max_radius_px: float | None = None
+) -> dict[str, float]:
     """Division-model λ (eq. 4) that best matches OpenCV's distortion over the image.
 
     Samples distorted pixels on a grid (within ``max_radius_px`` of the principal point: a
-    polynomial model is only fitted, and only trustworthy, where the corners were), undistorts them with OpenCV's model (``P = K``), and
-    fits ``r_u = r_d / (1 + λ r_d²)`` about OpenCV's principal point by linear least squares.
+    polynomial model is only fitted, and only trustworthy, where the corners were), undistorts
+    them with OpenCV's model (``P = K``), and fits ``r_u = r_d / (1 + λ r_d²)`` about OpenCV's
+    principal point by linear least squares.
     Returns λ (px⁻²) and the fit's RMS and max residual in pixels: the λ is only meaningful
     when those are small.
     """
@@ -146,12 +173,16 @@ def lambda_equivalent(K: np.ndarray, dist: np.ndarray, image_size_px: tuple[int,
     a = r_u * r_d**2  # r_d − r_u = λ r_u r_d²
     lam = float(np.sum((r_d - r_u) * a) / np.sum(a * a))
     resid = r_d / (1.0 + lam * r_d**2) - r_u
-    return {"lambda": lam, "fit_rms_px": float(np.sqrt(np.mean(resid**2))),
-            "fit_max_px": float(np.max(np.abs(resid)))}
+    return {
+        "lambda": lam,
+        "fit_rms_px": float(np.sqrt(np.mean(resid**2))),
+        "fit_max_px": float(np.max(np.abs(resid))),
+    }
 
 
-def calibrate_checkerboard(camera: Camera, n_views: int = 12, seed: int = 0,
-                           noise_sigma: float = 2.0) -> dict[str, Any]:
+def calibrate_checkerboard(
+    camera: Camera, n_views: int = 12, seed: int = 0, noise_sigma: float = 2.0
+) -> dict[str, Any]:
     """Render ``n_views`` board images through ``camera``'s intrinsics and calibrate with OpenCV.
 
     Uses OpenCV's default model (free f_x, f_y, principal point, k1, k2, p1, p2, k3).
@@ -182,14 +213,25 @@ def calibrate_checkerboard(camera: Camera, n_views: int = 12, seed: int = 0,
         "seed": seed,
         "views": n_views,
         "views_detected": len(obj_pts),
-        "estimate": {"focal_px": f, "fx_px": fx, "fy_px": fy,
-                     "principal_point_px": [float(K[0, 2]), float(K[1, 2])],
-                     "dist_k1_k2_p1_p2_k3": [float(x) for x in np.ravel(dist)[:5]],
-                     "lambda_equivalent": lam_eq["lambda"], "lambda_fit_rms_px": lam_eq["fit_rms_px"],
-                     "lambda_fit_max_px": lam_eq["fit_max_px"], "lambda_fit_radius_px": r_max,
-                     "reprojection_px": float(rms)},
-        "truth": {"focal_px": float(camera.focal_px), "lambda": float(camera.lam),
-                  "principal_point_px": [float(x) for x in camera.principal_point_px]},
-        "error": {"focal_rel": f / float(camera.focal_px) - 1.0,
-                  "lambda_rel": (lam_eq["lambda"] - camera.lam) / camera.lam if camera.lam else lam_eq["lambda"]},
+        "estimate": {
+            "focal_px": f,
+            "fx_px": fx,
+            "fy_px": fy,
+            "principal_point_px": [float(K[0, 2]), float(K[1, 2])],
+            "dist_k1_k2_p1_p2_k3": [float(x) for x in np.ravel(dist)[:5]],
+            "lambda_equivalent": lam_eq["lambda"],
+            "lambda_fit_rms_px": lam_eq["fit_rms_px"],
+            "lambda_fit_max_px": lam_eq["fit_max_px"],
+            "lambda_fit_radius_px": r_max,
+            "reprojection_px": float(rms),
+        },
+        "truth": {
+            "focal_px": float(camera.focal_px),
+            "lambda": float(camera.lam),
+            "principal_point_px": [float(x) for x in camera.principal_point_px],
+        },
+        "error": {
+            "focal_rel": f / float(camera.focal_px) - 1.0,
+            "lambda_rel": (lam_eq["lambda"] - camera.lam) / camera.lam if camera.lam else lam_eq["lambda"],
+        },
     }

@@ -40,7 +40,7 @@ OTHER_TABLES = ("a", "b", "c")
 
 @dataclass(frozen=True)
 class PaperConfig:
-    """What to run. ``quick`` halves nothing cleverly: it just takes 2 runs per cell."""
+    """What to run. ``quick``: 2 runs per cell on EUTAFT, 1 per pose on tables A–C, a smaller checkerboard."""
 
     seed: int = 0
     quick: bool = False
@@ -54,16 +54,32 @@ class PaperConfig:
     light: str = "bright"
 
     @classmethod
-    def make(cls, *, quick: bool = False, seed: int = 0, tables: Sequence[str] | None = None,
-             poses: Sequence[int] | None = None, runs: int | None = None,
-             checkerboard: bool = True, alignment: bool = True) -> PaperConfig:
-        n_e, n_o, n_cb, n_views = (2, 2, 2, 8) if quick else (10, 5, 10, 12)
+    def make(
+        cls,
+        *,
+        quick: bool = False,
+        seed: int = 0,
+        tables: Sequence[str] | None = None,
+        poses: Sequence[int] | None = None,
+        runs: int | None = None,
+        checkerboard: bool = True,
+        alignment: bool = True,
+    ) -> PaperConfig:
+        # quick: 2 runs per cell on EUTAFT, 1 per pose on A-C (keeps it within ~3 min on 2 cores)
+        n_e, n_o, n_cb, n_views = (2, 1, 2, 6) if quick else (10, 5, 10, 12)
         if runs is not None:
             n_e = n_o = n_cb = runs
-        return cls(seed=seed, quick=quick, tables=tuple(tables or cls.tables),
-                   poses=tuple(poses or cls.poses), runs_eutaft=n_e, runs_other=n_o,
-                   checkerboard_runs=n_cb if checkerboard else 0, checkerboard_views=n_views,
-                   alignment=alignment)
+        return cls(
+            seed=seed,
+            quick=quick,
+            tables=tuple(tables or cls.tables),
+            poses=tuple(poses or cls.poses),
+            runs_eutaft=n_e,
+            runs_other=n_o,
+            checkerboard_runs=n_cb if checkerboard else 0,
+            checkerboard_views=n_views,
+            alignment=alignment,
+        )
 
 
 @dataclass(frozen=True)
@@ -96,18 +112,21 @@ class Job:
             if self.focal == "fixed":
                 cmd += f" --known-focal-px {FIXED_FOCAL_PX:g}"
             return cmd + " --json"
-        return ("python -c \"from foosworld.experiments.checkerboard import calibrate_checkerboard as c; "
-                "from foosworld.sim.poses import default_intrinsics as d; "
-                f"print(c(d(), n_views={self.views}, seed={self.seed}))\"")
-
+        return (
+            'python -c "from foosworld.experiments.checkerboard import calibrate_checkerboard as c; '
+            "from foosworld.sim.poses import default_intrinsics as d; "
+            f'print(c(d(), n_views={self.views}, seed={self.seed}))"'
+        )
 
     def reproduce_alignment(self) -> str | None:
         """The command that repeats this run's alignment scenario (calibration included)."""
         if not self.align:
             return None
         fp = f", focal_px={FIXED_FOCAL_PX:g}" if self.focal == "fixed" else ""
-        return (f"python -c \"from {_alignment_module() or ALIGNMENT_MODULES[0]} import static_ball_alignment "
-                f"as f; print(f('{self.table}', {self.pose}, {self.seed}{fp}, light='{self.light}'))\"")
+        return (
+            f'python -c "from {_alignment_module() or ALIGNMENT_MODULES[0]} import static_ball_alignment '
+            f"as f; print(f('{self.table}', {self.pose}, {self.seed}{fp}, light='{self.light}'))\""
+        )
 
 
 # where the play loop's static-ball scenario lives (planned first, where it landed second)
@@ -141,9 +160,13 @@ def build_grid(cfg: PaperConfig, with_alignment: bool) -> list[Job]:
         seeds, focals = (seeds_e, ("estimated", "fixed")) if table == "eutaft" else (seeds_o, ("fixed",))
         for pose in cfg.poses:
             for focal in focals:
-                jobs += [Job("calibrate", table, pose, s, focal, cfg.light, align=with_alignment) for s in seeds]
-    jobs += [Job("checkerboard", "-", None, cfg.seed + i, "-", cfg.light, cfg.checkerboard_views)
-             for i in range(cfg.checkerboard_runs)]
+                jobs += [
+                    Job("calibrate", table, pose, s, focal, cfg.light, align=with_alignment) for s in seeds
+                ]
+    jobs += [
+        Job("checkerboard", "-", None, cfg.seed + i, "-", cfg.light, cfg.checkerboard_views)
+        for i in range(cfg.checkerboard_runs)
+    ]
     return jobs
 
 
@@ -164,7 +187,9 @@ def run_job(job: Job) -> dict[str, Any]:
             from foosworld.experiments.checkerboard import calibrate_checkerboard
             from foosworld.sim.poses import default_intrinsics
 
-            rec["checkerboard"] = _json_safe(calibrate_checkerboard(default_intrinsics(), job.views, job.seed))
+            rec["checkerboard"] = _json_safe(
+                calibrate_checkerboard(default_intrinsics(), job.views, job.seed)
+            )
         else:
             raise ValueError(f"unknown job kind {job.kind!r}")
     except Exception as exc:  # noqa: BLE001 - recorded and reported, never silently dropped
@@ -174,8 +199,17 @@ def run_job(job: Job) -> dict[str, Any]:
     return rec
 
 
-_EST_KEYS = ("focal_px", "focal_observable", "focal_reason", "focal_std_px", "focal_used", "lambda",
-             "lambda_std", "ratios", "reprojection_px")
+_EST_KEYS = (
+    "focal_px",
+    "focal_observable",
+    "focal_reason",
+    "focal_std_px",
+    "focal_used",
+    "lambda",
+    "lambda_std",
+    "ratios",
+    "reprojection_px",
+)
 
 
 def _calibrate(job: Job) -> dict[str, Any]:
@@ -185,11 +219,23 @@ def _calibrate(job: Job) -> dict[str, Any]:
 
     profile = load_profile(job.table)
     # the settings `foosworld calibrate` uses, so the reproduce line gives the same numbers
-    r = run(profile, pose=job.pose, light=job.light, seed=job.seed, focal_px=job.focal_px,
-            settings=CalibrationSettings(layout=profile.layout, refine=False))
+    r = run(
+        profile,
+        pose=job.pose,
+        light=job.light,
+        seed=job.seed,
+        focal_px=job.focal_px,
+        settings=CalibrationSettings(layout=profile.layout, refine=False),
+    )
     est = r["estimate"]
-    return {"estimate": {k: est.get(k) for k in _EST_KEYS}, "truth": r["truth"], "error": r["error"],
-            "timing_s": r["timing_s"], "notes": r["notes"], "width_cm": profile.width_cm}
+    return {
+        "estimate": {k: est.get(k) for k in _EST_KEYS},
+        "truth": r["truth"],
+        "error": r["error"],
+        "timing_s": r["timing_s"],
+        "notes": r["notes"],
+        "width_cm": profile.width_cm,
+    }
 
 
 def _calibrate_and_align(job: Job) -> dict[str, Any]:
@@ -207,8 +253,9 @@ def _calibrate_and_align(job: Job) -> dict[str, Any]:
     profile = load_profile(job.table)
     if not hasattr(mod, "new_session"):  # the scenario builds its own table: calibrate twice
         out = _calibrate(job)
-        out["alignment"] = _json_safe(mod.static_ball_alignment(job.table, job.pose, job.seed,
-                                                                focal_px=job.focal_px, light=job.light))
+        out["alignment"] = _json_safe(
+            mod.static_ball_alignment(job.table, job.pose, job.seed, focal_px=job.focal_px, light=job.light)
+        )
         return out
     try:
         session = mod.new_session(profile, job.pose, job.seed, light=job.light, focal_px=job.focal_px)
@@ -220,13 +267,20 @@ def _calibrate_and_align(job: Job) -> dict[str, Any]:
         calib = session.calib
         cam = session.sim.camera
         est = _json_safe(calib.estimate_dict())
-        out = {"estimate": {k: est.get(k) for k in _EST_KEYS}, "truth": _json_safe(truth_dict(profile, cam)),
-               "error": _json_safe(compare(calib, profile, cam)),
-               "timing_s": {"total": calib.total_s, "compute": calib.compute_s},
-               "notes": list(calib.notes), "width_cm": profile.width_cm}
+        out = {
+            "estimate": {k: est.get(k) for k in _EST_KEYS},
+            "truth": _json_safe(truth_dict(profile, cam)),
+            "error": _json_safe(compare(calib, profile, cam)),
+            "timing_s": {"total": calib.total_s, "compute": calib.compute_s},
+            "notes": list(calib.notes),
+            "width_cm": profile.width_cm,
+        }
         try:
-            out["alignment"] = _json_safe(mod.static_ball_alignment(
-                profile, job.pose, job.seed, focal_px=job.focal_px, light=job.light, session=session))
+            out["alignment"] = _json_safe(
+                mod.static_ball_alignment(
+                    profile, job.pose, job.seed, focal_px=job.focal_px, light=job.light, session=session
+                )
+            )
         except Exception as exc:  # noqa: BLE001
             out["alignment_failed"] = f"{type(exc).__name__}: {exc}"
         return out
@@ -267,12 +321,18 @@ def stats(values: Iterable[float | None]) -> dict[str, Any]:
     v = np.array([x for x in values if x is not None and math.isfinite(x)], dtype=float)
     if v.size == 0:
         return {"mean": None, "std": None, "min": None, "max": None, "n": 0}
-    return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
-            "min": float(v.min()), "max": float(v.max()), "n": int(v.size)}
+    return {
+        "mean": float(v.mean()),
+        "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+        "min": float(v.min()),
+        "max": float(v.max()),
+        "n": int(v.size),
+    }
 
 
-def better(ours: dict[str, Any], original: Sequence[float] | None, truth: float | None,
-           tol: float = 0.0) -> dict[str, str]:
+def better(
+    ours: dict[str, Any], original: Sequence[float] | None, truth: float | None, tol: float = 0.0
+) -> dict[str, str]:
     """Which of ours and the original is better, judged twice.
 
     * ``bias``: the mean closer to the truth (``truth`` None: not judged);
@@ -294,8 +354,10 @@ def smaller(ours: dict[str, Any], original: Sequence[float] | None, tol: float =
     """For errors: smaller mean error is better ("bias"), smaller std ("spread")."""
     if original is None or ours.get("mean") is None:
         return {"bias": "—", "spread": "—"}
-    return {"bias": _pick(ours["mean"], float(original[0]), tol),
-            "spread": _pick(ours["std"], float(original[1]), tol)}
+    return {
+        "bias": _pick(ours["mean"], float(original[0]), tol),
+        "spread": _pick(ours["std"], float(original[1]), tol),
+    }
 
 
 def _pick(ours: float, original: float, tol: float) -> str:
@@ -314,12 +376,16 @@ def _ok(runs: Iterable[dict[str, Any]], kind: str, **match: Any) -> list[dict[st
 
 
 def _failed(runs: Iterable[dict[str, Any]], kind: str, **match: Any) -> int:
-    return sum(1 for r in runs if r["job"]["kind"] == kind and "failed" in r
-               and all(r["job"][k] == v for k, v in match.items()))
+    return sum(
+        1
+        for r in runs
+        if r["job"]["kind"] == kind and "failed" in r and all(r["job"][k] == v for k, v in match.items())
+    )
 
 
-def aggregate(runs: Sequence[dict[str, Any]], cfg: PaperConfig, original: dict[str, Any],
-              with_alignment: bool) -> dict[str, Any]:
+def aggregate(
+    runs: Sequence[dict[str, Any]], cfg: PaperConfig, original: dict[str, Any], with_alignment: bool
+) -> dict[str, Any]:
     """Tables III–VIII (ours beside the original's) from the per-run records."""
     tables: dict[str, Any] = {}
     poses = [p for p in cfg.poses]
@@ -327,8 +393,9 @@ def aggregate(runs: Sequence[dict[str, Any]], cfg: PaperConfig, original: dict[s
         tables["III"] = _table_iii(runs, poses, original)
         tables["IV"] = _table_iv(runs, original)
         tables["V"] = _table_v(runs, poses, original)
-        tables["VI"] = _table_alignment(runs, ["eutaft"], poses, ("estimated", "fixed"), original,
-                                        with_alignment)["eutaft"]
+        tables["VI"] = _table_alignment(
+            runs, ["eutaft"], poses, ("estimated", "fixed"), original, with_alignment
+        )["eutaft"]
     others = [t for t in cfg.tables if t in OTHER_TABLES]
     if others:
         tables["VII"] = _table_vii(runs, others, original)
@@ -337,8 +404,10 @@ def aggregate(runs: Sequence[dict[str, Any]], cfg: PaperConfig, original: dict[s
 
 
 def _table_iii(runs: Sequence[dict[str, Any]], poses: list[int], orig: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {"_how": "EUTAFT, estimated f; f statistics over the runs where the calibration "
-                                   "reports f observable; λ signed (METHOD §4), the original reports |λ|"}
+    out: dict[str, Any] = {
+        "_how": "EUTAFT, estimated f; f statistics over the runs where the calibration "
+        "reports f observable; λ signed (METHOD §4), the original reports |λ|"
+    }
     truth_f = FIXED_FOCAL_PX
     for p in poses:
         rs = _ok(runs, "calibrate", table="eutaft", pose=p, focal="estimated")
@@ -352,21 +421,33 @@ def _table_iii(runs: Sequence[dict[str, Any]], poses: list[int], orig: dict[str,
         f_better = better(f_stats, o_f, truth_f, tol=0.5)
         if f_stats["n"] == 0 and rs:
             # we say "not observable" instead of giving a number
-            f_better = {"bias": "tie (neither gives f)" if o_f is None else "ours (flags it, no wrong f)",
-                        "spread": "—"}
+            f_better = {
+                "bias": "tie (neither gives f)" if o_f is None else "ours (flags it, no wrong f)",
+                "spread": "—",
+            }
         elif o_f is None and f_stats["n"]:
             f_better = {"bias": "ours (original: not estimable)", "spread": "—"}
         out[f"pose{p}"] = {
-            "focal_px": {"ours": f_stats, "original": o_f, "truth": truth_f, "runs": len(rs),
-                         "unobservable": len(rs) - len(obs),
-                         "reasons": sorted({r["estimate"]["focal_reason"] for r in rs
-                                            if not r["estimate"]["focal_observable"]}),
-                         "failed": _failed(runs, "calibrate", table="eutaft", pose=p, focal="estimated"),
-                         "better": f_better},
-            "lambda_1e-9": {"ours": lam, "ours_magnitude": lam_mag, "original_magnitude": o_l,
-                            "truth": truth_lam,
-                            # the original's lens has no ground truth: judge the spread only
-                            "better": {"bias": "—", "spread": better(lam_mag, o_l, None, tol=0.05)["spread"]}},
+            "focal_px": {
+                "ours": f_stats,
+                "original": o_f,
+                "truth": truth_f,
+                "runs": len(rs),
+                "unobservable": len(rs) - len(obs),
+                "reasons": sorted(
+                    {r["estimate"]["focal_reason"] for r in rs if not r["estimate"]["focal_observable"]}
+                ),
+                "failed": _failed(runs, "calibrate", table="eutaft", pose=p, focal="estimated"),
+                "better": f_better,
+            },
+            "lambda_1e-9": {
+                "ours": lam,
+                "ours_magnitude": lam_mag,
+                "original_magnitude": o_l,
+                "truth": truth_lam,
+                # the original's lens has no ground truth: judge the spread only
+                "better": {"bias": "—", "spread": better(lam_mag, o_l, None, tol=0.05)["spread"]},
+            },
         }
     cb = [r["checkerboard"] for r in _ok(runs, "checkerboard")]
     if cb:
@@ -378,7 +459,8 @@ def _table_iii(runs: Sequence[dict[str, Any]], poses: list[int], orig: dict[str,
             "reprojection_px": stats(c["estimate"]["reprojection_px"] for c in cb),
             "views_detected": stats(c["views_detected"] for c in cb),
             "views": cb[0]["views"],
-            "truth_focal_px": cb[0]["truth"]["focal_px"], "truth_lambda_1e-9": cb[0]["truth"]["lambda"] * 1e9,
+            "truth_focal_px": cb[0]["truth"]["focal_px"],
+            "truth_lambda_1e-9": cb[0]["truth"]["lambda"] * 1e9,
             "original_focal_px": orig["camera"]["focal_fixed_px"],
             "original_K": orig["camera"]["checkerboard_K"],
         }
@@ -388,8 +470,10 @@ def _table_iii(runs: Sequence[dict[str, Any]], poses: list[int], orig: dict[str,
 def _table_iv(runs: Sequence[dict[str, Any]], orig: dict[str, Any]) -> dict[str, Any]:
     o = orig["table_IV_eutaft_ratios_1e-3"]
     rs = _ok(runs, "calibrate", table="eutaft", focal="estimated")
-    out: dict[str, Any] = {"_how": "EUTAFT, estimated f, pooled over every pose; ratios over d_w, ×10⁻³",
-                           "runs": len(rs)}
+    out: dict[str, Any] = {
+        "_how": "EUTAFT, estimated f, pooled over every pose; ratios over d_w, ×10⁻³",
+        "runs": len(rs),
+    }
     for i, k in enumerate(RATIO_KEYS):
         ours = stats(r["estimate"]["ratios"][k] * 1e3 for r in rs)
         truth = rs[0]["truth"]["ratios"][k] * 1e3 if rs else None
@@ -398,8 +482,14 @@ def _table_iv(runs: Sequence[dict[str, Any]], orig: dict[str, Any]) -> dict[str,
         b = better(ours, orig_pair, None, tol=0.05)
         if truth is not None and ours["mean"] is not None:
             b["bias"] = _pick(abs(ours["mean"] - truth), abs(o["mean"][i] - o["real"][i]), 0.5)
-        out[k] = {"ours": ours, "truth": truth, "abs_error": err, "original": orig_pair,
-                  "original_real": o["real"][i], "better": b}
+        out[k] = {
+            "ours": ours,
+            "truth": truth,
+            "abs_error": err,
+            "original": orig_pair,
+            "original_real": o["real"][i],
+            "better": b,
+        }
     if rs:
         out["worst_abs_error_1e-3"] = max(abs(v) * 1e3 for r in rs for v in r["error"]["ratios"].values())
         out["worst_abs_error_cm"] = out["worst_abs_error_1e-3"] * 1e-3 * rs[0]["width_cm"]
@@ -408,7 +498,10 @@ def _table_iv(runs: Sequence[dict[str, Any]], orig: dict[str, Any]) -> dict[str,
 
 def _table_v(runs: Sequence[dict[str, Any]], poses: list[int], orig: dict[str, Any]) -> dict[str, Any]:
     o = orig["table_V_dl_dw"]
-    out: dict[str, Any] = {"_how": "EUTAFT d_l/d_w; estimated f, and f fixed to 1152 px", "real_original": o["real"]}
+    out: dict[str, Any] = {
+        "_how": "EUTAFT d_l/d_w; estimated f, and f fixed to 1152 px",
+        "real_original": o["real"],
+    }
     for p in poses:
         row: dict[str, Any] = {}
         for focal, key in (("estimated", "estimated_focal"), ("fixed", "fixed_focal")):
@@ -419,24 +512,48 @@ def _table_v(runs: Sequence[dict[str, Any]], poses: list[int], orig: dict[str, A
             b = better(ours, o_pair, None, tol=0.0005)
             if truth is not None and ours["mean"] is not None and o_pair is not None:
                 b["bias"] = _pick(abs(ours["mean"] - truth), abs(o_pair[0] - o["real"]), 0.005)
-            row[focal] = {"ours": ours, "truth": truth, "original": o_pair, "better": b,
-                          "focal_unobservable": sum(1 for r in rs if not r["estimate"]["focal_observable"])
-                          if focal == "estimated" else 0}
+            row[focal] = {
+                "ours": ours,
+                "truth": truth,
+                "original": o_pair,
+                "better": b,
+                "focal_unobservable": sum(1 for r in rs if not r["estimate"]["focal_observable"])
+                if focal == "estimated"
+                else 0,
+            }
         out[f"pose{p}"] = row
     return out
 
 
 def _alignment_cell(rs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Alignment error statistics (cm) over positions × runs, plus the ball estimate's error."""
     errs = [pos["alignment_cm"] for r in rs for pos in r["alignment"]["positions"]]
     s = stats(errs)
     v = np.array([e for e in errs if e is not None and math.isfinite(e)])
     s["frac_below_1cm"] = float(np.mean(v < 1.0)) if v.size else None
     s["frac_below_2_5cm"] = float(np.mean(v < 2.5)) if v.size else None
+    ball = []
+    for r in rs:
+        for pos in r["alignment"]["positions"]:
+            if pos.get("ball_xy_est_dw") is not None:
+                d = np.subtract(pos["ball_xy_est_dw"], pos["ball_xy_true_dw"])
+                ball.append(float(np.hypot(*d)) * r.get("width_cm", 64.0))
+    s["ball_error_cm"] = stats(ball)
+    s["ball_error_cm"]["median"] = float(np.median(ball)) if ball else None
+    s["ball_not_found"] = sum(
+        1 for r in rs for pos in r["alignment"]["positions"] if pos.get("ball_xy_est_dw") is None
+    )
     return s
 
 
-def _table_alignment(runs: Sequence[dict[str, Any]], tables: list[str], poses: list[int],
-                     focals: tuple[str, ...], orig: dict[str, Any], available: bool) -> dict[str, Any]:
+def _table_alignment(
+    runs: Sequence[dict[str, Any]],
+    tables: list[str],
+    poses: list[int],
+    focals: tuple[str, ...],
+    orig: dict[str, Any],
+    available: bool,
+) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for t in tables:
         rows: dict[str, Any] = {"pending": not available}
@@ -446,18 +563,32 @@ def _table_alignment(runs: Sequence[dict[str, Any]], tables: list[str], poses: l
                 if t == "eutaft":
                     o_pair = orig["table_VI_alignment_cm"][f"{focal}_focal"].get(f"pose{p}")
                 else:
-                    o_pair = orig["table_VIII_other_tables_alignment_cm_fixed_focal"][t.upper()].get(f"pose{p}")
+                    o_pair = orig["table_VIII_other_tables_alignment_cm_fixed_focal"][t.upper()].get(
+                        f"pose{p}"
+                    )
                 if not available:
                     row[focal] = {"ours": None, "original": o_pair, "better": {"bias": "—", "spread": "—"}}
                     continue
-                cal = [r for r in runs if r["job"]["kind"] == "calibrate" and r["job"]["table"] == t
-                       and r["job"]["pose"] == p and r["job"]["focal"] == focal]
+                cal = [
+                    r
+                    for r in runs
+                    if r["job"]["kind"] == "calibrate"
+                    and r["job"]["table"] == t
+                    and r["job"]["pose"] == p
+                    and r["job"]["focal"] == focal
+                ]
                 rs = [r for r in cal if "alignment" in r]
                 ours = _alignment_cell(rs)
-                row[focal] = {"ours": ours, "original": o_pair, "better": smaller(ours, o_pair, tol=0.005),
-                              "runs": len(rs), "failed": len(cal) - len(rs),
-                              "positions": [{"seed": r["job"]["seed"], **pos}
-                                            for r in rs for pos in r["alignment"]["positions"]]}
+                row[focal] = {
+                    "ours": ours,
+                    "original": o_pair,
+                    "better": smaller(ours, o_pair, tol=0.005),
+                    "runs": len(rs),
+                    "failed": len(cal) - len(rs),
+                    "positions": [
+                        {"seed": r["job"]["seed"], **pos} for r in rs for pos in r["alignment"]["positions"]
+                    ],
+                }
             rows[f"pose{p}"] = row
         out[t] = rows
     return out
@@ -478,8 +609,13 @@ def _table_vii(runs: Sequence[dict[str, Any]], tables: list[str], orig: dict[str
             b = better(ours, o_pair, None, tol=0.05)
             if truth is not None and ours["mean"] is not None:
                 b["bias"] = _pick(abs(ours["mean"] - truth), abs(o["mean"][i] - o["real"][i]), 0.5)
-            row[k] = {"ours": ours, "truth": truth, "original": o_pair, "original_real": o["real"][i],
-                      "better": b}
+            row[k] = {
+                "ours": ours,
+                "truth": truth,
+                "original": o_pair,
+                "original_real": o["real"][i],
+                "better": b,
+            }
         out[t] = row
     return out
 
@@ -489,13 +625,17 @@ def load_original(path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
     from pathlib import Path
 
     candidates = [Path(path)] if path else []
-    candidates += [Path(__file__).with_name(ORIGINAL_RESULTS_FILE),
-                   Path("/work/shared/reference") / ORIGINAL_RESULTS_FILE]
+    candidates += [
+        Path(__file__).with_name(ORIGINAL_RESULTS_FILE),
+        Path("/work/shared/reference") / ORIGINAL_RESULTS_FILE,
+    ]
     for c in candidates:
         if c.is_file():
             return dict(json.loads(c.read_text()))
-    raise FileNotFoundError(f"the original's results ({ORIGINAL_RESULTS_FILE}) not found in "
-                            + ", ".join(str(c) for c in candidates))
+    raise FileNotFoundError(
+        f"the original's results ({ORIGINAL_RESULTS_FILE}) not found in "
+        + ", ".join(str(c) for c in candidates)
+    )
 
 
 @dataclass
@@ -512,16 +652,23 @@ class PaperRun:
     pending: list[str] = field(default_factory=list)
 
 
-def run_paper(cfg: PaperConfig, workers: int, command: str = "", progress: bool = True,
-              log: Callable[[str], None] | None = None) -> PaperRun:
+def run_paper(
+    cfg: PaperConfig,
+    workers: int,
+    command: str = "",
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> PaperRun:
     """Build the grid, run it, aggregate. No files: :mod:`report` writes them."""
     with_align = cfg.alignment and alignment_available()
     pending = []
     if cfg.alignment and not with_align:
         pending = ["VI", "VIII", "fig11", "fig12"]
         if log:
-            log("foosworld.runtime.scenarios.static_ball_alignment not found: Tables VI, VIII and "
-                "Figs 11, 12 are pending")
+            log(
+                "foosworld.runtime.scenarios.static_ball_alignment not found: Tables VI, VIII and "
+                "Figs 11, 12 are pending"
+            )
     jobs = build_grid(cfg, with_align)
     if log:
         log(f"{len(jobs)} runs on {workers} worker(s)")
@@ -530,6 +677,26 @@ def run_paper(cfg: PaperConfig, workers: int, command: str = "", progress: bool 
     elapsed = time.perf_counter() - t0
     tables = aggregate(runs, cfg, load_original(), with_align)
     return PaperRun(cfg, runs, tables, with_align, elapsed, workers, command, pending)
+
+
+def rebuild(results: dict[str, Any]) -> PaperRun:
+    """A :class:`PaperRun` from a written ``results.json``: re-aggregate without re-running."""
+    meta = results["meta"]
+    c = dict(meta["config"])
+    c["tables"], c["poses"] = tuple(c["tables"]), tuple(c["poses"])
+    cfg = PaperConfig(**c)
+    runs = list(results["runs"])
+    tables = aggregate(runs, cfg, load_original(), bool(meta["alignment_available"]))
+    return PaperRun(
+        cfg,
+        runs,
+        tables,
+        bool(meta["alignment_available"]),
+        float(meta["elapsed_s"]),
+        int(meta["workers"]),
+        meta["command"],
+        list(meta["pending"]),
+    )
 
 
 def _json_safe(x: Any) -> Any:
