@@ -26,6 +26,7 @@ import numpy as np
 
 from foosworld.calibration.distortion import DistortionEstimate, estimate_distortion
 from foosworld.calibration.encoders import EncoderCalibration, SweepSettings, calibrate_encoders
+from foosworld.calibration.field import find_centre_spot, with_blob_depth
 from foosworld.calibration.focal import FocalEstimate, estimate_focal
 from foosworld.calibration.pose import PoseEstimate, intrinsic_matrix, solve_pose
 from foosworld.calibration.refine import MenObservations, RefineResult, RefineSettings, refine
@@ -106,6 +107,7 @@ class CalibrationResult:
             "rvec": cam.rvec.tolist(),
             "tvec": cam.tvec.tolist(),
             "reprojection_px": float(self.refined.rms_px if self.refined else self.pose.rms_px),
+            "blob_depth_of_d_r": float(self.world.blob_z_dw / self.world.ratios.d_r),
             "team_colour_hsv": [self.team_colour.hue_mean, self.team_colour.hue_spread],
         }
 
@@ -316,6 +318,13 @@ def calibrate(
                 notes.append("joint refinement did not converge; keeping the closed-form estimates")
         world = WorldModel(camera, ratios, world0.ball_radius_dw, layout, encoders, focal.focal_observable,
                            default_blob_depth(ratios))
+        # 7. where the blobs really are: the centre spot, off the rod plane (METHOD §8, Beyond)
+        spot = find_centre_spot(raw.get(0.5, raw[0.0]), world)
+        if spot.blob_depth_dw is not None:
+            world = with_blob_depth(world, spot.blob_depth_dw)
+        else:
+            notes.append(f"{spot.reason}; assuming foosman blobs {BLOB_DEPTH_OF_D_R:g} d_r below the rods "
+                         "(ball positions may be off by a few mm in oblique views)")
     say(f"done: reprojection {rms:.2f} px over {int(seen.sum())} foosman sightings")
     return CalibrationResult(world, encoders, colour, distortion, focal, focal_used, pose, refined, obs,
                              watch.total, time.perf_counter() - t_start, tuple(notes), static)
@@ -443,18 +452,34 @@ def _nominal_focal(focal: FocalEstimate, W: int, H: int) -> float:
 
 def _ball_radius_guess(idents: dict[float, FoosmenIdentification], ratios: TopologyRatios, cam: Camera,
                        colour: ColourModel, image: np.ndarray) -> float:
-    """Ball radius in d_w from the foosmen's blob width (invariant 8: ball ≈ foosman width).
+    """Ball radius in d_w from the foosmen's width (invariant 8: ball ≈ foosman width).
 
-    Refined later by the ball's own first identification.
+    The width is the blob's minor axis (``sqrt(12 λ_min)`` of its pixel covariance, the
+    width of a box): across the body whichever way it hangs in the picture, where a
+    bounding box would include the body's length in an oblique view. Refined later by
+    the ball's own first identification.
     """
-    blobs = detect_colour_blobs(image, colour)
-    if len(blobs) == 0:
-        return 0.02
-    w_px = float(np.median(np.minimum(blobs.bbox_px[:, 2], blobs.bbox_px[:, 3])))
-    # pixels per d_w along a rod, from the midfield: 4 spacings between its outer men
-    mid = (idents.get(0.5) or next(iter(idents.values()))).rods.get("midfield")
+    ident = idents.get(0.5) or next(iter(idents.values()))
+    mid = ident.rods.get("midfield")
     if mid is None or len(mid.uv_px) < 2:
         return 0.02
     und = cam.undistort(mid.uv_px)
     px_per_dw = np.linalg.norm(und[-1] - und[0]) / ((len(und) - 1) * ratios.delta_m)
-    return float(np.clip(0.5 * w_px / px_per_dw, 0.005, 0.9 * ratios.d_h))
+    mask = colour.mask(image)
+    half = int(0.6 * ratios.delta_m * px_per_dw)
+    widths = []
+    for u, v in mid.uv_px.astype(int):
+        y0, x0 = max(v - half, 0), max(u - half, 0)
+        crop = mask[y0 : v + half, x0 : u + half]
+        n, lab = cv2.connectedComponents(crop)
+        k = lab[min(v - y0, lab.shape[0] - 1), min(u - x0, lab.shape[1] - 1)]
+        if k == 0:
+            continue
+        ys, xs = np.nonzero(lab == k)
+        if len(xs) < 10:
+            continue
+        lam_min = float(np.linalg.eigvalsh(np.cov(np.vstack([xs, ys]).astype(float)))[0])
+        widths.append(float(np.sqrt(12.0 * lam_min)))
+    if not widths:
+        return 0.02
+    return float(np.clip(0.5 * np.median(widths) / px_per_dw, 0.005, 0.9 * ratios.d_h))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 
 from foosworld.calibration.pipeline import CalibrationResult
@@ -33,6 +34,32 @@ def px_per_dw(world: WorldModel, xy_dw: np.ndarray) -> float:
     return float(0.5 * (np.linalg.norm(pts[1] - pts[0]) + np.linalg.norm(pts[2] - pts[0])) / d)
 
 
+def _without_rods(image: np.ndarray, world: WorldModel, ball_r_px: float) -> np.ndarray:
+    """The image with every rod's corridor painted in the field's colour.
+
+    Foosmen's heads sit on the rods and are round and about ball-sized (invariant 8), and
+    so are highlights on a steel rod: neither is the ball. For the first identification
+    the ball must lie between rods, where nothing else round of its size and colour is.
+    """
+    out = image.copy()
+    poly = world.field_corners_px(margin_dw=0.0).astype(np.int32)
+    inside = np.zeros(image.shape[:2], np.uint8)
+    cv2.fillConvexPoly(inside, poly, 1)
+    field_bgr = np.median(image[inside > 0].reshape(-1, 3), axis=0) if inside.any() else (0, 0, 0)
+    ys = np.linspace(-0.08, 1.08, 40)
+    width = max(3, int(round(2.2 * ball_r_px)))
+    for i in range(world.layout.n_rods):
+        # heads (above the rod), the rod, the upper body; not down to the feet, which in an
+        # oblique view would cover the space between the rods where the ball lies
+        for z in np.linspace(-0.15 * world.ratios.d_r, 0.5 * world.ratios.d_h, 4):
+            axis = np.column_stack([np.full(len(ys), i * world.ratios.d_r), ys, np.full(len(ys), z)])
+            pts = world.camera.project(axis)
+            pts = pts[np.all(np.isfinite(pts), axis=1)].astype(np.int32)
+            if len(pts) > 1:
+                cv2.polylines(out, [pts], False, tuple(int(c) for c in field_bgr), width)
+    return out
+
+
 def find_ball(image: np.ndarray, calib: CalibrationResult) -> tuple[BallIdentification, WorldModel]:
     """First identification of the ball by shape (METHOD §5), and its radius in d_w.
 
@@ -43,7 +70,7 @@ def find_ball(image: np.ndarray, calib: CalibrationResult) -> tuple[BallIdentifi
     centre = np.array([0.5 * world.ratios.d_l, 0.5])
     expected_r_px = world.ball_radius_dw * px_per_dw(world, centre)
     ident = identify_ball(
-        image,
+        _without_rods(image, world, expected_r_px),
         world.field_corners_px(margin_dw=0.02),
         expected_r_px,
         markings=centre_markings_px(world.camera, world.ratios),

@@ -400,7 +400,8 @@ def build_scene(
             f'<motor name="{hinge}_motor" joint="{hinge}" ctrlrange="-20 20" ctrllimited="true"/>'
         )
 
-    ball_pos = x.p((d_l / 2, 0.5, d_h - r_b))
+    # the ball starts where a hand would drop it: in play, off the centre spot and the lines
+    ball_pos = x.p((d_l / 2 + 0.6 * d_l / 7, 0.3, d_h - r_b))
     ball_mass = 0.024
     ball = (
         f'<body name="ball" pos="{ball_pos}"><freejoint name="ball"/>'
