@@ -67,14 +67,26 @@ class WorldModel:
     def workspaces(self) -> list[Workspace]:
         return workspaces(self.ratios, self.ball_radius_dw, self.layout)
 
-    def foosmen_xyz(self, alphas: Mapping[str, float]) -> np.ndarray:
-        """Where the controlled foosmen's blob centroids are in 3-D, (11, 3), d_w."""
-        xy = controlled_men_xy(self.ratios, alphas, self.layout)
-        return np.column_stack([xy, np.full(len(xy), self.blob_z_dw)])
+    def foosmen_xyz(
+        self, alphas: Mapping[str, float], angles_rad: Mapping[str, float] | None = None
+    ) -> np.ndarray:
+        """Where the controlled foosmen's blob centroids are in 3-D, (11, 3), d_w.
 
-    def predict_foosmen_px(self, alphas: Mapping[str, float]) -> np.ndarray:
+        The centroid hangs ``blob_z_dw`` below the rod axis; a rod turned by θ (positive
+        swings the feet forward, +X) carries it to ``(X + z sin θ, Y, z cos θ)``.
+        """
+        xy = controlled_men_xy(self.ratios, alphas, self.layout)
+        theta = np.concatenate([
+            np.full(rod.n_men, float((angles_rad or {}).get(rod.role, 0.0))) for rod in self.layout.controlled
+        ])
+        z = self.blob_z_dw
+        return np.column_stack([xy[:, 0] + z * np.sin(theta), xy[:, 1], z * np.cos(theta)])
+
+    def predict_foosmen_px(
+        self, alphas: Mapping[str, float], angles_rad: Mapping[str, float] | None = None
+    ) -> np.ndarray:
         """Distorted pixels where the controlled foosmen should be seen, (11, 2)."""
-        return self.camera.project(self.foosmen_xyz(alphas))
+        return self.camera.project(self.foosmen_xyz(alphas, angles_rad))
 
     def ball_xy(self, uv_px: np.ndarray) -> np.ndarray:
         """Ball pixel(s) (N, 2) → table (X, Y) (N, 2) on the ball-centre plane (eq. 18–21)."""

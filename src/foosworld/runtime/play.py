@@ -19,6 +19,7 @@ command (0 on hardware, where the computation itself takes that time).
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,6 +43,7 @@ class PlaySettings:
     velocity_gain: float = 0.5  # exponential smoothing of the table-frame velocity
     horizon_s: float = 0.6  # how far ahead a ball's crossing of a rod is predicted
     max_speed_dw_s: float = 15.0  # faster apparent jumps are misdetections, not balls
+    angle_settle_s: float = 0.1  # a rod's angle is trusted this long after it was commanded
 
     @property
     def period_s(self) -> float:
@@ -64,7 +66,8 @@ class Tick:
 class Updater:
     """What the loop needs of a world-model updater (see runtime.update)."""
 
-    def submit(self, image: np.ndarray, alphas: dict[str, float], time_s: float) -> None: ...
+    def submit(self, image: np.ndarray, alphas: dict[str, float], time_s: float,
+               angles_rad: dict[str, float] | None = None, turning: tuple[str, ...] = ()) -> None: ...
 
     def poll(self, now_s: float) -> object: ...
 
@@ -83,11 +86,16 @@ class PlayLoop:
     settings: PlaySettings = field(default_factory=PlaySettings)
     ticks: int = 0
     frame_errors: int = 0
+    compute_s: float = 0.0  # wall time of our own work (not the grabs, the sleeps or the full frames)
+    grab_s: float = 0.0  # wall time spent waiting for ROI frames (the camera, or the simulator's renderer)
     _next_update_s: float = field(default=-np.inf, init=False)
     _last_xy: np.ndarray | None = field(default=None, init=False)
     _last_t: float | None = field(default=None, init=False)
     _v: np.ndarray | None = field(default=None, init=False)
     _last_alphas: dict[str, float] = field(default_factory=dict, init=False)
+    _angles: dict[str, float] = field(default_factory=dict, init=False)  # last commanded
+    _camera: object = field(default=None, init=False)
+    _angle_changed_s: dict[str, float] = field(default_factory=dict, init=False)
 
     def _ball_state(self, obs: BallObservation, world_version: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         world = self.model.current
@@ -109,37 +117,59 @@ class PlayLoop:
     def tick(self) -> Tick:
         """One iteration of the loop (METHOD §7, part 2). Never raises on a bad frame."""
         cfg = self.settings
+        w0 = time.perf_counter()
         t0 = self.clock.now()
         world = self.model.current  # one model for the whole iteration
+        if world.camera is not self._camera:  # a new pose was swapped in: the field moved in the image
+            if self._camera is not None:
+                self.tracker.set_field(world.field_corners_px(margin_dw=0.02))
+            self._camera = world.camera
+        roi = self.tracker.next_roi()
         try:
-            obs = self.tracker.step(self.frames)
+            w1 = time.perf_counter()
+            frame = self.frames.grab_roi(*roi)
+            self.grab_s += time.perf_counter() - w1
+            w0 += time.perf_counter() - w1  # the camera's time, counted apart
         except FrameError as exc:  # a camera hiccup: skip this frame, keep the rods where they are
             self.frame_errors += 1
             log.warning("frame skipped at t=%.3f s: %s", t0, exc)
-            obs = self.tracker.update(None)
+            frame = None
+        obs = self.tracker.update(frame)
         xy, v = self._ball_state(obs, world.version)
         counts = self.rods.read_encoders()
         alphas = self.encoders.alphas(counts)
         self._last_alphas = alphas
         commands: dict[str, RodCommand] = {}
         if cfg.processing_latency_s > 0:
+            w1 = time.perf_counter()
             self.clock.sleep(cfg.processing_latency_s)
+            w0 += time.perf_counter() - w1  # simulated waiting is not our compute
         if xy is not None:
             commands = respond(world, xy, alphas, v, cfg.horizon_s)
             for role, cmd in commands.items():
                 self.rods.move_to(role, self.encoders.counts(role, cmd.alpha))
                 self.rods.set_angle(role, cmd.angle_rad)
+                if self._angles.get(role, 0.0) != cmd.angle_rad:
+                    self._angle_changed_s[role] = t0
+                self._angles[role] = cmd.angle_rad
         if self.updater is not None:
             now = self.clock.now()
             if now >= self._next_update_s:
                 self._next_update_s = now + cfg.update_period_s
                 try:
+                    w1 = time.perf_counter()
                     full = self.frames.grab()
-                    self.updater.submit(full.image, dict(alphas), full.timestamp_s)
+                    w0 += time.perf_counter() - w1  # the slow full frame belongs to the update
+                    # α's at the moment of the frame: the rods may be moving
+                    at_grab = self.encoders.alphas(self.rods.read_encoders())
+                    turning = tuple(r for r, t in self._angle_changed_s.items()
+                                    if full.timestamp_s - t < cfg.angle_settle_s)
+                    self.updater.submit(full.image, at_grab, full.timestamp_s, dict(self._angles), turning)
                 except FrameError as exc:
                     log.warning("world-model check skipped: %s", exc)
             self.updater.poll(now)
         self.ticks += 1
+        self.compute_s += time.perf_counter() - w0
         elapsed = self.clock.now() - t0
         self.clock.sleep(max(0.0, cfg.period_s - elapsed))
         return Tick(t0, obs, xy, v, alphas, commands, world.version)

@@ -92,14 +92,14 @@ def foosmen_detector(colour: ColourModel, calib: CalibrationResult) -> FoosmenDe
     Near the predictions first (cheap); when too few are found there — the camera was
     bumped and everything moved — identify them afresh by the invariants, ordering each
     rod along the image direction the current model gives for +Y.
+
+    The calibration's mask of static team-coloured scenery is not used here: it is
+    attached to the old camera pose, exactly what a check must not assume. A blob a wall
+    merges with is one bad sighting, which the robust re-estimate drops.
     """
-    static = calib.static_mask
     layout = calib.world.layout
 
     def detect(image: np.ndarray, predicted_px: np.ndarray) -> np.ndarray:
-        if static is not None and static.shape == image.shape[:2] and static.any():
-            image = image.copy()
-            image[static] = 0
         frame = Frame(image, 0.0, (0, 0, image.shape[1], image.shape[0]))
         res = FoosmenTracker(colour, predicted_px).update(frame, predicted_px)
         if res.found.sum() >= len(predicted_px) - 1:

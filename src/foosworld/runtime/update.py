@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -42,6 +42,8 @@ class CheckResult:
     n_seen: int
     new_world: WorldModel | None  # set when the pose was re-estimated
     message: str
+    xyz_dw: np.ndarray | None = None  # (n, 3) model points of the foosmen compared
+    uv_undistorted_px: np.ndarray | None = None  # (n, 2) where they were seen
 
 
 @dataclass(frozen=True)
@@ -60,21 +62,46 @@ def check_model(
     detect: FoosmenDetector,
     settings: UpdateSettings,
     time_s: float = 0.0,
+    angles_rad: Mapping[str, float] | None = None,
+    turning: Sequence[str] | None = None,
 ) -> CheckResult:
-    """Compare detected with predicted foosmen; re-estimate the pose on a mismatch."""
-    predicted = world.predict_foosmen_px(alphas)
+    """Compare detected with predicted foosmen; re-estimate the pose on a mismatch.
+
+    ``alphas`` and ``angles_rad`` are the rods' state when ``image`` was taken; the
+    rods in ``turning`` were changing angle then and are left out.
+    """
+    predicted = world.predict_foosmen_px(alphas, angles_rad)
     detected = np.asarray(detect(image, predicted), dtype=float)
-    seen = np.all(np.isfinite(detected), axis=1)
+    # Only foosmen whose rod holds its angle are compared: a rod still turning (a kick) is
+    # not where its commanded angle says for a few frames.
+    still = np.concatenate([
+        np.full(rod.n_men, rod.role not in (turning or ())) for rod in world.layout.controlled
+    ])
+    seen = np.all(np.isfinite(detected), axis=1) & still
+    # A turned foosman's blob is a different shape from a hanging one's, so its modelled
+    # position is rougher: compare hanging foosmen when there are enough of them, else
+    # include the turned ones and allow twice the mismatch.
+    hanging = np.concatenate([
+        np.full(rod.n_men, abs(float((angles_rad or {}).get(rod.role, 0.0))) < 0.1)
+        for rod in world.layout.controlled
+    ])
+    threshold = settings.mismatch_px
+    if int((seen & hanging).sum()) >= settings.min_seen:
+        seen = seen & hanging
+    else:
+        threshold *= 2.0
     n_seen = int(seen.sum())
     if n_seen < settings.min_seen:
         return CheckResult(time_s, float("nan"), n_seen, None,
-                           f"only {n_seen} of 11 foosmen visible; keeping the current model")
+                           f"only {n_seen} of 11 foosmen visible on rods holding still; keeping the current model")
     err = np.linalg.norm(detected[seen] - predicted[seen], axis=1)
     mismatch = float(np.median(err))
-    if mismatch <= settings.mismatch_px:
-        return CheckResult(time_s, mismatch, n_seen, None, "model agrees with the image")
-    pose = solve_pose(world.foosmen_xyz(alphas)[seen], world.camera.undistort(detected[seen]),
-                      world.camera.K)
+    xyz = world.foosmen_xyz(alphas, angles_rad)[seen]
+    uv_und = world.camera.undistort(detected[seen])
+    if mismatch <= threshold:
+        return CheckResult(time_s, mismatch, n_seen, None, "model agrees with the image", xyz, uv_und)
+    pose, n_used = _robust_pose(world.foosmen_xyz(alphas, angles_rad)[seen], world.camera.undistort(detected[seen]),
+                                world.camera.K, settings)
     if pose.rms_px > settings.max_reprojection_px:
         return CheckResult(
             time_s, mismatch, n_seen, None,
@@ -84,12 +111,75 @@ def check_model(
     new_cam = world.camera.with_pose(pose.rvec, pose.tvec)
     return CheckResult(
         time_s, mismatch, n_seen, replace(world, camera=new_cam),
-        f"camera moved: foosmen {mismatch:.1f} px off; pose re-estimated "
-        f"({pose.rms_px:.2f} px reprojection)",
+        f"camera moved: foosmen {mismatch:.1f} px off; pose re-estimated from {n_used} of them "
+        f"({pose.rms_px:.2f} px reprojection)", xyz, uv_und,
     )
 
 
-class DeferredUpdater:
+def _robust_pose(xyz: np.ndarray, uv: np.ndarray, K: np.ndarray, settings: UpdateSettings):  # type: ignore[no-untyped-def]
+    """PnP that drops the worst sightings (a hand, a wall cutting a blob) while enough remain."""
+    keep = np.ones(len(xyz), bool)
+    while True:
+        pose = solve_pose(xyz[keep], uv[keep], K)
+        if pose.rms_px <= settings.max_reprojection_px or keep.sum() <= settings.min_seen:
+            return pose, int(keep.sum())
+        worst = np.argmax(np.linalg.norm(pose.residuals_px, axis=1))
+        keep[np.nonzero(keep)[0][worst]] = False
+
+
+class _Publisher:
+    """Swaps a re-estimated model in when the camera clearly moved.
+
+    A mismatch over twice the threshold is a bump: swap at once. A smaller one must be
+    seen by two checks in a row — a bump persists; a transient mismatch (a hand passing,
+    a rod still swinging) does not.
+
+    After a move, the checks that follow (the camera stays where it was knocked to) add
+    their sightings, at whatever α's the rods had, and the pose is re-solved over all of
+    them: within a few checks it rests on many rod positions again, like the calibration's.
+    """
+
+    ref: ModelRef
+    history: list[CheckResult]
+    settings: UpdateSettings
+    _moved_once: bool = False
+    _since_move: list[tuple[np.ndarray, np.ndarray]] | None = None
+    refine_checks: int = 8  # how many checks after a move still refine its pose
+
+    def _publish(self, result: CheckResult, now_s: float) -> None:
+        self.history.append(result)
+        if result.new_world is None:
+            if np.isfinite(result.mismatch_px):
+                self._moved_once = False
+                self._refine(result)
+            return
+        if not self._moved_once and result.mismatch_px < 2.0 * self.settings.mismatch_px:
+            self._moved_once = True
+            return
+        self._moved_once = False
+        self.ref.swap(result.new_world)
+        self._since_move = [(result.xyz_dw, result.uv_undistorted_px)] if result.xyz_dw is not None else []
+        log.info("t=%.2f s: %s", now_s, result.message)
+
+    def _refine(self, result: CheckResult) -> None:
+        """Re-solve the moved camera's pose over every sighting since the move."""
+        buf = self._since_move
+        if buf is None or result.xyz_dw is None or len(buf) >= self.refine_checks:
+            return
+        buf.append((result.xyz_dw, result.uv_undistorted_px))
+        xyz = np.vstack([b[0] for b in buf])
+        uv = np.vstack([b[1] for b in buf])
+        world = self.ref.current
+        try:
+            pose, _ = _robust_pose(xyz, uv, world.camera.K, self.settings)
+        except Exception:  # a degenerate set: keep what we have
+            log.exception("pose refinement after a camera move failed")
+            return
+        if pose.rms_px <= self.settings.max_reprojection_px:
+            self.ref.swap(replace(world, camera=world.camera.with_pose(pose.rvec, pose.tvec)))
+
+
+class DeferredUpdater(_Publisher):
     """Simulated-time updater: result published ``latency_s`` after the frame was taken."""
 
     def __init__(self, ref: ModelRef, detect: FoosmenDetector, settings: UpdateSettings | None = None):
@@ -99,9 +189,11 @@ class DeferredUpdater:
         self.history: list[CheckResult] = []
         self.errors = 0
 
-    def submit(self, image: np.ndarray, alphas: Mapping[str, float], time_s: float) -> None:
+    def submit(self, image: np.ndarray, alphas: Mapping[str, float], time_s: float,
+               angles_rad: Mapping[str, float] | None = None, turning: Sequence[str] = ()) -> None:
         try:
-            result = check_model(self.ref.current, image, alphas, self.detect, self.settings, time_s)
+            result = check_model(self.ref.current, image, alphas, self.detect, self.settings, time_s,
+                                 angles_rad, turning)
         except Exception:  # the loop must go on; log, count, retry next period
             self.errors += 1
             log.exception("world-model check failed at t=%.3f s; retrying next period", time_s)
@@ -113,10 +205,7 @@ class DeferredUpdater:
         published = None
         while self._pending and self._pending[0][0] <= now_s:
             _, result = self._pending.pop(0)
-            self.history.append(result)
-            if result.new_world is not None:
-                self.ref.swap(result.new_world)
-                log.info("t=%.2f s: %s", now_s, result.message)
+            self._publish(result, now_s)
             published = result
         return published
 
@@ -125,7 +214,7 @@ class DeferredUpdater:
         return bool(self._pending)
 
 
-class ThreadedUpdater:
+class ThreadedUpdater(_Publisher):
     """Wall-clock updater for hardware: one check at a time in a daemon thread."""
 
     def __init__(self, ref: ModelRef, detect: FoosmenDetector, settings: UpdateSettings | None = None):
@@ -141,14 +230,15 @@ class ThreadedUpdater:
     def busy(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def submit(self, image: np.ndarray, alphas: Mapping[str, float], time_s: float) -> None:
+    def submit(self, image: np.ndarray, alphas: Mapping[str, float], time_s: float,
+               angles_rad: Mapping[str, float] | None = None, turning: Sequence[str] = ()) -> None:
         if self.busy:
             return  # the previous check is still running: skip, never queue up
 
         def work() -> None:
             try:
                 result = check_model(self.ref.current, image, dict(alphas), self.detect,
-                                     self.settings, time_s)
+                                     self.settings, time_s, dict(angles_rad or {}), tuple(turning))
             except Exception:
                 self.errors += 1
                 log.exception("world-model check failed; retrying next period")
@@ -163,8 +253,5 @@ class ThreadedUpdater:
         with self._lock:
             done, self._done = self._done, []
         for result in done:
-            self.history.append(result)
-            if result.new_world is not None:
-                self.ref.swap(result.new_world)
-                log.info("%s", result.message)
+            self._publish(result, now_s)
         return done[-1] if done else None

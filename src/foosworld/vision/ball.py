@@ -1057,6 +1057,16 @@ class BallTracker:
             roi,
         )
 
+    def set_field(self, field_polygon_px: np.ndarray) -> None:
+        """The field moved in the image (the camera was bumped): new outline, new scan tiles.
+
+        Distractors were found in the old view; they are dropped rather than trusted.
+        """
+        self.field_polygon_px = np.asarray(field_polygon_px, float).reshape(-1, 2)
+        self.scan_tiles_px = self._make_tiles()
+        self._scan_i = 0
+        self.distractors_px = np.zeros((0, 3))
+
     def lose(self) -> None:
         """Forget where the ball is (it was picked up and put down elsewhere): scan again.
 

@@ -1,0 +1,172 @@
+"""One simulated game, the demo's main job: calibrate, find the ball, defend shots, survive a bump.
+
+The player sees the table only through FrameSource and Rods; the simulator's truth is
+read here to score it and to draw the video.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from foosworld.experiments.play_sim import Session, new_session, static_ball_alignment
+from foosworld.experiments.sim_calibration import compare
+from foosworld.runtime.play import PlaySettings, Tick
+from foosworld.sim import scenarios
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class GameSettings:
+    table: str = "eutaft"
+    pose: int = 2
+    seed: int = 0
+    light: str = "bright"
+    shots: int = 8
+    shot_speeds_m_s: tuple[float, float] = (1.0, 3.0)
+    rate_hz: float = 100.0
+    bump_shift_m: float = 0.02
+    bump_angle_deg: float = 2.0
+    video: Path | None = None
+    video_every_s: float = 1 / 30
+
+
+@dataclass
+class _Video:
+    """Annotated frames at a fixed simulated-time interval (the renders cost wall time only)."""
+
+    session: Session
+    path: Path
+    every_s: float
+    writer: Any = None
+    next_s: float = 0.0
+    track: list[np.ndarray] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        from foosworld.viz import VideoWriter
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.writer = VideoWriter(self.path, fps=round(1 / self.every_s))
+
+    def on_tick(self, tk: Tick) -> None:
+        if tk.ball.visible and tk.ball.uv_px is not None:
+            self.track = [*self.track[-40:], tk.ball.uv_px.copy()]
+        if tk.time_s < self.next_s:
+            return
+        self.next_s = tk.time_s + self.every_s
+        from foosworld.viz import draw_overlay, side_by_side, top_view
+
+        s = self.session
+        image = s.sim.render(noise=False)[0]  # draws no random numbers: same game with or without video
+        world = s.loop.model.current
+        over = draw_overlay(image, world, tk, track_px=np.array(self.track) if self.track else None,
+                            fps=s.loop.settings.rate_hz, title="foosworld demo (simulator)", scale=0.5)
+        self.writer.write(side_by_side(over, top_view(world, tk, size_px=(300, 720))))
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+def play_game(cfg: GameSettings, progress: Progress | None = None) -> dict[str, Any]:
+    """Run the demo game and return its summary (see ``foosworld demo --help``)."""
+    say = progress or (lambda msg: None)
+    t_wall = time.perf_counter()
+    say(f"building the simulated table '{cfg.table}' with the camera at pose {cfg.pose}")
+    play = PlaySettings(rate_hz=cfg.rate_hz)
+    s = new_session(cfg.table, cfg.pose, cfg.seed, light=cfg.light, play=play,
+                    progress=lambda m: say(f"calibrate: {m}"))
+    calib_err = compare(s.calib, s.sim.profile, s.sim.camera)
+    say(f"calibrated: focal {calib_err['focal_rel']:+.1%}, worst ratio {calib_err['ratios_max_abs']:.4f} d_w, "
+        f"d_l {calib_err['d_l_rel']:+.2%}; ball found, radius {s.loop.model.current.ball_radius_dw:.4f} d_w")
+    video = _Video(s, cfg.video, cfg.video_every_s) if cfg.video else None
+    on_tick = video.on_tick if video else None
+
+    def run(duration_s: float) -> None:
+        s.loop.run(duration_s, on_tick or (lambda tk: None))
+
+    # 1. a still ball at six places, as in the original evaluation
+    say("static ball at six positions: measuring rod alignment")
+    align = []
+    for sb in scenarios.static_ball_positions(s.sim):
+        s.sim.place_ball(sb.xy_dw)
+        s.loop.tracker.lose()
+        run(0.8)
+        align.append(scenarios.alignment_cm(s.sim, sb.role))
+    say(f"  alignment error {np.mean(align):.2f} cm mean, {np.max(align):.2f} cm max")
+
+    # 2. shots at our goal, a camera bump half-way
+    rng = np.random.default_rng(cfg.seed)
+    shots = scenarios.random_shots(s.sim, cfg.shots, cfg.shot_speeds_m_s, rng)
+    outcomes, bump_s = [], None
+    for k, shot in enumerate(shots):
+        if k == len(shots) // 2:
+            bump_s = _bump(s, cfg, rng, run, say)
+        scenarios.lift_opponents(s.sim)
+        s.sim.place_ball(shot.start_xy_dw, shot.velocity_m_s(s.sim))
+        s.loop.tracker.lose()
+        t_shot = s.sim.time_s
+        outcome = None
+        while outcome is None:
+            run(0.02)
+            outcome = scenarios.shot_outcome(s.sim, t_shot)
+        outcomes.append({"speed_m_s": shot.speed_m_s, "outcome": outcome})
+        say(f"  shot {k + 1}/{len(shots)} at {shot.speed_m_s:.1f} m/s: {outcome}")
+    if video:
+        video.close()
+    blocked = sum(o["outcome"] == "blocked" for o in outcomes)
+    sim_s = s.sim.time_s
+    summary = {
+        "table": cfg.table, "pose": cfg.pose, "seed": cfg.seed,
+        "calibration_error": calib_err,
+        "alignment_error_cm": {"mean": float(np.mean(align)), "max": float(np.max(align)),
+                               "positions": [float(a) for a in align]},
+        "shots": len(outcomes), "blocked": blocked, "goals_conceded": len(outcomes) - blocked,
+        "shot_outcomes": outcomes,
+        "bump_recovered_s": bump_s,
+        "loop_rate_hz": float(cfg.rate_hz),
+        "model_swaps": s.loop.model.swaps,
+        "update_errors": getattr(s.loop.updater, "errors", 0),
+        "frame_errors": s.loop.frame_errors,
+        "simulated_s": float(sim_s),
+        "wall_s": float(time.perf_counter() - t_wall),
+        "loop_compute_ms_per_tick": float(1000 * s.loop.compute_s / max(s.loop.ticks, 1)),
+        "roi_grab_ms_per_tick": float(1000 * s.loop.grab_s / max(s.loop.ticks, 1)),
+        "ticks": s.loop.ticks,
+        "video": str(video.writer.path) if video else None,
+    }
+    s.sim.close()
+    return summary
+
+
+def _bump(s: Session, cfg: GameSettings, rng: np.random.Generator, run: Callable[[float], None],
+          say: Progress) -> float | None:
+    """Knock the camera; return the simulated seconds until a rod is aligned within 1 cm again."""
+    # in front of the defence: a white ball next to a white line is hard to re-acquire
+    # after the picture jumps (a known limit of colour tracking), which is not what this tests
+    sb = scenarios.static_ball_positions(s.sim)[1]
+    s.sim.place_ball(sb.xy_dw)
+    s.loop.tracker.lose()
+    run(0.8)
+    version = s.loop.model.current.version
+    s.sim.set_camera(scenarios.bumped(s.sim.camera, cfg.bump_shift_m, cfg.bump_angle_deg, s.sim.d_w_m, rng))
+    say(f"camera bumped by {100 * cfg.bump_shift_m:.0f} cm and {cfg.bump_angle_deg:.0f}°")
+    t0 = s.sim.time_s
+    while s.sim.time_s - t0 < 4.0:
+        run(0.05)
+        if s.loop.model.current.version > version and scenarios.alignment_cm(s.sim, sb.role) < 1.0:
+            t = s.sim.time_s - t0
+            say(f"  model re-estimated and the rod back within 1 cm after {t:.2f} s")
+            return float(t)
+    say("  not recovered within 4 s")
+    return None
+
+
+def static_alignment(table: str, pose: int, seed: int) -> dict[str, Any]:
+    """Shortcut used by benchmarks and the paper report (see play_sim.static_ball_alignment)."""
+    return static_ball_alignment(table, pose, seed)
