@@ -29,10 +29,22 @@ def one(job: tuple[str, int, int, str, bool, str]) -> dict:
     profile = load_profile(table)
     settings = CalibrationSettings(layout=profile.layout, refine=refine)
     try:
-        r = run(profile, pose=pose, seed=seed, light=light, settings=settings,
-                team_colour=profile.colors["controlled"] if colour == "given" else None)
+        r = run(
+            profile,
+            pose=pose,
+            seed=seed,
+            light=light,
+            settings=settings,
+            team_colour=profile.colors["controlled"] if colour == "given" else None,
+        )
     except Exception as exc:  # a failed run is a result too
-        return {"table": table, "pose": pose, "seed": seed, "light": light, "failed": f"{type(exc).__name__}: {exc}"}
+        return {
+            "table": table,
+            "pose": pose,
+            "seed": seed,
+            "light": light,
+            "failed": f"{type(exc).__name__}: {exc}",
+        }
     return r
 
 
@@ -59,31 +71,45 @@ def main() -> int:
     ap.add_argument("--poses", nargs="+", type=int, default=[1, 2, 3, 4])
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     ap.add_argument("--light", default="bright", choices=["bright", "dim"])
-    ap.add_argument("--refine", action="store_true",
-                    help="add the joint least-squares refinement (METHOD §8 Beyond; off by default)")
-    ap.add_argument("--colour", default="motion", choices=["motion", "given"],
-                    help="learn the team colour from motion (default) or give the profile's")
+    ap.add_argument(
+        "--refine",
+        action="store_true",
+        help="add the joint least-squares refinement (METHOD §8 Beyond; off by default)",
+    )
+    ap.add_argument(
+        "--colour",
+        default="motion",
+        choices=["motion", "given"],
+        help="learn the team colour from motion (default) or give the profile's",
+    )
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--json", type=Path, help="write every run to this file")
     args = ap.parse_args()
-    jobs = [(t, p, s, args.light, args.refine, args.colour)
-            for t in args.tables for p in args.poses for s in args.seeds]
+    jobs = [
+        (t, p, s, args.light, args.refine, args.colour)
+        for t in args.tables
+        for p in args.poses
+        for s in args.seeds
+    ]
     results = []
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+    import multiprocessing  # spawn: a fork would inherit GL contexts and renderer threads
+
+    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         for r in pool.map(one, jobs):
             results.append(r)
             if "failed" in r:
                 print(f"{r['table']:>6} pose {r['pose']} seed {r['seed']}: {r['failed']}", flush=True)
                 continue
             e, est = r["error"], r["estimate"]
-            print(f"{r['table']:>6} pose {r['pose']} seed {r['seed']}: f {est['focal_px']:7.1f} "
-                  f"({e['focal_rel']:+.2%}{'' if est['focal_observable'] else ' unobservable'}) "
-                  f"λ {e['lambda_rel']:+.2%} ratios {e['ratios_max_abs']:.4f} d_l {e['d_l_rel']:+.2%} "
-                  f"reproj {e['reprojection_px']:.2f}px compute {r['timing_s']['compute']:.2f}s  {verdict(r)}",
-                  flush=True)
+            print(
+                f"{r['table']:>6} pose {r['pose']} seed {r['seed']}: f {est['focal_px']:7.1f} "
+                f"({e['focal_rel']:+.2%}{'' if est['focal_observable'] else ' unobservable'}) "
+                f"λ {e['lambda_rel']:+.2%} ratios {e['ratios_max_abs']:.4f} d_l {e['d_l_rel']:+.2%} "
+                f"reproj {e['reprojection_px']:.2f}px compute {r['timing_s']['compute']:.2f}s  {verdict(r)}",
+                flush=True,
+            )
     ok = sum(verdict(r) == "ok" for r in results)
-    print(f"\n{ok}/{len(results)} runs within the bounds {BOUNDS} "
-          "(poses 1 and 3 may report f unobservable)")
+    print(f"\n{ok}/{len(results)} runs within the bounds {BOUNDS} (poses 1 and 3 may report f unobservable)")
     computes = [r["timing_s"]["compute"] for r in results if "timing_s" in r]
     if computes:
         print(f"calibration compute: mean {sum(computes) / len(computes):.2f} s, max {max(computes):.2f} s")

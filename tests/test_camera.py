@@ -16,9 +16,7 @@ PP = np.array([540.0, 720.0])
 
 
 @settings(max_examples=200, deadline=None)
-@given(
-    u=st.floats(-100, 1180), v=st.floats(-100, 1540), lam=st.sampled_from([0.0, -153e-9, -400e-9, 80e-9])
-)
+@given(u=st.floats(-100, 1180), v=st.floats(-100, 1540), lam=st.sampled_from([0.0, -153e-9, -400e-9, 80e-9]))
 def test_undistort_inverts_distort(u, v, lam):
     uv = np.array([u, v])
     back = undistort_px(distort_px(uv, lam, PP), lam, PP)

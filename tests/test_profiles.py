@@ -47,8 +47,13 @@ def test_user_toml_loads(tmp_path):
         (("midfield = 0.21", ""), "missing key 'midfield'"),
         (("width_cm = 68.0", ""), "missing key 'width_cm'"),
         (("midfield = 0.21", "midfield = 0.12"), "midfield stroke .* not longer than its spacing"),
-        (("[colors]", "[spacings]\nkeeper = 0.335\ndefence = 0.30\nmidfield = 0.1975\nattack = 0.34\n[colors]"),
-         "defence rod breaks eq. 12"),
+        (
+            (
+                "[colors]",
+                "[spacings]\nkeeper = 0.335\ndefence = 0.30\nmidfield = 0.1975\nattack = 0.34\n[colors]",
+            ),
+            "defence rod breaks eq. 12",
+        ),
         (('ball = "#fafafa"', 'ball = "white"'), "ball must be '#rrggbb'"),
         (("ball_diameter_cm = 3.5", "ball_diameter_cm = 30"), "does not fit under the rods"),
     ],

@@ -151,9 +151,7 @@ class Camera:
         for i, p in enumerate(uv):
             for nudge in (0.0, 1.0):
                 xn, yn = self.ray(p + nudge)[0]
-                B = np.array(
-                    [[xn, -R[0, 0], -R[0, 1]], [yn, -R[1, 0], -R[1, 1]], [1.0, -R[2, 0], -R[2, 1]]]
-                )
+                B = np.array([[xn, -R[0, 0], -R[0, 1]], [yn, -R[1, 0], -R[1, 1]], [1.0, -R[2, 0], -R[2, 1]]])
                 if abs(np.linalg.det(B)) > 1e-12:
                     break
             out[i] = np.linalg.solve(B, rhs)[1:]
@@ -180,9 +178,7 @@ def perpendicular_camera(
     return Camera(focal_px, principal_point_px, lam, rotation_vector(R), t, image_size_px)
 
 
-def ball_xy_perpendicular(
-    uv_px: np.ndarray, cam: Camera, z_dw: float
-) -> np.ndarray:
+def ball_xy_perpendicular(uv_px: np.ndarray, cam: Camera, z_dw: float) -> np.ndarray:
     """Closed form of eq. 22–24: a perpendicular camera's ball pixel → table (X, Y), (N, 2).
 
     With ``r31 = r32 = 0`` the depth of the plane is ``Z_c = t_z + r33 Z`` for every pixel,

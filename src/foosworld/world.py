@@ -76,9 +76,12 @@ class WorldModel:
         swings the feet forward, +X) carries it to ``(X + z sin θ, Y, z cos θ)``.
         """
         xy = controlled_men_xy(self.ratios, alphas, self.layout)
-        theta = np.concatenate([
-            np.full(rod.n_men, float((angles_rad or {}).get(rod.role, 0.0))) for rod in self.layout.controlled
-        ])
+        theta = np.concatenate(
+            [
+                np.full(rod.n_men, float((angles_rad or {}).get(rod.role, 0.0)))
+                for rod in self.layout.controlled
+            ]
+        )
         z = self.blob_z_dw
         return np.column_stack([xy[:, 0] + z * np.sin(theta), xy[:, 1], z * np.cos(theta)])
 

@@ -117,7 +117,11 @@ class _Covered:
         img = f.image.copy()
         x0, y0 = f.roi_px[:2]
         u, v = self.uv[0] - x0, self.uv[1] - y0
-        img[max(0, v - self.r) : max(0, v + self.r), max(0, u - self.r) : max(0, u + self.r)] = (150, 160, 170)
+        img[max(0, v - self.r) : max(0, v + self.r), max(0, u - self.r) : max(0, u + self.r)] = (
+            150,
+            160,
+            170,
+        )
         return Frame(img, f.timestamp_s, f.roi_px, f.index)
 
     def grab(self):
@@ -139,9 +143,16 @@ def test_only_ten_foosmen_visible():
 def test_three_man_keeper_rod_breaks_the_layout(tmp_path):
     rods = "\n".join(
         f'[[rods]]\nteam = "{t}"\nrole = "{r}"\nmen = {n}'
-        for t, r, n in [("controlled", "keeper", 3), ("controlled", "defence", 2), ("opponent", "attack", 3),
-                        ("controlled", "midfield", 5), ("opponent", "midfield", 5),
-                        ("controlled", "attack", 3), ("opponent", "defence", 2), ("opponent", "keeper", 1)]
+        for t, r, n in [
+            ("controlled", "keeper", 3),
+            ("controlled", "defence", 2),
+            ("opponent", "attack", 3),
+            ("controlled", "midfield", 5),
+            ("opponent", "midfield", 5),
+            ("controlled", "attack", 3),
+            ("opponent", "defence", 2),
+            ("opponent", "keeper", 1),
+        ]
     )
     toml = tmp_path / "goalie3.toml"
     toml.write_text(f"""
@@ -204,5 +215,4 @@ class _DeadEncoder:
 def test_encoder_that_never_changes():
     sim = _sim()
     with pytest.raises(EncoderError, match="defence rod's encoder did not change"):
-        calibrate(sim.frames, _DeadEncoder(sim.rods, "defence"), sim.clock,
-                  CalibrationSettings())
+        calibrate(sim.frames, _DeadEncoder(sim.rods, "defence"), sim.clock, CalibrationSettings())

@@ -6,7 +6,9 @@ from foosworld.control.response import fold_into_width, intercept_y, respond
 from foosworld.topology import TopologyRatios, men_y
 from foosworld.world import WorldModel
 
-RATIOS = TopologyRatios.from_strokes({"keeper": 0.277, "defence": 0.648, "midfield": 0.247, "attack": 0.416}, 1.64)
+RATIOS = TopologyRatios.from_strokes(
+    {"keeper": 0.277, "defence": 0.648, "midfield": 0.247, "attack": 0.416}, 1.64
+)
 WORLD = WorldModel(Camera(1152.0, (540.0, 720.0), 0.0), RATIOS, ball_radius_dw=1.5 / 64)
 MID = dict.fromkeys(("keeper", "defence", "midfield", "attack"), 0.5)
 
@@ -15,8 +17,12 @@ MID = dict.fromkeys(("keeper", "defence", "midfield", "attack"), 0.5)
 def test_each_rod_aligns_a_foosman_with_the_ball(y):
     cmds = respond(WORLD, np.array([0.9, y]), MID)
     for role, cmd in cmds.items():
-        ys = men_y(cmd.alpha, RATIOS.stroke(role), RATIOS.spacing(role), 5 if role == "midfield" else
-                   {"keeper": 1, "defence": 2, "attack": 3}[role])
+        ys = men_y(
+            cmd.alpha,
+            RATIOS.stroke(role),
+            RATIOS.spacing(role),
+            5 if role == "midfield" else {"keeper": 1, "defence": 2, "attack": 3}[role],
+        )
         if cmd.man is not None:
             assert ys[cmd.man] == pytest.approx(y, abs=1e-9)
         else:  # keeper beyond its stoppers: as close as the stroke allows

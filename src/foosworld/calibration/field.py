@@ -46,8 +46,13 @@ def find_centre_spot(image: np.ndarray, world: WorldModel, span_of_d_r: float = 
     d_h, d_r = world.ratios.d_h, world.ratios.d_r
     depths = np.linspace(z0 - span_of_d_r * d_r, z0 + span_of_d_r * d_r, 41)
     seg = _spot_px(world, d_h - (depths - z0))
-    px_per_dw = float(np.linalg.norm(_spot_px(world, np.array([d_h]))[0] -
-                                     world.camera.project(np.array([[0.5 * world.ratios.d_l + 0.01, 0.5, d_h]]))[0]) / 0.01)
+    px_per_dw = float(
+        np.linalg.norm(
+            _spot_px(world, np.array([d_h]))[0]
+            - world.camera.project(np.array([[0.5 * world.ratios.d_l + 0.01, 0.5, d_h]]))[0]
+        )
+        / 0.01
+    )
     pad = int(max(6, 0.04 * px_per_dw))
     H, W = image.shape[:2]
     x0, y0 = (np.floor(seg.min(axis=0)) - pad).astype(int)
@@ -64,8 +69,13 @@ def find_centre_spot(image: np.ndarray, world: WorldModel, span_of_d_r: float = 
     # The spot usually sits on the centre line: open the mask with growing discs until the
     # line (thinner than the spot) is gone and the spot stands alone.
     for k in range(1, max(3, int(0.05 * px_per_dw)) + 1, 2):
-        mask = bright if k == 1 else cv2.morphologyEx(
-            bright, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+        mask = (
+            bright
+            if k == 1
+            else cv2.morphologyEx(
+                bright, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+            )
+        )
         n, _, stats, cents = cv2.connectedComponentsWithStats(mask, 8)
         for i in range(1, n):
             area = stats[i, cv2.CC_STAT_AREA]
@@ -89,7 +99,9 @@ def find_centre_spot(image: np.ndarray, world: WorldModel, span_of_d_r: float = 
         shift = 0.5 * (a - c) / den if den > 0 else 0.0
         z = float(depths[k] + shift * (depths[1] - depths[0]))
     else:
-        return SpotDepth(best, None, float(np.sqrt(d2[k])), "the centre spot implies an implausible blob depth")
+        return SpotDepth(
+            best, None, float(np.sqrt(d2[k])), "the centre spot implies an implausible blob depth"
+        )
     return SpotDepth(best, z, float(np.sqrt(d2[k])), "")
 
 

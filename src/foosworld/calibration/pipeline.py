@@ -231,8 +231,9 @@ def calibrate(
         uv_und = undistort(uv_all)
         notes: list[str] = []
         if hidden.any():
-            notes.append(f"{int(hidden.sum())} partly hidden foosman sightings (at a wall, behind a rod) "
-                         "left out")
+            notes.append(
+                f"{int(hidden.sum())} partly hidden foosman sightings (at a wall, behind a rod) left out"
+            )
 
         # 4. ratios from cross-ratios over every position (eq. 10–14, Beyond) ------------
         say("topology ratios from cross-ratios over every rod position (eq. 10–14)")
@@ -247,8 +248,9 @@ def calibrate(
         # The detection noise is measured, not assumed: the homography residual of the
         # sightings bounds it from below by what the images actually show.
         noise_px = cfg.noise_px
-        focal = estimate_focal(uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px,
-                               known_focal_px=cfg.focal_px)
+        focal = estimate_focal(
+            uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px, known_focal_px=cfg.focal_px
+        )
         if cfg.focal_px is not None:
             f_px, focal_used = float(cfg.focal_px), "known"
         elif focal.focal_observable:
@@ -274,10 +276,17 @@ def calibrate(
         # 6. extrinsics by SQPnP over every observation --------------------------------
         say("extrinsics by SQPnP on every observation")
         cam0 = Camera(f_px, (float(pp[0]), float(pp[1])), lam, image_size_px=(W, H))
-        world0 = WorldModel(cam0, ratios, ball_radius_dw=_ball_radius_guess(idents, ratios, cam0, colour,
-                                                                            images[0.5 if 0.5 in images else 0.0][0]),
-                            layout=layout, encoders=encoders, focal_observable=focal.focal_observable,
-                            blob_depth_dw=default_blob_depth(ratios))
+        world0 = WorldModel(
+            cam0,
+            ratios,
+            ball_radius_dw=_ball_radius_guess(
+                idents, ratios, cam0, colour, images[0.5 if 0.5 in images else 0.0][0]
+            ),
+            layout=layout,
+            encoders=encoders,
+            focal_observable=focal.focal_observable,
+            blob_depth_dw=default_blob_depth(ratios),
+        )
         xyz = np.vstack([world0.foosmen_xyz(dict.fromkeys(rods.roles, o.alpha)) for o in obs])
         seen = ~hidden.reshape(-1)
         uv = uv_und.reshape(-1, 2)
@@ -287,14 +296,25 @@ def calibrate(
             others = seen & (np.arange(len(seen)) % layout.n_controlled_men != k)
             pose = solve_pose(xyz[others], uv[others], K)
             vis = ~hidden[:, k]
-            keeper = centred_keeper(K, pose.rvec, pose.tvec, np.array(cfg.alphas)[vis], uv_und[vis, k],
-                                    world0.blob_z_dw, 0.5 * ratios.d_r)
+            keeper = centred_keeper(
+                K,
+                pose.rvec,
+                pose.tvec,
+                np.array(cfg.alphas)[vis],
+                uv_und[vis, k],
+                world0.blob_z_dw,
+                0.5 * ratios.d_r,
+            )
             if keeper is not None:
                 ratios = replace(ratios, s_k=keeper[0], delta_k=keeper[1])
-                xyz = np.vstack([
-                    WorldModel(cam0, ratios, world0.ball_radius_dw, layout, blob_depth_dw=world0.blob_z_dw)
-                    .foosmen_xyz(dict.fromkeys(rods.roles, o.alpha)) for o in obs
-                ])
+                xyz = np.vstack(
+                    [
+                        WorldModel(
+                            cam0, ratios, world0.ball_radius_dw, layout, blob_depth_dw=world0.blob_z_dw
+                        ).foosmen_xyz(dict.fromkeys(rods.roles, o.alpha))
+                        for o in obs
+                    ]
+                )
             else:
                 notes.append("no blob depth centres the keeper's stroke (invariant 6); check the keeper")
         pose = solve_pose(xyz[seen], uv[seen], K)
@@ -307,8 +327,11 @@ def calibrate(
                 uv_px=np.where(hidden[..., None], np.nan, np.stack([o.uv_px for o in obs])),
             )
             rs = RefineSettings(
-                fix_focal=focal_used != "estimated", fix_lam=True, blob_z_over_dr=BLOB_DEPTH_OF_D_R,
-                loss="soft_l1", noise_px=cfg.noise_px,
+                fix_focal=focal_used != "estimated",
+                fix_lam=True,
+                blob_z_over_dr=BLOB_DEPTH_OF_D_R,
+                loss="soft_l1",
+                noise_px=cfg.noise_px,
             )
             refined = refine(camera, ratios, men, settings=rs, layout=layout)
             if refined.success:
@@ -316,18 +339,40 @@ def calibrate(
                 notes.extend(refined.notes)
             else:
                 notes.append("joint refinement did not converge; keeping the closed-form estimates")
-        world = WorldModel(camera, ratios, world0.ball_radius_dw, layout, encoders, focal.focal_observable,
-                           default_blob_depth(ratios))
+        world = WorldModel(
+            camera,
+            ratios,
+            world0.ball_radius_dw,
+            layout,
+            encoders,
+            focal.focal_observable,
+            default_blob_depth(ratios),
+        )
         # 7. where the blobs really are: the centre spot, off the rod plane (METHOD §8, Beyond)
         spot = find_centre_spot(raw.get(0.5, raw[0.0]), world)
         if spot.blob_depth_dw is not None:
             world = with_blob_depth(world, spot.blob_depth_dw)
         else:
-            notes.append(f"{spot.reason}; assuming foosman blobs {BLOB_DEPTH_OF_D_R:g} d_r below the rods "
-                         "(ball positions may be off by a few mm in oblique views)")
+            notes.append(
+                f"{spot.reason}; assuming foosman blobs {BLOB_DEPTH_OF_D_R:g} d_r below the rods "
+                "(ball positions may be off by a few mm in oblique views)"
+            )
     say(f"done: reprojection {rms:.2f} px over {int(seen.sum())} foosman sightings")
-    return CalibrationResult(world, encoders, colour, distortion, focal, focal_used, pose, refined, obs,
-                             watch.total, time.perf_counter() - t_start, tuple(notes), static)
+    return CalibrationResult(
+        world,
+        encoders,
+        colour,
+        distortion,
+        focal,
+        focal_used,
+        pose,
+        refined,
+        obs,
+        watch.total,
+        time.perf_counter() - t_start,
+        tuple(notes),
+        static,
+    )
 
 
 def _static_colour_mask(colour: ColourModel, sweep: Sequence[np.ndarray], frac: float = 0.95) -> np.ndarray:
@@ -378,8 +423,9 @@ def _find_foosmen(
     ok = sorted(idents)
     if len(ok) < 2 or ok[-1] - ok[0] < 0.3:
         worst = failures.get(0.5) or next(iter(failures.values()))
-        raise TableLayoutError(f"{worst} (the foosmen were identified at only {len(ok)} of "
-                               f"{len(alphas)} rod positions)") from worst
+        raise TableLayoutError(
+            f"{worst} (the foosmen were identified at only {len(ok)} of {len(alphas)} rod positions)"
+        ) from worst
     # α increases towards +Y: orders each rod's men (the mirror ambiguity, METHOD §5)
     ydirs = y_directions_from_sweep(idents[ok[0]], idents[ok[-1]])
     idents = {a: ident.with_y_direction(ydirs) for a, ident in idents.items()}
@@ -424,8 +470,13 @@ def _partly_hidden(area_px: np.ndarray, keep_frac: float = 0.8) -> np.ndarray:
     return area_px < keep_frac * ref
 
 
-def _identify(image: np.ndarray, colour: ColourModel, undistort: Callable[[np.ndarray], np.ndarray],
-              layout: Layout, what: str) -> tuple[FoosmenIdentification, np.ndarray]:
+def _identify(
+    image: np.ndarray,
+    colour: ColourModel,
+    undistort: Callable[[np.ndarray], np.ndarray],
+    layout: Layout,
+    what: str,
+) -> tuple[FoosmenIdentification, np.ndarray]:
     """Foosmen in one image, and the area (px) of every candidate blob."""
     blobs = detect_colour_blobs(image, colour)
     if len(blobs) < layout.n_controlled_men:
@@ -450,8 +501,13 @@ def _nominal_focal(focal: FocalEstimate, W: int, H: int) -> float:
     return 0.5 * max(W, H) / np.tan(np.radians(25.0))
 
 
-def _ball_radius_guess(idents: dict[float, FoosmenIdentification], ratios: TopologyRatios, cam: Camera,
-                       colour: ColourModel, image: np.ndarray) -> float:
+def _ball_radius_guess(
+    idents: dict[float, FoosmenIdentification],
+    ratios: TopologyRatios,
+    cam: Camera,
+    colour: ColourModel,
+    image: np.ndarray,
+) -> float:
     """Ball radius in d_w from the foosmen's width (invariant 8: ball ≈ foosman width).
 
     The width is the blob's minor axis (``sqrt(12 λ_min)`` of its pixel covariance, the

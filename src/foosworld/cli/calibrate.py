@@ -34,12 +34,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src.add_argument("--sim", action="store_true", help="calibrate the built-in simulator")
     add_scene_arguments(parser)
     cal = parser.add_argument_group("calibration")
-    cal.add_argument("--known-focal-px", type=float, default=None,
-                     help="assume this focal length instead of estimating it")
-    cal.add_argument("--team-color", default="auto", metavar="auto|#RRGGBB",
-                     help="colour of the controlled team (default: learn it from the rods' motion)")
-    cal.add_argument("--refine", action="store_true",
-                     help="add a joint least-squares refinement over every rod position")
+    cal.add_argument(
+        "--known-focal-px", type=float, default=None, help="assume this focal length instead of estimating it"
+    )
+    cal.add_argument(
+        "--team-color",
+        default="auto",
+        metavar="auto|#RRGGBB",
+        help="colour of the controlled team (default: learn it from the rods' motion)",
+    )
+    cal.add_argument(
+        "--refine", action="store_true", help="add a joint least-squares refinement over every rod position"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
@@ -59,11 +65,15 @@ def print_table(r: dict) -> None:
     print(_row("lambda (1e-9/px²)", est["lambda"] * 1e9, tru["lambda"] * 1e9, ".1f"))
     for k, v in est["ratios"].items():
         print(_row(f"{k} / d_w", v, tru["ratios"][k], ".4f"))
-    print(f"\n  focal {err['focal_rel']:+.2%}, λ {err['lambda_rel']:+.2%}, worst ratio "
-          f"{err['ratios_max_abs']:.4f} d_w, d_l {err['d_l_rel']:+.2%}, reprojection "
-          f"{err['reprojection_px']:.2f} px, camera position {err['camera_position_cm']:.1f} cm")
-    print(f"  compute {r['timing_s']['compute']:.2f} s (total {r['timing_s']['total']:.2f} s, "
-          "including the simulator's rendering)")
+    print(
+        f"\n  focal {err['focal_rel']:+.2%}, λ {err['lambda_rel']:+.2%}, worst ratio "
+        f"{err['ratios_max_abs']:.4f} d_w, d_l {err['d_l_rel']:+.2%}, reprojection "
+        f"{err['reprojection_px']:.2f} px, camera position {err['camera_position_cm']:.1f} cm"
+    )
+    print(
+        f"  compute {r['timing_s']['compute']:.2f} s (total {r['timing_s']['total']:.2f} s, "
+        "including the simulator's rendering)"
+    )
     for note in r["notes"]:
         print(f"  note: {note}")
 
@@ -88,9 +98,17 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             print(f"[{time.perf_counter() - t0:5.1f} s] {msg}", flush=True)
 
-    result = run_sim(profile, camera, pose=args.pose, light=args.light, seed=args.seed,
-                     focal_px=args.known_focal_px, team_colour=colour, settings=settings,
-                     progress=progress)
+    result = run_sim(
+        profile,
+        camera,
+        pose=args.pose,
+        light=args.light,
+        seed=args.seed,
+        focal_px=args.known_focal_px,
+        team_colour=colour,
+        settings=settings,
+        progress=progress,
+    )
     if args.json:
         json.dump(result, sys.stdout, indent=1)
         print()

@@ -29,8 +29,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from foosworld.sim.profiles import BUILTIN_TABLES
 
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder (default out/)")
-    parser.add_argument("--table", default="eutaft",
-                        help=f"built-in table ({', '.join(BUILTIN_TABLES)}) or a profile TOML (default eutaft)")
+    parser.add_argument(
+        "--table",
+        default="eutaft",
+        help=f"built-in table ({', '.join(BUILTIN_TABLES)}) or a profile TOML (default eutaft)",
+    )
     parser.add_argument("--pose", type=int, choices=POSES, default=2, help="camera pose 1-4 (default 2)")
     parser.add_argument("--seed", type=int, default=0, help="seed (default 0): same seed, same game")
     parser.add_argument("--shots", type=int, default=8, help="number of shots (default 8)")
@@ -74,8 +77,14 @@ def run(args: argparse.Namespace) -> int:
             print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
 
     _render_poses(out, args.table, say)
-    cfg = GameSettings(table=args.table, pose=args.pose, seed=args.seed, shots=args.shots,
-                       rate_hz=args.rate_hz, video=None if args.no_video else out / "demo.mp4")
+    cfg = GameSettings(
+        table=args.table,
+        pose=args.pose,
+        seed=args.seed,
+        shots=args.shots,
+        rate_hz=args.rate_hz,
+        video=None if args.no_video else out / "demo.mp4",
+    )
     summary = play_game(cfg, say)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     if args.json:
@@ -83,19 +92,22 @@ def run(args: argparse.Namespace) -> int:
         print()
         return 0
     a = summary["alignment_error_cm"]
+    t_bump = summary["bump_recovered_s"]
+    bump = "not recovered" if t_bump is None else f"recovered after {t_bump:.2f} s"
     print(f"""
-Done in {summary['wall_s']:.0f} s ({summary['simulated_s']:.1f} s of simulated play).
-  calibration  focal {summary['calibration_error']['focal_rel']:+.1%}, worst ratio \
-{summary['calibration_error']['ratios_max_abs']:.4f} d_w, table length {summary['calibration_error']['d_l_rel']:+.2%}
-  alignment    {a['mean']:.2f} cm mean, {a['max']:.2f} cm max (a straight hit needs < 1 cm)
-  shots        {summary['blocked']} of {summary['shots']} blocked, {summary['goals_conceded']} conceded
-  camera bump  {'recovered after %.2f s' % summary['bump_recovered_s'] if summary['bump_recovered_s'] is not None
-                else 'not recovered'}
-  loop         {summary['loop_rate_hz']:.0f} Hz: {summary['loop_compute_ms_per_tick']:.2f} ms of our compute per \
-iteration, + {summary['roi_grab_ms_per_tick']:.2f} ms for the simulator to render each ROI
+Done in {summary["wall_s"]:.0f} s ({summary["simulated_s"]:.1f} s of simulated play).
+  calibration  focal {summary["calibration_error"]["focal_rel"]:+.1%}, worst ratio \
+{summary["calibration_error"]["ratios_max_abs"]:.4f} d_w, table length {
+        summary["calibration_error"]["d_l_rel"]:+.2%}
+  alignment    {a["mean"]:.2f} cm mean, {a["max"]:.2f} cm max (a straight hit needs < 1 cm)
+  shots        {summary["blocked"]} of {summary["shots"]} blocked, {summary["goals_conceded"]} conceded
+  camera bump  {bump}
+  loop         {summary["loop_rate_hz"]:.0f} Hz: {
+        summary["loop_compute_ms_per_tick"]:.2f} ms of our compute per \
+iteration, + {summary["roi_grab_ms_per_tick"]:.2f} ms for the simulator to render each ROI
 Look at:
-  {out / 'demo.mp4' if summary['video'] else '(no video)'}   the game, annotated
-  {out / 'summary.json'}   every number above
+  {out / "demo.mp4" if summary["video"] else "(no video)"}   the game, annotated
+  {out / "summary.json"}   every number above
   {out}/pose-1.png .. pose-4.png   the four reference camera poses
 """)
     return 0

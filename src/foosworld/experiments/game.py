@@ -65,8 +65,15 @@ class _Video:
         s = self.session
         image = s.sim.render(noise=False)[0]  # draws no random numbers: same game with or without video
         world = s.loop.model.current
-        over = draw_overlay(image, world, tk, track_px=np.array(self.track) if self.track else None,
-                            fps=s.loop.settings.rate_hz, title="foosworld demo (simulator)", scale=0.5)
+        over = draw_overlay(
+            image,
+            world,
+            tk,
+            track_px=np.array(self.track) if self.track else None,
+            fps=s.loop.settings.rate_hz,
+            title="foosworld demo (simulator)",
+            scale=0.5,
+        )
         self.writer.write(side_by_side(over, top_view(world, tk, size_px=(300, 720))))
 
     def close(self) -> None:
@@ -79,11 +86,15 @@ def play_game(cfg: GameSettings, progress: Progress | None = None) -> dict[str, 
     t_wall = time.perf_counter()
     say(f"building the simulated table '{cfg.table}' with the camera at pose {cfg.pose}")
     play = PlaySettings(rate_hz=cfg.rate_hz)
-    s = new_session(cfg.table, cfg.pose, cfg.seed, light=cfg.light, play=play,
-                    progress=lambda m: say(f"calibrate: {m}"))
+    s = new_session(
+        cfg.table, cfg.pose, cfg.seed, light=cfg.light, play=play, progress=lambda m: say(f"calibrate: {m}")
+    )
     calib_err = compare(s.calib, s.sim.profile, s.sim.camera)
-    say(f"calibrated: focal {calib_err['focal_rel']:+.1%}, worst ratio {calib_err['ratios_max_abs']:.4f} d_w, "
-        f"d_l {calib_err['d_l_rel']:+.2%}; ball found, radius {s.loop.model.current.ball_radius_dw:.4f} d_w")
+    say(
+        f"calibrated: focal {calib_err['focal_rel']:+.1%}, "
+        f"worst ratio {calib_err['ratios_max_abs']:.4f} d_w, "
+        f"d_l {calib_err['d_l_rel']:+.2%}; ball found, radius {s.loop.model.current.ball_radius_dw:.4f} d_w"
+    )
     video = _Video(s, cfg.video, cfg.video_every_s) if cfg.video else None
     on_tick = video.on_tick if video else None
 
@@ -96,7 +107,7 @@ def play_game(cfg: GameSettings, progress: Progress | None = None) -> dict[str, 
     for sb in scenarios.static_ball_positions(s.sim):
         s.sim.place_ball(sb.xy_dw)
         s.loop.tracker.lose()
-        run(0.8)
+        run(1.2)  # the ROI scan has to find it first (up to ~0.6 s over the whole field)
         align.append(scenarios.alignment_cm(s.sim, sb.role))
     say(f"  alignment error {np.mean(align):.2f} cm mean, {np.max(align):.2f} cm max")
 
@@ -122,11 +133,18 @@ def play_game(cfg: GameSettings, progress: Progress | None = None) -> dict[str, 
     blocked = sum(o["outcome"] == "blocked" for o in outcomes)
     sim_s = s.sim.time_s
     summary = {
-        "table": cfg.table, "pose": cfg.pose, "seed": cfg.seed,
+        "table": cfg.table,
+        "pose": cfg.pose,
+        "seed": cfg.seed,
         "calibration_error": calib_err,
-        "alignment_error_cm": {"mean": float(np.mean(align)), "max": float(np.max(align)),
-                               "positions": [float(a) for a in align]},
-        "shots": len(outcomes), "blocked": blocked, "goals_conceded": len(outcomes) - blocked,
+        "alignment_error_cm": {
+            "mean": float(np.mean(align)),
+            "max": float(np.max(align)),
+            "positions": [float(a) for a in align],
+        },
+        "shots": len(outcomes),
+        "blocked": blocked,
+        "goals_conceded": len(outcomes) - blocked,
         "shot_outcomes": outcomes,
         "bump_recovered_s": bump_s,
         "loop_rate_hz": float(cfg.rate_hz),
@@ -144,8 +162,9 @@ def play_game(cfg: GameSettings, progress: Progress | None = None) -> dict[str, 
     return summary
 
 
-def _bump(s: Session, cfg: GameSettings, rng: np.random.Generator, run: Callable[[float], None],
-          say: Progress) -> float | None:
+def _bump(
+    s: Session, cfg: GameSettings, rng: np.random.Generator, run: Callable[[float], None], say: Progress
+) -> float | None:
     """Knock the camera; return the simulated seconds until a rod is aligned within 1 cm again."""
     # in front of the defence: a white ball next to a white line is hard to re-acquire
     # after the picture jumps (a known limit of colour tracking), which is not what this tests

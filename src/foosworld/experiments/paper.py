@@ -300,9 +300,14 @@ def run_grid(jobs: Sequence[Job], n_workers: int, progress: bool = True) -> list
             out[i] = run_job(job)
             bar.update()
     else:
+        # spawn, not fork: a forked child would inherit this process's GL context and
+        # threads (the renderer's), which deadlocks
+        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        with ProcessPoolExecutor(max_workers=n_workers) as pool:
+        with ProcessPoolExecutor(
+            max_workers=n_workers, mp_context=multiprocessing.get_context("spawn")
+        ) as pool:
             futs = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
             for fut in as_completed(futs):
                 i = futs[fut]

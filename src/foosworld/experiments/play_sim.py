@@ -46,9 +46,16 @@ def new_session(
 ) -> Session:
     """Build the scene, calibrate from scratch, put a ball down and identify it."""
     profile = table if isinstance(table, TableProfile) else load_profile(table)
-    sim = SimTable(profile, camera if camera is not None else reference_pose(pose, profile), light=light, seed=seed)
-    calib = calibrate(sim.frames, sim.rods, sim.clock, CalibrationSettings(layout=profile.layout, focal_px=focal_px),
-                      progress=progress)
+    sim = SimTable(
+        profile, camera if camera is not None else reference_pose(pose, profile), light=light, seed=seed
+    )
+    calib = calibrate(
+        sim.frames,
+        sim.rods,
+        sim.clock,
+        CalibrationSettings(layout=profile.layout, focal_px=focal_px),
+        progress=progress,
+    )
     # the ball goes on the field where nothing hides it: in front of our midfield
     sim.place_ball((3.5 * profile.ratios.d_r, 0.5))
     sim.step(0.05)
@@ -63,12 +70,13 @@ def static_ball_alignment(
     *,
     focal_px: float | None = None,
     light: str = "bright",
-    settle_s: float = 0.8,
+    settle_s: float = 1.2,
     session: Session | None = None,
 ) -> dict[str, Any]:
     """Rod alignment error with the ball still at six positions (METHOD §8, Table VI).
 
-    For each position the player runs ``settle_s`` of simulated time; then the distance
+    For each position the player runs ``settle_s`` of simulated time (the ROI scan finds
+    the ball first, then the rods move); then the distance
     in Y between the ball and the nearest foosman of the rod in reach is measured from
     the simulator's truth, in cm. The ball's estimated table position is reported too
     (as the original's Fig. 11).
@@ -82,11 +90,23 @@ def static_ball_alignment(
         tk = s.loop.tick()
         est = None if tk.ball_xy_dw is None else [float(v) for v in tk.ball_xy_dw]
         true = [float(v) for v in s.sim.ball_xyz_dw()[:2]]
-        out.append({"ball_xy_true_dw": true, "ball_xy_est_dw": est, "rod": sb.role,
-                    "alignment_cm": scenarios.alignment_cm(s.sim, sb.role)})
+        out.append(
+            {
+                "ball_xy_true_dw": true,
+                "ball_xy_est_dw": est,
+                "rod": sb.role,
+                "alignment_cm": scenarios.alignment_cm(s.sim, sb.role),
+            }
+        )
     errs = np.array([p["alignment_cm"] for p in out])
-    return {"table": s.sim.profile.name, "pose": pose, "seed": seed, "positions": out,
-            "mean_cm": float(errs.mean()), "max_cm": float(errs.max())}
+    return {
+        "table": s.sim.profile.name,
+        "pose": pose,
+        "seed": seed,
+        "positions": out,
+        "mean_cm": float(errs.mean()),
+        "max_cm": float(errs.max()),
+    }
 
 
 def with_play(settings: PlaySettings | None, **changes: Any) -> PlaySettings:

@@ -69,8 +69,11 @@ def run(
     profile = table if isinstance(table, TableProfile) else load_profile(table)
     cam = camera if camera is not None else reference_pose(pose or 2, profile)
     cfg = settings or CalibrationSettings(layout=profile.layout)
-    cfg = replace(cfg, focal_px=focal_px if focal_px is not None else cfg.focal_px,
-                  team_colour=team_colour if team_colour is not None else cfg.team_colour)
+    cfg = replace(
+        cfg,
+        focal_px=focal_px if focal_px is not None else cfg.focal_px,
+        team_colour=team_colour if team_colour is not None else cfg.team_colour,
+    )
     sim = SimTable(profile, cam, light=light, seed=seed)
     try:
         result = calibrate(sim.frames, sim.rods, sim.clock, cfg, progress=progress)

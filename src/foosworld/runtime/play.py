@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -63,11 +64,17 @@ class Tick:
     model_version: int
 
 
-class Updater:
+class Updater(Protocol):
     """What the loop needs of a world-model updater (see runtime.update)."""
 
-    def submit(self, image: np.ndarray, alphas: dict[str, float], time_s: float,
-               angles_rad: dict[str, float] | None = None, turning: tuple[str, ...] = ()) -> None: ...
+    def submit(
+        self,
+        image: np.ndarray,
+        alphas: dict[str, float],
+        time_s: float,
+        angles_rad: dict[str, float] | None = None,
+        turning: tuple[str, ...] = (),
+    ) -> None: ...
 
     def poll(self, now_s: float) -> object: ...
 
@@ -97,7 +104,9 @@ class PlayLoop:
     _camera: object = field(default=None, init=False)
     _angle_changed_s: dict[str, float] = field(default_factory=dict, init=False)
 
-    def _ball_state(self, obs: BallObservation, world_version: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    def _ball_state(
+        self, obs: BallObservation, world_version: int
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
         world = self.model.current
         if not obs.visible or obs.uv_px is None:
             if obs.state == BallState.LOST:
@@ -162,8 +171,11 @@ class PlayLoop:
                     w0 += time.perf_counter() - w1  # the slow full frame belongs to the update
                     # α's at the moment of the frame: the rods may be moving
                     at_grab = self.encoders.alphas(self.rods.read_encoders())
-                    turning = tuple(r for r, t in self._angle_changed_s.items()
-                                    if full.timestamp_s - t < cfg.angle_settle_s)
+                    turning = tuple(
+                        r
+                        for r, t in self._angle_changed_s.items()
+                        if full.timestamp_s - t < cfg.angle_settle_s
+                    )
                     self.updater.submit(full.image, at_grab, full.timestamp_s, dict(self._angles), turning)
                 except FrameError as exc:
                     log.warning("world-model check skipped: %s", exc)

@@ -80,8 +80,9 @@ def find_ball(image: np.ndarray, calib: CalibrationResult) -> tuple[BallIdentifi
     r_dw = world.ball_radius_dw
     for _ in range(2):  # the ball plane depends on the radius: two passes settle it
         xy = world.ball_xy(ident.uv_px[None])[0]
-        r_dw = float(np.clip(ident.radius_px / px_per_dw(world, xy), 0.2 * world.ratios.d_h,
-                             0.9 * world.ratios.d_h))
+        r_dw = float(
+            np.clip(ident.radius_px / px_per_dw(world, xy), 0.2 * world.ratios.d_h, 0.9 * world.ratios.d_h)
+        )
         world = replace(world, ball_radius_dw=r_dw)
     return ident, world
 

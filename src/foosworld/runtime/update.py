@@ -74,17 +74,19 @@ def check_model(
     detected = np.asarray(detect(image, predicted), dtype=float)
     # Only foosmen whose rod holds its angle are compared: a rod still turning (a kick) is
     # not where its commanded angle says for a few frames.
-    still = np.concatenate([
-        np.full(rod.n_men, rod.role not in (turning or ())) for rod in world.layout.controlled
-    ])
+    still = np.concatenate(
+        [np.full(rod.n_men, rod.role not in (turning or ())) for rod in world.layout.controlled]
+    )
     seen = np.all(np.isfinite(detected), axis=1) & still
     # A turned foosman's blob is a different shape from a hanging one's, so its modelled
     # position is rougher: compare hanging foosmen when there are enough of them, else
     # include the turned ones and allow twice the mismatch.
-    hanging = np.concatenate([
-        np.full(rod.n_men, abs(float((angles_rad or {}).get(rod.role, 0.0))) < 0.1)
-        for rod in world.layout.controlled
-    ])
+    hanging = np.concatenate(
+        [
+            np.full(rod.n_men, abs(float((angles_rad or {}).get(rod.role, 0.0))) < 0.1)
+            for rod in world.layout.controlled
+        ]
+    )
     threshold = settings.mismatch_px
     if int((seen & hanging).sum()) >= settings.min_seen:
         seen = seen & hanging
@@ -92,27 +94,44 @@ def check_model(
         threshold *= 2.0
     n_seen = int(seen.sum())
     if n_seen < settings.min_seen:
-        return CheckResult(time_s, float("nan"), n_seen, None,
-                           f"only {n_seen} of 11 foosmen visible on rods holding still; keeping the current model")
+        return CheckResult(
+            time_s,
+            float("nan"),
+            n_seen,
+            None,
+            f"only {n_seen} of 11 foosmen visible on rods holding still; keeping the current model",
+        )
     err = np.linalg.norm(detected[seen] - predicted[seen], axis=1)
     mismatch = float(np.median(err))
     xyz = world.foosmen_xyz(alphas, angles_rad)[seen]
     uv_und = world.camera.undistort(detected[seen])
     if mismatch <= threshold:
         return CheckResult(time_s, mismatch, n_seen, None, "model agrees with the image", xyz, uv_und)
-    pose, n_used = _robust_pose(world.foosmen_xyz(alphas, angles_rad)[seen], world.camera.undistort(detected[seen]),
-                                world.camera.K, settings)
+    pose, n_used = _robust_pose(
+        world.foosmen_xyz(alphas, angles_rad)[seen],
+        world.camera.undistort(detected[seen]),
+        world.camera.K,
+        settings,
+    )
     if pose.rms_px > settings.max_reprojection_px:
         return CheckResult(
-            time_s, mismatch, n_seen, None,
+            time_s,
+            mismatch,
+            n_seen,
+            None,
             f"foosmen are {mismatch:.1f} px off but no pose explains them "
             f"({pose.rms_px:.1f} px); keeping the current model",
         )
     new_cam = world.camera.with_pose(pose.rvec, pose.tvec)
     return CheckResult(
-        time_s, mismatch, n_seen, replace(world, camera=new_cam),
+        time_s,
+        mismatch,
+        n_seen,
+        replace(world, camera=new_cam),
         f"camera moved: foosmen {mismatch:.1f} px off; pose re-estimated from {n_used} of them "
-        f"({pose.rms_px:.2f} px reprojection)", xyz, uv_und,
+        f"({pose.rms_px:.2f} px reprojection)",
+        xyz,
+        uv_und,
     )
 
 
@@ -158,13 +177,17 @@ class _Publisher:
             return
         self._moved_once = False
         self.ref.swap(result.new_world)
-        self._since_move = [(result.xyz_dw, result.uv_undistorted_px)] if result.xyz_dw is not None else []
+        self._since_move = []
+        if result.xyz_dw is not None and result.uv_undistorted_px is not None:
+            self._since_move.append((result.xyz_dw, result.uv_undistorted_px))
         log.info("t=%.2f s: %s", now_s, result.message)
 
     def _refine(self, result: CheckResult) -> None:
         """Re-solve the moved camera's pose over every sighting since the move."""
         buf = self._since_move
-        if buf is None or result.xyz_dw is None or len(buf) >= self.refine_checks:
+        if buf is None or result.xyz_dw is None or result.uv_undistorted_px is None:
+            return
+        if len(buf) >= self.refine_checks:
             return
         buf.append((result.xyz_dw, result.uv_undistorted_px))
         xyz = np.vstack([b[0] for b in buf])
@@ -189,11 +212,18 @@ class DeferredUpdater(_Publisher):
         self.history: list[CheckResult] = []
         self.errors = 0
 
-    def submit(self, image: np.ndarray, alphas: Mapping[str, float], time_s: float,
-               angles_rad: Mapping[str, float] | None = None, turning: Sequence[str] = ()) -> None:
+    def submit(
+        self,
+        image: np.ndarray,
+        alphas: Mapping[str, float],
+        time_s: float,
+        angles_rad: Mapping[str, float] | None = None,
+        turning: Sequence[str] = (),
+    ) -> None:
         try:
-            result = check_model(self.ref.current, image, alphas, self.detect, self.settings, time_s,
-                                 angles_rad, turning)
+            result = check_model(
+                self.ref.current, image, alphas, self.detect, self.settings, time_s, angles_rad, turning
+            )
         except Exception:  # the loop must go on; log, count, retry next period
             self.errors += 1
             log.exception("world-model check failed at t=%.3f s; retrying next period", time_s)
@@ -230,15 +260,29 @@ class ThreadedUpdater(_Publisher):
     def busy(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def submit(self, image: np.ndarray, alphas: Mapping[str, float], time_s: float,
-               angles_rad: Mapping[str, float] | None = None, turning: Sequence[str] = ()) -> None:
+    def submit(
+        self,
+        image: np.ndarray,
+        alphas: Mapping[str, float],
+        time_s: float,
+        angles_rad: Mapping[str, float] | None = None,
+        turning: Sequence[str] = (),
+    ) -> None:
         if self.busy:
             return  # the previous check is still running: skip, never queue up
 
         def work() -> None:
             try:
-                result = check_model(self.ref.current, image, dict(alphas), self.detect,
-                                     self.settings, time_s, dict(angles_rad or {}), tuple(turning))
+                result = check_model(
+                    self.ref.current,
+                    image,
+                    dict(alphas),
+                    self.detect,
+                    self.settings,
+                    time_s,
+                    dict(angles_rad or {}),
+                    tuple(turning),
+                )
             except Exception:
                 self.errors += 1
                 log.exception("world-model check failed; retrying next period")

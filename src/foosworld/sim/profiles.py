@@ -102,8 +102,12 @@ def _layout(data: dict[str, Any], where: str) -> Layout:
     rods = []
     for i, r in enumerate(data["rods"]):
         rods.append(
-            RodSpec(i, str(_need(r, "team", f"{where} rod {i}")), str(_need(r, "role", f"{where} rod {i}")),
-                    int(_need(r, "men", f"{where} rod {i}")))
+            RodSpec(
+                i,
+                str(_need(r, "team", f"{where} rod {i}")),
+                str(_need(r, "role", f"{where} rod {i}")),
+                int(_need(r, "men", f"{where} rod {i}")),
+            )
         )
     return Layout(tuple(rods))
 
@@ -145,8 +149,9 @@ def profile_from_dict(data: dict[str, Any], where: str = "profile") -> TableProf
     if len(set(colors.values())) < len(colors):
         raise ProfileError(f"{where} [colors]: teams, ball and field need distinct colours (METHOD §2, 8)")
     if ball_cm / 2 >= ratios.d_h * width_cm:
-        raise ProfileError(f"{where}: a {ball_cm} cm ball does not fit under the rods (d_h = "
-                           f"{ratios.d_h * width_cm:.1f} cm)")
+        raise ProfileError(
+            f"{where}: a {ball_cm} cm ball does not fit under the rods (d_h = {ratios.d_h * width_cm:.1f} cm)"
+        )
     return TableProfile(name, width_cm, ratios, ball_cm, foot_cm, colors, layout, opponent)
 
 

@@ -33,8 +33,14 @@ def static_ball_positions(sim: SimTable) -> list[StaticBall]:
     """
     r = sim.profile.ratios
     d_r = r.d_r
-    spec = [("keeper", 0, 0.5, 0.42), ("defence", 1, 0.5, 0.22), ("defence", 1, 0.5, 0.74),
-            ("midfield", 3, 0.65, 0.36), ("midfield", 3, 0.65, 0.9), ("attack", 5, 0.5, 0.6)]
+    spec = [
+        ("keeper", 0, 0.5, 0.42),
+        ("defence", 1, 0.5, 0.22),
+        ("defence", 1, 0.5, 0.74),
+        ("midfield", 3, 0.65, 0.36),
+        ("midfield", 3, 0.65, 0.9),
+        ("attack", 5, 0.5, 0.6),
+    ]
     return [StaticBall((i * d_r + dx * d_r, y), role) for role, i, dx, y in spec]
 
 
@@ -69,7 +75,9 @@ class Shot:
         return float(d[0] * self.speed_m_s), float(d[1] * self.speed_m_s)
 
 
-def random_shots(sim: SimTable, n: int, speeds_m_s: tuple[float, float], rng: np.random.Generator) -> list[Shot]:
+def random_shots(
+    sim: SimTable, n: int, speeds_m_s: tuple[float, float], rng: np.random.Generator
+) -> list[Shot]:
     """Shots from the opponent's attack and midfield rods at our goal, at speeds in the range."""
     r = sim.profile.ratios
     goal_half = 0.5 * (r.s_k + sim.profile.foot_width_dw)
@@ -100,7 +108,9 @@ def shot_outcome(sim: SimTable, shot_started_s: float, timeout_s: float = 2.5) -
     return None
 
 
-def bumped(camera: Camera, shift_m: float, angle_deg: float, d_w_m: float, rng: np.random.Generator) -> Camera:
+def bumped(
+    camera: Camera, shift_m: float, angle_deg: float, d_w_m: float, rng: np.random.Generator
+) -> Camera:
     """The camera knocked by ``shift_m`` and turned by ``angle_deg`` about a random axis."""
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)

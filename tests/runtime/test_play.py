@@ -1,0 +1,119 @@
+"""The play loop on the simulator, judged by the simulator's truth (METHOD §7)."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from foosworld.experiments.game import GameSettings, play_game  # noqa: E402
+from foosworld.experiments.play_sim import new_session, static_ball_alignment  # noqa: E402
+from foosworld.interfaces import FrameError  # noqa: E402
+from foosworld.sim import scenarios  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def session():
+    return new_session("eutaft", pose=2, seed=0)
+
+
+def test_static_ball_alignment_pose_2():
+    r = static_ball_alignment("eutaft", pose=2, seed=1)
+    assert r["mean_cm"] <= 0.3, r
+    assert r["max_cm"] <= 1.0, r
+    # the player's own estimate of where the ball is (at the last tick it may be hidden
+    # behind the foosman that just aligned with it)
+    seen = [p for p in r["positions"] if p["ball_xy_est_dw"] is not None]
+    assert len(seen) >= 5
+    for p in seen:
+        assert np.hypot(*np.subtract(p["ball_xy_est_dw"], p["ball_xy_true_dw"])) < 0.02
+
+
+class _Flaky:
+    """A camera that fails every third ROI grab."""
+
+    def __init__(self, inner):
+        self.inner, self.n = inner, 0
+        self.image_size_px = inner.image_size_px
+
+    def grab(self):
+        return self.inner.grab()
+
+    def grab_roi(self, *roi):
+        self.n += 1
+        if self.n % 3 == 0:
+            raise FrameError("USB camera dropped a frame")
+        return self.inner.grab_roi(*roi)
+
+
+def test_unreadable_frames_are_skipped_with_a_warning(session, caplog):
+    loop = session.loop
+    sb = scenarios.static_ball_positions(session.sim)[2]
+    session.sim.place_ball(sb.xy_dw)
+    loop.tracker.lose()
+    inner, loop.frames = loop.frames, _Flaky(loop.frames)
+    try:
+        with caplog.at_level(logging.WARNING):
+            ticks = loop.run(1.0)
+    finally:
+        loop.frames = inner
+    assert len(ticks) == pytest.approx(100, abs=2)  # the loop kept its rate
+    assert loop.frame_errors >= 30
+    assert any("dropped a frame" in r.getMessage() for r in caplog.records)
+    assert scenarios.alignment_cm(session.sim, sb.role) < 1.0  # and still did its job
+
+
+def test_an_exception_in_the_update_does_not_stop_play(session, caplog):
+    loop = session.loop
+    updater = loop.updater
+    detect, calls = updater.detect, []
+
+    def broken(image, predicted):
+        calls.append(1)
+        raise RuntimeError("detector crashed")
+
+    updater.detect = broken
+    errors0 = updater.errors
+    try:
+        with caplog.at_level(logging.ERROR):
+            ticks = loop.run(1.6)
+    finally:
+        updater.detect = detect
+    assert len(ticks) >= 150
+    assert updater.errors - errors0 >= 3 and len(calls) >= 3  # retried every period
+    assert any("retrying" in r.getMessage() for r in caplog.records)
+    loop.run(1.0)  # and it works again once the detector does
+    assert updater.history[-1].message == "model agrees with the image"
+
+
+def test_camera_bump_recovers_and_no_stale_model_is_used(session):
+    s = session
+    sb = scenarios.static_ball_positions(s.sim)[1]
+    s.sim.place_ball(sb.xy_dw)
+    s.loop.tracker.lose()
+    s.loop.run(0.8)
+    v0 = s.loop.model.current.version
+    s.sim.set_camera(scenarios.bumped(s.sim.camera, 0.02, 2.0, s.sim.d_w_m, np.random.default_rng(3)))
+    t0, recovered, versions = s.sim.time_s, None, []
+    while s.sim.time_s - t0 < 3.0:
+        tk = s.loop.tick()
+        versions.append(tk.model_version)
+        assert tk.model_version == s.loop.model.current.version or tk.model_version == versions[-1]
+        if recovered is None and tk.model_version > v0 and scenarios.alignment_cm(s.sim, sb.role) < 1.0:
+            recovered = s.sim.time_s - t0
+    assert recovered is not None and recovered <= 2.0
+    assert versions == sorted(versions)  # once swapped, never an older model again
+    assert scenarios.alignment_cm(s.sim, sb.role) < 1.0
+
+
+def test_game_is_deterministic_and_blocks_slow_shots():
+    cfg = GameSettings(shots=4, shot_speeds_m_s=(1.0, 3.0), seed=2)
+    a = play_game(cfg)
+    b = play_game(cfg)
+    keys = ("alignment_error_cm", "shot_outcomes", "bump_recovered_s", "model_swaps")
+    assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
+    assert a["blocked"] >= 3
+    assert a["bump_recovered_s"] is not None and a["bump_recovered_s"] <= 2.0
