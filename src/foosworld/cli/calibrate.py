@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 NAME = "calibrate"
 HELP = "work out camera and table geometry from the invariants (no checkerboard)"
@@ -21,6 +22,8 @@ the calibration itself never sees it. Examples:
   foosworld calibrate --sim --table eutaft --pose 2
   foosworld calibrate --sim --table b --pose 4 --light dim --seed 3 --json
   foosworld calibrate --sim --pose 3 --known-focal-px 1152
+  foosworld calibrate --recording session/          # offline, from a recorded session
+  foosworld calibrate --camera 0 --rods serial:/dev/ttyUSB0 --record session/
 
 Note: --focal-px sets the *simulated* camera's focal length; --known-focal-px tells
 the calibration a focal length it may assume (as from a lens data sheet).
@@ -30,8 +33,17 @@ the calibration a focal length it may assume (as from a lens data sheet).
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from foosworld.sim.options import add_scene_arguments
 
-    src = parser.add_argument_group("source")
+    src = parser.add_argument_group("source (one of)")
     src.add_argument("--sim", action="store_true", help="calibrate the built-in simulator")
+    src.add_argument("--recording", type=Path, metavar="DIR",
+                     help="calibrate offline from a recorded session (docs/hardware.md)")
+    src.add_argument("--camera", metavar="SRC",
+                     help="a real camera: device index, video file, folder, GStreamer pipeline or URL")
+    src.add_argument("--rods", metavar="SPEC", default=None,
+                     help="motor drivers for --camera: serial:PORT[@BAUD] (see docs/hardware.md)")
+    src.add_argument("--record", type=Path, metavar="DIR",
+                     help="with --camera: record the session to DIR, to calibrate it again offline")
+    src.add_argument("--save", type=Path, metavar="FILE", help="write the estimate as JSON to FILE")
     add_scene_arguments(parser)
     cal = parser.add_argument_group("calibration")
     cal.add_argument(
@@ -84,8 +96,12 @@ def run(args: argparse.Namespace) -> int:
     from foosworld.sim.options import camera_from_args
     from foosworld.sim.profiles import load_profile
 
+    sources = [bool(args.sim), args.recording is not None, args.camera is not None]
+    if sum(sources) != 1:
+        raise ValueError("say where the frames come from: exactly one of --sim, --recording DIR, "
+                         "--camera SRC --rods serial:PORT")
     if not args.sim:
-        raise ValueError("say where the frames come from: --sim (the simulator)")
+        return _run_real(args)
     if args.known_focal_px is not None and not args.known_focal_px > 0:
         raise ValueError(f"--known-focal-px must be positive, got {args.known_focal_px}")
     colour = None if args.team_color == "auto" else args.team_color
@@ -109,9 +125,79 @@ def run(args: argparse.Namespace) -> int:
         settings=settings,
         progress=progress,
     )
+    _report(args, result)
+    return 0
+
+
+def _report(args: argparse.Namespace, result: dict) -> None:
+    if args.save is not None:
+        args.save.write_text(json.dumps(result, indent=1))
     if args.json:
         json.dump(result, sys.stdout, indent=1)
         print()
-    else:
+    elif "truth" in result:
         print_table(result)
+    else:
+        est = result["estimate"]
+        print(f"\n  focal length   {est['focal_px']:.1f} px" +
+              ("" if est["focal_observable"] else f"  (not observable: {est['focal_reason']})"))
+        print(f"  lambda         {est['lambda'] * 1e9:.1f} e-9 px^-2")
+        for k, v in est["ratios"].items():
+            print(f"  {k:<14} {v:.4f} d_w")
+        print(f"  reprojection   {est['reprojection_px']:.2f} px;  "
+              f"compute {result['timing_s']['compute']:.2f} s")
+        for note in result["notes"]:
+            print(f"  note: {note}")
+
+
+def _run_real(args: argparse.Namespace) -> int:
+    """Calibrate from a recording or from a real camera and motor drivers (no truth to compare)."""
+    from foosworld.calibration.pipeline import CalibrationSettings, calibrate
+    from foosworld.experiments.sim_calibration import _json_safe
+    from foosworld.interfaces import WallClock
+
+    colour = None if args.team_color == "auto" else args.team_color
+    settings = CalibrationSettings(focal_px=args.known_focal_px, team_colour=colour, refine=args.refine)
+    t0 = time.perf_counter()
+
+    def progress(msg: str) -> None:
+        if not args.json:
+            print(f"[{time.perf_counter() - t0:5.1f} s] {msg}", flush=True)
+
+    if args.recording is not None:
+        from foosworld.hardware import Replay
+
+        if not args.recording.is_dir():
+            raise FileNotFoundError(f"--recording {args.recording}: no such folder")
+        rep = Replay(args.recording)
+        frames, rods, clock = rep.frames, rep.rods, rep.clock
+        recorder = None
+    else:
+        from foosworld.hardware import Recorder, SafeRods, open_camera, open_rods
+
+        if args.rods is None:
+            raise ValueError("--camera needs --rods serial:PORT to move the rods (calibration drives them "
+                             "wall to wall); see docs/hardware.md")
+        clock = WallClock()
+        frames = open_camera(args.camera, clock=clock)
+        rods = SafeRods(open_rods(args.rods, clock=clock), clock)
+        recorder = None
+        if args.record is not None:
+            recorder = Recorder(args.record, frames, rods, clock)
+            frames, rods, clock = recorder.frames, recorder.rods, recorder.clock
+    try:
+        result = calibrate(frames, rods, clock, settings, progress=progress)
+    finally:
+        if recorder is not None:
+            recorder.close()
+        stop = getattr(rods, "stop", None)
+        if stop is not None and args.recording is None:
+            stop()
+    out = _json_safe({
+        "source": str(args.recording or args.camera),
+        "estimate": result.estimate_dict(),
+        "timing_s": {"total": result.total_s, "compute": result.compute_s},
+        "notes": list(result.notes),
+    })
+    _report(args, out)
     return 0
