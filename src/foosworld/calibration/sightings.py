@@ -90,6 +90,13 @@ def fit_sightings(
         if rod.n_men < 2:
             continue
         ok = [m for m in order if not hidden[m, sl[rod.role]].any()]
+        if hidden[:, sl[rod.role]].any():
+            # Something hid part of this rod somewhere (a wall, in an oblique view): the
+            # sightings against the walls may be partly hidden too, just less than the
+            # test catches. Keep to the positions away from the walls.
+            inner = [m for m in ok if 0.0 < alphas[m] < 1.0]
+            if len(inner) >= 2 and alphas[inner[-1]] - alphas[inner[0]] >= MIN_ALPHA_SPAN:
+                ok = inner
         rhos, weights = [], []
         for ia, a in enumerate(ok):
             for b in ok[ia + 1 :]:
