@@ -237,6 +237,15 @@ def controlled_men_xy(
     return np.vstack([rod_men_xy(rod, float(alphas[rod.role]), ratios) for rod in layout.controlled])
 
 
+def controlled_slices(layout: Layout = DEFAULT_LAYOUT) -> dict[str, slice]:
+    """Rows of each controlled rod's foosmen in the METHOD §3 numbering, role → slice."""
+    out, start = {}, 0
+    for rod in layout.controlled:
+        out[rod.role] = slice(start, start + rod.n_men)
+        start += rod.n_men
+    return out
+
+
 def controlled_men_roles(layout: Layout = DEFAULT_LAYOUT) -> list[tuple[str, int]]:
     """(role, index on rod) of each controlled foosman, in METHOD §3 order."""
     return [(rod.role, j) for rod in layout.controlled for j in range(rod.n_men)]

@@ -28,7 +28,7 @@ from foosworld.calibration.pose import PoseEstimate, solve_pose
 from foosworld.camera import Camera
 from foosworld.errors import CalibrationError
 from foosworld.geometry import collinearity_rms, line_coordinates, signed_cross_ratio
-from foosworld.topology import DEFAULT_LAYOUT, ROLE_KEYS, Layout, TopologyRatios
+from foosworld.topology import DEFAULT_LAYOUT, ROLE_KEYS, Layout, TopologyRatios, controlled_slices
 
 
 def cross_ratio_from_stroke(stroke: float, spacing: float, k: int = 1) -> float:
@@ -45,14 +45,6 @@ def stroke_spacing_from_cross_ratio(cr: float, n_men: int, k: int = 1) -> tuple[
     rho = math.sqrt(max(1.0 - 1.0 / cr, 0.0)) / k
     s = 1.0 / (1.0 + (n_men - 1) * rho)
     return s, rho * s
-
-
-def _rod_slices(layout: Layout) -> dict[str, slice]:
-    out, i = {}, 0
-    for rod in layout.controlled:
-        out[rod.role] = slice(i, i + rod.n_men)
-        i += rod.n_men
-    return out
 
 
 def _check_shapes(uv_L_px: np.ndarray, uv_R_px: np.ndarray, layout: Layout) -> tuple[np.ndarray, np.ndarray]:
@@ -100,7 +92,7 @@ def rod_ratios_from_cross_ratios(
     for rod in layout.controlled:
         if rod.n_men < 2:
             continue
-        sl = _rod_slices(layout)[rod.role]
+        sl = controlled_slices(layout)[rod.role]
         pts = np.vstack([uv_L[sl], uv_R[sl]])
         t = line_coordinates(pts)
         tL, tR = t[: rod.n_men], t[rod.n_men :]
@@ -131,7 +123,7 @@ def rod_plane_points(
     (11,) controlled order. X is ``rod_index · d_r`` (``d_r=None``: in units of d_r, i.e.
     the rod index), Y in d_w (METHOD §3).
     """
-    sl = _rod_slices(layout)
+    sl = controlled_slices(layout)
     xy_L, xy_R, idx = [], [], []
     for rod in layout.controlled:
         if rod.role not in rods:
@@ -168,7 +160,7 @@ class KeeperEstimate:
 
 
 def _keeper_index(layout: Layout) -> int:
-    sl = _rod_slices(layout)
+    sl = controlled_slices(layout)
     if "keeper" not in sl or sl["keeper"].stop - sl["keeper"].start != 1:
         raise CalibrationError("keeper back-projection needs a one-man controlled keeper rod")
     return sl["keeper"].start

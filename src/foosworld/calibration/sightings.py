@@ -27,7 +27,7 @@ import numpy as np
 
 from foosworld.calibration.ratios import rod_ratios_from_cross_ratios
 from foosworld.errors import CalibrationError
-from foosworld.topology import DEFAULT_LAYOUT, Layout, men_y
+from foosworld.topology import DEFAULT_LAYOUT, Layout, controlled_slices, men_y
 
 MIN_ALPHA_SPAN = 0.5  # cross-ratios over a shorter move are too noisy to trust
 
@@ -53,14 +53,6 @@ class SightingsFit:
     n_used: int
 
 
-def _slices(layout: Layout) -> dict[str, slice]:
-    out, start = {}, 0
-    for rod in layout.controlled:
-        out[rod.role] = slice(start, start + rod.n_men)
-        start += rod.n_men
-    return out
-
-
 def fit_sightings(
     alphas: np.ndarray,
     uv_px: np.ndarray,
@@ -79,7 +71,7 @@ def fit_sightings(
     alphas = np.asarray(alphas, float)
     uv = np.asarray(uv_px, float)
     hidden = np.asarray(hidden, bool) | ~np.all(np.isfinite(uv), axis=-1)
-    sl = _slices(layout)
+    sl = controlled_slices(layout)
     strokes: dict[str, float] = {}
     spacings: dict[str, float] = {}
     spans: dict[str, float] = {}
