@@ -166,9 +166,9 @@ def _bump(
     s: Session, cfg: GameSettings, rng: np.random.Generator, run: Callable[[float], None], say: Progress
 ) -> float | None:
     """Knock the camera; return the simulated seconds until a rod is aligned within 1 cm again."""
-    # in front of the defence: a white ball next to a white line is hard to re-acquire
-    # after the picture jumps (a known limit of colour tracking), which is not what this tests
-    sb = scenarios.static_ball_positions(s.sim)[1]
+    # in front of the attack: every rod then hangs to block, so all 11 foosmen can be
+    # compared (the check uses hanging foosmen only), and no white line touches the ball
+    sb = scenarios.static_ball_positions(s.sim)[5]
     s.sim.place_ball(sb.xy_dw)
     s.loop.tracker.lose()
     run(0.8)

@@ -19,7 +19,13 @@ from foosworld.runtime.model_ref import ModelRef
 from foosworld.runtime.play import PlayLoop, PlaySettings
 from foosworld.runtime.update import DeferredUpdater, FoosmenDetector, ThreadedUpdater, UpdateSettings
 from foosworld.topology import TableLayoutError
-from foosworld.vision.ball import BallIdentification, BallTracker, centre_markings_px, identify_ball
+from foosworld.vision.ball import (
+    BallIdentification,
+    BallTracker,
+    BallTrackerConfig,
+    centre_markings_px,
+    identify_ball,
+)
 from foosworld.vision.blobs import detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import identify_foosmen
@@ -145,8 +151,11 @@ def start_play(
     except CalibrationError:
         raise
     ref = ModelRef(world)
+    # Perspective changes the ball's image size by up to ~±15 % across the field (its area by
+    # ~±30 %), and the tracker keeps one radius: a "whole" ball is one above 65 % of it.
     tracker = BallTracker.from_identification(
-        ident, world.field_corners_px(margin_dw=0.02), frames.image_size_px, timestamp_s=frame.timestamp_s
+        ident, world.field_corners_px(margin_dw=0.02), frames.image_size_px, timestamp_s=frame.timestamp_s,
+        config=BallTrackerConfig(full_area_ratio=0.65),
     )
     detect = foosmen_detector(calib.team_colour, calib)
     updater = (ThreadedUpdater if threaded_update else DeferredUpdater)(ref, detect, update)

@@ -78,20 +78,14 @@ def check_model(
         [np.full(rod.n_men, rod.role not in (turning or ())) for rod in world.layout.controlled]
     )
     seen = np.all(np.isfinite(detected), axis=1) & still
-    # A turned foosman's blob is a different shape from a hanging one's, so its modelled
-    # position is rougher: compare hanging foosmen when there are enough of them, else
-    # include the turned ones and allow twice the mismatch.
-    hanging = np.concatenate(
-        [
-            np.full(rod.n_men, abs(float((angles_rad or {}).get(rod.role, 0.0))) < 0.1)
-            for rod in world.layout.controlled
-        ]
-    )
+    # Only hanging foosmen are compared. A turned foosman's blob is another shape (the
+    # head above the axis swings one way, the body the other), too rough to tell a moved
+    # camera from a modelling error; with too few hanging, the check waits for the next.
+    angle = np.concatenate([
+        np.full(rod.n_men, float((angles_rad or {}).get(rod.role, 0.0))) for rod in world.layout.controlled
+    ])
+    seen = seen & (np.abs(angle) < 0.1)
     threshold = settings.mismatch_px
-    if int((seen & hanging).sum()) >= settings.min_seen:
-        seen = seen & hanging
-    else:
-        threshold *= 2.0
     n_seen = int(seen.sum())
     if n_seen < settings.min_seen:
         return CheckResult(

@@ -29,7 +29,7 @@ def static_ball_positions(sim: SimTable) -> list[StaticBall]:
 
     As in the original evaluation (METHOD §8): half a rod spacing in front of the rod,
     out of reach of its sliding feet and visible between the rods (the midfield's a little
-    further, off the centre line), at Y values that make each rod use another foosman.
+    further, off the centre line and circle), at Y values that make each rod use another foosman.
     """
     r = sim.profile.ratios
     d_r = r.d_r
@@ -37,7 +37,7 @@ def static_ball_positions(sim: SimTable) -> list[StaticBall]:
         ("keeper", 0, 0.5, 0.42),
         ("defence", 1, 0.5, 0.22),
         ("defence", 1, 0.5, 0.74),
-        ("midfield", 3, 0.65, 0.36),
+        ("midfield", 3, 0.65, 0.25),
         ("midfield", 3, 0.65, 0.9),
         ("attack", 5, 0.5, 0.6),
     ]
