@@ -36,8 +36,14 @@ def run(pose: int, rate_hz: float, speeds: tuple[float, float], n: int, seed: in
         outcomes.append(out)
     s.sim.close()
     blocked = sum(o == "blocked" for o in outcomes)
-    return {"pose": pose, "rate_hz": rate_hz, "speeds_m_s": list(speeds), "shots": n, "blocked": blocked,
-            "blocked_frac": blocked / max(n, 1)}
+    return {
+        "pose": pose,
+        "rate_hz": rate_hz,
+        "speeds_m_s": list(speeds),
+        "shots": n,
+        "blocked": blocked,
+        "blocked_frac": blocked / max(n, 1),
+    }
 
 
 def main() -> None:
@@ -60,8 +66,11 @@ def main() -> None:
                 if "failed" in r:
                     print(f"pose {pose} {rate:.0f} Hz {speeds} m/s: FAILED {r['failed']}", flush=True)
                 else:
-                    print(f"pose {pose} {rate:.0f} Hz shots {speeds[0]:.0f}-{speeds[1]:.0f} m/s: "
-                          f"{r['blocked']}/{r['shots']} blocked", flush=True)
+                    print(
+                        f"pose {pose} {rate:.0f} Hz shots {speeds[0]:.0f}-{speeds[1]:.0f} m/s: "
+                        f"{r['blocked']}/{r['shots']} blocked",
+                        flush=True,
+                    )
     print(json.dumps(results))
 
 

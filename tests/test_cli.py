@@ -18,7 +18,10 @@ def test_top_level_help_lists_the_commands(capsys):
         assert name in out
 
 
-@pytest.mark.parametrize("name", [c for c in COMMANDS if c in build_parser()._subparsers._group_actions[0].choices])  # noqa: SLF001
+_REGISTERED = build_parser()._subparsers._group_actions[0].choices  # noqa: SLF001
+
+
+@pytest.mark.parametrize("name", [c for c in COMMANDS if c in _REGISTERED])
 def test_every_command_has_help(name, capsys):
     with pytest.raises(SystemExit) as e:
         main([name, "--help"])

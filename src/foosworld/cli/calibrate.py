@@ -35,14 +35,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     src = parser.add_argument_group("source (one of)")
     src.add_argument("--sim", action="store_true", help="calibrate the built-in simulator")
-    src.add_argument("--recording", type=Path, metavar="DIR",
-                     help="calibrate offline from a recorded session (docs/hardware.md)")
-    src.add_argument("--camera", metavar="SRC",
-                     help="a real camera: device index, video file, folder, GStreamer pipeline or URL")
-    src.add_argument("--rods", metavar="SPEC", default=None,
-                     help="motor drivers for --camera: serial:PORT[@BAUD] (see docs/hardware.md)")
-    src.add_argument("--record", type=Path, metavar="DIR",
-                     help="with --camera: record the session to DIR, to calibrate it again offline")
+    src.add_argument(
+        "--recording",
+        type=Path,
+        metavar="DIR",
+        help="calibrate offline from a recorded session (docs/hardware.md)",
+    )
+    src.add_argument(
+        "--camera",
+        metavar="SRC",
+        help="a real camera: device index, video file, folder, GStreamer pipeline or URL",
+    )
+    src.add_argument(
+        "--rods",
+        metavar="SPEC",
+        default=None,
+        help="motor drivers for --camera: serial:PORT[@BAUD] (see docs/hardware.md)",
+    )
+    src.add_argument(
+        "--record",
+        type=Path,
+        metavar="DIR",
+        help="with --camera: record the session to DIR, to calibrate it again offline",
+    )
     src.add_argument("--save", type=Path, metavar="FILE", help="write the estimate as JSON to FILE")
     add_scene_arguments(parser)
     cal = parser.add_argument_group("calibration")
@@ -98,8 +113,10 @@ def run(args: argparse.Namespace) -> int:
 
     sources = [bool(args.sim), args.recording is not None, args.camera is not None]
     if sum(sources) != 1:
-        raise ValueError("say where the frames come from: exactly one of --sim, --recording DIR, "
-                         "--camera SRC --rods serial:PORT")
+        raise ValueError(
+            "say where the frames come from: exactly one of --sim, --recording DIR, "
+            "--camera SRC --rods serial:PORT"
+        )
     if not args.sim:
         return _run_real(args)
     if args.known_focal_px is not None and not args.known_focal_px > 0:
@@ -139,13 +156,17 @@ def _report(args: argparse.Namespace, result: dict) -> None:
         print_table(result)
     else:
         est = result["estimate"]
-        print(f"\n  focal length   {est['focal_px']:.1f} px" +
-              ("" if est["focal_observable"] else f"  (not observable: {est['focal_reason']})"))
+        print(
+            f"\n  focal length   {est['focal_px']:.1f} px"
+            + ("" if est["focal_observable"] else f"  (not observable: {est['focal_reason']})")
+        )
         print(f"  lambda         {est['lambda'] * 1e9:.1f} e-9 px^-2")
         for k, v in est["ratios"].items():
             print(f"  {k:<14} {v:.4f} d_w")
-        print(f"  reprojection   {est['reprojection_px']:.2f} px;  "
-              f"compute {result['timing_s']['compute']:.2f} s")
+        print(
+            f"  reprojection   {est['reprojection_px']:.2f} px;  "
+            f"compute {result['timing_s']['compute']:.2f} s"
+        )
         for note in result["notes"]:
             print(f"  note: {note}")
 
@@ -176,8 +197,10 @@ def _run_real(args: argparse.Namespace) -> int:
         from foosworld.hardware import Recorder, SafeRods, open_camera, open_rods
 
         if args.rods is None:
-            raise ValueError("--camera needs --rods serial:PORT to move the rods (calibration drives them "
-                             "wall to wall); see docs/hardware.md")
+            raise ValueError(
+                "--camera needs --rods serial:PORT to move the rods (calibration drives them "
+                "wall to wall); see docs/hardware.md"
+            )
         clock = WallClock()
         frames = open_camera(args.camera, clock=clock)
         rods = SafeRods(open_rods(args.rods, clock=clock), clock)
@@ -193,11 +216,13 @@ def _run_real(args: argparse.Namespace) -> int:
         stop = getattr(rods, "stop", None)
         if stop is not None and args.recording is None:
             stop()
-    out = _json_safe({
-        "source": str(args.recording or args.camera),
-        "estimate": result.estimate_dict(),
-        "timing_s": {"total": result.total_s, "compute": result.compute_s},
-        "notes": list(result.notes),
-    })
+    out = _json_safe(
+        {
+            "source": str(args.recording or args.camera),
+            "estimate": result.estimate_dict(),
+            "timing_s": {"total": result.total_s, "compute": result.compute_s},
+            "notes": list(result.notes),
+        }
+    )
     _report(args, out)
     return 0

@@ -257,7 +257,8 @@ def _frac(s: dict[str, Any] | None) -> str:
 
 ALIGN_HOW = (
     "Distance along the rod (Y) between the ball and the nearest foosman of the rod in reach, from the "
-    "simulator's truth, after the player has had 1.2 s of simulated time per ball position (it first finds the ball, then moves); mean ± std over "
+    "simulator's truth, after the player has had 1.2 s of simulated time per ball position "
+    "(it first finds the ball, then moves); mean ± std over "
     "6 ball positions × the runs. Limits: < 1 cm hits straight, < 2.5 cm hits at all (ball 3 cm, feet 2 cm). "
     "The last columns are the player's own ball estimate at that moment against the truth (cm; “n lost” = "
     "positions where it had no estimate) — the quantity of Fig. 11."

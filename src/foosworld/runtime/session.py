@@ -154,7 +154,10 @@ def start_play(
     # Perspective changes the ball's image size by up to ~±15 % across the field (its area by
     # ~±30 %), and the tracker keeps one radius: a "whole" ball is one above 65 % of it.
     tracker = BallTracker.from_identification(
-        ident, world.field_corners_px(margin_dw=0.02), frames.image_size_px, timestamp_s=frame.timestamp_s,
+        ident,
+        world.field_corners_px(margin_dw=0.02),
+        frames.image_size_px,
+        timestamp_s=frame.timestamp_s,
         config=BallTrackerConfig(full_area_ratio=0.65),
     )
     detect = foosmen_detector(calib.team_colour, calib)

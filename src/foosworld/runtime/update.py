@@ -81,9 +81,9 @@ def check_model(
     # Only hanging foosmen are compared. A turned foosman's blob is another shape (the
     # head above the axis swings one way, the body the other), too rough to tell a moved
     # camera from a modelling error; with too few hanging, the check waits for the next.
-    angle = np.concatenate([
-        np.full(rod.n_men, float((angles_rad or {}).get(rod.role, 0.0))) for rod in world.layout.controlled
-    ])
+    angle = np.concatenate(
+        [np.full(rod.n_men, float((angles_rad or {}).get(rod.role, 0.0))) for rod in world.layout.controlled]
+    )
     seen = seen & (np.abs(angle) < 0.1)
     threshold = settings.mismatch_px
     n_seen = int(seen.sum())
