@@ -127,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
     def say(msg: str) -> None:
         print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
 
-    recorder = sim = None
+    recorder = sim = safe = watchdog = None
     if args.sim:
         from foosworld.sim.poses import reference_pose
         from foosworld.sim.profiles import load_profile
@@ -154,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
                 "--rods none cannot calibrate (the rods must sweep wall to wall); record a session "
                 "on the table first and use `foosworld calibrate --recording DIR`"
             )
-        rods = SafeRods(inner, clock)
+        rods = safe = SafeRods(inner, clock)
         seconds = args.seconds if args.seconds is not None else float("inf")
         threaded = True
     if args.record is not None:
@@ -182,10 +182,14 @@ def run(args: argparse.Namespace) -> int:
             + ("" if seconds == float("inf") else f" for {seconds:g} s")
             + " (Ctrl-C stops)"
         )
+        if safe is not None:  # the loop stalls → every rod stops (issue: safety)
+            watchdog = safe.watchdog(0.25)
         t_end = clock.now() + seconds
         next_view, next_report = clock.now(), clock.now() + 2.0
         while clock.now() < t_end:
             tick = loop.tick()
+            if watchdog is not None:
+                watchdog.kick()
             if viewer is not None and tick.time_s >= next_view:
                 next_view = tick.time_s + 1 / 30
                 viewer.show(
@@ -208,6 +212,8 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         say("stopped by Ctrl-C")
     finally:
+        if watchdog is not None:
+            watchdog.close()
         stop = getattr(rods, "stop", None)
         if stop is not None:
             stop()
