@@ -76,7 +76,7 @@ def find_centre_spot(image: np.ndarray, world: WorldModel, span_of_d_r: float = 
                 bright, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
             )
         )
-        n, _, stats, cents = cv2.connectedComponentsWithStats(mask, 8)
+        n, _, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)  # type: ignore[call-overload]
         for i in range(1, n):
             area = stats[i, cv2.CC_STAT_AREA]
             w, h = stats[i, cv2.CC_STAT_WIDTH], stats[i, cv2.CC_STAT_HEIGHT]

@@ -185,6 +185,11 @@ def _run_real(args: argparse.Namespace) -> int:
         if not args.json:
             print(f"[{time.perf_counter() - t0:5.1f} s] {msg}", flush=True)
 
+    from foosworld.interfaces import Clock, FrameSource, Rods
+
+    frames: FrameSource
+    rods: Rods
+    clock: Clock
     if args.recording is not None:
         from foosworld.hardware import Replay
 
@@ -207,6 +212,7 @@ def _run_real(args: argparse.Namespace) -> int:
         recorder = None
         if args.record is not None:
             recorder = Recorder(args.record, frames, rods, clock)
+            assert recorder.rods is not None  # given rods, it records them
             frames, rods, clock = recorder.frames, recorder.rods, recorder.clock
     try:
         result = calibrate(frames, rods, clock, settings, progress=progress)

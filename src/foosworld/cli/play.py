@@ -100,7 +100,7 @@ class _Viewer:
         if self.window:
             cv2.imshow("foosworld", over)
             cv2.waitKey(1)
-        else:
+        elif self.writer is not None:
             self.writer.write(over)
 
     def close(self) -> str | None:
@@ -127,6 +127,11 @@ def run(args: argparse.Namespace) -> int:
     def say(msg: str) -> None:
         print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
 
+    from foosworld.interfaces import Clock, FrameSource, Rods
+
+    frames: FrameSource
+    rods: Rods
+    clock: Clock
     recorder = sim = safe = watchdog = None
     if args.sim:
         from foosworld.sim.poses import reference_pose
@@ -161,6 +166,7 @@ def run(args: argparse.Namespace) -> int:
         from foosworld.hardware import Recorder
 
         recorder = Recorder(args.record, frames, rods, clock)
+        assert recorder.rods is not None  # given rods, it records them
         frames, rods, clock = recorder.frames, recorder.rods, recorder.clock
     viewer = _Viewer(args.out) if args.view else None
     try:

@@ -303,7 +303,8 @@ def _kmeans_palette(lab: np.ndarray, k: int, rng: np.random.Generator, n_samples
     C = np.asarray(centres, np.float32)
     init = np.argmin(((sample[:, None, :] - C[None]) ** 2).sum(-1), axis=1).astype(np.int32)
     crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
-    _, _, C = cv2.kmeans(sample, k, init.reshape(-1, 1), crit, 1, cv2.KMEANS_USE_INITIAL_LABELS)
+    _, _, C_fit = cv2.kmeans(sample, k, init.reshape(-1, 1), crit, 1, cv2.KMEANS_USE_INITIAL_LABELS)
+    C = np.asarray(C_fit, np.float32)
     # Assign every pixel to its nearest palette colour.
     d = (flat @ (-2.0 * C.T)) + np.sum(C * C, axis=1)[None]
     labels = np.argmin(d, axis=1).astype(np.int32).reshape(lab.shape[:2])
@@ -480,13 +481,13 @@ def identify_ball(
         ):
             reason = "outside the field"
         else:
-            for mk in marks:
-                dist = float(np.hypot(uv[0] - mk.uv_px[0], uv[1] - mk.uv_px[1]))
+            for marking in marks:
+                dist = float(np.hypot(uv[0] - marking.uv_px[0], uv[1] - marking.uv_px[1]))
                 if (
-                    dist < max(0.5 * r_full, 0.35 * mk.radius_px)
-                    and abs(r_full - mk.radius_px) < 0.3 * mk.radius_px
+                    dist < max(0.5 * r_full, 0.35 * marking.radius_px)
+                    and abs(r_full - marking.radius_px) < 0.3 * marking.radius_px
                 ):
-                    reason = f"at the {mk.name}"
+                    reason = f"at the {marking.name}"
                     break
         if not reason:
             a = np.linspace(0, 2 * np.pi, 48, endpoint=False)
@@ -791,7 +792,7 @@ class BallTracker:
         self._v_seen = np.zeros(2)
         self._t = timestamp_s
         self._t_seen = timestamp_s
-        self._last_uv = None if uv_px is None else self._x.copy()
+        self._last_uv = None if uv_px is None else np.asarray(uv_px, float).copy()
         self._period = self.config.nominal_period_s
         self._misses = 0
         self.state = BallState.TRACKING if uv_px is not None else BallState.LOST
@@ -1004,6 +1005,7 @@ class BallTracker:
             if was_lost or self._t is None or not t > self._t:
                 self._x, self._v = meas.uv_px.copy(), np.zeros(2)
             else:
+                assert self._x is not None  # tracking implies a position
                 dt = t - self._t
                 xp = self._x + self._v * dt
                 res = meas.uv_px - xp
@@ -1242,6 +1244,8 @@ class BallTracker:
             n_in = int(inl.sum())
             if best is None or n_in > best[1]:
                 best = (c, n_in, inl)
+        if best is None:
+            return None
         c, n_in, inl = best
         if n_in < 5 or _angular_span_deg(pts[inl], c) < 90.0:
             return None

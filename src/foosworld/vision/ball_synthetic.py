@@ -268,10 +268,10 @@ class SyntheticRenderer:
                 _fill(fg, uv, (0, 0, 0))  # replace rod colour under the man
                 _fill(fg, uv, color)
                 _fill(cov, uv, (1.0,))
-        for outline_xyz, color in self.extra_occluders:
+        for outline_xyz, occluder_hex in self.extra_occluders:
             uv = cam.project(outline_xyz)
             _fill(fg, uv, (0, 0, 0))
-            _fill(fg, uv, hex_bgr(color))
+            _fill(fg, uv, hex_bgr(occluder_hex))
             _fill(cov, uv, (1.0,))
 
     # -- frames ----------------------------------------------------------------------
