@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from foosworld.experiments.play_sim import Session, new_session, static_ball_alignment
+from foosworld.experiments.play_sim import Session, new_session
 from foosworld.experiments.sim_calibration import compare
 from foosworld.runtime.play import PlaySettings, Tick
 from foosworld.sim import scenarios
@@ -184,8 +184,3 @@ def _bump(
             return float(t)
     say("  not recovered within 4 s")
     return None
-
-
-def static_alignment(table: str, pose: int, seed: int) -> dict[str, Any]:
-    """Shortcut used by benchmarks and the paper report (see play_sim.static_ball_alignment)."""
-    return static_ball_alignment(table, pose, seed)

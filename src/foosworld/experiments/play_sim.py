@@ -7,7 +7,7 @@ ball and the foosmen really are) is read only here, to score it.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -107,7 +107,3 @@ def static_ball_alignment(
         "mean_cm": float(errs.mean()),
         "max_cm": float(errs.max()),
     }
-
-
-def with_play(settings: PlaySettings | None, **changes: Any) -> PlaySettings:
-    return replace(settings or PlaySettings(), **changes)

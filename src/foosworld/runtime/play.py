@@ -30,6 +30,7 @@ from foosworld.control.response import RodCommand, respond
 from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
 from foosworld.vision.ball import BallObservation, BallState, BallTracker
+from foosworld.world import WorldModel
 
 log = logging.getLogger(__name__)
 
@@ -99,15 +100,13 @@ class PlayLoop:
     _last_xy: np.ndarray | None = field(default=None, init=False)
     _last_t: float | None = field(default=None, init=False)
     _v: np.ndarray | None = field(default=None, init=False)
-    _last_alphas: dict[str, float] = field(default_factory=dict, init=False)
     _angles: dict[str, float] = field(default_factory=dict, init=False)  # last commanded
     _camera: object = field(default=None, init=False)
     _angle_changed_s: dict[str, float] = field(default_factory=dict, init=False)
 
     def _ball_state(
-        self, obs: BallObservation, world_version: int
+        self, obs: BallObservation, world: WorldModel
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        world = self.model.current
         if not obs.visible or obs.uv_px is None:
             if obs.state == BallState.LOST:
                 self._last_xy, self._v = None, None
@@ -144,10 +143,9 @@ class PlayLoop:
             log.warning("frame skipped at t=%.3f s: %s", t0, exc)
             frame = None
         obs = self.tracker.update(frame)
-        xy, v = self._ball_state(obs, world.version)
+        xy, v = self._ball_state(obs, world)
         counts = self.rods.read_encoders()
         alphas = self.encoders.alphas(counts)
-        self._last_alphas = alphas
         commands: dict[str, RodCommand] = {}
         if cfg.processing_latency_s > 0:
             w1 = time.perf_counter()

@@ -13,7 +13,6 @@ import cv2
 import numpy as np
 
 from foosworld.calibration.pipeline import CalibrationResult
-from foosworld.errors import CalibrationError
 from foosworld.interfaces import Clock, Frame, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
 from foosworld.runtime.play import PlayLoop, PlaySettings
@@ -146,10 +145,7 @@ def start_play(
     if calib.static_mask is not None and calib.static_mask.shape == image.shape[:2]:
         image = image.copy()
         image[calib.static_mask] = 0
-    try:
-        ident, world = find_ball(image, calib)
-    except CalibrationError:
-        raise
+    ident, world = find_ball(image, calib)  # CalibrationError with what was seen, if no ball
     ref = ModelRef(world)
     # Perspective changes the ball's image size by up to ~±15 % across the field (its area by
     # ~±30 %), and the tracker keeps one radius: a "whole" ball is one above 65 % of it.

@@ -159,6 +159,37 @@ class _Publisher:
     _since_move: list[tuple[np.ndarray, np.ndarray]] | None = None
     refine_checks: int = 8  # how many checks after a move still refine its pose
 
+    def __init__(self, ref: ModelRef, detect: FoosmenDetector, settings: UpdateSettings | None = None):
+        self.ref, self.detect = ref, detect
+        self.settings = settings or UpdateSettings()
+        self.history = []
+        self.errors = 0
+
+    def _check(
+        self,
+        image: np.ndarray,
+        alphas: Mapping[str, float],
+        time_s: float,
+        angles_rad: Mapping[str, float] | None,
+        turning: Sequence[str],
+    ) -> CheckResult | None:
+        """One check; an exception is logged and counted, and the next period retries."""
+        try:
+            return check_model(
+                self.ref.current,
+                image,
+                dict(alphas),
+                self.detect,
+                self.settings,
+                time_s,
+                dict(angles_rad or {}),
+                tuple(turning),
+            )
+        except Exception:  # the loop must go on
+            self.errors += 1
+            log.exception("world-model check failed at t=%.3f s; retrying next period", time_s)
+            return None
+
     def _publish(self, result: CheckResult, now_s: float) -> None:
         self.history.append(result)
         if result.new_world is None:
@@ -200,11 +231,8 @@ class DeferredUpdater(_Publisher):
     """Simulated-time updater: result published ``latency_s`` after the frame was taken."""
 
     def __init__(self, ref: ModelRef, detect: FoosmenDetector, settings: UpdateSettings | None = None):
-        self.ref, self.detect = ref, detect
-        self.settings = settings or UpdateSettings()
+        super().__init__(ref, detect, settings)
         self._pending: list[tuple[float, CheckResult]] = []
-        self.history: list[CheckResult] = []
-        self.errors = 0
 
     def submit(
         self,
@@ -214,15 +242,9 @@ class DeferredUpdater(_Publisher):
         angles_rad: Mapping[str, float] | None = None,
         turning: Sequence[str] = (),
     ) -> None:
-        try:
-            result = check_model(
-                self.ref.current, image, alphas, self.detect, self.settings, time_s, angles_rad, turning
-            )
-        except Exception:  # the loop must go on; log, count, retry next period
-            self.errors += 1
-            log.exception("world-model check failed at t=%.3f s; retrying next period", time_s)
-            return
-        self._pending.append((time_s + self.settings.latency_s, result))
+        result = self._check(image, alphas, time_s, angles_rad, turning)
+        if result is not None:
+            self._pending.append((time_s + self.settings.latency_s, result))
 
     def poll(self, now_s: float) -> CheckResult | None:
         """Publish results that are due; returns the newest published one."""
@@ -242,13 +264,10 @@ class ThreadedUpdater(_Publisher):
     """Wall-clock updater for hardware: one check at a time in a daemon thread."""
 
     def __init__(self, ref: ModelRef, detect: FoosmenDetector, settings: UpdateSettings | None = None):
-        self.ref, self.detect = ref, detect
-        self.settings = settings or UpdateSettings()
+        super().__init__(ref, detect, settings)
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
         self._done: list[CheckResult] = []
-        self.history: list[CheckResult] = []
-        self.errors = 0
 
     @property
     def busy(self) -> bool:
@@ -266,23 +285,10 @@ class ThreadedUpdater(_Publisher):
             return  # the previous check is still running: skip, never queue up
 
         def work() -> None:
-            try:
-                result = check_model(
-                    self.ref.current,
-                    image,
-                    dict(alphas),
-                    self.detect,
-                    self.settings,
-                    time_s,
-                    dict(angles_rad or {}),
-                    tuple(turning),
-                )
-            except Exception:
-                self.errors += 1
-                log.exception("world-model check failed; retrying next period")
-                return
-            with self._lock:
-                self._done.append(result)
+            result = self._check(image, alphas, time_s, angles_rad, turning)
+            if result is not None:
+                with self._lock:
+                    self._done.append(result)
 
         self._thread = threading.Thread(target=work, name="foosworld-update", daemon=True)
         self._thread.start()
