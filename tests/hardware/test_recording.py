@@ -167,3 +167,91 @@ def test_calibration_live_and_from_its_recording_agree(tmp_path):
     # the consumer asked the replay for the same things at the same times as the live table
     assert [c[1:] for c in replay.rods.commands] == [c[1:] for c in replay.recorded_commands]
     assert np.allclose([c[0] for c in replay.rods.commands], [c[0] for c in replay.recorded_commands])
+
+
+# -- the background writer ----------------------------------------------------------------
+def _events(directory) -> list[dict]:
+    return [json.loads(line) for line in (directory / "events.jsonl").read_text().splitlines()]
+
+
+def test_writer_keeps_the_call_order_and_loses_nothing_at_a_moderate_rate(tmp_path, clock):
+    rec, _ = _session(tmp_path, clock)
+    expected = []
+    with rec:
+        for i in range(150):  # 1.5 s at 100 Hz: an ROI, encoders and a command every tick
+            rec.frames.grab_roi(i % 30, 0, 10, 10)
+            rec.rods.read_encoders()
+            rec.rods.move_to("keeper", float(i))
+            expected += ["roi", "encoders", "command"]
+            if i % 50 == 0:
+                rec.frames.grab()
+                rec.note(f"tick {i}")
+                expected += ["frame", "note"]
+            clock.sleep(0.01)
+        rec.flush()  # everything so far is on disk before close
+        assert len(_events(tmp_path / "rec")) == len(expected)
+    events = _events(tmp_path / "rec")
+    assert [e["kind"] for e in events] == expected and rec.n_dropped == 0
+    assert [e["seq"] for e in events if "seq" in e] == list(range(153))
+    assert np.all(np.diff([e["t"] for e in events]) >= 0)
+    assert [e["value"] for e in events if e["kind"] == "command"] == [float(i) for i in range(150)]
+    assert len(list((tmp_path / "rec" / "frames").iterdir())) == 153
+    assert json.loads((tmp_path / "rec" / "meta.json").read_text())["counts"] == {
+        "roi": 150,
+        "encoders": 150,
+        "command": 150,
+        "frame": 3,
+        "note": 3,
+    }
+
+
+def test_a_slow_writer_drops_frames_but_never_events(tmp_path, clock, monkeypatch, caplog):
+    """The writer is held up (a gate, not a clock): frames beyond the queue bound are dropped."""
+    import threading
+
+    import foosworld.hardware.recording as recording
+
+    gate = threading.Event()
+    real = recording._imwrite
+    monkeypatch.setattr(recording, "_imwrite", lambda *a: gate.wait(10.0) and real(*a))
+    frame_bytes = 40 * 30 * 3
+    rec, _ = _session(tmp_path, clock, max_pending_mb=3.5 * frame_bytes / 1e6)  # room for 3 frames
+    with rec:
+        for i in range(10):
+            rec.frames.grab()
+            rec.rods.drive("keeper", i / 10)
+            clock.sleep(0.01)
+        assert rec.n_dropped == 7
+        gate.set()
+    assert "the writer is behind" in caplog.text and "7 frame(s) dropped" in caplog.text
+    events = _events(tmp_path / "rec")
+    assert [e["kind"] for e in events] == ["frame", "command"] * 3 + ["frame_dropped", "command"] * 7
+    assert [e["index"] for e in events if e["kind"].startswith("frame")] == list(range(1, 11))
+    assert events[6]["request"] == "grab" and "file" not in events[6]
+    assert len(list((tmp_path / "rec" / "frames").iterdir())) == 3
+    meta = json.loads((tmp_path / "rec" / "meta.json").read_text())
+    assert meta["counts"] == {"frame": 3, "frame_dropped": 7, "command": 10}
+    rp = Replay(tmp_path / "rec")  # a recording with drops still replays
+    rp.clock.sleep(0.05)
+    assert rp.frames.grab().index == 3  # the nearest frame that was kept
+    assert len(rp.recorded_commands) == 10
+
+
+def test_a_writer_error_is_logged_and_raised_on_close(tmp_path, clock, monkeypatch, caplog):
+    import foosworld.hardware.recording as recording
+
+    monkeypatch.setattr(recording, "_imwrite", lambda *a: False)
+    rec, _ = _session(tmp_path, clock)
+    rec.frames.grab()  # the caller is not interrupted ...
+    rec.rods.stop()
+    with pytest.raises(recording.RecordingError, match=r"incomplete: could not write .*000000.png"):
+        rec.flush()
+    assert "writing failed" in caplog.text
+    with pytest.raises(recording.RecordingError, match="is the disk full"):
+        rec.close()  # ... but the end of the recording says so
+    assert [e["kind"] for e in _events(tmp_path / "rec")] == ["command"]  # no dangling frame event
+    assert json.loads((tmp_path / "rec" / "meta.json").read_text())["t_end"] is not None
+    with pytest.raises(KeyboardInterrupt):  # leaving on another exception: that one is kept
+        with _session(tmp_path / "b", clock)[0] as rec2:
+            rec2.frames.grab()
+            raise KeyboardInterrupt

@@ -14,7 +14,7 @@ docs/hardware.md is the user's and the firmware writer's guide.
 
 from foosworld.hardware.cameras import GenICamCamera, ImageFolderSource, OpenCVCamera, open_camera
 from foosworld.hardware.errors import DeviceError
-from foosworld.hardware.recording import Recorder, Replay
+from foosworld.hardware.recording import Recorder, RecordingError, Replay
 from foosworld.hardware.safety import RodLimits, SafeRods, counts_range_from_walls
 from foosworld.hardware.serial_rods import NoRods, SerialRods, open_rods
 
@@ -25,6 +25,7 @@ __all__ = [
     "NoRods",
     "OpenCVCamera",
     "Recorder",
+    "RecordingError",
     "Replay",
     "RodLimits",
     "SafeRods",

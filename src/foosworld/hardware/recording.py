@@ -18,7 +18,17 @@ Format (version 1; docs/hardware.md has it in full)::
       encoders     {"counts": {role: raw counts}}
       command      {"op": "drive"|"move_to"|"set_angle"|"stop", "role", "value"}
       error        {"op", "message"}   (a rod call that raised)
+      frame_dropped  as frame/roi without "seq" and "file", "request": "grab"|"roi"
+                   (the writer was behind: see below)
+      note         {"message"}
     DIR/frames/000000.png …   one image per frame event ("file" is relative to DIR)
+
+Writing. A background thread encodes the images and writes the lines, in call order; the
+caller only stamps the time, copies the image and enqueues (a few µs for an ROI, about a
+millisecond for a full frame). Events are never dropped; a frame is, when the images
+waiting for the writer would exceed ``max_pending_mb`` — then a ``frame_dropped`` event
+takes its place and the drop is counted and logged. A writer failure is logged when it
+happens and raised by ``Recorder.close`` (:class:`RecordingError`).
 
 Replay semantics. The replay clock starts at ``t_start`` and advances only as the consumer
 sleeps (and, if a looked-up event lies later than now, to that event: the live call took
@@ -34,6 +44,8 @@ from __future__ import annotations
 
 import bisect
 import json
+import logging
+import queue
 import shutil
 import threading
 from collections.abc import Callable
@@ -47,6 +59,8 @@ import numpy as np
 from foosworld.hardware.cameras import clip_roi_px, crop_frame
 from foosworld.interfaces import Clock, Frame, FrameError, FrameSource, Rods
 
+log = logging.getLogger(__name__)
+
 FORMAT_NAME = "foosworld-recording"
 FORMAT_VERSION = 1
 TIE_S = 1e-6  # events closer than this count as simultaneous
@@ -59,11 +73,35 @@ def _software() -> str:
     return f"foosworld {__version__}"
 
 
+class RecordingError(OSError):
+    """The recording's writer thread failed (disk full, folder gone, …): the recording is incomplete."""
+
+
+def _imwrite(path: str, image: np.ndarray, params: list[int]) -> bool:
+    """Write one image (module level so a test can slow or break the writer)."""
+    return bool(cv2.imwrite(path, image, params))
+
+
 class _EventLog:
-    """The open events.jsonl and frames/ of a recording (thread-safe appends)."""
+    """The open events.jsonl and frames/ of a recording, written by a background thread.
+
+    Callers (any thread) only stamp the time, copy the image and enqueue: the PNG/JPEG
+    encoding, the JSON and the disk happen on the writer thread, in the order of the calls.
+    The queue is unbounded for events (small, never dropped) and bounded for images: a frame
+    whose image would take the pending images over ``max_pending_mb`` is *dropped* — no file,
+    a ``frame_dropped`` event in its place, counted in :attr:`n_dropped` and logged — so a
+    slow disk costs frames, never the caller's time. The first writer error is logged and
+    raised again by :meth:`flush` / :meth:`close` (as :class:`RecordingError`).
+    """
 
     def __init__(
-        self, directory: Path, clock: Clock, image_format: str, jpeg_quality: int, png_compression: int
+        self,
+        directory: Path,
+        clock: Clock,
+        image_format: str,
+        jpeg_quality: int,
+        png_compression: int,
+        max_pending_mb: float,
     ) -> None:
         self.directory = directory
         self.clock = clock
@@ -79,38 +117,102 @@ class _EventLog:
                 cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444,
             ]
         )
+        self.max_pending_bytes = int(max_pending_mb * 1e6)
         (directory / "frames").mkdir(parents=True, exist_ok=True)
-        self._file: TextIO = open(directory / "events.jsonl", "w", buffering=1, encoding="utf-8")  # noqa: SIM115
-        self._lock = threading.Lock()
+        self._file: TextIO = open(directory / "events.jsonl", "w", encoding="utf-8")  # noqa: SIM115
+        self._queue: queue.Queue[tuple[dict[str, Any], np.ndarray | None] | None] = queue.Queue()
+        self._lock = threading.Lock()  # orders seq numbers and queue entries alike
         self._seq = 0
-        self.counts: dict[str, int] = {}
+        self._pending_bytes = 0
+        self.n_dropped = 0
+        self.counts: dict[str, int] = {}  # events written, by kind
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="foosworld-recorder", daemon=True)
+        self._thread.start()
 
+    # -- calling thread ---------------------------------------------------------------
     def write(self, kind: str, **fields: Any) -> None:
         event = {"t": float(self.clock.now()), "kind": kind, **fields}
         with self._lock:
-            self._file.write(json.dumps(event, separators=(",", ":")) + "\n")
-            self.counts[kind] = self.counts.get(kind, 0) + 1
+            self._queue.put((event, None))
 
     def frame(self, kind: str, frame: Frame, **extra: Any) -> None:
-        with self._lock:
-            seq = self._seq
-            self._seq += 1
-        name = f"frames/{seq:06d}{self.ext}"
-        if not cv2.imwrite(str(self.directory / name), frame.image, self.params):
-            raise OSError(f"could not write {self.directory / name}: is the disk full?")
-        self.write(
-            kind,
-            seq=seq,
-            index=int(frame.index),
-            timestamp_s=float(frame.timestamp_s),
-            roi_px=[int(v) for v in frame.roi_px],
-            file=name,
+        fields = {
+            "index": int(frame.index),
+            "timestamp_s": float(frame.timestamp_s),
+            "roi_px": [int(v) for v in frame.roi_px],
             **extra,
-        )
+        }
+        t = float(self.clock.now())
+        nbytes = int(frame.image.nbytes)
+        with self._lock:
+            if self._pending_bytes + nbytes > self.max_pending_bytes:
+                self.n_dropped += 1
+                n = self.n_dropped
+                request = "grab" if kind == "frame" else kind
+                self._queue.put(({"t": t, "kind": "frame_dropped", "request": request, **fields}, None))
+            else:
+                n = 0
+                seq = self._seq
+                self._seq += 1
+                self._pending_bytes += nbytes
+                name = f"frames/{seq:06d}{self.ext}"
+                event = {"t": t, "kind": kind, "seq": seq, **fields, "file": name}
+                # a copy: the caller may draw on its frame while the writer still encodes it
+                self._queue.put((event, frame.image.copy()))
+        if n and (n == 1 or n % 100 == 0):
+            log.warning(
+                "recording %s: the writer is behind (over %.0f MB of images waiting); %d frame(s) "
+                "dropped so far",
+                self.directory,
+                self.max_pending_bytes / 1e6,
+                n,
+            )
+
+    def flush(self) -> None:
+        """Wait until everything enqueued so far is on disk; raise the writer's error if any."""
+        self._queue.join()
+        self._raise()
 
     def close(self) -> None:
-        with self._lock:
-            self._file.close()
+        """Write what is pending, end the writer thread, close the file; raise its error if any."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self._file.close()
+        self._raise()
+
+    def _raise(self) -> None:
+        if self.error is not None:
+            raise RecordingError(f"recording {self.directory} is incomplete: {self.error}") from self.error
+
+    # -- writer thread ----------------------------------------------------------------
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                event, image = item
+                try:
+                    if image is not None:
+                        path = self.directory / event["file"]
+                        if not _imwrite(str(path), image, self.params):
+                            raise OSError(f"could not write {path}: is the disk full?")
+                    self._file.write(json.dumps(event, separators=(",", ":")) + "\n")
+                    self.counts[event["kind"]] = self.counts.get(event["kind"], 0) + 1
+                    if self._queue.empty():  # idle: on disk, in case the program dies
+                        self._file.flush()
+                except Exception as exc:
+                    if self.error is None:
+                        self.error = exc
+                        log.error("recording %s: writing failed: %s", self.directory, exc)
+                finally:
+                    if image is not None:
+                        with self._lock:
+                            self._pending_bytes -= int(image.nbytes)
+            finally:
+                self._queue.task_done()
 
 
 class RecordingFrames:
@@ -202,6 +304,15 @@ class Recorder:
         0–9, for PNG (1: fast, a little larger).
     overwrite
         Replace an existing recording in ``directory``.
+    max_pending_mb
+        Images waiting for the writer thread, at most (MB). A frame that would exceed it is
+        dropped (a ``frame_dropped`` event, :attr:`n_dropped`, a warning) rather than making
+        the caller wait; events, encoder readings and commands are never dropped.
+
+    Writing happens on a background thread: the calling thread only copies the image and
+    enqueues. :meth:`flush` waits for everything so far; :meth:`close` (also on leaving a
+    ``with`` block) writes what is pending and raises :class:`RecordingError` if the writer
+    failed (it also logs the failure when it happens).
 
     Examples
     --------
@@ -221,6 +332,7 @@ class Recorder:
         jpeg_quality: int = 95,
         png_compression: int = 1,
         overwrite: bool = False,
+        max_pending_mb: float = 256.0,
     ) -> None:
         self.directory = Path(directory)
         fmt = image_format.lower()
@@ -228,6 +340,8 @@ class Recorder:
             raise ValueError(f"image_format must be 'png' or 'jpeg', got {image_format!r}")
         if not 0 <= jpeg_quality <= 100:
             raise ValueError(f"jpeg_quality must be in 0..100, got {jpeg_quality}")
+        if not max_pending_mb > 0:
+            raise ValueError(f"max_pending_mb must be positive, got {max_pending_mb}")
         if self.directory.exists() and any(self.directory.iterdir()):
             if not overwrite:
                 raise FileExistsError(
@@ -239,7 +353,7 @@ class Recorder:
                 shutil.rmtree(p) if p.is_dir() else p.unlink(missing_ok=True)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.clock = clock
-        self._log = _EventLog(self.directory, clock, fmt, jpeg_quality, png_compression)
+        self._log = _EventLog(self.directory, clock, fmt, jpeg_quality, png_compression, max_pending_mb)
         self.frames = RecordingFrames(frames, self._log)
         self.rods = RecordingRods(rods, self._log) if rods is not None else None
         self.meta: dict[str, Any] = {
@@ -266,21 +380,51 @@ class Recorder:
         """Add a free-text note to the events (e.g. "camera bumped here")."""
         self._log.write("note", message=str(message))
 
+    @property
+    def n_dropped(self) -> int:
+        """Frames dropped so far because the writer was behind (see ``max_pending_mb``)."""
+        return self._log.n_dropped
+
+    @property
+    def error(self) -> BaseException | None:
+        """The writer's first error, if any (:meth:`close` raises it)."""
+        return self._log.error
+
+    def flush(self) -> None:
+        """Wait until everything recorded so far is on disk (raises :class:`RecordingError`)."""
+        self._log.flush()
+
     def close(self) -> None:
-        """Finish the recording (writes the end time and event counts to meta.json)."""
+        """Finish the recording: write what is pending, then the end time and counts to meta.json.
+
+        Raises :class:`RecordingError` if the writer failed at any point.
+        """
         if self._closed:
             return
         self._closed = True
         self.meta["t_end"] = float(self.clock.now())
-        self.meta["counts"] = dict(self._log.counts)
-        self._log.close()
-        self._write_meta()
+        try:
+            self._log.close()
+        finally:
+            self.meta["counts"] = dict(self._log.counts)
+            self._write_meta()
+            if self._log.n_dropped:
+                log.warning(
+                    "recording %s: %d frame(s) dropped (the writer was behind)",
+                    self.directory,
+                    self._log.n_dropped,
+                )
 
     def __enter__(self) -> Recorder:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: object) -> None:
+        try:
+            self.close()
+        except RecordingError:
+            if exc is None:
+                raise
+            log.exception("recording %s: could not finish it", self.directory)
 
 
 # -- replay ---------------------------------------------------------------------------
