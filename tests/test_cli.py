@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -64,3 +65,74 @@ def test_calibrate_from_a_recording_matches_live(tmp_path, capsys):
     assert est["focal_px"] == pytest.approx(live.world.camera.focal_px, rel=1e-3)
     for k, v in live.world.ratios.as_dict().items():
         assert est["ratios"][k] == pytest.approx(v, abs=1e-3)
+
+
+# -- play: --camera SRC --rods serial:PORT|sim|none -------------------------------------------
+def test_play_help_explains_the_sources(capsys):
+    with pytest.raises(SystemExit):
+        main(["play", "--help"])
+    out = capsys.readouterr().out
+    assert "--rods serial:PORT|sim|none" in out and "cannot move the foosmen a real camera sees" in out
+    assert "--calibration DIR" in out and "vision only" in out
+
+
+@pytest.mark.parametrize(
+    "argv, sources",
+    [
+        (["--sim"], ("sim", "sim")),
+        (["--rods", "sim"], ("sim", "sim")),
+        (["--camera", "sim", "--rods", "SIM"], ("sim", "sim")),
+        (["--camera", "0", "--rods", "serial:/dev/ttyUSB0"], ("0", "serial:/dev/ttyUSB0")),
+    ],
+)
+def test_play_sources(argv, sources):
+    from foosworld.cli.play import resolve_sources
+
+    assert resolve_sources(build_parser().parse_args(["play", *argv])) == sources
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--camera", "0", "--rods", "sim"], "cannot move the foosmen camera '0' sees"),
+        (["--camera", "0", "--rods", "sim"], "--rods none --calibration DIR to track without motors"),
+        (["--camera", "sim", "--rods", "serial:/dev/ttyUSB0"], "sees only the simulator's rods"),
+        (["--sim", "--camera", "0"], "--sim is the simulator as camera and rods"),
+        (["--camera", "0"], "--camera 0 needs --rods"),
+        ([], "say what to play on"),
+        (["--camera", "0", "--rods", "none"], "--rods none cannot calibrate"),
+        (["--camera", "0", "--rods", "none", "--calibration", "/nonexistent"], "no such folder"),
+        (
+            ["--camera", "0", "--rods", "serial:X", "--calibration", "."],
+            "--calibration DIR is for --rods none",
+        ),
+        (["--camera", "/nonexistent.mp4", "--rods", "serial:X"], "no such file or folder"),
+    ],
+)
+def test_play_refuses_what_cannot_be_one_table(argv, message, capsys):
+    assert main(["play", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_play_on_the_simulator_then_vision_only_on_its_frames(tmp_path, capsys):
+    """--rods sim plays and records; --rods none tracks in the recorded frames, calibrated from it."""
+    pytest.importorskip("mujoco")
+    import shutil
+
+    rec = tmp_path / "rec"
+    assert main(["play", "--rods", "sim", "--seconds", "0.3", "--record", str(rec)]) == 0
+    out = capsys.readouterr().out
+    assert "ball found at" in out and "iterations: ball seen in" in out
+    events = [json.loads(line) for line in (rec / "events.jsonl").read_text().splitlines()]
+    assert {"frame", "roi", "encoders", "command"} <= {e["kind"] for e in events}
+    last = [e for e in events if e["kind"] == "frame"][-1]  # a full frame with the ball in play
+    shots = tmp_path / "shots"  # the camera: a folder of images
+    shots.mkdir()
+    for i in range(12):
+        shutil.copy(rec / last["file"], shots / f"{i:03d}.png")
+    argv = ["play", "--camera", str(shots), "--rods", "none", "--calibration", str(rec), "--seconds", "0.08"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "vision only: nothing moves" in out and "ball found at" in out
+    assert re.search(r"iterations: ball seen in [1-9]", out) and "the motors are stopped" in out

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -16,29 +17,63 @@ ball by its shape, then track it and move the rods, checking the world model
 in the background and re-estimating it when the camera is bumped. Stop with Ctrl-C:
 the motors are stopped on any exit.
 
+  foosworld play --camera SRC --rods serial:PORT|sim|none [--record DIR] [--view]
+
+--camera is what sees the table, --rods what moves its rods; the two must be one table:
+
+  --camera 0 --rods serial:/dev/ttyUSB0   a real camera and real motor drivers
+  --rods sim  (or --sim)                  the built-in simulator is camera and rods
+                                          (--camera sim, or no --camera); --table,
+                                          --pose and --seed choose the scene
+  --camera 0 --rods none --calibration DIR
+                                          vision only: no motors, the ball is tracked
+                                          with the world model calibrated offline from
+                                          DIR, a recording of a calibration on this
+                                          table with this camera (--record of
+                                          `foosworld calibrate` or `foosworld play`)
+
+The simulated rods cannot move the foosmen a real camera sees (and a simulated camera
+cannot see real rods), so --rods sim goes only with --camera sim.
+
+Examples:
+
   foosworld play --camera 0 --rods serial:/dev/ttyUSB0 --view
   foosworld play --camera 0 --rods serial:/dev/ttyUSB0 --record session/
-  foosworld play --camera 0 --rods none           # vision only: nothing moves
-  foosworld play --sim --seconds 10 --view        # the simulator, writes out/play.mp4
+  foosworld play --camera 0 --rods none --calibration session/   # nothing moves
+  foosworld play --rods sim --seconds 10 --view                  # writes out/play.mp4
 
 --view shows the live overlay (rods, predicted foosmen, workspaces, ball and track, frame
-rate) in a window where a display exists, else writes an annotated video.
+rate) in a window where a display exists, else writes an annotated video to --out.
 See docs/hardware.md for connecting a camera and motor drivers.
 """
+
+SIM = "sim"
+NO_FRAME_TICKS = 100  # iterations in a row without a frame: the camera is gone, stop
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--camera", metavar="SRC", help="device index, video file, folder, GStreamer pipeline or URL"
+        "--camera",
+        metavar="SRC",
+        help="device index, video file, image folder, GStreamer pipeline, URL, or sim (docs/hardware.md)",
     )
     parser.add_argument(
         "--rods",
         metavar="SPEC",
         default=None,
-        help="serial:PORT[@BAUD], none (vision only) or sim (with --sim)",
+        help="serial:PORT[@BAUD] (motor drivers), sim (the simulator; with --camera sim or no "
+        "--camera) or none (vision only, with --calibration)",
     )
-    parser.add_argument("--sim", action="store_true", help="play on the built-in simulator")
-    parser.add_argument("--table", default="eutaft", help="simulated table (with --sim)")
+    parser.add_argument(
+        "--sim", action="store_true", help="play on the built-in simulator (the same as --rods sim)"
+    )
+    parser.add_argument(
+        "--calibration",
+        type=Path,
+        metavar="DIR",
+        help="with --rods none: calibrate offline from this recording instead of sweeping the rods",
+    )
+    parser.add_argument("--table", default="eutaft", help="simulated table (with --rods sim)")
     parser.add_argument("--pose", type=int, default=2, choices=(1, 2, 3, 4), help="simulated camera pose")
     parser.add_argument("--seed", type=int, default=0, help="simulator seed")
     parser.add_argument("--rate-hz", type=float, default=100.0, help="play loop rate (default 100)")
@@ -61,6 +96,54 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--team-color", default="auto", metavar="auto|#RRGGBB", help="controlled team's colour"
     )
     parser.add_argument("--known-focal-px", type=float, default=None, help="assume this focal length")
+
+
+def resolve_sources(args: argparse.Namespace) -> tuple[str, str]:
+    """``(camera, rods)`` specs from ``--camera``, ``--rods`` and ``--sim``; ValueError saying why not."""
+    camera, rods = args.camera, args.rods
+    if args.sim:
+        if camera not in (None, SIM) or rods not in (None, SIM):
+            raise ValueError(
+                "--sim is the simulator as camera and rods; drop --camera and --rods, or leave out "
+                "--sim to play on real parts"
+            )
+        camera = rods = SIM
+    if rods is not None and rods.strip().lower() == SIM:
+        rods = SIM
+        camera = SIM if camera is None else camera
+        if camera.strip().lower() != SIM:
+            raise ValueError(
+                f"--rods sim moves the simulator's rods, which cannot move the foosmen camera "
+                f"{camera!r} sees (calibration would wait for foosmen that never move); use "
+                "--rods serial:PORT for motor drivers, --rods none --calibration DIR to track "
+                "without motors, or --rods sim without --camera to play the whole simulator"
+            )
+        camera = SIM
+    if camera is None:
+        raise ValueError(
+            "say what to play on: --camera SRC --rods serial:PORT|none, or --rods sim (the simulator)"
+        )
+    if rods is None:
+        raise ValueError(
+            f"--camera {camera} needs --rods: serial:PORT for motor drivers, or none (vision only, "
+            "with --calibration DIR); see docs/hardware.md"
+        )
+    if camera.strip().lower() == SIM and rods != SIM:
+        raise ValueError(
+            f"--camera sim sees only the simulator's rods, not --rods {rods}: use --rods sim "
+            "(or a real --camera with your motor drivers)"
+        )
+    vision_only = rods.strip().lower() == "none"
+    if vision_only and args.calibration is None:
+        raise ValueError(
+            "--rods none cannot calibrate (the rods must sweep wall to wall): give --calibration "
+            "DIR, a recording of a calibration on this table (made with --record)"
+        )
+    if args.calibration is not None and not vision_only:
+        raise ValueError("--calibration DIR is for --rods none; with motors, play calibrates afresh")
+    if args.calibration is not None and not args.calibration.is_dir():
+        raise FileNotFoundError(f"--calibration {args.calibration}: no such folder")
+    return camera, rods
 
 
 class _Viewer:
@@ -112,11 +195,11 @@ class _Viewer:
 
 def run(args: argparse.Namespace) -> int:
     from foosworld.calibration.pipeline import CalibrationSettings, calibrate
+    from foosworld.interfaces import Clock, FrameSource, Rods
     from foosworld.runtime.play import PlaySettings
     from foosworld.runtime.session import start_play
 
-    if sum([bool(args.sim), args.camera is not None]) != 1:
-        raise ValueError("say what to play on: --camera SRC --rods serial:PORT|none, or --sim")
+    camera, rods_spec = resolve_sources(args)
     if not args.rate_hz > 0:
         raise ValueError("--rate-hz must be positive")
     logging.basicConfig(level=logging.INFO, format="%(message)s")
@@ -127,13 +210,15 @@ def run(args: argparse.Namespace) -> int:
     def say(msg: str) -> None:
         print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
 
-    from foosworld.interfaces import Clock, FrameSource, Rods
-
+    settings = CalibrationSettings(
+        focal_px=args.known_focal_px, team_colour=None if args.team_color == "auto" else args.team_color
+    )
     frames: FrameSource
     rods: Rods
     clock: Clock
-    recorder = sim = safe = watchdog = None
-    if args.sim:
+    recorder = sim = safe = watchdog = calib = loop = None
+    seen = 0
+    if camera == SIM:
         from foosworld.sim.poses import reference_pose
         from foosworld.sim.profiles import load_profile
         from foosworld.sim.table import SimTable
@@ -144,45 +229,53 @@ def run(args: argparse.Namespace) -> int:
         seconds = 10.0 if args.seconds is None else args.seconds
         threaded = False
     else:
-        from foosworld.hardware import NoRods, SafeRods, open_camera, open_rods
+        from foosworld.hardware import SafeRods, open_camera, open_rods
         from foosworld.interfaces import WallClock
 
-        if args.rods is None:
-            raise ValueError(
-                "--camera needs --rods serial:PORT (or none, for vision only); see docs/hardware.md"
+        if args.calibration is not None:  # before opening anything: it takes a few seconds
+            from foosworld.hardware import Replay
+
+            say(f"calibrating offline from the recording {args.calibration}")
+            rep = Replay(args.calibration)
+            calib = calibrate(
+                rep.frames, rep.rods, rep.clock, settings, progress=lambda m: say(f"calibrate: {m}")
             )
         clock = WallClock()
-        frames = open_camera(args.camera, clock=clock)
-        inner = open_rods(args.rods, clock=clock)
-        if isinstance(inner, NoRods):
+        frames = open_camera(camera, clock=clock)
+        if calib is not None and tuple(frames.image_size_px) != tuple(calib.world.camera.image_size_px):
             raise ValueError(
-                "--rods none cannot calibrate (the rods must sweep wall to wall); record a session "
-                "on the table first and use `foosworld calibrate --recording DIR`"
+                f"camera {camera} gives {frames.image_size_px[0]}×{frames.image_size_px[1]} px frames "
+                f"but the recording {args.calibration} was made at "
+                f"{calib.world.camera.image_size_px[0]}×{calib.world.camera.image_size_px[1]} px: "
+                "use the camera (and resolution) the recording was made with"
             )
-        rods = safe = SafeRods(inner, clock)
+        rods = safe = SafeRods(open_rods(rods_spec, clock=clock), clock)
         seconds = args.seconds if args.seconds is not None else float("inf")
         threaded = True
     if args.record is not None:
         from foosworld.hardware import Recorder
 
-        recorder = Recorder(args.record, frames, rods, clock)
+        try:
+            recorder = Recorder(args.record, frames, rods, clock)
+        except FileExistsError:
+            _shut_down(None, rods, safe, None, sim)
+            raise ValueError(f"--record {args.record}: the folder is not empty; choose a new one") from None
         assert recorder.rods is not None  # given rods, it records them
         frames, rods, clock = recorder.frames, recorder.rods, recorder.clock
     viewer = _Viewer(args.out) if args.view else None
+    video = None
     try:
-        colour = None if args.team_color == "auto" else args.team_color
-        calib = calibrate(
-            frames,
-            rods,
-            clock,
-            CalibrationSettings(focal_px=args.known_focal_px, team_colour=colour),
-            progress=lambda m: say(f"calibrate: {m}"),
-        )
+        if calib is None:
+            calib = calibrate(frames, rods, clock, settings, progress=lambda m: say(f"calibrate: {m}"))
         if sim is not None:  # someone drops the ball in
             sim.place_ball((3.6 * calib.world.ratios.d_r, 0.4), (-0.8, 0.3))
         loop, ident = start_play(
             frames, rods, clock, calib, PlaySettings(rate_hz=args.rate_hz), threaded_update=threaded
         )
+        if args.calibration is not None:
+            # the model check predicts the foosmen from the encoders, and there are none
+            loop.updater = None
+            say("vision only: nothing moves, and the world model is not re-checked (no encoders)")
         say(
             f"ball found at ({ident.uv_px[0]:.0f}, {ident.uv_px[1]:.0f}) px; playing at {args.rate_hz:.0f} Hz"
             + ("" if seconds == float("inf") else f" for {seconds:g} s")
@@ -192,10 +285,17 @@ def run(args: argparse.Namespace) -> int:
             watchdog = safe.watchdog(0.25)
         t_end = clock.now() + seconds
         next_view, next_report = clock.now(), clock.now() + 2.0
+        missed_in_a_row = 0
         while clock.now() < t_end:
+            n_missed = loop.frame_errors
             tick = loop.tick()
             if watchdog is not None:
                 watchdog.kick()
+            missed_in_a_row = missed_in_a_row + 1 if loop.frame_errors > n_missed else 0
+            if missed_in_a_row >= NO_FRAME_TICKS:  # a camera that is gone (or a video at its end)
+                frames.grab()  # raises the camera's own FrameError, which says why
+                missed_in_a_row = 0
+            seen += bool(tick.ball.visible)
             if viewer is not None and tick.time_s >= next_view:
                 next_view = tick.time_s + 1 / 30
                 viewer.show(
@@ -218,18 +318,49 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         say("stopped by Ctrl-C")
     finally:
-        if watchdog is not None:
-            watchdog.close()
-        stop = getattr(rods, "stop", None)
-        if stop is not None:
-            stop()
-        if recorder is not None:
-            recorder.close()
+        if loop is not None:
+            say(
+                f"{loop.ticks} iterations: ball seen in {seen}, {loop.frame_errors} frames missed; "
+                "the motors are stopped"
+            )
+        failed = _shut_down(watchdog, rods, safe, recorder, sim)
         video = viewer.close() if viewer is not None else None
-        if sim is not None:
-            sim.close()
+    if failed:
+        print(f"foosworld play: error: {failed}", file=sys.stderr)
+        return 2
     if video:
         say(f"wrote the annotated view to {video}")
-    if args.record is not None:
-        say(f"recorded the session to {args.record} (calibrate it again with --recording)")
+    if recorder is not None:
+        dropped = (
+            f" ({recorder.n_dropped} frames dropped: the disk was too slow)" if recorder.n_dropped else ""
+        )
+        say(f"recorded the session to {args.record}{dropped} (calibrate it again with --recording)")
     return 0
+
+
+def _shut_down(watchdog, rods, safe, recorder, sim) -> str | None:  # type: ignore[no-untyped-def]
+    """Stop the motors first, whatever else fails; then finish the recording and the simulator.
+
+    Returns the recording's error, if its writer failed (raising here, in a ``finally``,
+    would hide the error that ended the session).
+    """
+    from foosworld.hardware import RecordingError
+
+    error = None
+    try:
+        if watchdog is not None:
+            watchdog.close()
+        rods.stop()
+    finally:
+        try:
+            if safe is not None and hasattr(safe.inner, "close"):
+                safe.inner.close()  # the serial port (it stops the motors once more)
+            if recorder is not None:
+                try:
+                    recorder.close()
+                except RecordingError as exc:
+                    error = str(exc)
+        finally:
+            if sim is not None:
+                sim.close()
+    return error
