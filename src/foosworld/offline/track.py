@@ -1,0 +1,650 @@
+"""Track the ball in a recorded video of any table, in table coordinates (issue #6, item 5).
+
+No motors, no encoders: only the video. The sequence follows METHOD §7.1 with the
+encoder sweep replaced by what play itself shows:
+
+1. λ from curved straight edges over a few frames (eq. 6).
+2. Team colours by motion, kept if their blobs hold the rod layout (:mod:`.teams`).
+3. Foosmen of both teams in every frame by the invariants (METHOD §5); where that
+   fails, by colour near their last positions (:class:`FoosmenTracker`).
+4. Every controlled rod's extremes over the video stand in for the L and R images
+   (:mod:`.walls`), checked by the wall-line invariant.
+5. Ratios from cross-ratios (eq. 10–14) and the rod-plane homography
+   (:func:`fit_sightings`); f and d_l from the L/R rectangles (eq. 7–9, 15–16), f
+   reported *not estimated* when the view has too little perspective; pose by SQPnP
+   (keeper depth by invariant 6); blob depth from the centre spot (METHOD §8, Beyond).
+6. The ball: first by shape, then tracked by colour in ROIs (METHOD §5); each seen
+   centre back-projected onto the ball plane (eq. 18–21).
+
+What a video cannot give is said, not guessed: ``TrackResult.not_estimated`` names it
+and ``notes`` says why.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from foosworld.calibration.distortion import estimate_distortion
+from foosworld.calibration.field import find_centre_spot, with_blob_depth
+from foosworld.calibration.focal import FocalEstimate, estimate_focal
+from foosworld.calibration.pipeline import _ball_radius_guess, _blank, _nominal_focal
+from foosworld.calibration.pose import intrinsic_matrix, solve_pose
+from foosworld.calibration.sightings import centred_keeper, fit_sightings
+from foosworld.camera import Camera, undistort_px
+from foosworld.errors import CalibrationError
+from foosworld.interfaces import Frame
+from foosworld.offline.teams import Team, Teams, find_teams
+from foosworld.offline.video import VideoError, VideoFrames
+from foosworld.offline.walls import RodExtremes, WallCheck, check_walls, rod_extremes, usable_sightings
+from foosworld.runtime.session import _without_rods, px_per_dw
+from foosworld.topology import (
+    DEFAULT_LAYOUT,
+    ROLE_KEYS,
+    Layout,
+    TableLayoutError,
+    TopologyRatios,
+    controlled_slices,
+)
+from foosworld.vision.ball import (
+    BallIdentification,
+    BallIdentificationError,
+    BallObservation,
+    BallState,
+    BallTracker,
+    BallTrackerConfig,
+    centre_markings_px,
+    full_frame_search,
+    identify_ball,
+)
+from foosworld.vision.blobs import detect_colour_blobs
+from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen
+from foosworld.vision.motion import median_background
+from foosworld.vision.tracking import FoosmenTracker
+from foosworld.world import WorldModel, default_blob_depth
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class TrackSettings:
+    """What ``track_video`` may assume.
+
+    ``team_colour``: '#rrggbb' of the controlled team, or None (find both by motion).
+    ``controlled_side``: image side (left/right/top/bottom) of the goal our team defends.
+    ``focal_px``: a known focal length (else estimated, or reported not estimated).
+    ``wall_tolerance``: largest distance (in the rod's foosman spacings) of a rod's
+    extreme from the other rods' wall line before its stroke counts as not estimated.
+    """
+
+    team_colour: str | None = None
+    controlled_side: str | None = None
+    layout: Layout = field(default_factory=lambda: DEFAULT_LAYOUT)
+    focal_px: float | None = None
+    fps: float | None = None
+    sample_frames: int = 20
+    distortion_frames: int = 4
+    ball_search_every: int = 5  # frames between shape searches until the ball is first found
+    wall_tolerance: float = 0.12
+
+
+@dataclass(frozen=True)
+class FrameTrack:
+    """One frame's result. Pixels distorted (as in the video); NaN rows: foosman not found.
+
+    ``controlled_px``/``opponent_px``: (11, 2) METHOD §3 order (opponent: its own order).
+    ``identified``: our 11 were found by the invariants in this frame (else tracked by colour).
+    ``ball_px``/``ball_xy_dw``: the ball's centre when seen in this frame, else None.
+    ``alphas``: our rods' α estimated from the foosmen (None where a rod was not seen).
+    """
+
+    index: int
+    time_s: float
+    controlled_px: np.ndarray
+    opponent_px: np.ndarray | None
+    identified: bool
+    rods_found: int
+    ball: BallObservation | None
+    ball_px: np.ndarray | None
+    ball_xy_dw: np.ndarray | None
+    alphas: dict[str, float | None]
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """The model a video allowed, the per-frame track, and what could not be estimated."""
+
+    video: str
+    image_size_px: tuple[int, int]
+    fps: float
+    lam: float
+    lam_std: float | None
+    teams: Teams
+    focal: FocalEstimate
+    focal_used: str
+    world: WorldModel
+    extremes: dict[str, RodExtremes]
+    walls: WallCheck
+    frames: tuple[FrameTrack, ...]
+    not_estimated: tuple[str, ...]
+    notes: tuple[str, ...]
+    timing_s: dict[str, float]
+
+    @property
+    def rods_found(self) -> int:
+        """Rods (both teams) whose foosmen were found in at least half of the frames."""
+        n = len(self.frames)
+        per_rod = np.zeros(2 * len(self.world.layout.controlled), int)
+        for f in self.frames:
+            per_rod += _rods_seen(f, self.world.layout)
+        return int(np.sum(per_rod >= 0.5 * n))
+
+    def to_json(self) -> dict[str, Any]:
+        cam = self.world.camera
+        return {
+            "video": self.video,
+            "image_size_px": list(self.image_size_px),
+            "fps": self.fps,
+            "lambda": self.lam,
+            "lambda_std": self.lam_std,
+            "rods_found": self.rods_found,
+            "controlled_color": self.teams.controlled.hex,
+            "opponent_color": self.teams.opponent.hex if self.teams.opponent else None,
+            "controlled_side": self.teams.controlled_side,
+            "focal_px": float(cam.focal_px) if "focal_px" not in self.not_estimated else None,
+            "focal_used": self.focal_used,
+            "ratios": self.world.ratios.as_dict(),
+            "ball_radius_dw": self.world.ball_radius_dw,
+            "rvec": cam.rvec.tolist(),
+            "tvec": cam.tvec.tolist(),
+            "walls": {
+                role: {
+                    "frames_L": e.frames_L.tolist(),
+                    "frames_R": e.frames_R.tolist(),
+                    "offset_L_spacings": _num(self.walls.offset_L.get(role)),
+                    "offset_R_spacings": _num(self.walls.offset_R.get(role)),
+                }
+                for role, e in self.extremes.items()
+            },
+            "frames": [
+                {
+                    "index": f.index,
+                    "time_s": f.time_s,
+                    "ball_px": None if f.ball_px is None else [float(v) for v in f.ball_px],
+                    "ball_xy_dw": None if f.ball_xy_dw is None else [float(v) for v in f.ball_xy_dw],
+                    "ball_state": None if f.ball is None else str(f.ball.state),
+                    "rods_found": f.rods_found,
+                    "foosmen_identified": f.identified,
+                    "alphas": {k: _num(v) for k, v in f.alphas.items()},
+                }
+                for f in self.frames
+            ],
+            "not_estimated": list(self.not_estimated),
+            "notes": list(self.notes),
+            "timing_s": self.timing_s,
+        }
+
+
+def _num(x: float | None) -> float | None:
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def _rods_seen(f: FrameTrack, layout: Layout) -> np.ndarray:
+    """(8,) 1 where all of a rod's men were found: our rods, then the opponent's."""
+    out = []
+    for px in (f.controlled_px, f.opponent_px):
+        for sl in controlled_slices(layout).values():
+            out.append(int(px is not None and bool(np.all(np.isfinite(px[sl])))))
+    return np.array(out)
+
+
+# ---------------------------------------------------------------------------------------
+# foosmen in every frame
+
+
+@dataclass
+class _TeamPass:
+    """Per-frame foosmen of one team while the video is read."""
+
+    team: Team
+    layout: Layout
+    undistort: Callable[[np.ndarray], np.ndarray]
+    uv: list[np.ndarray] = field(default_factory=list)
+    area: list[np.ndarray] = field(default_factory=list)
+    identified: list[bool] = field(default_factory=list)
+    first: FoosmenIdentification | None = None
+    first_image: np.ndarray | None = None
+
+    def add(self, index: int, image: np.ndarray, t_s: float) -> None:
+        n = self.layout.n_controlled_men
+        img = _blank(image, self.team.static_mask)
+        blobs = detect_colour_blobs(img, self.team.colour)
+        uv, area, ok = np.full((n, 2), np.nan), np.full(n, np.nan), False
+        try:
+            ident = identify_foosmen(blobs.uv_px, undistort=self.undistort, layout=self.layout)
+            if self.first is None:
+                self.first, self.first_image = ident, image
+            else:  # one order of the men along Y for the whole video (METHOD §5 mirror)
+                ident = ident.with_y_direction(self.first.y_direction_px)
+            uv, area, ok = ident.uv_px, blobs.area_px[ident.candidate_index], True
+        except TableLayoutError:
+            prev = next((p for p in reversed(self.uv) if np.all(np.isfinite(p))), None)
+            if prev is not None:
+                res = FoosmenTracker(self.team.colour, prev).update(
+                    Frame(img, t_s, (0, 0, img.shape[1], img.shape[0]), index)
+                )
+                uv, area = res.uv_px, res.area_px
+        self.uv.append(uv)
+        self.area.append(area)
+        self.identified.append(ok)
+
+
+# ---------------------------------------------------------------------------------------
+# the model from the walls
+
+
+def _world_from_walls(
+    extremes: dict[str, RodExtremes],
+    teams: Teams,
+    ident: FoosmenIdentification,
+    image: np.ndarray,
+    lam: float,
+    size: tuple[int, int],
+    cfg: TrackSettings,
+    notes: list[str],
+    not_estimated: list[str],
+) -> tuple[WorldModel, FocalEstimate, str]:
+    layout = cfg.layout
+    W, H = size
+    pp = np.array([W / 2.0, H / 2.0])  # METHOD §4
+    sl = controlled_slices(layout)
+    missing = [r.role for r in layout.controlled if r.role not in extremes]
+    if missing:
+        raise CalibrationError(
+            f"the {', '.join(missing)} rod(s) were never seen whole and upright: no wall positions, no model"
+        )
+    n = layout.n_controlled_men
+    uv_L, uv_R = np.zeros((n, 2)), np.zeros((n, 2))
+    for role, e in extremes.items():
+        uv_L[sl[role]], uv_R[sl[role]] = e.uv_L_px, e.uv_R_px
+    # eq. 10–14 over the two virtual positions, homography, keeper (METHOD §6, Beyond)
+    fit = fit_sightings(np.array([0.0, 1.0]), np.stack([uv_L, uv_R]), np.zeros((2, n), bool), layout)
+    # The wall positions average many frames, so pixel noise is what the homography leaves.
+    noise_px = max(0.05, float(fit.rms_px))
+    focal = estimate_focal(
+        uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px, known_focal_px=cfg.focal_px
+    )
+    if cfg.focal_px is not None:
+        f_px, used = float(cfg.focal_px), "known"
+    elif focal.focal_observable:
+        f_px, used = float(focal.f_px), "estimated"
+    else:
+        f_px, used = _nominal_focal(focal, W, H), "unobservable (nominal guess)"
+        if not focal.d_l_observable and np.isfinite(focal.f_px):
+            # eq. 16 with the best (if uncertain) f beats the image aspect of a tilted view
+            focal = replace(
+                focal,
+                d_l=estimate_focal(
+                    uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px, known_focal_px=f_px
+                ).d_l,
+            )
+        not_estimated.append("focal_px")
+        notes.append(
+            f"focal length not estimated ({focal.reason}); {f_px:.0f} px used for the pose only: the "
+            "ball positions are then exact on the rod plane and off by the parallax of the ball's "
+            "height above it (small for a camera high above the table). Give --focal-px if known."
+        )
+    if not np.isfinite(focal.d_l):
+        raise CalibrationError("could not estimate the table length d_l/d_w from the rods' wall positions")
+    if not focal.d_l_observable:
+        not_estimated.append("d_l")
+        notes.append(
+            f"d_l/d_w = {focal.d_l:.3f} depends on the focal length that could not be estimated (eq. 16): "
+            "ball X may be scaled by its error"
+        )
+    values = {"d_l": float(focal.d_l)}
+    for rod in layout.controlled:
+        key = ROLE_KEYS[rod.role]
+        values[f"s_{key}"], values[f"delta_{key}"] = fit.strokes[rod.role], fit.spacings[rod.role]
+    ratios = TopologyRatios(**values)
+    K = intrinsic_matrix(f_px, pp)
+    cam0 = Camera(f_px, (float(pp[0]), float(pp[1])), lam, image_size_px=(W, H))
+    r_guess = _ball_radius_guess({0.5: ident}, ratios, cam0, teams.controlled.colour, image)
+    world0 = WorldModel(
+        cam0, ratios, r_guess, layout, None, focal.focal_observable, default_blob_depth(ratios)
+    )
+    roles = [r.role for r in layout.controlled]
+
+    def xyz_of(w: WorldModel) -> np.ndarray:
+        return np.vstack([w.foosmen_xyz(dict.fromkeys(roles, a)) for a in (0.0, 1.0)])
+
+    uv = np.vstack([uv_L, uv_R])
+    xyz = xyz_of(world0)
+    k = sl["keeper"].start if "keeper" in sl and sl["keeper"].stop - sl["keeper"].start == 1 else None
+    if k is not None:  # the keeper's blob depth may differ: centre its stroke (invariant 6)
+        others = np.arange(2 * n) % n != k
+        pose = solve_pose(xyz[others], uv[others], K)
+        kp = centred_keeper(
+            K, pose.rvec, pose.tvec, np.array([0.0, 1.0]), uv[[k, n + k]], world0.blob_z_dw, 0.5 * ratios.d_r
+        )
+        if kp is not None:
+            ratios = replace(ratios, s_k=kp[0], delta_k=kp[1])
+            world0 = replace(world0, ratios=ratios)
+            xyz = xyz_of(world0)
+    pose = solve_pose(xyz, uv, K)
+    world = replace(world0, camera=cam0.with_pose(pose.rvec, pose.tvec))
+    spot = find_centre_spot(image, world)
+    if spot.blob_depth_dw is not None:
+        world = with_blob_depth(world, spot.blob_depth_dw)
+    else:
+        notes.append(f"{spot.reason}; foosman blobs assumed 0.25 d_r below the rods")
+    notes.append(f"pose: reprojection {pose.rms_px:.2f} px over the {2 * n} wall sightings")
+    return world, focal, used
+
+
+# ---------------------------------------------------------------------------------------
+# the ball
+
+
+def find_ball_in(image: np.ndarray, world: WorldModel, teams: Teams) -> tuple[BallIdentification, WorldModel]:
+    """First identification of the ball by shape (METHOD §5) and its radius in d_w.
+
+    As :func:`foosworld.runtime.session.find_ball`, with both teams' colours excluded.
+    """
+    centre = np.array([0.5 * world.ratios.d_l, 0.5])
+    expected_r_px = world.ball_radius_dw * px_per_dw(world, centre)
+    exclude = [t.colour for t in (teams.controlled, teams.opponent) if t is not None]
+    ident = identify_ball(
+        _without_rods(image, world, expected_r_px),
+        world.field_corners_px(margin_dw=0.02),
+        expected_r_px,
+        markings=centre_markings_px(world.camera, world.ratios),
+        exclude_colours=exclude,
+        radius_range=(0.5, 1.8),
+    )
+    r_dw = world.ball_radius_dw
+    for _ in range(2):  # the ball plane depends on the radius
+        xy = world.ball_xy(ident.uv_px[None])[0]
+        r_dw = float(
+            np.clip(ident.radius_px / px_per_dw(world, xy), 0.2 * world.ratios.d_h, 0.9 * world.ratios.d_h)
+        )
+        world = replace(world, ball_radius_dw=r_dw)
+    return ident, world
+
+
+def _alphas(world: WorldModel, uv_px: np.ndarray) -> dict[str, float | None]:
+    """Each controlled rod's α from its men's pixels (11, 2): Y on the blob plane, then §3."""
+    out: dict[str, float | None] = {}
+    r = world.ratios
+    for rod in world.layout.controlled:
+        p = uv_px[controlled_slices(world.layout)[rod.role]]
+        if not np.all(np.isfinite(p)):
+            out[rod.role] = None
+            continue
+        y = world.camera.backproject_to_plane(p, world.blob_z_dw)[:, 1]
+        s, d = r.stroke(rod.role), r.spacing(rod.role)
+        y0 = y - (d * np.arange(rod.n_men) if rod.n_men > 1 else d)
+        out[rod.role] = float(np.mean(y0) / s)
+    return out
+
+
+def static_markings(
+    background: np.ndarray, ball_colour: object, radius_px: float, world: WorldModel
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Thin, still things of the ball's colour (field lines, rods) and the field's colour.
+
+    A ball on a field line merges with it, and at video frame rates the tracker's region of
+    interest is wide enough to slide onto the line. Lines are thinner than the ball
+    (invariant 8 makes the ball about a foosman wide): a morphological opening with a disc
+    of the ball's size removes them from the ball-colour mask of the median background and
+    keeps round, ball-sized marks (the centre spot, which the tracker already treats as a
+    distractor). The rods, a rod's width about the model's rod axes, count as still too
+    wherever the frame shows them (foosmen slide along them, so the median background
+    does not always show the steel). Returns (lines (H, W) bool, rods (H, W) bool, field
+    BGR (3,) uint8).
+    """
+    import cv2
+
+    m = ball_colour.mask(background)  # type: ignore[attr-defined]
+    k = max(3, int(round(1.4 * radius_px)) | 1)
+    opened = cv2.morphologyEx(m, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    lines = cv2.dilate(cv2.subtract(m, opened), np.ones((3, 3), np.uint8)) > 0
+    rods = np.zeros(background.shape[:2], np.uint8)
+    ys = np.linspace(-0.1, 1.1, 40)
+    for i in range(world.layout.n_rods):  # the rods (Z = 0): bright steel looks like a white ball
+        axis = np.column_stack([np.full(len(ys), i * world.ratios.d_r), ys, np.zeros(len(ys))])
+        pts = world.camera.project(axis)
+        pts = pts[np.all(np.isfinite(pts), axis=1)].astype(np.int32)
+        if len(pts) > 1:
+            cv2.polylines(rods, [pts], False, 1, max(3, int(round(1.4 * radius_px))))
+    inside = np.zeros(background.shape[:2], np.uint8)
+    cv2.fillConvexPoly(inside, world.field_corners_px().astype(np.int32), 1)
+    sel = (inside > 0) & ~lines & (rods == 0) & (m == 0)
+    field_bgr = np.median(background[sel], axis=0).astype(np.uint8) if sel.any() else np.zeros(3, np.uint8)
+    return lines, rods > 0, field_bgr
+
+
+def _erase(
+    image: np.ndarray, background: np.ndarray, lines: np.ndarray, rods: np.ndarray, field_bgr: np.ndarray
+) -> np.ndarray:
+    """The image with still line pixels (as in the background) and the rods painted in the field's colour."""
+    import cv2
+
+    still = cv2.absdiff(image, background).max(axis=2) < 40
+    sel = (lines & still) | rods
+    if not sel.any():
+        return image
+    out = image.copy()
+    out[sel] = field_bgr
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# the whole thing
+
+
+def track_video(
+    source: str | Path | Sequence[np.ndarray],
+    settings: TrackSettings | None = None,
+    progress: Progress | None = None,
+    on_frame: Callable[[np.ndarray, FrameTrack, WorldModel], None] | None = None,
+) -> TrackResult:
+    """Estimate what the invariants allow from a video and track the ball in every frame.
+
+    Parameters
+    ----------
+    source : a video file, or BGR frames (H, W, 3) uint8 in memory.
+    on_frame : called with (image, frame result, world model) for every frame of the
+        last pass, in order (e.g. to write an annotated video).
+
+    Raises
+    ------
+    VideoError, TableLayoutError, CalibrationError
+        With what was seen and what to try.
+    """
+    cfg = settings or TrackSettings()
+    layout = cfg.layout
+    say = progress or (lambda m: None)
+    timing: dict[str, float] = {}
+    t0 = time.perf_counter()
+    video = VideoFrames(source, cfg.fps)
+    n_frames = len(video)
+    if n_frames < 3:
+        raise VideoError(f"{video.name} has {n_frames} frame(s); a few seconds of play are needed")
+    W, H = video.image_size_px
+    pp = np.array([W / 2.0, H / 2.0])
+    notes: list[str] = []
+    not_estimated: list[str] = ["encoders"]
+    notes.append("encoders: a video has no motors, so rod positions are given as α estimated from the image")
+    samples = [img for _, img in video.sample(cfg.sample_frames)]
+    say(f"{video.name}: {n_frames} frames of {W}×{H} px at {video.fps:g} fps")
+
+    # 1. λ (eq. 6) ------------------------------------------------------------------
+    say("distortion: fitting circles to the curved images of straight edges (eq. 6)")
+    pick = np.linspace(0, len(samples) - 1, min(len(samples), cfg.distortion_frames)).round().astype(int)
+    lam_std: float | None
+    try:
+        dist = estimate_distortion([samples[i] for i in pick], (float(pp[0]), float(pp[1])))
+        lam, lam_std = float(dist.lam), float(dist.lam_std)
+    except CalibrationError as exc:
+        lam, lam_std = 0.0, None
+        not_estimated.append("lambda")
+        notes.append(f"lens distortion not estimated ({exc}); assuming none")
+    timing["distortion"] = time.perf_counter() - t0
+
+    def undistort(uv: np.ndarray) -> np.ndarray:
+        return undistort_px(uv, lam, pp)
+
+    # 2. teams ------------------------------------------------------------------------
+    say("teams: colours that move as 11 foosmen in the 1-2-3-5-5-3-2-1 layout (METHOD §5)")
+    t1 = time.perf_counter()
+    teams = find_teams(
+        samples, team_colour=cfg.team_colour, controlled_side=cfg.controlled_side, layout=layout
+    )
+    notes.extend(teams.notes)
+    timing["teams"] = time.perf_counter() - t1
+    say(
+        f"teams: ours {teams.controlled.hex} (defends the {teams.controlled_side} goal), "
+        f"opponent {teams.opponent.hex if teams.opponent else 'not found'}"
+    )
+
+    # 3. foosmen in every frame -----------------------------------------------------------
+    t1 = time.perf_counter()
+    passes = [_TeamPass(teams.controlled, layout, undistort)]
+    if teams.opponent is not None:
+        passes.append(_TeamPass(teams.opponent, layout, undistort))
+    for i, img in video:
+        for tp in passes:
+            tp.add(i, img, video.timestamp_s(i))
+        if i % 100 == 0:
+            say(f"foosmen: frame {i + 1}/{n_frames}")
+    timing["foosmen"] = time.perf_counter() - t1
+    ours = passes[0]
+    if ours.first is None or ours.first_image is None:
+        raise TableLayoutError(
+            "the controlled team's foosmen were never identified by the invariants in any frame: "
+            "is the whole table in view?"
+        )
+    uv_c = np.stack(ours.uv)
+    area_c = np.stack(ours.area)
+    n_ident = int(np.sum(ours.identified))
+    say(f"foosmen: identified by the invariants in {n_ident}/{n_frames} frames, tracked in the others")
+
+    # 4.–5. walls → model ----------------------------------------------------------------
+    t1 = time.perf_counter()
+    und = undistort(uv_c.reshape(-1, 2)).reshape(uv_c.shape)
+    usable = usable_sightings(und, area_c, layout)
+    ydirs = {r.role: ours.first.y_direction_px[r.role] for r in layout.controlled}
+    extremes = rod_extremes(und, usable, ydirs, layout)
+    walls = check_walls(extremes, layout)
+    for rod in layout.controlled:
+        if rod.n_men < 2 or rod.role not in extremes:
+            continue
+        bad = [
+            side
+            for side, off in (("left", walls.offset_L.get(rod.role)), ("right", walls.offset_R.get(rod.role)))
+            if off is not None and np.isfinite(off) and off > cfg.wall_tolerance
+        ]
+        if bad:
+            key = ROLE_KEYS[rod.role]
+            not_estimated.extend([f"s_{key}", f"delta_{key}"])
+            notes.append(
+                f"the {rod.role} rod never reached its {' and '.join(bad)} wall in the video (its extreme "
+                f"is off the other rods' wall line by more than {cfg.wall_tolerance:g} spacings): "
+                f"s_{key}, delta_{key} are lower/upper bounds, and ball positions may be biased"
+            )
+    say("model: ratios from cross-ratios at the walls (eq. 10–14), f and d_l (eq. 7–9, 16), pose (SQPnP)")
+    world, focal, focal_used = _world_from_walls(
+        extremes, teams, ours.first, ours.first_image, lam, (W, H), cfg, notes, not_estimated
+    )
+    timing["model"] = time.perf_counter() - t1
+
+    # 6. the ball ---------------------------------------------------------------------------
+    t1 = time.perf_counter()
+    say("ball: first by shape, then by colour in a region of interest (METHOD §5)")
+    tracker: BallTracker | None = None
+    field_px = world.field_corners_px(margin_dw=0.02)
+    results: list[FrameTrack] = []
+    last_err: Exception | None = None
+    opp = passes[1] if len(passes) > 1 else None
+    background = median_background(samples)
+    lines, rods, field_bgr = np.zeros((H, W), bool), np.zeros((H, W), bool), np.zeros(3, np.uint8)
+    for i, img in video:
+        t = video.timestamp_s(i)
+        frame = Frame(img, t, (0, 0, W, H), i)
+        obs: BallObservation | None = None
+        if tracker is None and i % cfg.ball_search_every == 0:
+            try:
+                ident, world = find_ball_in(img, world, teams)
+                tracker = BallTracker.from_identification(
+                    ident, field_px, (W, H), timestamp_s=t, config=BallTrackerConfig(full_area_ratio=0.65)
+                )
+                lines, rods, field_bgr = static_markings(background, ident.colour, ident.radius_px, world)
+                say(f"ball: found by shape in frame {i} (radius {ident.radius_px:.1f} px)")
+            except BallIdentificationError as exc:
+                last_err = exc
+        if tracker is not None:
+            frame = replace(frame, image=_erase(img, background, lines, rods, field_bgr))
+            obs = tracker.update(frame)
+            if obs.state == BallState.LOST:
+                # offline the whole frame is at hand: look everywhere instead of tile by tile
+                uv = full_frame_search(frame.image, tracker.colour, tracker.radius_px, field_px)
+                if uv is not None:
+                    tracker = BallTracker(
+                        tracker.colour,
+                        tracker.radius_px,
+                        field_px,
+                        (W, H),
+                        uv_px=uv,
+                        timestamp_s=t,
+                        distractors_px=tracker.distractors_px,
+                        config=tracker.config,
+                    )
+                    obs = replace(obs, state=BallState.FOUND, uv_px=uv, visible=True, partial=False)
+        seen = obs is not None and obs.visible and obs.uv_px is not None
+        ball_px = np.asarray(obs.uv_px, float) if seen and obs is not None and obs.uv_px is not None else None
+        ball_xy = world.ball_xy(ball_px[None])[0] if ball_px is not None else None
+        ft = FrameTrack(
+            i,
+            t,
+            ours.uv[i],
+            opp.uv[i] if opp is not None else None,
+            ours.identified[i],
+            0,
+            obs,
+            ball_px,
+            ball_xy,
+            _alphas(world, ours.uv[i]),
+        )
+        ft = replace(ft, rods_found=int(_rods_seen(ft, layout).sum()))
+        results.append(ft)
+        if on_frame is not None:
+            on_frame(img, ft, world)
+    timing["ball"] = time.perf_counter() - t1
+    if tracker is None:
+        notes.append(f"the ball was never found by its shape: {last_err}")
+    timing["total"] = time.perf_counter() - t0
+    n_ball = sum(f.ball_px is not None for f in results)
+    say(f"done: ball seen in {n_ball}/{n_frames} frames, {timing['total']:.1f} s")
+    return TrackResult(
+        video.name,
+        (W, H),
+        video.fps,
+        lam,
+        lam_std,
+        teams,
+        focal,
+        focal_used,
+        world,
+        extremes,
+        walls,
+        tuple(results),
+        tuple(dict.fromkeys(not_estimated)),
+        tuple(notes),
+        {k: round(v, 3) for k, v in timing.items()},
+    )
