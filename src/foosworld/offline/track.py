@@ -244,6 +244,26 @@ class _TeamPass:
         self.identified.append(ok)
 
 
+def _opponent_wall_points(
+    tp: _TeamPass | None, undistort: Callable[[np.ndarray], np.ndarray], layout: Layout
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The opponent's multi-man rods at their walls, on our lines Y = 0 and Y = d_w.
+
+    The opponent faces the other way, so its first man at its α = 0 wall is on our
+    Y = d_w line and its last man at α = 1 on our Y = 0 line.
+    """
+    if tp is None or tp.first is None:
+        return None, None
+    uv = np.stack(tp.uv)
+    und = undistort(uv.reshape(-1, 2)).reshape(uv.shape)
+    ydirs = {r.role: tp.first.y_direction_px[r.role] for r in layout.controlled}
+    ext = rod_extremes(und, usable_sightings(und, np.stack(tp.area), layout), ydirs, layout)
+    multi = [r.role for r in layout.controlled if r.n_men >= 2 and r.role in ext]
+    if not multi:
+        return None, None
+    return np.array([ext[r].uv_R_px[-1] for r in multi]), np.array([ext[r].uv_L_px[0] for r in multi])
+
+
 # ---------------------------------------------------------------------------------------
 # the model from the walls
 
@@ -541,7 +561,8 @@ def track_video(
     usable = usable_sightings(und, area_c, layout)
     ydirs = {r.role: ours.first.y_direction_px[r.role] for r in layout.controlled}
     extremes = rod_extremes(und, usable, ydirs, layout)
-    walls = check_walls(extremes, layout)
+    more_L, more_R = _opponent_wall_points(passes[1] if len(passes) > 1 else None, undistort, layout)
+    walls = check_walls(extremes, layout, more_L, more_R)
     for rod in layout.controlled:
         if rod.n_men < 2 or rod.role not in extremes:
             continue

@@ -93,7 +93,7 @@ def rod_extremes(
     usable: np.ndarray,
     y_direction_px: dict[str, np.ndarray],
     layout: Layout = DEFAULT_LAYOUT,
-    dwell_px: float = 0.5,
+    dwell_px: float = 0.3,
 ) -> dict[str, RodExtremes]:
     """Per controlled rod, its men where it was seen furthest towards −Y and +Y.
 
@@ -118,9 +118,23 @@ def rod_extremes(
     return out
 
 
-def check_walls(extremes: dict[str, RodExtremes], layout: Layout = DEFAULT_LAYOUT) -> WallCheck:
-    """Leave-one-out distance of each multi-man rod's wall point from the others' wall line."""
+def check_walls(
+    extremes: dict[str, RodExtremes],
+    layout: Layout = DEFAULT_LAYOUT,
+    more_L_px: np.ndarray | None = None,
+    more_R_px: np.ndarray | None = None,
+) -> WallCheck:
+    """Leave-one-out distance of each multi-man rod's wall point from the others' wall line.
+
+    ``more_L_px``/``more_R_px``: (M, 2) further undistorted points known to lie on the
+    lines Y = 0 / Y = d_w, e.g. the opponent's rods at their walls (the opponent's α = 0
+    wall is our Y = d_w: it faces the other way). With our three multi-man rods alone one
+    rod short of a wall bends every leave-one-out line, so all three look suspect; the
+    opponent's rods tell which one it is.
+    """
     multi = [r for r in layout.controlled if r.n_men >= 2 and r.role in extremes]
+    more = {"L": np.zeros((0, 2)) if more_L_px is None else np.asarray(more_L_px, float).reshape(-1, 2)}
+    more["R"] = np.zeros((0, 2)) if more_R_px is None else np.asarray(more_R_px, float).reshape(-1, 2)
     res: list[dict[str, float]] = []
     for side in ("L", "R"):
         pts = {}
@@ -129,14 +143,16 @@ def check_walls(extremes: dict[str, RodExtremes], layout: Layout = DEFAULT_LAYOU
             pts[r.role] = e.uv_L_px[0] if side == "L" else e.uv_R_px[-1]
         offs: dict[str, float] = {}
         for r in multi:
-            others = np.array([p for k, p in pts.items() if k != r.role])
+            others = np.vstack(
+                [np.array([p for k, p in pts.items() if k != r.role]).reshape(-1, 2), more[side]]
+            )
             e = extremes[r.role]
             uv = e.uv_L_px if side == "L" else e.uv_R_px
             spacing = float(np.median(np.linalg.norm(np.diff(uv, axis=0), axis=1)))
             if len(others) < 2 or not spacing > 0:
                 offs[r.role] = float("nan")
                 continue
-            c, d = line_fit(others)
+            c, d = _robust_line(others)
             # distance along the rod (how far short of the wall), not across the table
             rod_d = uv[-1] - uv[0]
             rod_d /= np.linalg.norm(rod_d)
@@ -151,3 +167,23 @@ def check_walls(extremes: dict[str, RodExtremes], layout: Layout = DEFAULT_LAYOU
             offs[r.role] = float(abs(s) / spacing)
         res.append(offs)
     return WallCheck(res[0], res[1])
+
+
+def _robust_line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(point (2,), unit direction (2,)) of the line through ≥ 2 points; from 4 on, least
+    median of squares over point pairs, so one rod short of its wall does not bend it."""
+    if len(pts) < 4:
+        return line_fit(pts)
+    best, best_cost = (pts[0], pts[1] - pts[0]), np.inf
+    for i in range(len(pts)):
+        for j in range(i + 1, len(pts)):
+            d = pts[j] - pts[i]
+            d = d / np.linalg.norm(d)
+            dist = np.abs((pts - pts[i]) @ np.array([-d[1], d[0]]))
+            cost = float(np.median(dist))
+            if cost < best_cost:
+                best, best_cost = (pts[i], d), cost
+    p, d = best
+    dist = np.abs((pts - p) @ np.array([-d[1], d[0]]))
+    inliers = pts[dist <= max(3.0 * 1.4826 * best_cost, 0.5)]
+    return line_fit(inliers) if len(inliers) >= 2 else (p, d)

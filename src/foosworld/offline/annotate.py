@@ -1,0 +1,46 @@
+"""Annotated frames of ``foosworld track``: the estimated model, the foosmen seen, the ball.
+
+Pure functions of arrays (METHOD-free drawing, as :mod:`foosworld.viz`): the world model
+(rod axes, workspaces, our foosmen predicted at the α's read from the image) is drawn by
+:func:`foosworld.viz.draw_overlay`; on top, a cross on every foosman detected in this
+frame (ours white, the opponent's grey).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from foosworld.offline.track import FrameTrack
+from foosworld.runtime.play import Tick
+from foosworld.vision.ball import BallObservation, BallState
+from foosworld.viz import OPPONENT_BGR, draw_overlay
+from foosworld.world import WorldModel
+
+OURS_BGR = (255, 255, 255)
+
+
+def _tick(ft: FrameTrack) -> Tick:
+    ball = ft.ball
+    if ball is None:  # before the ball was first found
+        ball = BallObservation(
+            BallState.LOST, None, False, False, 0.0, np.zeros(2), None, ft.time_s, (0, 0, 0, 0)
+        )
+    alphas = {k: v for k, v in ft.alphas.items() if v is not None}
+    return Tick(ft.time_s, ball, ft.ball_xy_dw, None, alphas, {}, 0)
+
+
+def annotate_frame(
+    image_bgr: np.ndarray, ft: FrameTrack, world: WorldModel, scale: float = 1.0
+) -> np.ndarray:
+    """The frame (H, W, 3) with the model and this frame's detections; a new image, ``scale``× size."""
+    out = draw_overlay(image_bgr, world, _tick(ft), title=f"foosworld track  frame {ft.index}", scale=scale)
+    unit = max(1, round(min(out.shape[:2]) / 540))
+    for px, colour in ((ft.controlled_px, OURS_BGR), (ft.opponent_px, OPPONENT_BGR)):
+        if px is None:
+            continue
+        for uv in px[np.all(np.isfinite(px), axis=1)] * scale:
+            p = (round(float(uv[0])), round(float(uv[1])))
+            cv2.drawMarker(out, p, (0, 0, 0), cv2.MARKER_CROSS, 8 * unit, 3 * unit, cv2.LINE_AA)
+            cv2.drawMarker(out, p, colour, cv2.MARKER_CROSS, 8 * unit, unit, cv2.LINE_AA)
+    return out

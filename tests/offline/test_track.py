@@ -1,0 +1,93 @@
+"""``track_video`` on a simulated game clip, against the simulator's ground truth."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+from foosworld.offline.track import TrackResult
+from foosworld.topology import TopologyRatios
+from foosworld.vision.colour import hue_difference
+
+ROLES = ("keeper", "defence", "midfield", "attack")
+
+
+def _hue(hex_colour: str) -> float:
+    r, g, b = (int(hex_colour[i : i + 2], 16) for i in (1, 3, 5))
+    return float(cv2.cvtColor(np.array([[[b, g, r]]], np.uint8), cv2.COLOR_BGR2HSV)[0, 0, 0])
+
+
+def test_rods_and_foosmen_found_in_every_frame(clip: SimpleNamespace, tracked: TrackResult) -> None:
+    assert len(tracked.frames) == len(clip.truth)
+    assert tracked.rods_found == 8
+    assert all(f.rods_found == 8 for f in tracked.frames)
+    assert all(f.identified for f in tracked.frames)  # by the invariants, not just tracked
+    err = []
+    for f, t in zip(tracked.frames, clip.truth, strict=True):
+        truth = np.array([np.nan * np.ones(2) if p is None else p for p in t["foosmen_px"]], float)
+        err.append(np.linalg.norm(f.controlled_px - truth, axis=1))
+    err_a = np.array(err)
+    seen = np.isfinite(err_a)
+    assert seen.mean() > 0.95
+    assert np.median(err_a[seen]) < 1.0  # px; blob centroid vs the simulator's label centroid
+    assert np.percentile(err_a[seen], 99) < 3.0
+
+
+def test_alphas_follow_the_rods(clip: SimpleNamespace, tracked: TrackResult) -> None:
+    est = np.array([[f.alphas[r] for r in ROLES] for f in tracked.frames], float)
+    true = np.array([[t["alpha"][r] for r in ROLES] for t in clip.truth])
+    assert np.nanmax(np.abs(est - true)) < 0.02
+
+
+def test_ratios_lambda_and_what_is_not_estimated(clip: SimpleNamespace, tracked: TrackResult) -> None:
+    truth = TopologyRatios(**clip.info["ratios"])
+    est = tracked.world.ratios
+    for key in TopologyRatios.KEYS:
+        if key == "d_l":
+            assert est.d_l == pytest.approx(truth.d_l, rel=0.02)
+        else:
+            assert getattr(est, key) == pytest.approx(getattr(truth, key), abs=0.005), key
+    lam_true = clip.info["camera"]["lambda"]
+    assert tracked.lam == pytest.approx(lam_true, rel=0.05)
+    assert "encoders" in tracked.not_estimated
+    f_true = clip.info["camera"]["focal_px"]
+    if "focal_px" in tracked.not_estimated:
+        assert tracked.focal_used.startswith("unobservable")
+        assert any("focal length not estimated" in n for n in tracked.notes)
+    else:
+        assert tracked.world.camera.focal_px == pytest.approx(f_true, rel=0.03)
+    # every rod reached both walls in this clip: the wall-line check agrees
+    assert not any(k.startswith(("s_", "delta_")) for k in tracked.not_estimated)
+
+
+def test_ball_within_1_cm_of_the_truth(clip: SimpleNamespace, tracked: TrackResult) -> None:
+    width_cm = clip.info["width_cm"]
+    err, visible, seen = [], 0, 0
+    for f, t in zip(tracked.frames, clip.truth, strict=True):
+        visible += t["ball_px"] is not None
+        if f.ball_xy_dw is None:
+            continue
+        seen += 1
+        err.append(float(np.hypot(*(f.ball_xy_dw - np.array(t["ball_xy_dw"])))) * width_cm)
+    e = np.array(err)
+    assert seen >= 0.45 * visible  # a white ball under rods and foosmen is often hidden
+    assert np.median(e) < 0.5
+    assert np.percentile(e, 95) < 1.0
+    assert e.max() < 1.5
+
+
+def test_teams_found_by_motion_and_invariants(clip: SimpleNamespace, tracked: TrackResult) -> None:
+    teams = tracked.teams
+    assert teams.controlled_side == "bottom"
+    assert teams.opponent is not None
+    for team, key in ((teams.controlled, "controlled"), (teams.opponent, "opponent")):
+        assert abs(float(hue_difference(_hue(team.hex), _hue(clip.info["colors"][key])))) < 8
+    out = tracked.to_json()
+    assert out["controlled_color"] == teams.controlled.hex
+    assert len(out["frames"]) == len(clip.truth)
+    f0 = out["frames"][0]
+    assert set(f0) >= {"index", "ball_px", "ball_xy_dw"}
+    assert f0["ball_px"] is not None and len(f0["ball_xy_dw"]) == 2
