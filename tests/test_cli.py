@@ -8,6 +8,7 @@ import re
 import pytest
 
 from foosworld.cli import COMMANDS, build_parser, main
+from foosworld.errors import CalibrationError
 
 
 def test_top_level_help_lists_the_commands(capsys):
@@ -136,3 +137,33 @@ def test_play_on_the_simulator_then_vision_only_on_its_frames(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "vision only: nothing moves" in out and "ball found at" in out
     assert re.search(r"iterations: ball seen in [1-9]", out) and "the motors are stopped" in out
+
+
+@pytest.mark.parametrize("exc, code", [(KeyboardInterrupt, 0), (CalibrationError, 2)])
+def test_play_stops_the_motors_on_ctrl_c_and_on_errors(tmp_path, monkeypatch, capsys, exc, code):
+    """On real rods (the fake driver on a pty), whatever ends the session stops every motor."""
+    import os
+
+    import cv2
+    import numpy as np
+
+    if not hasattr(os, "openpty"):
+        pytest.skip("pseudo-terminals need a POSIX system")
+    import foosworld.calibration.pipeline as pipeline
+    from foosworld.hardware.fake_driver import FakeMotorDriver
+
+    def calibrate_then_fail(frames, rods, clock, *a, **kw):
+        rods.drive("keeper", -0.25)  # the sweep has begun ...
+        rods.drive("attack", 0.25)
+        raise exc("stopped here")  # ... when Ctrl-C (or a calibration error) comes
+
+    monkeypatch.setattr(pipeline, "calibrate", calibrate_then_fail)
+    (tmp_path / "cam").mkdir()
+    cv2.imwrite(str(tmp_path / "cam" / "0.png"), np.zeros((30, 40, 3), np.uint8))
+    with FakeMotorDriver() as dev:
+        argv = ["play", "--camera", str(tmp_path / "cam"), "--rods", f"serial:{dev.port}"]
+        assert main([*argv, "--record", str(tmp_path / "rec")]) == code
+        assert dev.received[-2:] == ["S", "S"]  # stop, and stop again when closing the port
+        assert all(r.velocity == 0.0 and r.target is None for r in dev.rods)
+    events = [json.loads(line) for line in (tmp_path / "rec" / "events.jsonl").read_text().splitlines()]
+    assert [e["op"] for e in events if e["kind"] == "command"] == ["drive", "drive", "stop"]

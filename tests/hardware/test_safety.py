@@ -154,3 +154,73 @@ def test_a_failing_stop_does_not_hide_the_original_error(clock):
 def test_invalid_limits():
     with pytest.raises(ValueError, match="invalid rod limits"):
         RodLimits(max_velocity=2.0)
+
+
+# -- with the fake motor driver on a pseudo-terminal ---------------------------------------
+def _serial(device):
+    from foosworld.hardware.serial_rods import SerialRods
+
+    return SerialRods(device.port, timeout_s=0.5, limits=RodLimits(min_interval_s=0.0))
+
+
+def _wait_for(predicate, timeout_s: float = 2.0) -> None:
+    """Poll until ``predicate()``; a bound against hanging, not a measurement."""
+    t0 = time.monotonic()
+    while not predicate() and time.monotonic() - t0 < timeout_s:
+        time.sleep(0.005)
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt, RuntimeError])
+def test_ctrl_c_or_an_error_stops_the_real_motors(device, exc):
+    with pytest.raises(exc):
+        with SafeRods(_serial(device), WallClock()) as rods:
+            rods.drive("keeper", 0.5)
+            rods.move_to("attack", 4000.0)
+            rods.set_angle("midfield", 1.0)
+            assert device.rods[0].velocity == 0.5 and device.rods[3].target == 4000.0
+            raise exc()
+    assert device.received[-1] == "S"
+    assert all(r.velocity == 0.0 and r.target is None for r in device.rods)
+    before = [r.position for r in device.rods]
+    device.handle("E?")  # time passes on the device: nothing moves any more
+    assert [r.position for r in device.rods] == before
+
+
+def test_watchdog_stops_the_real_motors_when_the_loop_stalls(device):
+    with SafeRods(_serial(device), WallClock()) as rods:
+        dog = rods.watchdog(0.2)
+        dog.kick()
+        rods.drive("keeper", 0.3)
+        _wait_for(lambda: dog.tripped and device.rods[0].velocity == 0.0)  # the loop "hangs"
+        assert dog.tripped and device.received[-1] == "S" and device.rods[0].velocity == 0.0
+        rods.drive("keeper", 0.3)  # refused while tripped: nothing reaches the driver
+        assert device.received[-1] == "S" and rods.n_refused == 1
+        dog.kick()
+        rods.drive("keeper", 0.3)
+        assert device.received[-1] == "V 0 300" and device.rods[0].velocity == 0.3
+
+
+def test_limits_reach_the_wire(device):
+    rods = SafeRods(_serial(device), WallClock(), RodLimits(max_velocity=0.5))
+    rods.set_counts_range({"keeper": (0.0, 3000.0)})
+    rods.drive("defence", -2.0)
+    rods.move_to("keeper", 99999.0)
+    rods.set_angle("attack", 10.0)
+    assert device.received[-3:] == ["V 1 -500", "M 0 3000", "A 3 3142"]
+    rods.close()
+
+
+def test_a_quiet_host_stops_the_rods_until_its_next_call(clock):
+    """kick_on_calls (calibration: no loop to kick it): silence stops, the next call resumes."""
+    inner = LoggingRods()
+    rods = SafeRods(inner, clock, RodLimits(min_interval_s=0.0))
+    dog = rods.watchdog(1.0, kick_on_calls=True)
+    rods.drive("keeper", -0.25)
+    for _ in range(50):  # a sweep: polling every 10 ms keeps it quiet
+        clock.sleep(0.01)
+        rods.read_encoders()
+        assert not dog.check()
+    clock.sleep(1.5)  # the host hangs (a camera that never returns)
+    assert dog.check() and inner.commands[-1] == ("stop", None, None)
+    rods.move_to("keeper", 10.0)  # the next command is obeyed, no kick needed
+    assert inner.commands[-1] == ("move_to", "keeper", 10.0) and rods.n_refused == 0

@@ -48,6 +48,8 @@ See docs/hardware.md for connecting a camera and motor drivers.
 """
 
 SIM = "sim"
+LOOP_WATCHDOG_S = 0.25  # the play loop must kick the watchdog this often
+QUIET_STOP_S = 1.0  # before the loop: no call on the rods for this long stops them
 NO_FRAME_TICKS = 100  # iterations in a row without a frame: the camera is gone, stop
 
 
@@ -250,6 +252,9 @@ def run(args: argparse.Namespace) -> int:
                 "use the camera (and resolution) the recording was made with"
             )
         rods = safe = SafeRods(open_rods(rods_spec, clock=clock), clock)
+        # until the loop runs, the rods stop whenever the host goes quiet (a camera that hangs
+        # mid-sweep); the next command goes through
+        watchdog = safe.watchdog(QUIET_STOP_S, kick_on_calls=True)
         seconds = args.seconds if args.seconds is not None else float("inf")
         threaded = True
     if args.record is not None:
@@ -258,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             recorder = Recorder(args.record, frames, rods, clock)
         except FileExistsError:
-            _shut_down(None, rods, safe, None, sim)
+            _shut_down(watchdog, rods, safe, None, sim)
             raise ValueError(f"--record {args.record}: the folder is not empty; choose a new one") from None
         assert recorder.rods is not None  # given rods, it records them
         frames, rods, clock = recorder.frames, recorder.rods, recorder.clock
@@ -282,7 +287,7 @@ def run(args: argparse.Namespace) -> int:
             + " (Ctrl-C stops)"
         )
         if safe is not None:  # the loop stalls → every rod stops (issue: safety)
-            watchdog = safe.watchdog(0.25)
+            watchdog = safe.watchdog(LOOP_WATCHDOG_S)
         t_end = clock.now() + seconds
         next_view, next_report = clock.now(), clock.now() + 2.0
         missed_in_a_row = 0
@@ -348,7 +353,7 @@ def _shut_down(watchdog, rods, safe, recorder, sim) -> str | None:  # type: igno
 
     error = None
     try:
-        if watchdog is not None:
+        if watchdog is not None:  # the one armed (arming another closes the previous)
             watchdog.close()
         rods.stop()
     finally:

@@ -200,13 +200,16 @@ class Watchdog:
 
     With a background thread (wall-clock hardware) it checks on its own; in simulated time
     call :meth:`check` with the clock's time. After it trips, :class:`SafeRods` refuses motion
-    commands until the next :meth:`kick`.
+    commands until the next :meth:`kick`. With ``kick_on_calls`` every call on the rods
+    kicks it (the host stopped talking to the rods → they stop; the next call goes through):
+    for phases without a loop to kick it, like calibration.
     """
 
-    def __init__(self, rods: SafeRods, timeout_s: float, thread: bool) -> None:
+    def __init__(self, rods: SafeRods, timeout_s: float, thread: bool, kick_on_calls: bool = False) -> None:
         if timeout_s <= 0:
             raise ValueError(f"watchdog timeout must be positive, got {timeout_s} s")
         self.timeout_s = float(timeout_s)
+        self.kick_on_calls = bool(kick_on_calls)
         self._rods = rods
         self._last_kick = rods.clock.now()
         self.tripped = False
@@ -232,12 +235,15 @@ class Watchdog:
             if late:
                 self.tripped = True
                 self.n_trips += 1
-        if late:
+        if late and self.kick_on_calls:  # expected while the host computes: not alarming
+            log.info("rods idle for %.1f s: stopped (the next command moves them again)", self.timeout_s)
+        elif late:
             log.warning(
                 "watchdog: no kick for %.0f ms (limit %.0f ms): stopping every rod",
                 1000 * (now - self._last_kick),
                 1000 * self.timeout_s,
             )
+        if late:
             self._rods._stop_inner()
         return self.tripped
 
@@ -316,6 +322,7 @@ class SafeRods:
 
     def read_encoders(self) -> dict[str, float]:
         with self._lock:
+            self._activity()
             self._limiter.flush()
             counts = self.inner.read_encoders()
             self._limiter.note_encoders(counts)
@@ -340,8 +347,13 @@ class SafeRods:
             self._limiter.flush()
 
     # -- internals ------------------------------------------------------------------
+    def _activity(self) -> None:
+        if self._watchdog is not None and self._watchdog.kick_on_calls:
+            self._watchdog.kick()
+
     def _submit(self, kind: str, role: str, value: float) -> None:
         with self._lock:
+            self._activity()
             if self._watchdog is not None and self._watchdog.tripped:
                 self._limiter.limit(kind, role, value)  # still validate
                 self.n_refused += 1
@@ -357,16 +369,17 @@ class SafeRods:
             self.inner.stop()
 
     # -- watchdog and lifetime ------------------------------------------------------
-    def watchdog(self, timeout_s: float, thread: bool | None = None) -> Watchdog:
-        """Arm a watchdog: every rod stops if :meth:`Watchdog.kick` is late by ``timeout_s``.
+    def watchdog(self, timeout_s: float, thread: bool | None = None, kick_on_calls: bool = False) -> Watchdog:
+        """Arm a watchdog (replacing any): every rod stops if a kick is late by ``timeout_s``.
 
         ``thread``: check in a background thread; default only when the clock is the wall
         clock (in simulated time, call :meth:`Watchdog.check` from the loop instead).
+        ``kick_on_calls``: every call on these rods is a kick (see :class:`Watchdog`).
         """
         if self._watchdog is not None:
             self._watchdog.close()
         use_thread = isinstance(self.clock, WallClock) if thread is None else thread
-        self._watchdog = Watchdog(self, timeout_s, use_thread)
+        self._watchdog = Watchdog(self, timeout_s, use_thread, kick_on_calls)
         return self._watchdog
 
     def close(self) -> None:
