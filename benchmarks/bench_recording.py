@@ -126,14 +126,18 @@ def main() -> None:
         out["sync_write_ms"] = round(float(np.median(sync) * 1e3), 2)
 
         off = _paced(n, period, lambda i: cam.grab())
-        rec = Recorder(
-            Path(tmp) / "full",
-            cam,
-            NoRods(),
-            clock,
-            image_format=args.format,
-            max_pending_mb=args.max_pending_mb,
-        )
+
+        def recorder(name: str) -> Recorder:
+            return Recorder(
+                Path(tmp) / name,
+                cam,
+                NoRods(),
+                clock,
+                image_format=args.format,
+                max_pending_mb=args.max_pending_mb,
+            )
+
+        rec = recorder("full")
         t0 = time.perf_counter()
         on = _paced(n, period, lambda i: rec.frames.grab())
         t_loop = time.perf_counter() - t0
@@ -150,14 +154,7 @@ def main() -> None:
         }
 
         roi_off = _paced(n, period, lambda i: cam.grab_roi(600 + i % 50, 500, 96, 96))
-        rec = Recorder(
-            Path(tmp) / "play",
-            cam,
-            NoRods(),
-            clock,
-            image_format=args.format,
-            max_pending_mb=args.max_pending_mb,
-        )
+        rec = recorder("play")
 
         def tick(i: int) -> None:
             rec.frames.grab_roi(600 + i % 50, 500, 96, 96)
