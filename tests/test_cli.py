@@ -122,7 +122,9 @@ def test_play_on_the_simulator_then_vision_only_on_its_frames(tmp_path, capsys):
     import shutil
 
     rec = tmp_path / "rec"
-    assert main(["play", "--rods", "sim", "--seconds", "0.3", "--record", str(rec)]) == 0
+    # table a: its orange ball stands out from the white centre spot (on EUTAFT's white ball
+    # the two can score within the ambiguity margin when the spot is not masked)
+    assert main(["play", "--rods", "sim", "--table", "a", "--seconds", "0.3", "--record", str(rec)]) == 0
     out = capsys.readouterr().out
     assert "ball found at" in out and "iterations: ball seen in" in out
     events = [json.loads(line) for line in (rec / "events.jsonl").read_text().splitlines()]
