@@ -35,7 +35,7 @@ from foosworld.camera import Camera, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Clock, Frame, FrameSource, Rods
 from foosworld.topology import DEFAULT_LAYOUT, ROLE_KEYS, Layout, TableLayoutError, TopologyRatios
-from foosworld.vision.blobs import detect_colour_blobs
+from foosworld.vision.blobs import clean_mask, detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen, y_directions_from_sweep
 from foosworld.vision.tracking import FoosmenTracker
@@ -57,7 +57,8 @@ class CalibrationSettings:
     frames_per_position: int = 1
     distortion_frames: int = 2  # sweep frames added to L and R; each costs ~0.4 s of arc fitting
     settle_timeout_s: float = 3.0
-    capture_period_s: float = 0.08  # frames grabbed during the sweep, for motion
+    capture_period_s: float = 0.04  # frames grabbed while the rods sweep, for motion
+    rest_capture_period_s: float = 0.25  # ... and while they rest against a wall
     noise_px: float = 0.3  # least detection noise assumed for the focal-length uncertainty
 
 
@@ -179,12 +180,18 @@ def calibrate(
     say("encoders: driving every rod to its left wall, then its right (eq. 2)")
     background = frames.grab().image
     sweep_frames: list[np.ndarray] = []
+    sweep_counts: list[dict[str, float]] = []
     last_capture = [-np.inf]
 
-    def capture(_counts: dict[str, float]) -> None:
-        if clock.now() - last_capture[0] >= cfg.capture_period_s:
+    def capture(counts: dict[str, float]) -> None:
+        # Densely while the rods move, rarely while they rest against a wall: the
+        # frames must show the foosmen spread over their strokes (motion, static mask).
+        dt = clock.now() - last_capture[0]
+        moved = not sweep_counts or any(abs(counts[r] - sweep_counts[-1][r]) > 2.0 for r in counts)
+        if dt >= cfg.capture_period_s and (moved or dt >= cfg.rest_capture_period_s):
             last_capture[0] = clock.now()
             sweep_frames.append(frames.grab().image)
+            sweep_counts.append(dict(counts))
 
     encoders = calibrate_encoders(rods, clock, cfg.sweep, on_poll=capture)
     say(f"identification: learning the team colour from {len(sweep_frames)} frames of motion")
@@ -196,7 +203,7 @@ def calibrate(
 
         # Team-coloured things that never moved (a wooden wall the colour of the team)
         # are not foosmen: blank them out before looking for foosmen by colour.
-        static = _static_colour_mask(colour, sweep_frames)
+        static = _static_colour_mask(colour, _spread_over_strokes(sweep_frames, sweep_counts, encoders))
 
     # 2. the rods at L, R and between; foosmen by colour + invariants -------------------
     images: dict[float, list[np.ndarray]] = {}
@@ -228,6 +235,9 @@ def calibrate(
         uv_all, area_all, idents = _find_foosmen(images, colour, undistort, layout)
         obs = tuple(Observation(a, uv_all[i], idents.get(a)) for i, a in enumerate(cfg.alphas))
         hidden = ~np.all(np.isfinite(uv_all), axis=-1) | _partly_hidden(area_all)
+        # Blobs against blanked scenery lose a different part at every α: out of the
+        # cross-ratios, which need the same point of every foosman (eq. 10).
+        touching = _touching_scenery(static, colour, [images[a][0] for a in cfg.alphas], uv_all)
         uv_und = undistort(uv_all)
         notes: list[str] = []
         if hidden.any():
@@ -237,7 +247,7 @@ def calibrate(
 
         # 4. ratios from cross-ratios over every position (eq. 10–14, Beyond) ------------
         say("topology ratios from cross-ratios over every rod position (eq. 10–14)")
-        fit = fit_sightings(np.array(cfg.alphas), uv_und, hidden, layout)
+        fit = fit_sightings(np.array(cfg.alphas), uv_und, hidden | touching, layout)
 
         # 5. focal length and d_l (eq. 7–9, 15–16) on the virtual L/R images -------------
         say("focal length and table length from the L/R rectangles (eq. 7–9, 16)")
@@ -295,7 +305,7 @@ def calibrate(
             # the keeper's depth may differ from the others': fix it by invariant 6, then PnP
             others = seen & (np.arange(len(seen)) % layout.n_controlled_men != k)
             pose = solve_pose(xyz[others], uv[others], K)
-            vis = ~hidden[:, k]
+            vis = ~(hidden | touching)[:, k]
             keeper = centred_keeper(
                 K,
                 pose.rvec,
@@ -375,17 +385,40 @@ def calibrate(
     )
 
 
-def _static_colour_mask(colour: ColourModel, sweep: Sequence[np.ndarray], frac: float = 0.95) -> np.ndarray:
+def _static_colour_mask(colour: ColourModel, sweep: Sequence[np.ndarray], frac: float = 0.9) -> np.ndarray:
     """Pixels (H, W) bool that show the team colour in nearly every frame of the sweep.
 
-    Every foosman moves during the sweep, so no foosman pixel stays team-coloured
-    throughout; what does is scenery (walls, stickers, a team-coloured table edge).
+    The frames are spread over the rods' strokes (:func:`_spread_over_strokes`), so a
+    foosman covers any one pixel in a few of them only (a body width over the stroke);
+    what stays team-coloured is scenery (walls, stickers, a team-coloured table edge).
+    Scenery near the colour's edge would flicker in and out of the mask with the sensor
+    noise: the frames are median-filtered first, and the mask's holes closed, then grown
+    by a few pixels for the blur.
     """
     count = np.zeros(sweep[0].shape[:2], np.uint16)
     for img in sweep:
-        count += colour.mask(img) > 0
-    static = (count >= frac * len(sweep)).astype(np.uint8)
-    return cv2.dilate(static, np.ones((5, 5), np.uint8)) > 0
+        count += colour.mask(cv2.medianBlur(img, 5)) > 0
+    square = np.ones((5, 5), np.uint8)
+    static = cv2.morphologyEx((count >= frac * len(sweep)).astype(np.uint8), cv2.MORPH_CLOSE, square)
+    return cv2.dilate(static, square) > 0
+
+
+def _spread_over_strokes(
+    images: Sequence[np.ndarray],
+    counts: Sequence[dict[str, float]],
+    encoders: EncoderCalibration,
+    bin_width: float = 0.05,
+) -> list[np.ndarray]:
+    """The sweep frames thinned to one per ``bin_width`` step of any rod's α.
+
+    Frames taken while the rods rest at a wall would make the pixels the foosmen cover
+    there look like scenery that never moves.
+    """
+    keep: dict[tuple[int, ...], np.ndarray] = {}
+    for c, img in zip(counts, images, strict=True):
+        a = np.clip(list(encoders.alphas(c).values()), 0.0, 1.0)
+        keep.setdefault(tuple(np.floor(a / bin_width).astype(int).tolist()), img)
+    return list(keep.values())
 
 
 def _blank(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -447,6 +480,52 @@ def _find_foosmen(
         res = tracker.update(Frame(images[a][0], 0.0, (0, 0, *images[a][0].shape[1::-1])), pred)
         uv[i], area[i] = res.uv_px, res.area_px
     return uv, area, idents
+
+
+def _touching_scenery(
+    static: np.ndarray, colour: ColourModel, images: Sequence[np.ndarray], uv_px: np.ndarray, gap_px: int = 3
+) -> np.ndarray:
+    """Sightings whose blob touches blanked team-coloured scenery, (M, 11) bool.
+
+    A foosman seen against a wall of its own colour (wood and red, in an oblique view)
+    loses the pixels the blanking took with the wall, a different part at every α: its
+    centroid moves along the rod by up to a body width, which biases the cross-ratios
+    (eq. 10) far more than leaving the sighting out does.
+    """
+    out = np.zeros(uv_px.shape[:2], bool)
+    if not static.any():
+        return out
+    near = cv2.dilate(static.astype(np.uint8), np.ones((2 * gap_px + 1, 2 * gap_px + 1), np.uint8)) > 0
+    for i, image in enumerate(images):
+        mask = clean_mask(colour.mask(image))
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        for j, uv in enumerate(uv_px[i]):
+            if not np.all(np.isfinite(uv)):
+                continue
+            k = _component_at(lab, uv, gap_px)
+            if k == 0:
+                continue
+            x0, y0, w, h = stats[k, :4]
+            comp = lab[y0 : y0 + h, x0 : x0 + w] == k
+            out[i, j] = bool(near[y0 : y0 + h, x0 : x0 + w][comp].any())
+    return out
+
+
+def _component_at(labels: np.ndarray, uv: np.ndarray, radius_px: int) -> int:
+    """Label of the component at (or nearest within ``radius_px`` of) pixel ``uv``; 0 if none.
+
+    A centroid can fall in a hole of its own blob (a rod across the foosman).
+    """
+    u, v = int(round(uv[0])), int(round(uv[1]))
+    H, W = labels.shape
+    r = radius_px * 4
+    y0, x0 = max(v - r, 0), max(u - r, 0)
+    win = labels[y0 : min(v + r + 1, H), x0 : min(u + r + 1, W)]
+    ys, xs = np.nonzero(win)
+    if len(xs) == 0:
+        return 0
+    d2 = (xs + x0 - u) ** 2 + (ys + y0 - v) ** 2
+    return int(win[ys[np.argmin(d2)], xs[np.argmin(d2)]])
 
 
 def _keeper_row(layout: Layout) -> int | None:

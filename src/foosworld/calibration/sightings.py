@@ -5,10 +5,10 @@ view exactly those are the worst: a foosman pressed against the near side wall i
 hidden behind it, and its blob centroid moves off the foosman. Here every position of
 the rods is used, and a sighting whose blob has shrunk is left out:
 
-1. Per multi-man rod, cross-ratios (eq. 10) between any two positions α_a < α_b at which
-   the whole rod is visible. The rod moved by ``Δ = (α_b − α_a) s`` in between, so eq. 11
-   holds with ``s`` replaced by ``Δ``: ``δ/Δ`` follows as in eq. 13–14, and
-   ``δ/s = (α_b − α_a) δ/Δ``; eq. 12 then gives ``s`` and ``δ``.
+1. Per multi-man rod, cross-ratios (eq. 10) between any two positions α_a < α_b, over
+   every pair of its men seen whole at both. The rod moved by ``Δ = (α_b − α_a) s`` in
+   between, so eq. 11 holds with ``s`` replaced by ``Δ``: ``δ/Δ`` follows as in
+   eq. 13–14, and ``δ/s = (α_b − α_a) δ/Δ``; eq. 12 then gives ``s`` and ``δ``.
 2. Every visible multi-man sighting now has known rod-plane coordinates (rod index, Y);
    one homography maps them to (undistorted) pixels, fitted robustly.
 3. The keeper's sightings, mapped back through it, give ``Y = α s_k + δ_k`` at each
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from foosworld.calibration.ratios import rod_ratios_from_cross_ratios
 from foosworld.errors import CalibrationError
+from foosworld.geometry import line_fit, signed_cross_ratio
 from foosworld.topology import DEFAULT_LAYOUT, Layout, controlled_slices, men_y
 
 MIN_ALPHA_SPAN = 0.5  # cross-ratios over a shorter move are too noisy to trust
@@ -77,37 +77,30 @@ def fit_sightings(
     spans: dict[str, float] = {}
     order = np.argsort(alphas)
 
-    # 1. cross-ratios between any two positions with the whole rod in view ----------
+    # 1. cross-ratios between any two positions, over the men seen at both ----------
     for rod in layout.controlled:
         if rod.n_men < 2:
             continue
-        ok = [m for m in order if not hidden[m, sl[rod.role]].any()]
-        if hidden[:, sl[rod.role]].any():
+        seen = ~hidden[:, sl[rod.role]]  # (M, n)
+        usable = [m for m in order if seen[m].sum() >= 2]
+        if (~seen).any():
             # Something hid part of this rod somewhere (a wall, in an oblique view): the
             # sightings against the walls may be partly hidden too, just less than the
-            # test catches. Keep to the positions away from the walls.
-            inner = [m for m in ok if 0.0 < alphas[m] < 1.0]
+            # tests catch. Keep to the positions away from the walls.
+            inner = [m for m in usable if 0.0 < alphas[m] < 1.0]
             if len(inner) >= 2 and alphas[inner[-1]] - alphas[inner[0]] >= MIN_ALPHA_SPAN:
-                ok = inner
-        rhos, weights = [], []
-        for ia, a in enumerate(ok):
-            for b in ok[ia + 1 :]:
-                span = alphas[b] - alphas[a]
-                if span < MIN_ALPHA_SPAN:
-                    continue
-                est = rod_ratios_from_cross_ratios(uv[a], uv[b], layout)[rod.role]
-                rhos.append(span * est.spacing / est.stroke)  # δ/s = Δα · δ/Δ
-                weights.append(span**2)
+                usable = inner
+        rhos, weights, span = _cross_ratio_rhos(alphas, uv[:, sl[rod.role]], seen, usable)
         if not rhos:
             raise CalibrationError(
-                f"the {rod.role} rod was never fully visible at two positions at least "
+                f"the {rod.role} rod was never seen with two of its foosmen at two positions at least "
                 f"{MIN_ALPHA_SPAN:g} apart in α: something hides its foosmen (a hand, the walls in a "
                 "very low view); clear the table or raise the camera"
             )
         rho = float(np.average(rhos, weights=weights))
         s = 1.0 / (1.0 + (rod.n_men - 1) * rho)
         strokes[rod.role], spacings[rod.role] = s, rho * s
-        spans[rod.role] = float(np.sqrt(max(weights)))
+        spans[rod.role] = span
 
     # 2. the rod-plane homography from every visible multi-man sighting --------------
     src, dst = [], []
@@ -155,6 +148,40 @@ def fit_sightings(
             pts += [(rod.index, yj) for yj in y]
         virt.append(cv2.perspectiveTransform(np.asarray(pts, float)[None], H)[0])
     return SightingsFit(strokes, spacings, H, virt[0], virt[1], spans, rms, int(inl.sum()))
+
+
+def _cross_ratio_rhos(
+    alphas: np.ndarray, uv_px: np.ndarray, seen: np.ndarray, usable: list[int]
+) -> tuple[list[float], list[float], float]:
+    """``δ/s`` of one rod from every pair of positions and pair of men seen at both.
+
+    Men j and j + k at positions α_a < α_b (the rod moved by ``Δ = (α_b − α_a) s``) have
+    the cross-ratio ``Δ² / ((Δ − kδ)(Δ + kδ))`` (eq. 10–11 with ``s`` → ``Δ``, men j, j + k):
+    ``δ/Δ = sqrt(1 − 1/Cr) / k`` and ``δ/s = (α_b − α_a) δ/Δ``. The coordinates are taken
+    along one line fitted to every sighting of the rod (all lie on one line in 3-D, so on
+    one line in the undistorted image). Weights ``(k (α_b − α_a))²``: the error of ``δ/s``
+    from one quadruple shrinks roughly like ``1/(k Δα)``.
+    """
+    pts = uv_px[seen]
+    centroid, direction = line_fit(pts)
+    t = (uv_px - centroid) @ direction  # (M, n), NaN where unseen
+    rhos, weights, widest = [], [], 0.0
+    for ia, a in enumerate(usable):
+        for b in usable[ia + 1 :]:
+            span = abs(alphas[b] - alphas[a])
+            if span < MIN_ALPHA_SPAN:
+                continue
+            lo, hi = (a, b) if alphas[a] < alphas[b] else (b, a)
+            both = np.nonzero(seen[lo] & seen[hi])[0]
+            for i, j in ((i, j) for i in both for j in both if j > i):
+                cr = signed_cross_ratio(t[lo, i], t[lo, j], t[hi, i], t[hi, j])
+                if not np.isfinite(cr) or cr == 0.0:
+                    continue
+                k = j - i
+                rhos.append(span * np.sqrt(max(1.0 - 1.0 / cr, 0.0)) / k)
+                weights.append((k * span) ** 2)
+                widest = max(widest, span)
+    return rhos, weights, widest
 
 
 def centred_keeper(

@@ -97,6 +97,11 @@ class ColourModel:
             v_lo = max(0.0, float(np.percentile(v, 5)) * 0.7)
             v_hi = min(255.0, float(np.percentile(v, 95)) * 1.3 + 10.0)
             return cls(0.0, 90.0, (0.0, s_hi), (v_lo, v_hi))
+        # A chromatic colour: washed-out pixels (a grey rod, a shadow caught with the
+        # foosmen) carry no hue, and the mask drops them anyway (its saturation floor).
+        keep = s >= ACHROMATIC_SAT * 0.6
+        h, s, v = h[keep], s[keep], v[keep]
+        v_lo = (1.0 - val_slack) * float(np.percentile(v, 5))
         # Weight hue by saturation: the hue of a washed-out pixel is noise.
         mean = circular_mean_hue(h, weights=s)
         dev = np.abs(hue_difference(h, mean))

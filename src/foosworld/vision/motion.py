@@ -156,10 +156,15 @@ def identify_team_by_motion(
 
     # Learn the final model from the team blobs' own pixels, then take the candidates of the
     # frame where the most of them moved, at full resolution.
+    # Core pixels only: at a blob's edge the reduced image blends the foosman with what
+    # is behind it, whose hue and low saturation would widen the model to the scenery.
     good = np.nonzero(best_counts == expected_count)[0]
+    core = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
     team_px = []
     for i in good:
-        sel = (model.mask_hsv(hsv[i]) > 0) & (moving[i] > 0)
+        sel = cv2.erode(cv2.bitwise_and(model.mask_hsv(hsv[i]), moving[i]), core) > 0
+        if not sel.any():
+            sel = (model.mask_hsv(hsv[i]) > 0) & (moving[i] > 0)
         team_px.append(hsv[i][sel])
     colour = ColourModel.from_pixels(np.concatenate(team_px), space="hsv")
     # Candidates: whole team-colour blobs of one frame (at full resolution) that overlap the
