@@ -7,6 +7,7 @@ tracker, the rod response and the world-model updater into a :class:`PlayLoop`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import cv2
@@ -37,6 +38,18 @@ def px_per_dw(world: WorldModel, xy_dw: np.ndarray) -> float:
     d = 0.01
     pts = world.ball_px(np.array([xy_dw, xy_dw + [d, 0.0], xy_dw + [0.0, d]]))
     return float(0.5 * (np.linalg.norm(pts[1] - pts[0]) + np.linalg.norm(pts[2] - pts[0])) / d)
+
+
+def ball_radius_px_at(ref: ModelRef) -> Callable[[np.ndarray], float]:
+    """The ball's expected image radius at a pixel (2,), from whichever model is current."""
+
+    return lambda uv: ball_radius_px(ref.current, uv)
+
+
+def ball_radius_px(world: WorldModel, uv_px: np.ndarray) -> float:
+    """The ball's image radius (px) where its centre images at ``uv_px`` (2,); NaN off the table."""
+    xy = world.ball_xy(np.asarray(uv_px, float)[None])[0]
+    return world.ball_radius_dw * px_per_dw(world, xy) if np.all(np.isfinite(xy)) else float("nan")
 
 
 def _without_rods(image: np.ndarray, world: WorldModel, ball_r_px: float) -> np.ndarray:
@@ -77,7 +90,7 @@ def find_ball(image: np.ndarray, calib: CalibrationResult) -> tuple[BallIdentifi
     ident = identify_ball(
         _without_rods(image, world, expected_r_px),
         world.field_corners_px(margin_dw=0.02),
-        expected_r_px,
+        lambda uv: ball_radius_px(world, uv),  # perspective: bigger near the camera
         markings=centre_markings_px(world.camera, world.ratios),
         exclude_colours=[calib.team_colour],
         radius_range=(0.5, 1.8),
@@ -147,14 +160,16 @@ def start_play(
         image[calib.static_mask] = 0
     ident, world = find_ball(image, calib)  # CalibrationError with what was seen, if no ball
     ref = ModelRef(world)
-    # Perspective changes the ball's image size by up to ~±15 % across the field (its area by
-    # ~±30 %), and the tracker keeps one radius: a "whole" ball is one above 65 % of it.
+    # The tracker expects the ball's size where each ROI is, from the current model (in an
+    # oblique view the ball images ~2x bigger near the camera); within one ROI the size
+    # still varies a little: a "whole" ball is one above 65 % of the expected area.
     tracker = BallTracker.from_identification(
         ident,
         world.field_corners_px(margin_dw=0.02),
         frames.image_size_px,
         timestamp_s=frame.timestamp_s,
         config=BallTrackerConfig(full_area_ratio=0.65),
+        radius_at=ball_radius_px_at(ref),
     )
     detect = foosmen_detector(calib.team_colour, calib)
     updater = (ThreadedUpdater if threaded_update else DeferredUpdater)(ref, detect, update)

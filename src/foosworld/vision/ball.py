@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Protocol
@@ -314,7 +314,7 @@ def _kmeans_palette(lab: np.ndarray, k: int, rng: np.random.Generator, n_samples
 def identify_ball(
     image_bgr: np.ndarray,
     field_polygon_px: np.ndarray,
-    expected_radius_px: float,
+    expected_radius_px: float | Callable[[np.ndarray], float],
     *,
     markings: Sequence[CircularMarking] = (),
     exclude_colours: Sequence[ColourMask] = (),
@@ -332,7 +332,10 @@ def identify_ball(
     field_polygon_px : (N, 2) px, the field's outline (e.g. ``world.field_corners_px()``
         or the hull of the foosmen); candidates whose centre lies outside are dropped.
     expected_radius_px : the ball's expected image radius (invariant 8: ball diameter
-        ≈ a foosman's width, so e.g. half the foosmen's mean blob width).
+        ≈ a foosman's width, so e.g. half the foosmen's mean blob width); or a function
+        of the pixel (2,) giving it there: in an oblique view the ball near the camera
+        images much bigger than at the far end, and a marking of the ball's size at
+        the centre is smaller than the ball would be at the near end.
     markings : known circular markings (:func:`centre_markings_px`); a candidate at a
         marking's centre with the marking's radius is dropped.
     exclude_colours : colour masks (team colours) the ball cannot have (invariant 8).
@@ -358,11 +361,23 @@ def identify_ball(
     img = np.asarray(image_bgr)
     if img.ndim != 3 or img.shape[2] != 3 or img.size == 0:
         raise ValueError(f"expected a BGR image (h, w, 3), got shape {img.shape}")
-    if not expected_radius_px > 0:
-        raise ValueError(f"expected_radius_px must be positive, got {expected_radius_px}")
     H, W = img.shape[:2]
     poly = np.asarray(field_polygon_px, dtype=float).reshape(-1, 2)
-    r_exp = float(expected_radius_px)
+    q_range = radius_range  # accepted radius / the expected radius where the candidate is
+    if callable(expected_radius_px):
+        radius_at = expected_radius_px
+        at_corners = [r for r in (float(radius_at(c)) for c in poly) if r > 0] or [float("nan")]
+        # the search covers the field's whole range of sizes; the verification is local
+        r_exp = float(np.sqrt(min(at_corners) * max(at_corners)))
+        radius_range = (radius_range[0] * min(at_corners) / r_exp, radius_range[1] * max(at_corners) / r_exp)
+    else:
+        r_exp = float(expected_radius_px)
+
+        def radius_at(_uv: np.ndarray) -> float:
+            return r_exp
+
+    if not r_exp > 0:
+        raise ValueError(f"expected_radius_px must be positive, got {r_exp}")
     pad = int(np.ceil(2 * r_exp)) + 2
     x0 = int(max(0, np.floor(poly[:, 0].min()) - pad))
     y0 = int(max(0, np.floor(poly[:, 1].min()) - pad))
@@ -473,9 +488,11 @@ def identify_ball(
         r_full = r_s / s
         sc: dict[str, float] = {}
         reason = ""
-        q = r_full / r_exp
-        if not radius_range[0] <= q <= radius_range[1]:
-            reason = f"radius {r_full:.1f} px is {q:.2f}× the expected {r_exp:.1f} px"
+        r_here = float(radius_at(uv))
+        r_here = r_here if r_here > 0 else r_exp  # (NaN off the table: the field test drops it)
+        q = r_full / r_here
+        if not q_range[0] <= q <= q_range[1]:
+            reason = f"radius {r_full:.1f} px is {q:.2f}× the expected {r_here:.1f} px"
         elif (
             cv2.pointPolygonTest(poly.astype(np.float32), (float(uv[0]), float(uv[1])), True) < -0.25 * r_full
         ):
@@ -763,6 +780,10 @@ class BallTracker:
     uv_px : last known centre (2,), e.g. from :func:`identify_ball`; None starts "lost".
     timestamp_s : time of ``uv_px``.
     distractors_px : (M, 3) (u, v, r) static ball-like blobs a scan must not acquire.
+    radius_at : optional expected image radius at a pixel (2,) (from the world model:
+        in an oblique view the ball images much bigger near the camera than far from
+        it). The tracker then expects ``radius_at(roi centre) × k`` in every ROI, and
+        learns the one factor ``k`` from whole-ball measurements; without it, one radius.
     """
 
     def __init__(
@@ -776,12 +797,17 @@ class BallTracker:
         timestamp_s: float | None = None,
         distractors_px: np.ndarray | None = None,
         config: BallTrackerConfig | None = None,
+        radius_at: Callable[[np.ndarray], float] | None = None,
     ) -> None:
         if not radius_px > 0:
             raise ValueError(f"radius_px must be positive, got {radius_px}")
         self.colour = colour
         self.config = config or BallTrackerConfig()
         self.radius_px = float(radius_px)
+        self.radius_at = radius_at
+        self._radius_k = 1.0
+        if radius_at is not None and uv_px is not None:
+            self._radius_k = float(radius_px) / max(float(radius_at(np.asarray(uv_px, float))), 1e-6)
         self.field_polygon_px = np.asarray(field_polygon_px, float).reshape(-1, 2)
         self.image_size_px = (int(image_size_px[0]), int(image_size_px[1]))
         self.distractors_px = (
@@ -811,6 +837,7 @@ class BallTracker:
         *,
         timestamp_s: float | None = None,
         config: BallTrackerConfig | None = None,
+        radius_at: Callable[[np.ndarray], float] | None = None,
     ) -> BallTracker:
         """A tracker starting at the identified ball, with its learned colour."""
         return cls(
@@ -822,6 +849,7 @@ class BallTracker:
             timestamp_s=timestamp_s,
             distractors_px=ident.distractors_px,
             config=config,
+            radius_at=radius_at,
         )
 
     # -- quantities ------------------------------------------------------------------
@@ -896,6 +924,10 @@ class BallTracker:
             assert p is not None
             roi = self._clip_roi(p[0], p[1], c.roi_radius_factor * r + vmax * self._period)
         self._pending_roi = roi
+        if self.radius_at is not None:
+            r_here = float(self.radius_at(np.array([roi[0] + 0.5 * roi[2], roi[1] + 0.5 * roi[3]])))
+            if r_here > 0:  # (not NaN: the ROI's centre is on the table)
+                self.radius_px = self._radius_k * r_here
         return roi
 
     def _make_tiles(self) -> list[tuple[int, int, int, int]]:
@@ -1022,7 +1054,9 @@ class BallTracker:
             self._last_uv = meas.uv_px.copy()
             self._misses = 0
             if not meas.partial and 0.85 < meas.area_ratio < 1.2:
-                self.radius_px += 0.1 * (meas.radius_px - self.radius_px)
+                gain = 0.1 * (meas.radius_px - self.radius_px)
+                self._radius_k *= 1.0 + gain / self.radius_px
+                self.radius_px += gain
             self.state = BallState.FOUND if was_lost else BallState.TRACKING
             return BallObservation(
                 self.state,
