@@ -174,7 +174,9 @@ def _report(args: argparse.Namespace, result: dict) -> None:
 def _run_real(args: argparse.Namespace) -> int:
     """Calibrate from a recording or from a real camera and motor drivers (no truth to compare)."""
     from foosworld.calibration.pipeline import CalibrationSettings, calibrate
+    from foosworld.cli.play import _shut_down
     from foosworld.experiments.sim_calibration import _json_safe
+    from foosworld.hardware import RecordingError
     from foosworld.interfaces import WallClock
 
     colour = None if args.team_color == "auto" else args.team_color
@@ -197,7 +199,7 @@ def _run_real(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"--recording {args.recording}: no such folder")
         rep = Replay(args.recording)
         frames, rods, clock = rep.frames, rep.rods, rep.clock
-        recorder = None
+        recorder = safe = watchdog = None
     else:
         from foosworld.hardware import Recorder, SafeRods, open_camera, open_rods
 
@@ -206,9 +208,13 @@ def _run_real(args: argparse.Namespace) -> int:
                 "--camera needs --rods serial:PORT to move the rods (calibration drives them "
                 "wall to wall); see docs/hardware.md"
             )
+        from foosworld.cli.play import QUIET_STOP_S
+
         clock = WallClock()
         frames = open_camera(args.camera, clock=clock)
-        rods = SafeRods(open_rods(args.rods, clock=clock), clock)
+        rods = safe = SafeRods(open_rods(args.rods, clock=clock), clock)
+        # the rods stop whenever the host goes quiet (a camera hanging mid-sweep)
+        watchdog = safe.watchdog(QUIET_STOP_S, kick_on_calls=True)
         recorder = None
         if args.record is not None:
             recorder = Recorder(args.record, frames, rods, clock)
@@ -217,11 +223,11 @@ def _run_real(args: argparse.Namespace) -> int:
     try:
         result = calibrate(frames, rods, clock, settings, progress=progress)
     finally:
-        if recorder is not None:
-            recorder.close()
-        stop = getattr(rods, "stop", None)
-        if stop is not None and args.recording is None:
-            stop()
+        # motors first, whatever else fails; a recording's error must not hide the one
+        # that ended the calibration
+        failed = None if args.recording is not None else _shut_down(watchdog, rods, safe, recorder, None)
+    if failed:
+        raise RecordingError(failed)
     out = _json_safe(
         {
             "source": str(args.recording or args.camera),

@@ -118,14 +118,7 @@ def play_game(cfg: GameSettings, progress: Progress | None = None) -> dict[str, 
     for k, shot in enumerate(shots):
         if k == len(shots) // 2:
             bump_s = _bump(s, cfg, rng, run, say)
-        scenarios.lift_opponents(s.sim)
-        s.sim.place_ball(shot.start_xy_dw, shot.velocity_m_s(s.sim))
-        s.loop.tracker.lose()
-        t_shot = s.sim.time_s
-        outcome = None
-        while outcome is None:
-            run(0.02)
-            outcome = scenarios.shot_outcome(s.sim, t_shot)
+        outcome = scenarios.shoot(s.sim, shot, run, lose=s.loop.tracker.lose)
         outcomes.append({"speed_m_s": shot.speed_m_s, "outcome": outcome})
         say(f"  shot {k + 1}/{len(shots)} at {shot.speed_m_s:.1f} m/s: {outcome}")
     if video:

@@ -7,6 +7,7 @@ for judging what the player did; the player itself never sees any of this.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,6 +107,40 @@ def shot_outcome(sim: SimTable, shot_started_s: float, timeout_s: float = 2.5) -
     if t > timeout_s:
         return "blocked"
     return None
+
+
+def shoot(
+    sim: SimTable,
+    shot: Shot,
+    run: Callable[[float], None],
+    *,
+    aim_s: float = 0.4,
+    lose: Callable[[], None] | None = None,
+    step_s: float = 0.02,
+) -> str:
+    """Take one shot and play it out with ``run(dt)`` (the player's loop); 'goal' or 'blocked'.
+
+    As in a game, the ball first rests at the shooter's feet for ``aim_s`` (the player sees
+    it and lines up), then is struck. With ``aim_s = 0`` it appears already moving, and
+    ``lose`` (e.g. the tracker's) makes the player find it cold: a harder test than a game.
+    """
+    lift_opponents(sim)
+    if aim_s > 0:
+        sim.place_ball(shot.start_xy_dw)
+        if lose is not None:
+            lose()
+        run(aim_s)
+        x, y, _ = sim.ball_xyz_dw()
+        sim.place_ball((float(x), float(y)), shot.velocity_m_s(sim))
+    else:
+        sim.place_ball(shot.start_xy_dw, shot.velocity_m_s(sim))
+        if lose is not None:
+            lose()
+    t0, out = sim.time_s, None
+    while out is None:
+        run(step_s)
+        out = shot_outcome(sim, t0)
+    return out
 
 
 def bumped(
