@@ -98,6 +98,23 @@ def test_same_seed_same_estimate():
     assert a["estimate"] == b["estimate"]
 
 
+def test_centre_spot_is_measured_where_and_as_big_as_it_is():
+    # the first ball identification rules the spot out by what calibration saw of it:
+    # the spot's size is the table's own (this one's is 0.018 d_w, not a typical 0.012)
+    sim = _sim(seed=2)
+    result = calibrate(sim.frames, sim.rods, sim.clock)
+    assert result.centre_spot_px is not None
+    r = sim.profile.ratios
+    centre = np.array([0.5 * r.d_l, 0.5, r.d_h])
+    a = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+    ring = centre + 0.018 * np.column_stack([np.cos(a), np.sin(a), np.zeros(24)])
+    uv_true = sim.camera.project(centre[None])[0]
+    r_true = float(np.mean(np.linalg.norm(sim.camera.project(ring) - uv_true, axis=1)))
+    u, v, r_px = result.centre_spot_px
+    assert np.hypot(u - uv_true[0], v - uv_true[1]) < 1.5
+    assert abs(r_px / r_true - 1.0) < 0.2
+
+
 # -- failure paths: a clear error that says what was seen ----------------------------
 
 

@@ -29,6 +29,7 @@ class SpotDepth:
     blob_depth_dw: float | None
     residual_px: float
     reason: str
+    radius_px: float = float("nan")  # of the blob seen (a disc of its area)
 
 
 def _spot_px(world: WorldModel, e: np.ndarray) -> np.ndarray:
@@ -65,7 +66,7 @@ def find_centre_spot(image: np.ndarray, world: WorldModel, span_of_d_r: float = 
     bright = (gray > field + 0.25 * (255 - field)).astype(np.uint8)
     max_area = (0.06 * px_per_dw) ** 2 * np.pi  # a spot is smaller than 6 cm on a 1 m table
     min_area = max(3.0, (0.004 * px_per_dw) ** 2 * np.pi)
-    best, best_d = None, np.inf
+    best, best_d, best_r = None, np.inf, float("nan")
     # The spot usually sits on the centre line: open the mask with growing discs until the
     # line (thinner than the spot) is gone and the spot stands alone.
     for k in range(1, max(3, int(0.05 * px_per_dw)) + 1, 2):
@@ -87,7 +88,7 @@ def find_centre_spot(image: np.ndarray, world: WorldModel, span_of_d_r: float = 
             uv = cents[i] + (x0, y0)
             d = np.min(np.linalg.norm(seg - uv, axis=1))
             if d < best_d:
-                best, best_d = uv, d
+                best, best_d, best_r = uv, d, float(np.sqrt(area / np.pi))
         if best is not None and best_d <= max(3.0, 0.5 * pad):
             break
     # refine the depth: nearest point of the segment, then a parabola through neighbours
@@ -100,9 +101,9 @@ def find_centre_spot(image: np.ndarray, world: WorldModel, span_of_d_r: float = 
         z = float(depths[k] + shift * (depths[1] - depths[0]))
     else:
         return SpotDepth(
-            best, None, float(np.sqrt(d2[k])), "the centre spot implies an implausible blob depth"
+            best, None, float(np.sqrt(d2[k])), "the centre spot implies an implausible blob depth", best_r
         )
-    return SpotDepth(best, z, float(np.sqrt(d2[k])), "")
+    return SpotDepth(best, z, float(np.sqrt(d2[k])), "", best_r)
 
 
 def with_blob_depth(world: WorldModel, z_dw: float) -> WorldModel:

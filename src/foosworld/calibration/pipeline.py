@@ -88,6 +88,7 @@ class CalibrationResult:
     total_s: float
     notes: tuple[str, ...] = ()
     static_mask: np.ndarray | None = None  # (H, W) team-coloured scenery that never moved
+    centre_spot_px: tuple[float, float, float] | None = None  # (u, v, radius) as seen, if found
 
     @property
     def focal_observable(self) -> bool:
@@ -382,6 +383,9 @@ def calibrate(
         time.perf_counter() - t_start,
         tuple(notes),
         static,
+        None
+        if spot.uv_px is None or not np.isfinite(spot.radius_px)
+        else (float(spot.uv_px[0]), float(spot.uv_px[1]), spot.radius_px),
     )
 
 

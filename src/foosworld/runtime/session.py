@@ -23,6 +23,7 @@ from foosworld.vision.ball import (
     BallIdentification,
     BallTracker,
     BallTrackerConfig,
+    CircularMarking,
     centre_markings_px,
     identify_ball,
 )
@@ -91,7 +92,7 @@ def find_ball(image: np.ndarray, calib: CalibrationResult) -> tuple[BallIdentifi
         _without_rods(image, world, expected_r_px),
         world.field_corners_px(margin_dw=0.02),
         lambda uv: ball_radius_px(world, uv),  # perspective: bigger near the camera
-        markings=centre_markings_px(world.camera, world.ratios),
+        markings=_markings(calib),
         exclude_colours=[calib.team_colour],
         radius_range=(0.5, 1.8),
     )
@@ -103,6 +104,16 @@ def find_ball(image: np.ndarray, calib: CalibrationResult) -> tuple[BallIdentifi
         )
         world = replace(world, ball_radius_dw=r_dw)
     return ident, world
+
+
+def _markings(calib: CalibrationResult) -> list[CircularMarking]:
+    """The centre spot as the calibration saw it (its size is the table's own), and as the
+    model predicts it at a typical size: a ball-sized white disc that is not the ball."""
+    out = centre_markings_px(calib.world.camera, calib.world.ratios)
+    if calib.centre_spot_px is not None:
+        u, v, r = calib.centre_spot_px
+        out.append(CircularMarking((u, v), r, "centre spot"))
+    return out
 
 
 def foosmen_detector(colour: ColourModel, calib: CalibrationResult) -> FoosmenDetector:
