@@ -32,6 +32,24 @@ def test_static_ball_alignment_pose_2():
         assert np.hypot(*np.subtract(p["ball_xy_est_dw"], p["ball_xy_true_dw"])) < 0.02
 
 
+def test_static_ball_alignment_pose_4():
+    # 35° oblique: the ball images about twice as big near our goal as at the far end
+    r = static_ball_alignment("eutaft", pose=4, seed=0)
+    assert r["mean_cm"] <= 0.3, r
+    assert r["max_cm"] <= 1.0, r
+
+
+def test_ball_on_the_centre_spot_is_found():
+    # a kick-off: the ball covers the spot calibration measured, so the spot is no reason
+    # to drop it (table A's ball is about the spot's size in the image)
+    s = new_session("a", pose=2, seed=0)
+    true_px = np.asarray(s.sim.truth()["ball_px"])
+    r = s.sim.profile.ratios
+    assert np.hypot(*(s.sim.ball_xyz_dw()[:2] - [0.5 * r.d_l, 0.5])) < 0.5 * s.sim.profile.ball_radius_dw
+    assert np.hypot(*(s.loop.tracker.uv_px - true_px)) < 2.0
+    s.sim.close()
+
+
 class _Flaky:
     """A camera that fails every third ROI grab."""
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from foosworld.calibration.distortion import DistortionEstimate, estimate_distortion
 from foosworld.calibration.encoders import EncoderCalibration, SweepSettings, calibrate_encoders
-from foosworld.calibration.field import find_centre_spot, with_blob_depth
+from foosworld.calibration.field import SpotDepth, find_centre_spot, with_blob_depth
 from foosworld.calibration.focal import FocalEstimate, estimate_focal
 from foosworld.calibration.pose import PoseEstimate, intrinsic_matrix, solve_pose
 from foosworld.calibration.refine import MenObservations, RefineResult, RefineSettings, refine
@@ -89,6 +89,7 @@ class CalibrationResult:
     notes: tuple[str, ...] = ()
     static_mask: np.ndarray | None = None  # (H, W) team-coloured scenery that never moved
     centre_spot_px: tuple[float, float, float] | None = None  # (u, v, radius) as seen, if found
+    centre_spot_patch: np.ndarray | None = None  # the image around it (BGR), at the same time
 
     @property
     def focal_observable(self) -> bool:
@@ -383,10 +384,25 @@ def calibrate(
         time.perf_counter() - t_start,
         tuple(notes),
         static,
-        None
-        if spot.uv_px is None or not np.isfinite(spot.radius_px)
-        else (float(spot.uv_px[0]), float(spot.uv_px[1]), spot.radius_px),
+        *_spot_and_patch(spot, raw.get(0.5, raw[0.0])),
     )
+
+
+def _spot_and_patch(
+    spot: SpotDepth, image: np.ndarray
+) -> tuple[tuple[float, float, float] | None, np.ndarray | None]:
+    """The centre spot seen (u, v, radius px) and the image around it, or (None, None)."""
+    if spot.uv_px is None or not np.isfinite(spot.radius_px):
+        return None, None
+    u, v = float(spot.uv_px[0]), float(spot.uv_px[1])
+    return (u, v, spot.radius_px), spot_patch(image, u, v, spot.radius_px)
+
+
+def spot_patch(image: np.ndarray, u: float, v: float, radius_px: float) -> np.ndarray:
+    """The square of the image around a spot, 2.5 radii each side (clipped to the image)."""
+    h = int(np.ceil(2.5 * radius_px)) + 2
+    x, y = int(round(u)), int(round(v))
+    return image[max(y - h, 0) : y + h + 1, max(x - h, 0) : x + h + 1].copy()
 
 
 def _static_colour_mask(colour: ColourModel, sweep: Sequence[np.ndarray], frac: float = 0.9) -> np.ndarray:

@@ -13,7 +13,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from foosworld.calibration.pipeline import CalibrationResult
+from foosworld.calibration.pipeline import CalibrationResult, spot_patch
 from foosworld.interfaces import Clock, Frame, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
 from foosworld.runtime.play import PlayLoop, PlaySettings
@@ -32,6 +32,8 @@ from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import identify_foosmen
 from foosworld.vision.tracking import FoosmenTracker
 from foosworld.world import WorldModel
+
+SPOT_UNCHANGED_GREY = 12.0  # mean difference (0-255) below which the centre spot is as it was
 
 
 def px_per_dw(world: WorldModel, xy_dw: np.ndarray) -> float:
@@ -92,7 +94,7 @@ def find_ball(image: np.ndarray, calib: CalibrationResult) -> tuple[BallIdentifi
         _without_rods(image, world, expected_r_px),
         world.field_corners_px(margin_dw=0.02),
         lambda uv: ball_radius_px(world, uv),  # perspective: bigger near the camera
-        markings=_markings(calib),
+        markings=_markings(calib, image),
         exclude_colours=[calib.team_colour],
         radius_range=(0.5, 1.8),
     )
@@ -106,13 +108,21 @@ def find_ball(image: np.ndarray, calib: CalibrationResult) -> tuple[BallIdentifi
     return ident, world
 
 
-def _markings(calib: CalibrationResult) -> list[CircularMarking]:
-    """The centre spot as the calibration saw it (its size is the table's own), and as the
-    model predicts it at a typical size: a ball-sized white disc that is not the ball."""
+def _markings(calib: CalibrationResult, image: np.ndarray) -> list[CircularMarking]:
+    """Round field markings a ball-sized candidate must not be taken for.
+
+    The centre spot as the model predicts it at a typical size, and as the calibration
+    saw it (its size is this table's own) — unless something now covers it: a ball put
+    on the centre spot (a kick-off) hides it, and is then the one round thing there.
+    """
     out = centre_markings_px(calib.world.camera, calib.world.ratios)
-    if calib.centre_spot_px is not None:
+    if calib.centre_spot_px is not None and calib.centre_spot_patch is not None:
         u, v, r = calib.centre_spot_px
-        out.append(CircularMarking((u, v), r, "centre spot"))
+        now = spot_patch(image, u, v, r)
+        if now.shape == calib.centre_spot_patch.shape:
+            diff = cv2.absdiff(now, calib.centre_spot_patch).max(axis=2)
+            if float(np.mean(diff)) < SPOT_UNCHANGED_GREY:
+                out.append(CircularMarking((u, v), r, "centre spot"))
     return out
 
 
