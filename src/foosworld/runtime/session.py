@@ -33,7 +33,9 @@ from foosworld.vision.foosmen import identify_foosmen
 from foosworld.vision.tracking import FoosmenTracker
 from foosworld.world import WorldModel
 
-SPOT_UNCHANGED_GREY = 12.0  # mean difference (0-255) below which the centre spot is as it was
+# The centre spot is as calibration saw it unless this fraction of the pixels around it
+# changed by more than this many grey levels (sensor noise is a few levels).
+SPOT_CHANGED_GREY, SPOT_CHANGED_FRACTION = 40, 0.04
 
 
 def px_per_dw(world: WorldModel, xy_dw: np.ndarray) -> float:
@@ -120,8 +122,8 @@ def _markings(calib: CalibrationResult, image: np.ndarray) -> list[CircularMarki
         u, v, r = calib.centre_spot_px
         now = spot_patch(image, u, v, r)
         if now.shape == calib.centre_spot_patch.shape:
-            diff = cv2.absdiff(now, calib.centre_spot_patch).max(axis=2)
-            if float(np.mean(diff)) < SPOT_UNCHANGED_GREY:
+            changed = cv2.absdiff(now, calib.centre_spot_patch).max(axis=2) > SPOT_CHANGED_GREY
+            if float(np.mean(changed)) < SPOT_CHANGED_FRACTION:
                 out.append(CircularMarking((u, v), r, "centre spot"))
     return out
 
