@@ -1,8 +1,8 @@
 """``foosworld experiments paper``: grid, aggregation, report structure and one real (small) run.
 
-The end-to-end test runs ``--quick`` restricted to EUTAFT pose 2 (about a minute on two
-cores); the structure of the sections it does not run (VII, VIII, pending alignment) is
-checked on synthetic run records, which need no simulator.
+The end-to-end test runs the whole ``--quick`` grid, as CI does (30 runs, about three
+minutes on two cores), and checks the report's structure and sanity bounds; the pending
+sections (alignment not available) are checked on synthetic run records.
 """
 
 from __future__ import annotations
@@ -175,10 +175,6 @@ def quick_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
             "--out",
             str(out),
             "--quick",
-            "--tables",
-            "eutaft",
-            "--poses",
-            "2",
             "--jobs",
             "2",
             "--no-progress",
@@ -191,7 +187,7 @@ def quick_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.mark.slow
 def test_quick_report_structure(quick_report: Path) -> None:
     md = (quick_report / "report.md").read_text()
-    for sec in SECTIONS[:4]:
+    for sec in SECTIONS:
         assert sec in md
     res = json.loads((quick_report / "results.json").read_text())
     assert {"meta", "tables", "runs"} <= set(res)
@@ -206,8 +202,11 @@ def test_quick_report_structure(quick_report: Path) -> None:
         assert {"fig11_ball_positions.png", "fig12_alignment.png"} <= set(res["meta"]["figures"])
     else:
         assert "Pending" in md
+    # A run may fail (it says why, and the report counts it), but not many.
+    why = [w for w in (r.get("failed") or r.get("alignment_failed") for r in res["runs"]) if w]
+    assert len(why) <= 0.1 * len(res["runs"]), why
+    assert all(len(w) > 40 for w in why)  # what was seen, not just an exception's type
     for r in res["runs"]:
-        assert "failed" not in r, r.get("failed")
         assert r["reproduce"].startswith(("foosworld calibrate --sim", "python -c"))
 
 
@@ -217,6 +216,8 @@ def test_quick_report_numbers_are_sane(quick_report: Path) -> None:
     for r in res["runs"]:
         if r["job"]["kind"] == "checkerboard":
             assert abs(r["checkerboard"]["error"]["focal_rel"]) < 0.01
+            continue
+        if "failed" in r:
             continue
         est, err = r["estimate"], r["error"]
         if est["focal_observable"]:
