@@ -234,7 +234,6 @@ class Watchdog:
             late = not self.tripped and now - self._last_kick > self.timeout_s
             if late:
                 self.tripped = True
-                self.n_trips += 1
         if late and self.kick_on_calls:  # expected while the host computes: not alarming
             log.info("rods idle for %.1f s: stopped (the next command moves them again)", self.timeout_s)
         elif late:
@@ -244,7 +243,11 @@ class Watchdog:
                 1000 * self.timeout_s,
             )
         if late:
-            self._rods._stop_inner()
+            try:
+                self._rods._stop_inner()
+            finally:  # counted once the stop went out (what a caller waiting on it expects)
+                with self._lock:
+                    self.n_trips += 1
         return self.tripped
 
     def _run(self) -> None:
