@@ -34,7 +34,7 @@ from foosworld.calibration.sightings import centred_keeper, fit_sightings
 from foosworld.camera import Camera, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Clock, Frame, FrameSource, Rods
-from foosworld.topology import DEFAULT_LAYOUT, ROLE_KEYS, Layout, TableLayoutError, TopologyRatios
+from foosworld.topology import DEFAULT_LAYOUT, Layout, TableLayoutError, TopologyRatios
 from foosworld.vision.blobs import clean_mask, detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen, y_directions_from_sweep
@@ -257,19 +257,11 @@ def calibrate(
         i_L, i_R = cfg.alphas.index(0.0), cfg.alphas.index(1.0)
         uv_L = np.where(hidden[i_L][:, None], fit.uv_L_px, uv_und[i_L])
         uv_R = np.where(hidden[i_R][:, None], fit.uv_R_px, uv_und[i_R])
-        # The detection noise is measured, not assumed: the homography residual of the
-        # sightings bounds it from below by what the images actually show.
-        noise_px = cfg.noise_px
         focal = estimate_focal(
-            uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px, known_focal_px=cfg.focal_px
+            uv_L, uv_R, tuple(pp), layout=layout, noise_px=cfg.noise_px, known_focal_px=cfg.focal_px
         )
-        if cfg.focal_px is not None:
-            f_px, focal_used = float(cfg.focal_px), "known"
-        elif focal.focal_observable:
-            f_px, focal_used = float(focal.f_px), "estimated"
-        else:
-            f_px = _nominal_focal(focal, W, H)
-            focal_used = "unobservable (nominal guess)"
+        f_px, focal_used = focal_to_use(focal, cfg.focal_px, W, H)
+        if focal_used.startswith("unobservable"):
             notes.append(
                 f"focal length not observable ({focal.reason}); using {f_px:.0f} px for the pose only. "
                 "Give --focal-px, or tilt the camera so the table shows perspective in both directions."
@@ -278,12 +270,7 @@ def calibrate(
         if not np.isfinite(d_l):
             raise CalibrationError("could not estimate the table length d_l/d_w from the L/R images")
         K = intrinsic_matrix(f_px, pp)
-        values = {"d_l": d_l}
-        for rod in layout.controlled:
-            key = ROLE_KEYS[rod.role]
-            values[f"s_{key}"] = fit.strokes[rod.role]
-            values[f"delta_{key}"] = fit.spacings[rod.role]
-        ratios = TopologyRatios(**values)
+        ratios = fit.ratios(d_l, layout)
 
         # 6. extrinsics by SQPnP over every observation --------------------------------
         say("extrinsics by SQPnP on every observation")
@@ -522,7 +509,7 @@ def _touching_scenery(
         for j, uv in enumerate(uv_px[i]):
             if not np.all(np.isfinite(uv)):
                 continue
-            k = _component_at(lab, uv, gap_px)
+            k = _component_at(lab, uv, 4 * gap_px)
             if k == 0:
                 continue
             x0, y0, w, h = stats[k, :4]
@@ -538,14 +525,14 @@ def _component_at(labels: np.ndarray, uv: np.ndarray, radius_px: int) -> int:
     """
     u, v = int(round(uv[0])), int(round(uv[1]))
     H, W = labels.shape
-    r = radius_px * 4
+    r = int(radius_px)
     y0, x0 = max(v - r, 0), max(u - r, 0)
     win = labels[y0 : min(v + r + 1, H), x0 : min(u + r + 1, W)]
     ys, xs = np.nonzero(win)
     if len(xs) == 0:
         return 0
-    d2 = (xs + x0 - u) ** 2 + (ys + y0 - v) ** 2
-    return int(win[ys[np.argmin(d2)], xs[np.argmin(d2)]])
+    i = int(np.argmin((xs + x0 - u) ** 2 + (ys + y0 - v) ** 2))
+    return int(win[ys[i], xs[i]])
 
 
 def _keeper_row(layout: Layout) -> int | None:
@@ -587,6 +574,20 @@ def _identify(
         return identify_foosmen(blobs.uv_px, undistort=undistort, layout=layout), blobs.area_px
     except TableLayoutError as exc:
         raise TableLayoutError(f"{what}: {exc}") from exc
+
+
+def focal_to_use(focal: FocalEstimate, known_focal_px: float | None, W: int, H: int) -> tuple[float, str]:
+    """The focal length to build the camera with, and where it came from.
+
+    A given focal length wins; else the estimate where it is observable (eq. 7–9); else a
+    nominal guess (:func:`_nominal_focal`), said so: ``"known"``, ``"estimated"`` or
+    ``"unobservable (nominal guess)"``.
+    """
+    if known_focal_px is not None:
+        return float(known_focal_px), "known"
+    if focal.focal_observable:
+        return float(focal.f_px), "estimated"
+    return _nominal_focal(focal, W, H), "unobservable (nominal guess)"
 
 
 def _nominal_focal(focal: FocalEstimate, W: int, H: int) -> float:

@@ -36,15 +36,24 @@ def cross_ratio_from_stroke(stroke: float, spacing: float, k: int = 1) -> float:
     return stroke**2 / ((stroke - k * spacing) * (stroke + k * spacing))
 
 
-def stroke_spacing_from_cross_ratio(cr: float, n_men: int, k: int = 1) -> tuple[float, float]:
-    """``(s_i/d_w, δ_i/d_w)`` from a rod's L/R cross-ratio (eq. 13, 14; generalised to men j, j+k).
+def spacing_over_stroke(cr: float, k: int = 1) -> float:
+    """``δ/s`` from the cross-ratio of men j, j+k in L and R (eq. 11 solved, as in eq. 13).
 
     ``kδ/s = sqrt((Cr − 1)/Cr)``; evaluated as ``sqrt(1 − 1/Cr)``, which stays finite when
-    ``s = kδ`` (Cr → ∞). With eq. 12, ``s = (1 + (n − 1) δ/s)⁻¹`` and ``δ = (s/δ + n − 1)⁻¹``.
+    ``s = kδ`` (Cr → ∞). ``s`` may be any move of the rod between the two images.
     """
-    rho = math.sqrt(max(1.0 - 1.0 / cr, 0.0)) / k
+    return math.sqrt(max(1.0 - 1.0 / cr, 0.0)) / k
+
+
+def stroke_spacing_from_rho(rho: float, n_men: int) -> tuple[float, float]:
+    """``(s_i/d_w, δ_i/d_w)`` from ``ρ = δ/s`` by eq. 12: ``s = (1 + (n − 1) ρ)⁻¹``, ``δ = ρ s``."""
     s = 1.0 / (1.0 + (n_men - 1) * rho)
     return s, rho * s
+
+
+def stroke_spacing_from_cross_ratio(cr: float, n_men: int, k: int = 1) -> tuple[float, float]:
+    """``(s_i/d_w, δ_i/d_w)`` from a rod's L/R cross-ratio (eq. 13, 14; generalised to men j, j+k)."""
+    return stroke_spacing_from_rho(spacing_over_stroke(cr, k), n_men)
 
 
 def _check_shapes(uv_L_px: np.ndarray, uv_R_px: np.ndarray, layout: Layout) -> tuple[np.ndarray, np.ndarray]:
@@ -101,15 +110,15 @@ def rod_ratios_from_cross_ratios(
             for b in range(a + 1, rod.n_men):
                 cr = signed_cross_ratio(tL[a], tL[b], tR[a], tR[b])
                 k = b - a
-                rhos.append(math.sqrt(max(1.0 - 1.0 / cr, 0.0)) / k)
+                rhos.append(spacing_over_stroke(cr, k))
                 ks.append(k)
                 if k == 1:
                     crs.append(cr)
         rho_arr, k_arr = np.array(rhos), np.array(ks)
         rho = float(np.sum(k_arr**2 * rho_arr) / np.sum(k_arr**2))
-        s = 1.0 / (1.0 + (rod.n_men - 1) * rho)
+        s, spacing = stroke_spacing_from_rho(rho, rod.n_men)
         out[rod.role] = RodRatioEstimate(
-            rod.role, rod.n_men, s, rho * s, rho_arr, k_arr, np.array(crs), collinearity_rms(pts)
+            rod.role, rod.n_men, s, spacing, rho_arr, k_arr, np.array(crs), collinearity_rms(pts)
         )
     return out
 

@@ -25,9 +25,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from foosworld.calibration.ratios import spacing_over_stroke, stroke_spacing_from_rho
 from foosworld.errors import CalibrationError
 from foosworld.geometry import line_fit, signed_cross_ratio
-from foosworld.topology import DEFAULT_LAYOUT, Layout, controlled_slices, men_y
+from foosworld.topology import DEFAULT_LAYOUT, ROLE_KEYS, Layout, TopologyRatios, controlled_slices, men_y
 
 MIN_ALPHA_SPAN = 0.5  # cross-ratios over a shorter move are too noisy to trust
 
@@ -51,6 +52,14 @@ class SightingsFit:
     spans: dict[str, float]
     rms_px: float
     n_used: int
+
+    def ratios(self, d_l: float, layout: Layout = DEFAULT_LAYOUT) -> TopologyRatios:
+        """The fitted strokes and spacings, with the table length, as :class:`TopologyRatios`."""
+        values = {"d_l": float(d_l)}
+        for rod in layout.controlled:
+            key = ROLE_KEYS[rod.role]
+            values[f"s_{key}"], values[f"delta_{key}"] = self.strokes[rod.role], self.spacings[rod.role]
+        return TopologyRatios(**values)
 
 
 def fit_sightings(
@@ -98,8 +107,7 @@ def fit_sightings(
                 "very low view); clear the table or raise the camera"
             )
         rho = float(np.average(rhos, weights=weights))
-        s = 1.0 / (1.0 + (rod.n_men - 1) * rho)
-        strokes[rod.role], spacings[rod.role] = s, rho * s
+        strokes[rod.role], spacings[rod.role] = stroke_spacing_from_rho(rho, rod.n_men)
         spans[rod.role] = span
 
     # 2. the rod-plane homography from every visible multi-man sighting --------------
@@ -177,8 +185,8 @@ def _cross_ratio_rhos(
                 cr = signed_cross_ratio(t[lo, i], t[lo, j], t[hi, i], t[hi, j])
                 if not np.isfinite(cr) or cr == 0.0:
                     continue
-                k = j - i
-                rhos.append(span * np.sqrt(max(1.0 - 1.0 / cr, 0.0)) / k)
+                k = int(j - i)
+                rhos.append(span * spacing_over_stroke(cr, k))
                 weights.append((k * span) ** 2)
                 widest = max(widest, span)
     return rhos, weights, widest

@@ -33,7 +33,7 @@ import numpy as np
 from foosworld.calibration.distortion import estimate_distortion
 from foosworld.calibration.field import find_centre_spot, with_blob_depth
 from foosworld.calibration.focal import FocalEstimate, estimate_focal
-from foosworld.calibration.pipeline import _ball_radius_guess, _blank, _nominal_focal
+from foosworld.calibration.pipeline import _ball_radius_guess, _blank, focal_to_use
 from foosworld.calibration.pose import intrinsic_matrix, solve_pose
 from foosworld.calibration.sightings import centred_keeper, fit_sightings
 from foosworld.camera import Camera, undistort_px
@@ -48,7 +48,6 @@ from foosworld.topology import (
     ROLE_KEYS,
     Layout,
     TableLayoutError,
-    TopologyRatios,
     controlled_slices,
 )
 from foosworld.vision.ball import (
@@ -299,12 +298,8 @@ def _world_from_walls(
     focal = estimate_focal(
         uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px, known_focal_px=cfg.focal_px
     )
-    if cfg.focal_px is not None:
-        f_px, used = float(cfg.focal_px), "known"
-    elif focal.focal_observable:
-        f_px, used = float(focal.f_px), "estimated"
-    else:
-        f_px, used = _nominal_focal(focal, W, H), "unobservable (nominal guess)"
+    f_px, used = focal_to_use(focal, cfg.focal_px, W, H)
+    if used.startswith("unobservable"):
         if not focal.d_l_observable and np.isfinite(focal.f_px):
             # eq. 16 with the best (if uncertain) f beats the image aspect of a tilted view
             focal = replace(
@@ -327,11 +322,7 @@ def _world_from_walls(
             f"d_l/d_w = {focal.d_l:.3f} depends on the focal length that could not be estimated (eq. 16): "
             "ball X may be scaled by its error"
         )
-    values = {"d_l": float(focal.d_l)}
-    for rod in layout.controlled:
-        key = ROLE_KEYS[rod.role]
-        values[f"s_{key}"], values[f"delta_{key}"] = fit.strokes[rod.role], fit.spacings[rod.role]
-    ratios = TopologyRatios(**values)
+    ratios = fit.ratios(focal.d_l, layout)
     K = intrinsic_matrix(f_px, pp)
     cam0 = Camera(f_px, (float(pp[0]), float(pp[1])), lam, image_size_px=(W, H))
     r_guess = _ball_radius_guess({0.5: ident}, ratios, cam0, teams.controlled.colour, image)
