@@ -34,7 +34,7 @@ def _within_bounds(r: dict, focal: bool = True, d_l_rel: float = D_L_REL) -> Non
         assert abs(e["focal_rel"]) < FOCAL_REL, e
 
 
-@pytest.mark.parametrize("table, pose, seed", [("eutaft", 2, 0), ("c", 4, 1), ("a", 2, 2)])
+@pytest.mark.parametrize("table, pose, seed", [("eutaft", 2, 0), ("c", 4, 1), ("a", 2, 2), ("eutaft", 4, 1)])
 def test_oblique_poses_recover_everything(table, pose, seed):
     r = run(table, pose=pose, seed=seed)
     _within_bounds(r)

@@ -1,0 +1,66 @@
+"""Topology from many rod positions (calibration/sightings.py), on exact synthetic views.
+
+The controlled foosmen lie on the rod plane; any camera maps that plane to the
+(undistorted) image by a homography, so a homography stands in for the camera here.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from foosworld.calibration.sightings import fit_sightings
+from foosworld.errors import CalibrationError
+from foosworld.topology import DEFAULT_LAYOUT, TopologyRatios, controlled_slices, men_y
+
+ALPHAS = np.array([0.0, 1.0, 0.15, 0.35, 0.5, 0.65, 0.85])
+TRUE = TopologyRatios(
+    s_k=0.277, s_d=0.648, s_m=0.247, s_a=0.416, delta_k=0.3615, delta_d=0.352, delta_m=0.18825,
+    delta_a=0.292, d_l=1.64,
+)  # fmt: skip
+# an oblique view: rod index and Y (d_w) → pixels, with strong perspective
+H = np.array([[0.0, 620.0, 230.0], [140.0, 30.0, 260.0], [0.05, 0.12, 1.0]])
+
+
+def _views() -> np.ndarray:
+    out = []
+    for a in ALPHAS:
+        pts = []
+        for rod in DEFAULT_LAYOUT.controlled:
+            ys = men_y(a, TRUE.stroke(rod.role), TRUE.spacing(rod.role), rod.n_men)
+            pts += [(rod.index, y) for y in ys]
+        out.append(cv2.perspectiveTransform(np.asarray(pts, float)[None], H)[0])
+    return np.stack(out)  # (M, 11, 2)
+
+
+def _assert_exact(fit) -> None:
+    for rod in DEFAULT_LAYOUT.controlled:
+        assert fit.strokes[rod.role] == pytest.approx(TRUE.stroke(rod.role), abs=1e-6), rod.role
+        assert fit.spacings[rod.role] == pytest.approx(TRUE.spacing(rod.role), abs=1e-6), rod.role
+
+
+def test_every_sighting_seen_gives_the_exact_ratios():
+    fit = fit_sightings(ALPHAS, _views(), np.zeros((len(ALPHAS), 11), bool))
+    _assert_exact(fit)
+    assert fit.rms_px < 1e-4  # (OpenCV fits the homography in single precision)
+    assert fit.ratios(TRUE.d_l).as_dict() == pytest.approx(TRUE.as_dict(), abs=1e-6)
+
+
+def test_a_rod_never_seen_whole_still_gives_its_ratios():
+    # The midfield's last man is hidden from α = 0.5 on, its first man up to α = 0.35 (a
+    # wall in an oblique view): no position shows all five men, but pairs of the men seen at
+    # both of two positions still give the cross-ratios (eq. 10).
+    hidden = np.zeros((len(ALPHAS), 11), bool)
+    mid = controlled_slices(DEFAULT_LAYOUT)["midfield"]
+    hidden[ALPHAS >= 0.5, mid.stop - 1] = True
+    hidden[ALPHAS <= 0.35, mid.start] = True
+    _assert_exact(fit_sightings(ALPHAS, _views(), hidden))
+
+
+def test_a_rod_hidden_but_for_one_man_says_which_rod():
+    hidden = np.zeros((len(ALPHAS), 11), bool)
+    att = controlled_slices(DEFAULT_LAYOUT)["attack"]
+    hidden[:, att.start + 1 : att.stop] = True  # only one attack man ever seen
+    with pytest.raises(CalibrationError, match="attack rod was never seen with two of its foosmen"):
+        fit_sightings(ALPHAS, _views(), hidden)
