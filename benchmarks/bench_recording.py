@@ -33,9 +33,9 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from foosworld.hardware import NoRods, Recorder  # noqa: E402
-from foosworld.hardware.cameras import crop_frame  # noqa: E402
-from foosworld.interfaces import Frame, WallClock  # noqa: E402
+from foosworld.hardware import NoRods  # noqa: E402
+from foosworld.interfaces import Frame, WallClock, crop_frame  # noqa: E402
+from foosworld.recording import Recorder  # noqa: E402
 
 
 def _canned_image(seed: int) -> np.ndarray:

@@ -51,7 +51,7 @@ def test_bad_input_is_a_clear_error(argv, message, capsys):
 def test_calibrate_from_a_recording_matches_live(tmp_path, capsys):
     pytest.importorskip("mujoco")
     from foosworld.calibration.pipeline import calibrate
-    from foosworld.hardware import Recorder
+    from foosworld.recording import Recorder
     from foosworld.sim.poses import reference_pose
     from foosworld.sim.profiles import load_profile
     from foosworld.sim.table import SimTable

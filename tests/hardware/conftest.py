@@ -1,4 +1,4 @@
-"""Fakes for the hardware tests: a motor driver on a pseudo-terminal and a manual clock."""
+"""Fakes for the hardware tests: a motor driver on a pseudo-terminal (the clock: tests/conftest.py)."""
 
 from __future__ import annotations
 
@@ -7,24 +7,6 @@ import os
 import pytest
 
 from foosworld.hardware.fake_driver import FakeMotorDriver
-
-
-class ManualClock:
-    """Simulated time: moves only when slept on."""
-
-    def __init__(self, t0: float = 0.0) -> None:
-        self.t = t0
-
-    def now(self) -> float:
-        return self.t
-
-    def sleep(self, dt_s: float) -> None:
-        self.t += max(dt_s, 0.0)
-
-
-@pytest.fixture
-def clock() -> ManualClock:
-    return ManualClock()
 
 
 @pytest.fixture

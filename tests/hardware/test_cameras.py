@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from foosworld.hardware.cameras import ImageFolderSource, OpenCVCamera, crop_frame, open_camera
-from foosworld.interfaces import Frame, FrameError, FrameSource
+from foosworld.hardware.cameras import ImageFolderSource, OpenCVCamera, open_camera
+from foosworld.interfaces import Frame, FrameError, FrameSource, crop_frame
 
 
 def _image(i: int, size=(64, 48)) -> np.ndarray:

@@ -176,8 +176,8 @@ def _run_real(args: argparse.Namespace) -> int:
     from foosworld.calibration.pipeline import CalibrationSettings, calibrate
     from foosworld.cli.play import _shut_down
     from foosworld.experiments.sim_calibration import _json_safe
-    from foosworld.hardware import RecordingError
     from foosworld.interfaces import WallClock
+    from foosworld.recording import RecordingError
 
     colour = None if args.team_color == "auto" else args.team_color
     settings = CalibrationSettings(focal_px=args.known_focal_px, team_colour=colour, refine=args.refine)
@@ -193,7 +193,7 @@ def _run_real(args: argparse.Namespace) -> int:
     rods: Rods
     clock: Clock
     if args.recording is not None:
-        from foosworld.hardware import Replay
+        from foosworld.recording import Replay
 
         if not args.recording.is_dir():
             raise FileNotFoundError(f"--recording {args.recording}: no such folder")
@@ -201,7 +201,8 @@ def _run_real(args: argparse.Namespace) -> int:
         frames, rods, clock = rep.frames, rep.rods, rep.clock
         recorder = safe = watchdog = None
     else:
-        from foosworld.hardware import Recorder, SafeRods, open_camera, open_rods
+        from foosworld.hardware import SafeRods, open_camera, open_rods
+        from foosworld.recording import Recorder
 
         if args.rods is None:
             raise ValueError(

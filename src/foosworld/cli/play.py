@@ -235,7 +235,7 @@ def run(args: argparse.Namespace) -> int:
         from foosworld.interfaces import WallClock
 
         if args.calibration is not None:  # before opening anything: it takes a few seconds
-            from foosworld.hardware import Replay
+            from foosworld.recording import Replay
 
             say(f"calibrating offline from the recording {args.calibration}")
             rep = Replay(args.calibration)
@@ -258,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
         seconds = args.seconds if args.seconds is not None else float("inf")
         threaded = True
     if args.record is not None:
-        from foosworld.hardware import Recorder
+        from foosworld.recording import Recorder
 
         try:
             recorder = Recorder(args.record, frames, rods, clock)
@@ -349,7 +349,7 @@ def _shut_down(watchdog, rods, safe, recorder, sim) -> str | None:  # type: igno
     Returns the recording's error, if its writer failed (raising here, in a ``finally``,
     would hide the error that ended the session).
     """
-    from foosworld.hardware import RecordingError
+    from foosworld.recording import RecordingError
 
     error = None
     try:

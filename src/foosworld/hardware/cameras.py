@@ -21,38 +21,11 @@ from typing import Any
 import cv2
 import numpy as np
 
-from foosworld.interfaces import Clock, Frame, FrameError, FrameSource, WallClock
+from foosworld.interfaces import Clock, Frame, FrameError, FrameSource, WallClock, clip_roi_px, crop_frame
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")
 URL_SCHEMES = ("rtsp://", "rtsps://", "rtmp://", "http://", "https://", "udp://", "tcp://", "srt://")
 TIMESTAMP_FILES = ("timestamps.txt", "timestamps.csv")
-
-
-def clip_roi_px(
-    x0: int, y0: int, w: int, h: int, image_size_px: tuple[int, int]
-) -> tuple[int, int, int, int]:
-    """The region (x0, y0, w, h) clipped to a (W, H) image; ValueError if nothing is left."""
-    W, H = image_size_px
-    xa, ya = max(0, int(x0)), max(0, int(y0))
-    xb, yb = min(W, int(x0) + int(w)), min(H, int(y0) + int(h))
-    if xb <= xa or yb <= ya:
-        raise ValueError(f"ROI {(x0, y0, w, h)} lies outside the {W}×{H} image")
-    return xa, ya, xb - xa, yb - ya
-
-
-def crop_frame(frame: Frame, x0: int, y0: int, w: int, h: int) -> Frame:
-    """A region of ``frame`` (full-frame pixel coordinates), clipped to what the frame holds.
-
-    The frame may itself be an ROI: the request is clipped to ``frame.roi_px`` and the result's
-    ``roi_px`` is in full-frame coordinates.
-    """
-    fx, fy, fw, fh = frame.roi_px
-    xa, ya = max(fx, int(x0)), max(fy, int(y0))
-    xb, yb = min(fx + fw, int(x0) + int(w)), min(fy + fh, int(y0) + int(h))
-    if xb <= xa or yb <= ya:
-        raise ValueError(f"ROI {(x0, y0, w, h)} lies outside the frame's region {frame.roi_px}")
-    image = frame.image[ya - fy : yb - fy, xa - fx : xb - fx]
-    return Frame(np.ascontiguousarray(image), frame.timestamp_s, (xa, ya, xb - xa, yb - ya), frame.index)
 
 
 def as_bgr(image: np.ndarray) -> np.ndarray:

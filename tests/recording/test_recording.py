@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from foosworld.hardware.recording import FORMAT_NAME, Recorder, Replay
 from foosworld.hardware.serial_rods import NoRods
 from foosworld.interfaces import Clock, Frame, FrameError, FrameSource, Rods
+from foosworld.recording import FORMAT_NAME, Recorder, Replay
 
 
 class CountingSource:
@@ -209,7 +209,7 @@ def test_a_slow_writer_drops_frames_but_never_events(tmp_path, clock, monkeypatc
     """The writer is held up (a gate, not a clock): frames beyond the queue bound are dropped."""
     import threading
 
-    import foosworld.hardware.recording as recording
+    import foosworld.recording.record as recording
 
     gate = threading.Event()
     real = recording._imwrite
@@ -238,7 +238,7 @@ def test_a_slow_writer_drops_frames_but_never_events(tmp_path, clock, monkeypatc
 
 
 def test_a_writer_error_is_logged_and_raised_on_close(tmp_path, clock, monkeypatch, caplog):
-    import foosworld.hardware.recording as recording
+    import foosworld.recording.record as recording
 
     monkeypatch.setattr(recording, "_imwrite", lambda *a: False)
     rec, _ = _session(tmp_path, clock)
