@@ -1,4 +1,8 @@
-"""Errors a user can act on. The CLI prints their message (which says what to fix) and exits 2."""
+"""Errors a user can act on. The CLI prints their message (which says what to fix) and exits 2.
+
+They live here, outside the device packages, so that naming an error never loads the
+simulator or the hardware drivers (the seam of :mod:`foosworld.interfaces`).
+"""
 
 from __future__ import annotations
 
@@ -14,11 +18,9 @@ class EncoderError(CalibrationError):
     """A rod's encoder never changed or never settled during encoder calibration."""
 
 
-def _device_error() -> type[Exception]:
-    from foosworld.hardware.errors import DeviceError
-
-    return DeviceError
+class DeviceError(RuntimeError):
+    """A motor driver could not be opened, did not answer, answered nonsense or refused a command."""
 
 
-UserError = (TableLayoutError, CalibrationError, FrameError, ValueError, FileNotFoundError, _device_error())
+UserError = (TableLayoutError, CalibrationError, FrameError, ValueError, FileNotFoundError, DeviceError)
 """Exceptions the CLI reports as a one-line error instead of a traceback."""

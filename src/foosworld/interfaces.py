@@ -4,7 +4,7 @@ The simulator (``foosworld.sim``) and real hardware (``foosworld.hardware``) bot
 implement these; calibration, vision, control and the runtime only ever see them.
 
 Rod commands before encoder calibration are in raw encoder counts (the only unit a
-motor driver knows); :class:`foosworld.calibration.encoders.EncoderCalibration` turns
+motor driver knows); :class:`foosworld.world.EncoderCalibration` turns
 α ∈ [0, 1] into counts afterwards (eq. 2).
 """
 

@@ -21,7 +21,6 @@ from functools import cached_property
 
 import numpy as np
 
-from foosworld.calibration.encoders import EncoderCalibration
 from foosworld.camera import Camera
 from foosworld.topology import (
     DEFAULT_LAYOUT,
@@ -34,6 +33,30 @@ from foosworld.topology import (
 
 BLOB_DEPTH_OF_D_R = 0.25
 """Effective depth of a foosman blob centroid below the rod axis, in units of d_r."""
+
+
+@dataclass(frozen=True)
+class EncoderCalibration:
+    """Wall positions in raw counts per role; maps counts ↔ α (eq. 2)."""
+
+    p_left: dict[str, float]
+    p_right: dict[str, float]
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        return tuple(self.p_left)
+
+    def alpha(self, role: str, counts: float) -> float:
+        """eq. 2: ``α = (P − P_L) / (P_R − P_L)``."""
+        return (counts - self.p_left[role]) / (self.p_right[role] - self.p_left[role])
+
+    def alphas(self, counts: dict[str, float]) -> dict[str, float]:
+        return {role: self.alpha(role, c) for role, c in counts.items() if role in self.p_left}
+
+    def counts(self, role: str, alpha: float) -> float:
+        """Inverse of eq. 2, with α clipped to [0, 1] so no command pushes into a wall."""
+        a = min(max(float(alpha), 0.0), 1.0)
+        return self.p_left[role] + a * (self.p_right[role] - self.p_left[role])
 
 
 def default_blob_depth(ratios: TopologyRatios) -> float:

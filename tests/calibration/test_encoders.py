@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from foosworld.calibration.encoders import EncoderCalibration, SweepSettings, calibrate_encoders
+from foosworld.calibration.acquire import SweepSettings, calibrate_encoders
 from foosworld.errors import EncoderError
+from foosworld.world import EncoderCalibration
 
 ROLES = ("keeper", "defence", "midfield", "attack")
 

@@ -45,7 +45,7 @@ def test_perpendicular_camera_says_focal_is_unobservable():
     r = run("b", pose=1, seed=0)
     assert r["estimate"]["focal_observable"] is False
     assert "perpendicular" in r["estimate"]["focal_reason"]
-    assert any("focal length not observable" in n for n in r["notes"])
+    assert any("focal length not estimated" in n for n in r["notes"])
     _within_bounds(r, focal=False)
 
 

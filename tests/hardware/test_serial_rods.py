@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("serial")
 
-from foosworld.calibration.encoders import SweepSettings, calibrate_encoders  # noqa: E402
+from foosworld.calibration.acquire import SweepSettings, calibrate_encoders  # noqa: E402
 from foosworld.hardware.errors import DeviceError  # noqa: E402
 from foosworld.hardware.safety import RodLimits  # noqa: E402
 from foosworld.hardware.serial_rods import NoRods, SerialRods, format_command, open_rods  # noqa: E402

@@ -66,7 +66,8 @@ def find_centre_spot(image: np.ndarray, world: WorldModel, span_of_d_r: float = 
     bright = (gray > field + 0.25 * (255 - field)).astype(np.uint8)
     max_area = (0.06 * px_per_dw) ** 2 * np.pi  # a spot is smaller than 6 cm on a 1 m table
     min_area = max(3.0, (0.004 * px_per_dw) ** 2 * np.pi)
-    best, best_d, best_r = None, np.inf, float("nan")
+    best: np.ndarray | None = None
+    best_d, best_r = np.inf, float("nan")
     # The spot usually sits on the centre line: open the mask with growing discs until the
     # line (thinner than the spot) is gone and the spot stands alone.
     for k in range(1, max(3, int(0.05 * px_per_dw)) + 1, 2):
@@ -91,6 +92,10 @@ def find_centre_spot(image: np.ndarray, world: WorldModel, span_of_d_r: float = 
                 best, best_d, best_r = uv, d, float(np.sqrt(area / np.pi))
         if best is not None and best_d <= max(3.0, 0.5 * pad):
             break
+    if best is None:
+        return SpotDepth(
+            None, None, np.nan, "no bright round blob where the centre spot should be (hidden, or no spot)"
+        )
     # refine the depth: nearest point of the segment, then a parabola through neighbours
     d2 = np.sum((seg - best) ** 2, axis=1)
     k = int(np.argmin(d2))

@@ -1,45 +1,46 @@
 """The initialisation sequence (METHOD §7, part 1): cold start → complete world model.
 
-Only the two interfaces are used — frames from a :class:`FrameSource`, motors and
-encoders through :class:`Rods`, time from a :class:`Clock` — so the same function
-calibrates the simulator, a real table, or a recording. It never reads ground truth.
+``calibrate`` = acquisition + what the frames show + the solver:
 
-1. Encoder calibration (eq. 2); the sweep moves all 11 foosmen at once, and the frames
-   grabbed meanwhile identify them by motion and teach the team colour (METHOD §5).
-2. Rods to α = 0 (the L image), α = 1 (R) and a few positions between; foosmen found
-   by colour and matched to rods by projective invariants in each.
-3. Lens distortion λ from curved straight edges over several frames (eq. 6).
-4. Focal length (eq. 7–9) and d_l/d_w (eq. 15–16) from the L and R rectangles; the
-   result says when f is not observable instead of returning a wrong number.
-5. Topology ratios from cross-ratios (eq. 10–14), the keeper by PnP and back-projection.
-6. Extrinsics by SQPnP on all observations.
+* :func:`foosworld.calibration.acquire.acquire` drives the table through the interfaces
+  (frames from a :class:`FrameSource`, motors and encoders through :class:`Rods`, time
+  from a :class:`Clock`): the encoder sweep (eq. 2), then the rods at α = 0 (L), α = 1 (R)
+  and a few positions between. The same code calibrates the simulator, a real table, or a
+  recording; it never reads ground truth.
+* :func:`observe` (here) turns the frames into observations: the team colour from the
+  sweep's motion (METHOD §5) and the team-coloured scenery that never moved, the edge arcs
+  and λ (eq. 6), the foosmen matched to rods by projective invariants at every position,
+  which sightings are partly hidden, and the foosmen's width.
+* :func:`foosworld.calibration.solve.solve`: ratios (eq. 10–14), f and d_l (eq. 7–9,
+  15–16; f said to be not observable instead of a wrong number), pose (SQPnP), blob depth.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
-from foosworld.calibration.distortion import DistortionEstimate, estimate_distortion
-from foosworld.calibration.encoders import EncoderCalibration, SweepSettings, calibrate_encoders
-from foosworld.calibration.field import SpotDepth, find_centre_spot, with_blob_depth
-from foosworld.calibration.focal import FocalEstimate, estimate_focal
-from foosworld.calibration.pose import PoseEstimate, intrinsic_matrix, solve_pose
-from foosworld.calibration.refine import MenObservations, RefineResult, RefineSettings, refine
-from foosworld.calibration.sightings import centred_keeper, fit_sightings
-from foosworld.camera import Camera, undistort_px
+from foosworld.calibration.acquire import AcquireSettings, Captures, SweepSettings, acquire
+from foosworld.calibration.distortion import ArcLambda, DistortionEstimate, combine_arcs, frame_arcs
+from foosworld.calibration.field import SpotDepth
+from foosworld.calibration.focal import FocalEstimate
+from foosworld.calibration.pose import PoseEstimate
+from foosworld.calibration.refine import RefineResult
+from foosworld.calibration.solve import FoosmanWidth, Observations, Sightings, Solution, SolveSettings, solve
+from foosworld.camera import undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Clock, Frame, FrameSource, Rods
-from foosworld.topology import DEFAULT_LAYOUT, Layout, TableLayoutError, TopologyRatios
+from foosworld.topology import DEFAULT_LAYOUT, Layout, TableLayoutError
 from foosworld.vision.blobs import clean_mask, detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen, y_directions_from_sweep
+from foosworld.vision.scenery import blank, static_colour_mask
 from foosworld.vision.tracking import FoosmenTracker
-from foosworld.world import BLOB_DEPTH_OF_D_R, WorldModel, default_blob_depth
+from foosworld.world import EncoderCalibration, WorldModel
 
 Progress = Callable[[str], None]
 
@@ -60,6 +61,17 @@ class CalibrationSettings:
     capture_period_s: float = 0.04  # frames grabbed while the rods sweep, for motion
     rest_capture_period_s: float = 0.25  # ... and while they rest against a wall
     noise_px: float = 0.3  # least detection noise assumed for the focal-length uncertainty
+
+    @property
+    def acquisition(self) -> AcquireSettings:
+        return AcquireSettings(
+            self.sweep,
+            self.alphas,
+            self.frames_per_position,
+            self.settle_timeout_s,
+            self.capture_period_s,
+            self.rest_capture_period_s,
+        )
 
 
 @dataclass(frozen=True)
@@ -90,6 +102,7 @@ class CalibrationResult:
     static_mask: np.ndarray | None = None  # (H, W) team-coloured scenery that never moved
     centre_spot_px: tuple[float, float, float] | None = None  # (u, v, radius) as seen, if found
     centre_spot_patch: np.ndarray | None = None  # the image around it (BGR), at the same time
+    not_estimated: tuple[str, ...] = ()  # what the views could not give ("focal_px", "d_l")
 
     @property
     def focal_observable(self) -> bool:
@@ -133,20 +146,6 @@ class _Stopwatch:
         self.total += time.perf_counter() - self._t0
 
 
-def _wait_settled(rods: Rods, clock: Clock, targets: dict[str, float], timeout_s: float) -> None:
-    """Poll until every rod is at its target (or stalled at a wall), within a time bound."""
-    t0 = clock.now()
-    last: dict[str, float] | None = None
-    span = {r: max(abs(t), 1.0) for r, t in targets.items()}
-    while clock.now() - t0 < timeout_s:
-        clock.sleep(0.05)
-        now = rods.read_encoders()
-        if last is not None and all(abs(now[r] - last[r]) < 1e-4 * span[r] + 2.0 for r in targets):
-            return
-        last = now
-    # Not fatal: a rod still creeping gives a slightly blurred position, noted by the caller.
-
-
 def _team_colour(background: np.ndarray, sweep: Sequence[np.ndarray], layout: Layout) -> ColourModel:
     """The team colour: the one colour that moved as 11 blobs during the sweep (METHOD §5)."""
     from foosworld.vision.motion import identify_team_by_motion
@@ -163,7 +162,7 @@ def calibrate(
     settings: CalibrationSettings | None = None,
     progress: Progress | None = None,
 ) -> CalibrationResult:
-    """Run the whole initialisation on a table (METHOD §7, part 1).
+    """Run the whole initialisation on a table (METHOD §7, part 1): acquire, observe, solve.
 
     Raises
     ------
@@ -171,207 +170,111 @@ def calibrate(
         With a message that says what was seen and what to check.
     """
     cfg = settings or CalibrationSettings()
+    say = progress or (lambda msg: None)
+    if 0.0 not in cfg.alphas or 1.0 not in cfg.alphas:
+        raise CalibrationError("calibration needs the L (α = 0) and R (α = 1) positions in settings.alphas")
+    t_start = time.perf_counter()
+    captures = acquire(frames, rods, clock, cfg.acquisition, say)
+    watch = _Stopwatch()
+    with watch:
+        seen = observe(captures, cfg, say)
+        say("ratios (eq. 10–14), focal length and table length (eq. 7–9, 16), pose by SQPnP")
+        sol = solve(seen.observations, SolveSettings(noise_px=cfg.noise_px, refine=cfg.refine))
+    say(f"done: reprojection {sol.rms_px:.2f} px over {sol.n_used} foosman sightings")
+    return result_of(sol, seen, captures, watch.total, time.perf_counter() - t_start)
+
+
+@dataclass(frozen=True)
+class Seen:
+    """What the frames of one acquisition show (:func:`observe`)."""
+
+    observations: Observations
+    team_colour: ColourModel
+    static_mask: np.ndarray
+    positions: tuple[Observation, ...]
+
+
+def observe(captures: Captures, settings: CalibrationSettings, progress: Progress | None = None) -> Seen:
+    """The frames of an acquisition → the solver's observations (METHOD §5, eq. 6)."""
+    cfg = settings
     layout = cfg.layout
     say = progress or (lambda msg: None)
-    watch = _Stopwatch()
-    t_start = time.perf_counter()
-    W, H = frames.image_size_px
+    W, H = captures.image_size_px
     pp = np.array([W / 2.0, H / 2.0])  # METHOD §4: principal point at the image centre
-
-    # 1. encoders, and the motion that identifies the foosmen -------------------------
-    say("encoders: driving every rod to its left wall, then its right (eq. 2)")
-    background = frames.grab().image
-    sweep_frames: list[np.ndarray] = []
-    sweep_counts: list[dict[str, float]] = []
-    last_capture = [-np.inf]
-
-    def capture(counts: dict[str, float]) -> None:
-        # Densely while the rods move, rarely while they rest against a wall: the
-        # frames must show the foosmen spread over their strokes (motion, static mask).
-        dt = clock.now() - last_capture[0]
-        moved = not sweep_counts or any(abs(counts[r] - sweep_counts[-1][r]) > 2.0 for r in counts)
-        if dt >= cfg.capture_period_s and (moved or dt >= cfg.rest_capture_period_s):
-            last_capture[0] = clock.now()
-            sweep_frames.append(frames.grab().image)
-            sweep_counts.append(dict(counts))
-
-    encoders = calibrate_encoders(rods, clock, cfg.sweep, on_poll=capture)
+    sweep_frames = list(captures.sweep_frames)
     say(f"identification: learning the team colour from {len(sweep_frames)} frames of motion")
-    with watch:
-        if cfg.team_colour is not None:
-            colour = ColourModel.from_hex(cfg.team_colour)
-        else:
-            colour = _team_colour(background, sweep_frames, layout)
+    if cfg.team_colour is not None:
+        colour = ColourModel.from_hex(cfg.team_colour)
+    else:
+        colour = _team_colour(captures.background, sweep_frames, layout)
+    # Team-coloured things that never moved (a wooden wall the colour of the team)
+    # are not foosmen: blank them out before looking for foosmen by colour.
+    static = static_colour_mask(
+        colour, _spread_over_strokes(sweep_frames, captures.sweep_counts, captures.encoders)
+    )
+    raw = {a: fs[0] for a, fs in captures.still.items()}  # unblanked, for the lens: blanking adds edges
+    images = {a: [blank(f, static) for f in fs] for a, fs in captures.still.items()}
+    alphas = list(captures.still)
 
-        # Team-coloured things that never moved (a wooden wall the colour of the team)
-        # are not foosmen: blank them out before looking for foosmen by colour.
-        static = _static_colour_mask(colour, _spread_over_strokes(sweep_frames, sweep_counts, encoders))
-
-    # 2. the rods at L, R and between; foosmen by colour + invariants -------------------
-    images: dict[float, list[np.ndarray]] = {}
-    raw: dict[float, np.ndarray] = {}  # unblanked, for the lens: blanking would add edges
-    for a in cfg.alphas:
-        targets = {r: encoders.counts(r, a) for r in rods.roles}
-        for r, c in targets.items():
-            rods.move_to(r, c)
-        _wait_settled(rods, clock, targets, cfg.settle_timeout_s)
-        raw[a] = frames.grab().image
-        images[a] = [_blank(raw[a], static)] + [
-            _blank(frames.grab().image, static) for _ in range(cfg.frames_per_position - 1)
-        ]
-    if 0.0 not in images or 1.0 not in images:
-        raise CalibrationError("calibration needs the L (α = 0) and R (α = 1) positions in settings.alphas")
-
-    # 3. λ (eq. 6) from the still frames and some of the sweep ------------------------
     say("distortion: fitting circles to the curved images of straight edges (eq. 6)")
-    with watch:
-        pick = np.linspace(0, len(sweep_frames) - 1, min(len(sweep_frames), cfg.distortion_frames))
-        lam_frames = [raw[0.0], raw[1.0]] + [sweep_frames[int(i)] for i in pick]
-        distortion = estimate_distortion(lam_frames, tuple(pp))
-        lam = distortion.lam
+    pick = np.linspace(0, len(sweep_frames) - 1, min(len(sweep_frames), cfg.distortion_frames))
+    lam_frames = [raw[0.0], raw[1.0]] + [sweep_frames[int(i)] for i in pick]
+    arcs: list[ArcLambda] = []
+    for i, img in enumerate(lam_frames):
+        arcs += frame_arcs(img, tuple(pp), frame_index=i)
+    lens = combine_arcs(arcs)  # eq. 6 first: the identification needs straight lines
 
-        def undistort(uv: np.ndarray) -> np.ndarray:
-            return undistort_px(uv, lam, pp)
+    def undistort(uv: np.ndarray) -> np.ndarray:
+        return undistort_px(uv, lens.lam, pp)
 
-        say("identification: matching foosmen to rods by collinearity and cross-ratios (METHOD §5)")
-        uv_all, area_all, idents = _find_foosmen(images, colour, undistort, layout)
-        obs = tuple(Observation(a, uv_all[i], idents.get(a)) for i, a in enumerate(cfg.alphas))
-        hidden = ~np.all(np.isfinite(uv_all), axis=-1) | _partly_hidden(area_all)
-        # Blobs against blanked scenery lose a different part at every α: out of the
-        # cross-ratios, which need the same point of every foosman (eq. 10).
-        touching = _touching_scenery(static, colour, [images[a][0] for a in cfg.alphas], uv_all)
-        uv_und = undistort(uv_all)
-        notes: list[str] = []
-        if hidden.any():
-            notes.append(
-                f"{int(hidden.sum())} partly hidden foosman sightings (at a wall, behind a rod) left out"
-            )
+    say("identification: matching foosmen to rods by collinearity and cross-ratios (METHOD §5)")
+    uv_all, area_all, idents = _find_foosmen(images, colour, undistort, layout)
+    positions = tuple(Observation(a, uv_all[i], idents.get(a)) for i, a in enumerate(alphas))
+    # Blobs against blanked scenery lose a different part at every α: out of the
+    # cross-ratios, which need the same point of every foosman (eq. 10).
+    touching = _touching_scenery(static, colour, [images[a][0] for a in alphas], uv_all)
+    sightings = Sightings(np.array(alphas), uv_all, _partly_hidden(area_all), touching)
+    ident = idents.get(0.5) or next(iter(idents.values()))
+    width = foosman_width(ident, undistort, colour, images[0.5 if 0.5 in images else 0.0][0])
+    obs = Observations(
+        sightings,
+        lens,
+        (W, H),
+        layout,
+        cfg.focal_px,
+        width,
+        raw.get(0.5, raw[0.0]),
+        captures.encoders,
+    )
+    return Seen(obs, colour, static, positions)
 
-        # 4. ratios from cross-ratios over every position (eq. 10–14, Beyond) ------------
-        say("topology ratios from cross-ratios over every rod position (eq. 10–14)")
-        fit = fit_sightings(np.array(cfg.alphas), uv_und, hidden | touching, layout)
 
-        # 5. focal length and d_l (eq. 7–9, 15–16) on the virtual L/R images -------------
-        say("focal length and table length from the L/R rectangles (eq. 7–9, 16)")
-        # Real L/R sightings where fully visible; the homography's prediction where hidden.
-        i_L, i_R = cfg.alphas.index(0.0), cfg.alphas.index(1.0)
-        uv_L = np.where(hidden[i_L][:, None], fit.uv_L_px, uv_und[i_L])
-        uv_R = np.where(hidden[i_R][:, None], fit.uv_R_px, uv_und[i_R])
-        focal = estimate_focal(
-            uv_L, uv_R, tuple(pp), layout=layout, noise_px=cfg.noise_px, known_focal_px=cfg.focal_px
-        )
-        f_px, focal_used = focal_to_use(focal, cfg.focal_px, W, H)
-        if focal_used.startswith("unobservable"):
-            notes.append(
-                f"focal length not observable ({focal.reason}); using {f_px:.0f} px for the pose only. "
-                "Give --focal-px, or tilt the camera so the table shows perspective in both directions."
-            )
-        d_l = float(focal.d_l)
-        if not np.isfinite(d_l):
-            raise CalibrationError("could not estimate the table length d_l/d_w from the L/R images")
-        K = intrinsic_matrix(f_px, pp)
-        ratios = fit.ratios(d_l, layout)
-
-        # 6. extrinsics by SQPnP over every observation --------------------------------
-        say("extrinsics by SQPnP on every observation")
-        cam0 = Camera(f_px, (float(pp[0]), float(pp[1])), lam, image_size_px=(W, H))
-        world0 = WorldModel(
-            cam0,
-            ratios,
-            ball_radius_dw=_ball_radius_guess(
-                idents, ratios, cam0, colour, images[0.5 if 0.5 in images else 0.0][0]
-            ),
-            layout=layout,
-            encoders=encoders,
-            focal_observable=focal.focal_observable,
-            blob_depth_dw=default_blob_depth(ratios),
-        )
-        xyz = np.vstack([world0.foosmen_xyz(dict.fromkeys(rods.roles, o.alpha)) for o in obs])
-        seen = ~hidden.reshape(-1)
-        uv = uv_und.reshape(-1, 2)
-        k = _keeper_row(layout)
-        if k is not None:
-            # the keeper's depth may differ from the others': fix it by invariant 6, then PnP
-            others = seen & (np.arange(len(seen)) % layout.n_controlled_men != k)
-            pose = solve_pose(xyz[others], uv[others], K)
-            vis = ~(hidden | touching)[:, k]
-            keeper = centred_keeper(
-                K,
-                pose.rvec,
-                pose.tvec,
-                np.array(cfg.alphas)[vis],
-                uv_und[vis, k],
-                world0.blob_z_dw,
-                0.5 * ratios.d_r,
-            )
-            if keeper is not None:
-                ratios = replace(ratios, s_k=keeper[0], delta_k=keeper[1])
-                xyz = np.vstack(
-                    [
-                        WorldModel(
-                            cam0, ratios, world0.ball_radius_dw, layout, blob_depth_dw=world0.blob_z_dw
-                        ).foosmen_xyz(dict.fromkeys(rods.roles, o.alpha))
-                        for o in obs
-                    ]
-                )
-            else:
-                notes.append("no blob depth centres the keeper's stroke (invariant 6); check the keeper")
-        pose = solve_pose(xyz[seen], uv[seen], K)
-        camera, refined = cam0.with_pose(pose.rvec, pose.tvec), None
-        rms = pose.rms_px
-        if cfg.refine:
-            say(f"joint refinement over {len(obs)} rod positions (METHOD §8, Beyond)")
-            men = MenObservations(
-                alphas=np.array([[o.alpha] * len(layout.controlled) for o in obs]),
-                uv_px=np.where(hidden[..., None], np.nan, np.stack([o.uv_px for o in obs])),
-            )
-            rs = RefineSettings(
-                fix_focal=focal_used != "estimated",
-                fix_lam=True,
-                blob_z_over_dr=BLOB_DEPTH_OF_D_R,
-                loss="soft_l1",
-                noise_px=cfg.noise_px,
-            )
-            refined = refine(camera, ratios, men, settings=rs, layout=layout)
-            if refined.success:
-                camera, ratios, rms = refined.camera, refined.ratios, refined.rms_px
-                notes.extend(refined.notes)
-            else:
-                notes.append("joint refinement did not converge; keeping the closed-form estimates")
-        world = WorldModel(
-            camera,
-            ratios,
-            world0.ball_radius_dw,
-            layout,
-            encoders,
-            focal.focal_observable,
-            default_blob_depth(ratios),
-        )
-        # 7. where the blobs really are: the centre spot, off the rod plane (METHOD §8, Beyond)
-        spot = find_centre_spot(raw.get(0.5, raw[0.0]), world)
-        if spot.blob_depth_dw is not None:
-            world = with_blob_depth(world, spot.blob_depth_dw)
-        else:
-            notes.append(
-                f"{spot.reason}; assuming foosman blobs {BLOB_DEPTH_OF_D_R:g} d_r below the rods "
-                "(ball positions may be off by a few mm in oblique views)"
-            )
-    say(f"done: reprojection {rms:.2f} px over {int(seen.sum())} foosman sightings")
+def result_of(
+    sol: Solution, seen: Seen, captures: Captures, compute_s: float, total_s: float
+) -> CalibrationResult:
+    """The calibration's result from the solver's solution and what it was given."""
+    assert sol.lens is not None  # calibration always solves the lens (or raises)
+    image = seen.observations.centre_image
+    spot, patch = (
+        _spot_and_patch(sol.spot, image) if sol.spot is not None and image is not None else (None, None)
+    )
     return CalibrationResult(
-        world,
-        encoders,
-        colour,
-        distortion,
-        focal,
-        focal_used,
-        pose,
-        refined,
-        obs,
-        watch.total,
-        time.perf_counter() - t_start,
-        tuple(notes),
-        static,
-        *_spot_and_patch(spot, raw.get(0.5, raw[0.0])),
+        sol.world,
+        captures.encoders,
+        seen.team_colour,
+        sol.lens,
+        sol.focal,
+        sol.focal_used,
+        sol.pose,
+        sol.refined,
+        seen.positions,
+        compute_s,
+        total_s,
+        sol.notes,
+        seen.static_mask,
+        spot,
+        patch,
+        sol.not_estimated,
     )
 
 
@@ -392,24 +295,6 @@ def spot_patch(image: np.ndarray, u: float, v: float, radius_px: float) -> np.nd
     return image[max(y - h, 0) : y + h + 1, max(x - h, 0) : x + h + 1].copy()
 
 
-def _static_colour_mask(colour: ColourModel, sweep: Sequence[np.ndarray], frac: float = 0.9) -> np.ndarray:
-    """Pixels (H, W) bool that show the team colour in nearly every frame of the sweep.
-
-    The frames are spread over the rods' strokes (:func:`_spread_over_strokes`), so a
-    foosman covers any one pixel in a few of them only (a body width over the stroke);
-    what stays team-coloured is scenery (walls, stickers, a team-coloured table edge).
-    Scenery near the colour's edge would flicker in and out of the mask with the sensor
-    noise: the frames are median-filtered first, and the mask's holes closed, then grown
-    by a few pixels for the blur.
-    """
-    count = np.zeros(sweep[0].shape[:2], np.uint16)
-    for img in sweep:
-        count += colour.mask(cv2.medianBlur(img, 5)) > 0
-    square = np.ones((5, 5), np.uint8)
-    static = cv2.morphologyEx((count >= frac * len(sweep)).astype(np.uint8), cv2.MORPH_CLOSE, square)
-    return cv2.dilate(static, square) > 0
-
-
 def _spread_over_strokes(
     images: Sequence[np.ndarray],
     counts: Sequence[dict[str, float]],
@@ -426,14 +311,6 @@ def _spread_over_strokes(
         a = np.clip(list(encoders.alphas(c).values()), 0.0, 1.0)
         keep.setdefault(tuple(np.floor(a / bin_width).astype(int).tolist()), img)
     return list(keep.values())
-
-
-def _blank(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    if not mask.any():
-        return image
-    out = image.copy()
-    out[mask] = 0
-    return out
 
 
 def _find_foosmen(
@@ -535,16 +412,6 @@ def _component_at(labels: np.ndarray, uv: np.ndarray, radius_px: int) -> int:
     return int(win[ys[i], xs[i]])
 
 
-def _keeper_row(layout: Layout) -> int | None:
-    """Row of the (single-man) keeper among the controlled foosmen, if the layout has one."""
-    row = 0
-    for rod in layout.controlled:
-        if rod.role == "keeper" and rod.n_men == 1:
-            return row
-        row += rod.n_men
-    return None
-
-
 def _partly_hidden(area_px: np.ndarray, keep_frac: float = 0.8) -> np.ndarray:
     """Sightings whose blob is much smaller than the same foosman's usual blob, (M, 11) bool.
 
@@ -576,53 +443,26 @@ def _identify(
         raise TableLayoutError(f"{what}: {exc}") from exc
 
 
-def focal_to_use(focal: FocalEstimate, known_focal_px: float | None, W: int, H: int) -> tuple[float, str]:
-    """The focal length to build the camera with, and where it came from.
-
-    A given focal length wins; else the estimate where it is observable (eq. 7–9); else a
-    nominal guess (:func:`_nominal_focal`), said so: ``"known"``, ``"estimated"`` or
-    ``"unobservable (nominal guess)"``.
-    """
-    if known_focal_px is not None:
-        return float(known_focal_px), "known"
-    if focal.focal_observable:
-        return float(focal.f_px), "estimated"
-    return _nominal_focal(focal, W, H), "unobservable (nominal guess)"
-
-
-def _nominal_focal(focal: FocalEstimate, W: int, H: int) -> float:
-    """When f is unobservable: the estimate if it is at least plausible, else a 50° lens.
-
-    Only the pose (and with it the small ball-plane offset) depends on it; ratios and
-    d_l do not, so the model stays usable. The result says it is a guess.
-    """
-    if np.isfinite(focal.f_px) and 0.3 * max(W, H) < focal.f_px < 5.0 * max(W, H):
-        return float(focal.f_px)
-    return 0.5 * max(W, H) / np.tan(np.radians(25.0))
-
-
-def _ball_radius_guess(
-    idents: dict[float, FoosmenIdentification],
-    ratios: TopologyRatios,
-    cam: Camera,
+def foosman_width(
+    ident: FoosmenIdentification,
+    undistort: Callable[[np.ndarray], np.ndarray],
     colour: ColourModel,
     image: np.ndarray,
-) -> float:
-    """Ball radius in d_w from the foosmen's width (invariant 8: ball ≈ foosman width).
+) -> FoosmanWidth | None:
+    """The midfield foosmen's width in pixels, for the ball's size (invariant 8).
 
     The width is the blob's minor axis (``sqrt(12 λ_min)`` of its pixel covariance, the
     width of a box): across the body whichever way it hangs in the picture, where a
-    bounding box would include the body's length in an oblique view. Refined later by
-    the ball's own first identification.
+    bounding box would include the body's length in an oblique view. None when the
+    midfield rod or its blobs are not seen.
     """
-    ident = idents.get(0.5) or next(iter(idents.values()))
     mid = ident.rods.get("midfield")
     if mid is None or len(mid.uv_px) < 2:
-        return 0.02
-    und = cam.undistort(mid.uv_px)
-    px_per_dw = np.linalg.norm(und[-1] - und[0]) / ((len(und) - 1) * ratios.delta_m)
+        return None
+    und = undistort(mid.uv_px)
+    spacing_px = float(np.linalg.norm(und[-1] - und[0]) / (len(und) - 1))
     mask = colour.mask(image)
-    half = int(0.6 * ratios.delta_m * px_per_dw)
+    half = int(0.6 * spacing_px)
     widths = []
     for u, v in mid.uv_px.astype(int):
         y0, x0 = max(v - half, 0), max(u - half, 0)
@@ -637,5 +477,5 @@ def _ball_radius_guess(
         lam_min = float(np.linalg.eigvalsh(np.cov(np.vstack([xs, ys]).astype(float)))[0])
         widths.append(float(np.sqrt(12.0 * lam_min)))
     if not widths:
-        return 0.02
-    return float(np.clip(0.5 * np.median(widths) / px_per_dw, 0.005, 0.9 * ratios.d_h))
+        return None
+    return FoosmanWidth(float(np.median(widths)), spacing_px)

@@ -174,8 +174,8 @@ def _report(args: argparse.Namespace, result: dict) -> None:
 def _run_real(args: argparse.Namespace) -> int:
     """Calibrate from a recording or from a real camera and motor drivers (no truth to compare)."""
     from foosworld.calibration.pipeline import CalibrationSettings, calibrate
-    from foosworld.cli.play import _shut_down
-    from foosworld.experiments.sim_calibration import _json_safe
+    from foosworld.experiments.sim_calibration import json_safe
+    from foosworld.hardware.safety import shut_down
     from foosworld.interfaces import WallClock
     from foosworld.recording import RecordingError
 
@@ -202,6 +202,7 @@ def _run_real(args: argparse.Namespace) -> int:
         recorder = safe = watchdog = None
     else:
         from foosworld.hardware import SafeRods, open_camera, open_rods
+        from foosworld.hardware.safety import QUIET_STOP_S
         from foosworld.recording import Recorder
 
         if args.rods is None:
@@ -209,8 +210,6 @@ def _run_real(args: argparse.Namespace) -> int:
                 "--camera needs --rods serial:PORT to move the rods (calibration drives them "
                 "wall to wall); see docs/hardware.md"
             )
-        from foosworld.cli.play import QUIET_STOP_S
-
         clock = WallClock()
         frames = open_camera(args.camera, clock=clock)
         rods = safe = SafeRods(open_rods(args.rods, clock=clock), clock)
@@ -226,10 +225,10 @@ def _run_real(args: argparse.Namespace) -> int:
     finally:
         # motors first, whatever else fails; a recording's error must not hide the one
         # that ended the calibration
-        failed = None if args.recording is not None else _shut_down(watchdog, rods, safe, recorder, None)
+        failed = None if args.recording is not None else shut_down(watchdog, rods, safe, recorder, None)
     if failed:
         raise RecordingError(failed)
-    out = _json_safe(
+    out = json_safe(
         {
             "source": str(args.recording or args.camera),
             "estimate": result.estimate_dict(),

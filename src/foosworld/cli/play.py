@@ -49,7 +49,6 @@ See docs/hardware.md for connecting a camera and motor drivers.
 
 SIM = "sim"
 LOOP_WATCHDOG_S = 0.25  # the play loop must kick the watchdog this often
-QUIET_STOP_S = 1.0  # before the loop: no call on the rods for this long stops them
 NO_FRAME_TICKS = 100  # iterations in a row without a frame: the camera is gone, stop
 
 
@@ -197,6 +196,7 @@ class _Viewer:
 
 def run(args: argparse.Namespace) -> int:
     from foosworld.calibration.pipeline import CalibrationSettings, calibrate
+    from foosworld.hardware.safety import QUIET_STOP_S, shut_down
     from foosworld.interfaces import Clock, FrameSource, Rods
     from foosworld.runtime.play import PlaySettings
     from foosworld.runtime.session import start_play
@@ -263,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             recorder = Recorder(args.record, frames, rods, clock)
         except FileExistsError:
-            _shut_down(watchdog, rods, safe, None, sim)
+            shut_down(watchdog, rods, safe, None, sim)
             raise ValueError(f"--record {args.record}: the folder is not empty; choose a new one") from None
         assert recorder.rods is not None  # given rods, it records them
         frames, rods, clock = recorder.frames, recorder.rods, recorder.clock
@@ -328,7 +328,7 @@ def run(args: argparse.Namespace) -> int:
                 f"{loop.ticks} iterations: ball seen in {seen}, {loop.frame_errors} frames missed; "
                 "the motors are stopped"
             )
-        failed = _shut_down(watchdog, rods, safe, recorder, sim)
+        failed = shut_down(watchdog, rods, safe, recorder, sim)
         video = viewer.close() if viewer is not None else None
     if failed:
         print(f"foosworld play: error: {failed}", file=sys.stderr)
@@ -341,31 +341,3 @@ def run(args: argparse.Namespace) -> int:
         )
         say(f"recorded the session to {args.record}{dropped} (calibrate it again with --recording)")
     return 0
-
-
-def _shut_down(watchdog, rods, safe, recorder, sim) -> str | None:  # type: ignore[no-untyped-def]
-    """Stop the motors first, whatever else fails; then finish the recording and the simulator.
-
-    Returns the recording's error, if its writer failed (raising here, in a ``finally``,
-    would hide the error that ended the session).
-    """
-    from foosworld.recording import RecordingError
-
-    error = None
-    try:
-        if watchdog is not None:  # the one armed (arming another closes the previous)
-            watchdog.close()
-        rods.stop()
-    finally:
-        try:
-            if safe is not None and hasattr(safe.inner, "close"):
-                safe.inner.close()  # the serial port (it stops the motors once more)
-            if recorder is not None:
-                try:
-                    recorder.close()
-                except RecordingError as exc:
-                    error = str(exc)
-        finally:
-            if sim is not None:
-                sim.close()
-    return error

@@ -90,16 +90,16 @@ def run(
         "timing_s": {"total": result.total_s, "compute": result.compute_s},
         "notes": list(result.notes),
     }
-    return _json_safe(out)
+    return json_safe(out)
 
 
-def _json_safe(x: Any) -> Any:
+def json_safe(x: Any) -> Any:
     if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
+        return {k: json_safe(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [_json_safe(v) for v in x]
+        return [json_safe(v) for v in x]
     if isinstance(x, float) and not math.isfinite(x):
         return None
     if isinstance(x, np.floating | np.integer):
-        return _json_safe(x.item())
+        return json_safe(x.item())
     return x

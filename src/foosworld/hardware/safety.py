@@ -20,7 +20,7 @@ import math
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Protocol
 
 from foosworld.interfaces import Clock, Rods, WallClock
 
@@ -405,3 +405,46 @@ class SafeRods:
             log.exception(
                 "could not stop the rods while handling %s", exc_type.__name__ if exc_type else "exit"
             )
+
+
+QUIET_STOP_S = 1.0
+"""Before the play loop runs: no call on the rods for this long stops them (a camera that
+hangs mid-sweep)."""
+
+
+class _Closable(Protocol):
+    def close(self) -> None: ...
+
+
+def shut_down(
+    watchdog: Watchdog | None,
+    rods: Rods,
+    safe: SafeRods | None,
+    recorder: _Closable | None,
+    sim: _Closable | None,
+) -> str | None:
+    """Stop the motors first, whatever else fails; then finish the recording and the simulator.
+
+    Returns the recording's error, if its writer failed (raising here, in a ``finally``,
+    would hide the error that ended the session).
+    """
+    from foosworld.recording import RecordingError
+
+    error = None
+    try:
+        if watchdog is not None:  # the one armed (arming another closes the previous)
+            watchdog.close()
+        rods.stop()
+    finally:
+        try:
+            if safe is not None and hasattr(safe.inner, "close"):
+                safe.inner.close()  # the serial port (it stops the motors once more)
+            if recorder is not None:
+                try:
+                    recorder.close()
+                except RecordingError as exc:
+                    error = str(exc)
+        finally:
+            if sim is not None:
+                sim.close()
+    return error

@@ -20,13 +20,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from foosworld.calibration.pipeline import _blank, _static_colour_mask
 from foosworld.errors import CalibrationError
 from foosworld.topology import DEFAULT_LAYOUT, Layout, TableLayoutError
 from foosworld.vision.blobs import detect_colour_blobs
 from foosworld.vision.colour import ColourModel, circular_mean_hue
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen
 from foosworld.vision.motion import identify_team_by_motion, median_background, moving_mask
+from foosworld.vision.scenery import blank, static_colour_mask
 
 SIDES: dict[str, tuple[float, float]] = {
     "left": (1.0, 0.0),
@@ -79,7 +79,7 @@ def _identify_in(
 ) -> list[FoosmenIdentification]:
     out = []
     for img in images:
-        blobs = detect_colour_blobs(_blank(img, static), colour)
+        blobs = detect_colour_blobs(blank(img, static), colour)
         try:
             out.append(identify_foosmen(blobs.uv_px, layout=layout))
         except TableLayoutError:
@@ -98,7 +98,7 @@ def sharpen_colour(colour: ColourModel, images: Sequence[np.ndarray], max_px: in
     (kept share of moving pixels minus kept share of static ones).
     """
     hsv = [cv2.cvtColor(im, cv2.COLOR_BGR2HSV) for im in images]
-    static = _static_colour_mask(colour, images)
+    static = static_colour_mask(colour, images)
     if not static.any():
         return colour
     bg = median_background(list(images))
@@ -140,7 +140,7 @@ def sharpen_colour(colour: ColourModel, images: Sequence[np.ndarray], max_px: in
 
 def _team(colour: ColourModel, images: Sequence[np.ndarray], layout: Layout, source: str) -> Team | None:
     colour = sharpen_colour(colour, images)
-    static = _static_colour_mask(colour, images)
+    static = static_colour_mask(colour, images)
     idents = _identify_in(colour, images, static, layout)
     if len(idents) < max(1, len(images) // 2):
         return None

@@ -30,19 +30,16 @@ from typing import Any
 
 import numpy as np
 
-from foosworld.calibration.distortion import estimate_distortion
-from foosworld.calibration.field import find_centre_spot, with_blob_depth
-from foosworld.calibration.focal import FocalEstimate, estimate_focal
-from foosworld.calibration.pipeline import _ball_radius_guess, _blank, focal_to_use
-from foosworld.calibration.pose import intrinsic_matrix, solve_pose
-from foosworld.calibration.sightings import centred_keeper, fit_sightings
-from foosworld.camera import Camera, undistort_px
+from foosworld.calibration.distortion import DistortionEstimate, estimate_distortion
+from foosworld.calibration.focal import FocalEstimate
+from foosworld.calibration.pipeline import foosman_width
+from foosworld.calibration.solve import Observations, Sightings, SolveSettings, solve
+from foosworld.camera import distort_px, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Frame
 from foosworld.offline.teams import Team, Teams, find_teams
 from foosworld.offline.video import VideoError, VideoFrames
 from foosworld.offline.walls import RodExtremes, WallCheck, check_walls, rod_extremes, usable_sightings
-from foosworld.runtime.session import _without_rods, px_per_dw
 from foosworld.topology import (
     DEFAULT_LAYOUT,
     ROLE_KEYS,
@@ -59,13 +56,14 @@ from foosworld.vision.ball import (
     BallTrackerConfig,
     centre_markings_px,
     full_frame_search,
-    identify_ball,
 )
 from foosworld.vision.blobs import detect_colour_blobs
+from foosworld.vision.first_ball import find_ball
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen
 from foosworld.vision.motion import median_background
+from foosworld.vision.scenery import blank
 from foosworld.vision.tracking import FoosmenTracker
-from foosworld.world import WorldModel, default_blob_depth
+from foosworld.world import WorldModel
 
 Progress = Callable[[str], None]
 
@@ -221,7 +219,7 @@ class _TeamPass:
 
     def add(self, index: int, image: np.ndarray, t_s: float) -> None:
         n = self.layout.n_controlled_men
-        img = _blank(image, self.team.static_mask)
+        img = blank(image, self.team.static_mask)
         blobs = detect_colour_blobs(img, self.team.colour)
         uv, area, ok = np.full((n, 2), np.nan), np.full(n, np.nan), False
         try:
@@ -267,20 +265,31 @@ def _opponent_wall_points(
 # the model from the walls
 
 
+@dataclass(frozen=True)
+class WallModel:
+    """The solver's answer for a video: the model, and what it could not estimate and why."""
+
+    world: WorldModel
+    focal: FocalEstimate
+    focal_used: str
+    notes: tuple[str, ...]
+    not_estimated: tuple[str, ...]
+
+
 def _world_from_walls(
     extremes: dict[str, RodExtremes],
     teams: Teams,
     ident: FoosmenIdentification,
     image: np.ndarray,
-    lam: float,
+    lens: DistortionEstimate | None,
     size: tuple[int, int],
     cfg: TrackSettings,
-    notes: list[str],
-    not_estimated: list[str],
-) -> tuple[WorldModel, FocalEstimate, str]:
+) -> WallModel:
+    """The rods' extremes as the L and R positions, through calibration's solver (METHOD §6–7)."""
     layout = cfg.layout
     W, H = size
     pp = np.array([W / 2.0, H / 2.0])  # METHOD §4
+    lam = lens.lam if lens is not None else 0.0
     sl = controlled_slices(layout)
     missing = [r.role for r in layout.controlled if r.role not in extremes]
     if missing:
@@ -291,71 +300,22 @@ def _world_from_walls(
     uv_L, uv_R = np.zeros((n, 2)), np.zeros((n, 2))
     for role, e in extremes.items():
         uv_L[sl[role]], uv_R[sl[role]] = e.uv_L_px, e.uv_R_px
-    # eq. 10–14 over the two virtual positions, homography, keeper (METHOD §6, Beyond)
-    fit = fit_sightings(np.array([0.0, 1.0]), np.stack([uv_L, uv_R]), np.zeros((2, n), bool), layout)
+    # the extremes are undistorted (they average many frames); the solver takes what the
+    # camera saw
+    seen_px = distort_px(np.stack([uv_L, uv_R]), lam, pp)
+    obs = Observations(
+        Sightings.all_seen([0.0, 1.0], seen_px),
+        lens,
+        (W, H),
+        layout,
+        cfg.focal_px,
+        foosman_width(ident, lambda uv: undistort_px(uv, lam, pp), teams.controlled.colour, image),
+        image,
+    )
     # The wall positions average many frames, so pixel noise is what the homography leaves.
-    noise_px = max(0.05, float(fit.rms_px))
-    focal = estimate_focal(
-        uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px, known_focal_px=cfg.focal_px
-    )
-    f_px, used = focal_to_use(focal, cfg.focal_px, W, H)
-    if used.startswith("unobservable"):
-        if not focal.d_l_observable and np.isfinite(focal.f_px):
-            # eq. 16 with the best (if uncertain) f beats the image aspect of a tilted view
-            focal = replace(
-                focal,
-                d_l=estimate_focal(
-                    uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px, known_focal_px=f_px
-                ).d_l,
-            )
-        not_estimated.append("focal_px")
-        notes.append(
-            f"focal length not estimated ({focal.reason}); {f_px:.0f} px used for the pose only: the "
-            "ball positions are then exact on the rod plane and off by the parallax of the ball's "
-            "height above it (small for a camera high above the table). Give --focal-px if known."
-        )
-    if not np.isfinite(focal.d_l):
-        raise CalibrationError("could not estimate the table length d_l/d_w from the rods' wall positions")
-    if not focal.d_l_observable:
-        not_estimated.append("d_l")
-        notes.append(
-            f"d_l/d_w = {focal.d_l:.3f} depends on the focal length that could not be estimated (eq. 16): "
-            "ball X may be scaled by its error"
-        )
-    ratios = fit.ratios(focal.d_l, layout)
-    K = intrinsic_matrix(f_px, pp)
-    cam0 = Camera(f_px, (float(pp[0]), float(pp[1])), lam, image_size_px=(W, H))
-    r_guess = _ball_radius_guess({0.5: ident}, ratios, cam0, teams.controlled.colour, image)
-    world0 = WorldModel(
-        cam0, ratios, r_guess, layout, None, focal.focal_observable, default_blob_depth(ratios)
-    )
-    roles = [r.role for r in layout.controlled]
-
-    def xyz_of(w: WorldModel) -> np.ndarray:
-        return np.vstack([w.foosmen_xyz(dict.fromkeys(roles, a)) for a in (0.0, 1.0)])
-
-    uv = np.vstack([uv_L, uv_R])
-    xyz = xyz_of(world0)
-    k = sl["keeper"].start if "keeper" in sl and sl["keeper"].stop - sl["keeper"].start == 1 else None
-    if k is not None:  # the keeper's blob depth may differ: centre its stroke (invariant 6)
-        others = np.arange(2 * n) % n != k
-        pose = solve_pose(xyz[others], uv[others], K)
-        kp = centred_keeper(
-            K, pose.rvec, pose.tvec, np.array([0.0, 1.0]), uv[[k, n + k]], world0.blob_z_dw, 0.5 * ratios.d_r
-        )
-        if kp is not None:
-            ratios = replace(ratios, s_k=kp[0], delta_k=kp[1])
-            world0 = replace(world0, ratios=ratios)
-            xyz = xyz_of(world0)
-    pose = solve_pose(xyz, uv, K)
-    world = replace(world0, camera=cam0.with_pose(pose.rvec, pose.tvec))
-    spot = find_centre_spot(image, world)
-    if spot.blob_depth_dw is not None:
-        world = with_blob_depth(world, spot.blob_depth_dw)
-    else:
-        notes.append(f"{spot.reason}; foosman blobs assumed 0.25 d_r below the rods")
-    notes.append(f"pose: reprojection {pose.rms_px:.2f} px over the {2 * n} wall sightings")
-    return world, focal, used
+    sol = solve(obs, SolveSettings(noise_px=None))
+    notes = (*sol.notes, f"pose: reprojection {sol.pose.rms_px:.2f} px over the {2 * n} wall sightings")
+    return WallModel(sol.world, sol.focal, sol.focal_used, notes, sol.not_estimated)
 
 
 # ---------------------------------------------------------------------------------------
@@ -365,27 +325,10 @@ def _world_from_walls(
 def find_ball_in(image: np.ndarray, world: WorldModel, teams: Teams) -> tuple[BallIdentification, WorldModel]:
     """First identification of the ball by shape (METHOD §5) and its radius in d_w.
 
-    As :func:`foosworld.runtime.session.find_ball`, with both teams' colours excluded.
+    :func:`foosworld.vision.first_ball.find_ball`, with both teams' colours excluded.
     """
-    centre = np.array([0.5 * world.ratios.d_l, 0.5])
-    expected_r_px = world.ball_radius_dw * px_per_dw(world, centre)
     exclude = [t.colour for t in (teams.controlled, teams.opponent) if t is not None]
-    ident = identify_ball(
-        _without_rods(image, world, expected_r_px),
-        world.field_corners_px(margin_dw=0.02),
-        expected_r_px,
-        markings=centre_markings_px(world.camera, world.ratios),
-        exclude_colours=exclude,
-        radius_range=(0.5, 1.8),
-    )
-    r_dw = world.ball_radius_dw
-    for _ in range(2):  # the ball plane depends on the radius
-        xy = world.ball_xy(ident.uv_px[None])[0]
-        r_dw = float(
-            np.clip(ident.radius_px / px_per_dw(world, xy), 0.2 * world.ratios.d_h, 0.9 * world.ratios.d_h)
-        )
-        world = replace(world, ball_radius_dw=r_dw)
-    return ident, world
+    return find_ball(image, world, centre_markings_px(world.camera, world.ratios), exclude)
 
 
 def _alphas(world: WorldModel, uv_px: np.ndarray) -> dict[str, float | None]:
@@ -499,11 +442,12 @@ def track_video(
     say("distortion: fitting circles to the curved images of straight edges (eq. 6)")
     pick = np.linspace(0, len(samples) - 1, min(len(samples), cfg.distortion_frames)).round().astype(int)
     lam_std: float | None
+    lens: DistortionEstimate | None
     try:
-        dist = estimate_distortion([samples[i] for i in pick], (float(pp[0]), float(pp[1])))
-        lam, lam_std = float(dist.lam), float(dist.lam_std)
+        lens = estimate_distortion([samples[i] for i in pick], (float(pp[0]), float(pp[1])))
+        lam, lam_std = float(lens.lam), float(lens.lam_std)
     except CalibrationError as exc:
-        lam, lam_std = 0.0, None
+        lens, lam, lam_std = None, 0.0, None
         not_estimated.append("lambda")
         notes.append(f"lens distortion not estimated ({exc}); assuming none")
     timing["distortion"] = time.perf_counter() - t0
@@ -571,9 +515,10 @@ def track_video(
                 f"s_{key}, delta_{key} are lower/upper bounds, and ball positions may be biased"
             )
     say("model: ratios from cross-ratios at the walls (eq. 10–14), f and d_l (eq. 7–9, 16), pose (SQPnP)")
-    world, focal, focal_used = _world_from_walls(
-        extremes, teams, ours.first, ours.first_image, lam, (W, H), cfg, notes, not_estimated
-    )
+    model = _world_from_walls(extremes, teams, ours.first, ours.first_image, lens, (W, H), cfg)
+    world, focal, focal_used = model.world, model.focal, model.focal_used
+    notes.extend(model.notes)
+    not_estimated.extend(model.not_estimated)
     timing["model"] = time.perf_counter() - t1
 
     # 6. the ball ---------------------------------------------------------------------------

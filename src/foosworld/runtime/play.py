@@ -25,12 +25,11 @@ from typing import Protocol
 
 import numpy as np
 
-from foosworld.calibration.encoders import EncoderCalibration
 from foosworld.control.response import RodCommand, respond
 from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
 from foosworld.vision.ball import BallObservation, BallState, BallTracker
-from foosworld.world import WorldModel
+from foosworld.world import EncoderCalibration, WorldModel
 
 log = logging.getLogger(__name__)
 

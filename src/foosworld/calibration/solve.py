@@ -1,0 +1,320 @@
+"""Calibration's solver (METHOD §6–7, steps 3–7): observations in, world model out.
+
+Pure: it is given what was seen — foosmen at known rod positions, the edge arcs for λ, the
+image size, the layout, optionally a known f — and returns the world model with its
+uncertainties and what could not be estimated. No I/O, no clock, no device interface:
+:func:`foosworld.calibration.pipeline.calibrate` (rods driven to known encoder counts) and
+:func:`foosworld.offline.track.track_video` (the rods' extremes in a video standing in for
+the walls) build their observations each their own way and call the same solver.
+
+1. λ from the edge arcs (eq. 6, :func:`~foosworld.calibration.distortion.combine_arcs`) —
+   first, and on its own, because finding the foosmen (collinearity, cross-ratios) needs
+   straight lines: the observations carry the lens solved.
+2. Strokes, spacings and the rod-plane homography from cross-ratios over every position
+   (eq. 10–14, :func:`~foosworld.calibration.sightings.fit_sightings`).
+3. f and d_l from the (virtual) L and R rectangles (eq. 7–9, 15–16); f is said to be not
+   observable rather than guessed silently.
+4. The pose by SQPnP, the keeper's blob depth by invariant 6; optionally the joint
+   refinement (METHOD §8, Beyond).
+5. The blob depth from the centre spot (METHOD §8, Beyond), when the image shows it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from foosworld.calibration.distortion import DistortionEstimate
+from foosworld.calibration.field import SpotDepth, find_centre_spot, with_blob_depth
+from foosworld.calibration.focal import FocalEstimate, estimate_focal
+from foosworld.calibration.pose import PoseEstimate, intrinsic_matrix, solve_pose
+from foosworld.calibration.refine import MenObservations, RefineResult, RefineSettings, refine
+from foosworld.calibration.sightings import SightingsFit, centred_keeper, fit_sightings
+from foosworld.camera import Camera, undistort_px
+from foosworld.errors import CalibrationError
+from foosworld.topology import DEFAULT_LAYOUT, Layout, TopologyRatios
+from foosworld.world import BLOB_DEPTH_OF_D_R, EncoderCalibration, WorldModel, default_blob_depth
+
+DEFAULT_BALL_RADIUS_DW = 0.02
+"""The ball radius assumed when the foosmen's width cannot be measured (about 1.4 cm on a
+70 cm wide table); the ball's own first identification replaces it."""
+
+
+@dataclass(frozen=True)
+class Sightings:
+    """The controlled foosmen seen at M rod positions (all rods at the same α each time).
+
+    ``alphas`` (M,); ``uv_px`` (M, 11, 2) *distorted* pixels, METHOD §3 order, NaN where a
+    foosman was not found. ``partly_hidden`` (M, 11): blobs cut by a wall or a rod, left out
+    everywhere. ``off_axis`` (M, 11): blobs whose centroid slid along the rod (cut by blanked
+    scenery), left out of the cross-ratios and the keeper's stroke but kept for the pose.
+    """
+
+    alphas: np.ndarray
+    uv_px: np.ndarray
+    partly_hidden: np.ndarray
+    off_axis: np.ndarray
+
+    @staticmethod
+    def all_seen(alphas: Sequence[float], uv_px: np.ndarray) -> Sightings:
+        """Sightings with nothing known to be hidden (NaN rows still count as not found)."""
+        uv = np.asarray(uv_px, float)
+        none = np.zeros(uv.shape[:2], bool)
+        return Sightings(np.asarray(alphas, float), uv, none, none.copy())
+
+
+@dataclass(frozen=True)
+class FoosmanWidth:
+    """The midfield foosmen's width as seen: ``width_px`` (median minor axis of their blobs)
+    where neighbours are ``spacing_px`` apart (undistorted). Invariant 8: ball ≈ foosman width."""
+
+    width_px: float
+    spacing_px: float
+
+
+@dataclass(frozen=True)
+class Observations:
+    """Everything the solver is given.
+
+    ``lens``: λ solved from the edge arcs (:func:`~foosworld.calibration.distortion.combine_arcs`),
+    or None when it could not be (then λ = 0, and the caller says so). ``centre_image``: a
+    BGR frame in which to look for the centre spot (None: keep the assumed blob depth).
+    ``encoders``: the wall counts, if the rods were driven (None for a video).
+    """
+
+    sightings: Sightings
+    lens: DistortionEstimate | None
+    image_size_px: tuple[int, int]
+    layout: Layout = DEFAULT_LAYOUT
+    known_focal_px: float | None = None
+    foosman_width: FoosmanWidth | None = None
+    centre_image: np.ndarray | None = None
+    encoders: EncoderCalibration | None = None
+
+
+@dataclass(frozen=True)
+class SolveSettings:
+    """``noise_px``: least detection noise assumed for f's uncertainty; None: the rod-plane
+    homography's own residual (at least 0.05 px), for sightings that average many frames.
+    ``refine``: add the joint least-squares refinement (METHOD §8, Beyond)."""
+
+    noise_px: float | None = 0.3
+    refine: bool = False
+
+
+@dataclass(frozen=True)
+class Solution:
+    """The world model and how it was found.
+
+    ``not_estimated``: quantities the observations could not give (``"focal_px"``, ``"d_l"``);
+    ``notes``: why, and what else a user should know.
+    """
+
+    world: WorldModel
+    lens: DistortionEstimate | None
+    fit: SightingsFit
+    focal: FocalEstimate
+    focal_used: str
+    pose: PoseEstimate
+    refined: RefineResult | None
+    spot: SpotDepth | None
+    n_used: int
+    notes: tuple[str, ...]
+    not_estimated: tuple[str, ...]
+
+    @property
+    def rms_px(self) -> float:
+        return self.refined.rms_px if self.refined is not None else self.pose.rms_px
+
+
+def focal_to_use(focal: FocalEstimate, known_focal_px: float | None, W: int, H: int) -> tuple[float, str]:
+    """The focal length to build the camera with, and where it came from.
+
+    A given focal length wins; else the estimate where it is observable (eq. 7–9); else a
+    nominal guess (:func:`_nominal_focal`), said so: ``"known"``, ``"estimated"`` or
+    ``"unobservable (nominal guess)"``.
+    """
+    if known_focal_px is not None:
+        return float(known_focal_px), "known"
+    if focal.focal_observable:
+        return float(focal.f_px), "estimated"
+    return _nominal_focal(focal, W, H), "unobservable (nominal guess)"
+
+
+def _nominal_focal(focal: FocalEstimate, W: int, H: int) -> float:
+    """When f is unobservable: the estimate if it is at least plausible, else a 50° lens.
+
+    Only the pose (and with it the small ball-plane offset) depends on it; ratios and
+    d_l do not, so the model stays usable. The result says it is a guess.
+    """
+    if np.isfinite(focal.f_px) and 0.3 * max(W, H) < focal.f_px < 5.0 * max(W, H):
+        return float(focal.f_px)
+    return 0.5 * max(W, H) / np.tan(np.radians(25.0))
+
+
+def ball_radius_guess(width: FoosmanWidth | None, ratios: TopologyRatios) -> float:
+    """Ball radius in d_w from the foosmen's width (invariant 8: ball ≈ foosman width).
+
+    The midfield men are δ_m apart, so their spacing in pixels gives the scale there.
+    Refined later by the ball's own first identification.
+    """
+    if width is None:
+        return DEFAULT_BALL_RADIUS_DW
+    px_per_dw = width.spacing_px / ratios.delta_m
+    return float(np.clip(0.5 * width.width_px / px_per_dw, 0.005, 0.9 * ratios.d_h))
+
+
+def keeper_row(layout: Layout) -> int | None:
+    """Row of the (single-man) keeper among the controlled foosmen, if the layout has one."""
+    row = 0
+    for rod in layout.controlled:
+        if rod.role == "keeper" and rod.n_men == 1:
+            return row
+        row += rod.n_men
+    return None
+
+
+def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
+    """The world model from observations (METHOD §7, part 1, steps 3–7).
+
+    Raises
+    ------
+    CalibrationError
+        With what was seen and what to change (too few sightings, no table length).
+    """
+    cfg = settings or SolveSettings()
+    layout = obs.layout
+    W, H = obs.image_size_px
+    pp = np.array([W / 2.0, H / 2.0])  # METHOD §4: principal point at the image centre
+    lam = obs.lens.lam if obs.lens is not None else 0.0
+    s = obs.sightings
+    alphas = np.asarray(s.alphas, float)
+    if not (np.any(alphas == 0.0) and np.any(alphas == 1.0)):
+        raise CalibrationError("calibration needs the foosmen at the L (α = 0) and R (α = 1) positions")
+    uv_all = np.asarray(s.uv_px, float)
+    hidden = ~np.all(np.isfinite(uv_all), axis=-1) | np.asarray(s.partly_hidden, bool)
+    off_axis = np.asarray(s.off_axis, bool)
+    uv_und = undistort_px(uv_all, lam, pp)
+    notes: list[str] = []
+    not_estimated: list[str] = []
+    if hidden.any():
+        notes.append(
+            f"{int(hidden.sum())} partly hidden foosman sightings (at a wall, behind a rod) left out"
+        )
+
+    # ratios from cross-ratios over every position (eq. 10–14, Beyond) -------------------
+    fit = fit_sightings(alphas, uv_und, hidden | off_axis, layout)
+
+    # f and d_l (eq. 7–9, 15–16) on the virtual L/R images --------------------------------
+    # Real L/R sightings where fully visible; the homography's prediction where hidden.
+    i_L, i_R = int(np.flatnonzero(alphas == 0.0)[0]), int(np.flatnonzero(alphas == 1.0)[0])
+    uv_L = np.where(hidden[i_L][:, None], fit.uv_L_px, uv_und[i_L])
+    uv_R = np.where(hidden[i_R][:, None], fit.uv_R_px, uv_und[i_R])
+    noise_px = cfg.noise_px if cfg.noise_px is not None else max(0.05, float(fit.rms_px))
+    known = obs.known_focal_px
+    focal = estimate_focal(uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px, known_focal_px=known)
+    f_px, focal_used = focal_to_use(focal, known, W, H)
+    if focal_used.startswith("unobservable"):
+        if not focal.d_l_observable and np.isfinite(focal.f_px):
+            # eq. 16 with the best (if uncertain) f beats the image aspect of a tilted view
+            again = estimate_focal(
+                uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px, known_focal_px=f_px
+            )
+            focal = replace(focal, d_l=again.d_l)
+        not_estimated.append("focal_px")
+        notes.append(
+            f"focal length not estimated ({focal.reason}); using {f_px:.0f} px for the pose only: ball "
+            "positions are then exact on the rod plane and off by the parallax of the ball's height "
+            "above it. Give the focal length if known, or tilt the camera so the table shows "
+            "perspective in both directions."
+        )
+    d_l = float(focal.d_l)
+    if not np.isfinite(d_l):
+        raise CalibrationError("could not estimate the table length d_l/d_w from the rods' L/R positions")
+    if not focal.d_l_observable:
+        not_estimated.append("d_l")
+        notes.append(
+            f"d_l/d_w = {d_l:.3f} depends on the focal length that could not be estimated (eq. 16): "
+            "ball X may be scaled by its error"
+        )
+    K = intrinsic_matrix(f_px, pp)
+    ratios = fit.ratios(d_l, layout)
+
+    # extrinsics by SQPnP over every observation; the keeper by invariant 6 ---------------
+    cam0 = Camera(f_px, (float(pp[0]), float(pp[1])), lam, image_size_px=(W, H))
+    r_ball = ball_radius_guess(obs.foosman_width, ratios)
+    z_blob = default_blob_depth(ratios)
+    roles = [r.role for r in layout.controlled]
+
+    def xyz_of(r: TopologyRatios) -> np.ndarray:
+        w = WorldModel(cam0, r, r_ball, layout, blob_depth_dw=z_blob)
+        return np.vstack([w.foosmen_xyz(dict.fromkeys(roles, float(a))) for a in alphas])
+
+    xyz = xyz_of(ratios)
+    n = layout.n_controlled_men
+    seen = ~hidden.reshape(-1)
+    uv = uv_und.reshape(-1, 2)
+    k = keeper_row(layout)
+    if k is not None:
+        # the keeper's depth may differ from the others': fix it by invariant 6, then PnP
+        others = seen & (np.arange(len(seen)) % n != k)
+        pose = solve_pose(xyz[others], uv[others], K)
+        vis = ~(hidden | off_axis)[:, k]
+        keeper = centred_keeper(
+            K, pose.rvec, pose.tvec, alphas[vis], uv_und[vis, k], z_blob, 0.5 * ratios.d_r
+        )
+        if keeper is not None:
+            ratios = replace(ratios, s_k=keeper[0], delta_k=keeper[1])
+            xyz = xyz_of(ratios)
+        else:
+            notes.append("no blob depth centres the keeper's stroke (invariant 6); check the keeper")
+    pose = solve_pose(xyz[seen], uv[seen], K)
+    camera, refined = cam0.with_pose(pose.rvec, pose.tvec), None
+    if cfg.refine:
+        men = MenObservations(
+            alphas=np.repeat(alphas[:, None], len(layout.controlled), axis=1),
+            uv_px=np.where(hidden[..., None], np.nan, uv_all),
+        )
+        rs = RefineSettings(
+            fix_focal=focal_used != "estimated",
+            fix_lam=True,
+            blob_z_over_dr=BLOB_DEPTH_OF_D_R,
+            loss="soft_l1",
+            noise_px=noise_px,
+        )
+        refined = refine(camera, ratios, men, settings=rs, layout=layout)
+        if refined.success:
+            camera, ratios = refined.camera, refined.ratios
+            notes.extend(refined.notes)
+        else:
+            notes.append("joint refinement did not converge; keeping the closed-form estimates")
+    world = WorldModel(
+        camera, ratios, r_ball, layout, obs.encoders, focal.focal_observable, default_blob_depth(ratios)
+    )
+
+    # where the blobs really are: the centre spot, off the rod plane (METHOD §8, Beyond) ----
+    spot = None
+    if obs.centre_image is not None:
+        spot = find_centre_spot(obs.centre_image, world)
+        if spot.blob_depth_dw is not None:
+            world = with_blob_depth(world, spot.blob_depth_dw)
+        else:
+            notes.append(
+                f"{spot.reason}; assuming foosman blobs {BLOB_DEPTH_OF_D_R:g} d_r below the rods "
+                "(ball positions may be off by a few mm in oblique views)"
+            )
+    return Solution(
+        world,
+        obs.lens,
+        fit,
+        focal,
+        focal_used,
+        pose,
+        refined,
+        spot,
+        int(seen.sum()),
+        tuple(notes),
+        tuple(dict.fromkeys(not_estimated)),
+    )

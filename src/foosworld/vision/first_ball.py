@@ -1,0 +1,96 @@
+"""The ball's first identification on a calibrated table (METHOD §5), for play and offline.
+
+Before the ball is tracked it is found by its shape, anywhere between the rods, at the size
+the world model expects where it lies: in an oblique view a ball near the camera images
+about twice as big as one at the far end, so the expected radius follows perspective.
+The runtime (:func:`foosworld.runtime.session.start_play`) and offline tracking
+(:func:`foosworld.offline.track.track_video`) both start here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from foosworld.vision.ball import BallIdentification, CircularMarking, ColourMask, identify_ball
+from foosworld.world import WorldModel
+
+
+def px_per_dw(world: WorldModel, xy_dw: np.ndarray) -> float:
+    """Image scale (px per d_w) on the ball plane near ``xy_dw`` (2,)."""
+    d = 0.01
+    pts = world.ball_px(np.array([xy_dw, xy_dw + [d, 0.0], xy_dw + [0.0, d]]))
+    return float(0.5 * (np.linalg.norm(pts[1] - pts[0]) + np.linalg.norm(pts[2] - pts[0])) / d)
+
+
+def ball_radius_px(world: WorldModel, uv_px: np.ndarray) -> float:
+    """The ball's image radius (px) where its centre images at ``uv_px`` (2,); NaN off the table."""
+    xy = world.ball_xy(np.asarray(uv_px, float)[None])[0]
+    return world.ball_radius_dw * px_per_dw(world, xy) if np.all(np.isfinite(xy)) else float("nan")
+
+
+def without_rods(image: np.ndarray, world: WorldModel, ball_r_px: float) -> np.ndarray:
+    """The image with every rod's corridor painted in the field's colour.
+
+    Foosmen's heads sit on the rods and are round and about ball-sized (invariant 8), and
+    so are highlights on a steel rod: neither is the ball. For the first identification
+    the ball must lie between rods, where nothing else round of its size and colour is.
+    """
+    out = image.copy()
+    poly = world.field_corners_px(margin_dw=0.0).astype(np.int32)
+    inside = np.zeros(image.shape[:2], np.uint8)
+    cv2.fillConvexPoly(inside, poly, 1)
+    field_bgr = np.median(image[inside > 0].reshape(-1, 3), axis=0) if inside.any() else (0, 0, 0)
+    ys = np.linspace(-0.08, 1.08, 40)
+    width = max(3, int(round(2.2 * ball_r_px)))
+    for i in range(world.layout.n_rods):
+        # heads (above the rod), the rod, the upper body; not down to the feet, which in an
+        # oblique view would cover the space between the rods where the ball lies
+        for z in np.linspace(-0.15 * world.ratios.d_r, 0.5 * world.ratios.d_h, 4):
+            axis = np.column_stack([np.full(len(ys), i * world.ratios.d_r), ys, np.full(len(ys), z)])
+            pts = world.camera.project(axis)
+            pts = pts[np.all(np.isfinite(pts), axis=1)].astype(np.int32)
+            if len(pts) > 1:
+                cv2.polylines(out, [pts], False, tuple(int(c) for c in field_bgr), width)
+    return out
+
+
+def find_ball(
+    image: np.ndarray,
+    world: WorldModel,
+    markings: Sequence[CircularMarking],
+    exclude_colours: Sequence[ColourMask],
+) -> tuple[BallIdentification, WorldModel]:
+    """First identification of the ball by shape (METHOD §5), and its radius in d_w.
+
+    ``markings``: round field markings a ball-sized candidate must not be taken for;
+    ``exclude_colours``: the teams' colours (a foosman's head is no ball). Returns the
+    identification and the world model with the ball radius measured from the image
+    (calibration only had the foosmen's width, invariant 8, to go by).
+
+    Raises
+    ------
+    BallIdentificationError
+        No ball-shaped candidate on the field, with what was seen.
+    """
+    centre = np.array([0.5 * world.ratios.d_l, 0.5])
+    expected_r_px = world.ball_radius_dw * px_per_dw(world, centre)
+    ident = identify_ball(
+        without_rods(image, world, expected_r_px),
+        world.field_corners_px(margin_dw=0.02),
+        lambda uv: ball_radius_px(world, uv),  # perspective: bigger near the camera
+        markings=list(markings),
+        exclude_colours=list(exclude_colours),
+        radius_range=(0.5, 1.8),
+    )
+    r_dw = world.ball_radius_dw
+    for _ in range(2):  # the ball plane depends on the radius: two passes settle it
+        xy = world.ball_xy(ident.uv_px[None])[0]
+        r_dw = float(
+            np.clip(ident.radius_px / px_per_dw(world, xy), 0.2 * world.ratios.d_h, 0.9 * world.ratios.d_h)
+        )
+        world = replace(world, ball_radius_dw=r_dw)
+    return ident, world

@@ -1,0 +1,110 @@
+"""The calibration solver on exact synthetic observations (no simulator, no images).
+
+Foosmen are projected by a known camera at the blob depth the model assumes, at the
+seven rod positions calibration uses; the solver must give back the truth where it is
+observable, and say what is not (METHOD §6–7).
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from foosworld.calibration.distortion import DistortionEstimate
+from foosworld.calibration.solve import (
+    FoosmanWidth,
+    Observations,
+    Sightings,
+    SolveSettings,
+    ball_radius_guess,
+    solve,
+)
+from foosworld.camera import Camera
+from foosworld.errors import CalibrationError
+from foosworld.world import WorldModel, default_blob_depth
+
+ALPHAS = (0.0, 1.0, 0.15, 0.35, 0.5, 0.65, 0.85)
+LAM = -1.5e-7
+SIZE = (1080, 1440)
+
+
+def _observations(scene: SimpleNamespace, pose: str, alphas: tuple[float, ...] = ALPHAS) -> Observations:
+    cam = scene.camera(pose, lam=LAM)
+    cam = Camera(cam.focal_px, cam.principal_point_px, LAM, cam.rvec, cam.tvec, image_size_px=SIZE)
+    truth = WorldModel(cam, scene.ratios, 0.02, blob_depth_dw=default_blob_depth(scene.ratios))
+    uv = np.stack([truth.predict_foosmen_px(dict.fromkeys(scene.roles, a)) for a in alphas])
+    lens = DistortionEstimate(LAM, 1e-9, 1e-10, 10, 0, ())
+    return Observations(Sightings.all_seen(alphas, uv), lens, SIZE)
+
+
+def _ratio_errors(scene: SimpleNamespace, world: WorldModel) -> dict[str, float]:
+    est, true = world.ratios.as_dict(), scene.ratios.as_dict()
+    return {k: est[k] - true[k] for k in true}
+
+
+@pytest.mark.parametrize("pose", ["oblique_a", "oblique_b", "oblique_c"])
+def test_exact_oblique_views_give_the_truth(scene: SimpleNamespace, pose: str) -> None:
+    sol = solve(_observations(scene, pose))
+    # noise-free: what is left is the solvers' own numerics (homography, SQPnP)
+    err = _ratio_errors(scene, sol.world)
+    assert max(abs(v) for v in err.values()) < 1e-6, err
+    assert sol.focal.focal_observable and sol.focal_used == "estimated"
+    assert abs(sol.world.camera.focal_px / scene.f_px - 1) < 1e-6
+    true_eye = scene.camera(pose).position
+    assert np.linalg.norm(sol.world.camera.position - true_eye) < 1e-5
+    assert sol.pose.rms_px < 1e-6
+    assert sol.not_estimated == ()
+
+
+def test_a_view_without_perspective_says_f_is_not_estimated(scene: SimpleNamespace) -> None:
+    sol = solve(_observations(scene, "perpendicular"))
+    assert not sol.focal.focal_observable
+    assert "focal_px" in sol.not_estimated
+    assert sol.focal_used.startswith("unobservable")
+    assert any("focal length not estimated" in n for n in sol.notes)
+    # the ratios do not depend on f (eq. 10–14)
+    err = _ratio_errors(scene, sol.world)
+    assert max(abs(v) for k, v in err.items() if k != "d_l") < 1e-6, err
+
+
+def test_a_known_focal_length_is_used(scene: SimpleNamespace) -> None:
+    obs = _observations(scene, "perpendicular")
+    sol = solve(Observations(obs.sightings, obs.lens, SIZE, known_focal_px=scene.f_px))
+    assert sol.focal_used == "known" and sol.world.camera.focal_px == scene.f_px
+    assert abs(sol.world.ratios.d_l / scene.ratios.d_l - 1) < 1e-6
+
+
+def test_hidden_sightings_are_left_out(scene: SimpleNamespace) -> None:
+    obs = _observations(scene, "oblique_a")
+    s = obs.sightings
+    hidden = s.partly_hidden.copy()
+    hidden[0, 3] = True  # a defender pressed against the wall at L
+    uv = s.uv_px.copy()
+    uv[0, 3] += (25.0, -10.0)  # ... whose blob centroid is off the foosman
+    uv[4, 8] = np.nan  # a midfielder not found at α = 0.5
+    sol = solve(Observations(Sightings(s.alphas, uv, hidden, s.off_axis), obs.lens, SIZE))
+    err = _ratio_errors(scene, sol.world)
+    assert max(abs(v) for v in err.values()) < 1e-6, err
+    assert any("2 partly hidden" in n for n in sol.notes)
+
+
+def test_without_the_walls_it_says_what_is_missing(scene: SimpleNamespace) -> None:
+    obs = _observations(scene, "oblique_a", alphas=(0.15, 0.5, 0.85))
+    with pytest.raises(CalibrationError, match="L .α = 0. and R .α = 1."):
+        solve(obs)
+
+
+def test_the_noise_floor_sets_the_focal_uncertainty(scene: SimpleNamespace) -> None:
+    obs = _observations(scene, "oblique_a")
+    loose = solve(obs, SolveSettings(noise_px=1.0)).focal.f_std_px
+    tight = solve(obs, SolveSettings(noise_px=0.1)).focal.f_std_px
+    assert tight < loose
+
+
+def test_ball_radius_from_the_foosmen_width(scene: SimpleNamespace) -> None:
+    r = scene.ratios
+    # midfielders 100 px apart and 30 px wide: the ball is half a foosman's width
+    assert ball_radius_guess(FoosmanWidth(30.0, 100.0), r) == pytest.approx(0.5 * 30.0 * r.delta_m / 100.0)
+    assert ball_radius_guess(None, r) == 0.02
