@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         from foosworld.offline.annotate import annotate_frame
         from foosworld.viz import VideoWriter
 
-        def on_frame(image, ft: FrameTrack, world: WorldModel) -> None:  # type: ignore[no-untyped-def]
+        def on_frame(image, ft: FrameTrack, world: WorldModel | None) -> None:  # type: ignore[no-untyped-def]
             nonlocal writer
             if writer is None:
                 writer = VideoWriter(args.out, fps=fps)

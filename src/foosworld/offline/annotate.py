@@ -31,10 +31,34 @@ def _tick(ft: FrameTrack) -> Tick:
 
 
 def annotate_frame(
-    image_bgr: np.ndarray, ft: FrameTrack, world: WorldModel, scale: float = 1.0
+    image_bgr: np.ndarray, ft: FrameTrack, world: WorldModel | None, scale: float = 1.0
 ) -> np.ndarray:
-    """The frame (H, W, 3) with the model and this frame's detections; a new image, ``scale``× size."""
-    out = draw_overlay(image_bgr, world, _tick(ft), title=f"foosworld track  frame {ft.index}", scale=scale)
+    """The frame (H, W, 3) with the model and this frame's detections; a new image, ``scale``× size.
+
+    Without a model (``world`` None): this frame's men of both teams and what the
+    rods-first reading says (segment, rods, teams, whether the field is in view).
+    """
+    title = f"foosworld track  frame {ft.index}  segment {ft.segment}"
+    title += f"  rods {ft.rods_found}  teams {ft.teams_found}"
+    if not ft.in_view:
+        title += "  (field not wholly in view)"
+    if world is not None:
+        out = draw_overlay(image_bgr, world, _tick(ft), title=title, scale=scale)
+    else:
+        out = cv2.resize(image_bgr, None, fx=scale, fy=scale) if scale != 1.0 else image_bgr.copy()
+        unit0 = max(1, round(min(out.shape[:2]) / 540))
+        cv2.putText(
+            out, title, (10 * unit0, 24 * unit0), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * unit0, (0, 0, 0), 4 * unit0
+        )
+        cv2.putText(
+            out,
+            title,
+            (10 * unit0, 24 * unit0),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.6 * unit0,
+            (255, 255, 255),
+            unit0,
+        )
     unit = max(1, round(min(out.shape[:2]) / 540))
     for px, colour in ((ft.controlled_px, OURS_BGR), (ft.opponent_px, OPPONENT_BGR)):
         if px is None:

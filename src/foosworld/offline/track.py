@@ -37,6 +37,7 @@ from foosworld.calibration.solve import Observations, Sightings, SolveSettings, 
 from foosworld.camera import distort_px, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Frame
+from foosworld.offline.scene import Scene, analyse_scene
 from foosworld.offline.teams import Team, Teams, find_teams
 from foosworld.offline.video import VideoError, VideoFrames
 from foosworld.offline.walls import RodExtremes, WallCheck, check_walls, rod_extremes, usable_sightings
@@ -98,6 +99,8 @@ class FrameTrack:
     ``identified``: our 11 were found by the invariants in this frame (else tracked by colour).
     ``ball_px``/``ball_xy_dw``: the ball's centre when seen in this frame, else None.
     ``alphas``: our rods' α estimated from the foosmen (None where a rod was not seen).
+    ``teams_found`` (0–2), ``in_view`` (the whole field in the picture), ``segment``: from
+    the rods-first reading of the frame (:mod:`.scene`).
     """
 
     index: int
@@ -110,6 +113,9 @@ class FrameTrack:
     ball_px: np.ndarray | None
     ball_xy_dw: np.ndarray | None
     alphas: dict[str, float | None]
+    teams_found: int = 0
+    in_view: bool = False
+    segment: int = 0
 
 
 @dataclass(frozen=True)
@@ -121,27 +127,65 @@ class TrackResult:
     fps: float
     lam: float
     lam_std: float | None
-    teams: Teams
-    focal: FocalEstimate
+    teams: Teams | None
+    focal: FocalEstimate | None
     focal_used: str
-    world: WorldModel
+    world: WorldModel | None
     extremes: dict[str, RodExtremes]
-    walls: WallCheck
+    walls: WallCheck | None
     frames: tuple[FrameTrack, ...]
     not_estimated: tuple[str, ...]
     notes: tuple[str, ...]
     timing_s: dict[str, float]
+    scene: Scene | None = None
+    model_reason: str | None = None
 
     @property
     def rods_found(self) -> int:
-        """Rods (both teams) whose foosmen were found in at least half of the frames."""
+        """Rods (both teams) whose foosmen were found in at least half of the frames.
+
+        Without a model from the walls: the rod lines found in at least half of the frames.
+        """
         n = len(self.frames)
+        if self.world is None:
+            return int(np.median([f.rods_found for f in self.frames])) if n else 0
         per_rod = np.zeros(2 * len(self.world.layout.controlled), int)
         for f in self.frames:
             per_rod += _rods_seen(f, self.world.layout)
         return int(np.sum(per_rod >= 0.5 * n))
 
     def to_json(self) -> dict[str, Any]:
+        out = self._model_json() if self.world is not None else self._no_model_json()
+        out["segments"] = _segments_json(self)
+        return out
+
+    def _no_model_json(self) -> dict[str, Any]:
+        seg_hex = next((s.team_hex for s in self.scene.segments if s.in_view), None) if self.scene else None
+        return {
+            "video": self.video,
+            "image_size_px": list(self.image_size_px),
+            "fps": self.fps,
+            "lambda": self.lam,
+            "lambda_std": self.lam_std,
+            "rods_found": self.rods_found,
+            "controlled_color": seg_hex[0] if seg_hex else None,
+            "opponent_color": seg_hex[1] if seg_hex else None,
+            "controlled_side": None,
+            "focal_px": None,
+            "focal_used": self.focal_used,
+            "ratios": None,
+            "ball_radius_dw": None,
+            "rvec": None,
+            "tvec": None,
+            "walls": {},
+            "frames": [_frame_json(f) for f in self.frames],
+            "not_estimated": list(self.not_estimated),
+            "notes": list(self.notes),
+            "timing_s": self.timing_s,
+        }
+
+    def _model_json(self) -> dict[str, Any]:
+        assert self.world is not None and self.teams is not None and self.walls is not None
         cam = self.world.camera
         return {
             "video": self.video,
@@ -168,23 +212,71 @@ class TrackResult:
                 }
                 for role, e in self.extremes.items()
             },
-            "frames": [
-                {
-                    "index": f.index,
-                    "time_s": f.time_s,
-                    "ball_px": None if f.ball_px is None else [float(v) for v in f.ball_px],
-                    "ball_xy_dw": None if f.ball_xy_dw is None else [float(v) for v in f.ball_xy_dw],
-                    "ball_state": None if f.ball is None else str(f.ball.state),
-                    "rods_found": f.rods_found,
-                    "foosmen_identified": f.identified,
-                    "alphas": {k: _num(v) for k, v in f.alphas.items()},
-                }
-                for f in self.frames
-            ],
+            "frames": [_frame_json(f) for f in self.frames],
             "not_estimated": list(self.not_estimated),
             "notes": list(self.notes),
             "timing_s": self.timing_s,
         }
+
+
+def _frame_json(f: FrameTrack) -> dict[str, Any]:
+    return {
+        "index": f.index,
+        "time_s": f.time_s,
+        "ball_px": None if f.ball_px is None else [float(v) for v in f.ball_px],
+        "ball_xy_dw": None if f.ball_xy_dw is None else [float(v) for v in f.ball_xy_dw],
+        "ball_state": None if f.ball is None else str(f.ball.state),
+        "rods_found": f.rods_found,
+        "teams_found": f.teams_found,
+        "in_view": f.in_view,
+        "segment": f.segment,
+        "foosmen_identified": f.identified,
+        "alphas": {k: _num(v) for k, v in f.alphas.items()},
+    }
+
+
+def _segments_json(res: TrackResult) -> list[dict[str, Any]]:
+    """Each stable shot: its λ, what the rods-first reading found, its model or why not."""
+    if res.scene is None:
+        return []
+    single = len(res.scene.segments) == 1
+    out = []
+    for s in res.scene.segments:
+        entry: dict[str, Any] = {
+            "index": s.index,
+            "frames": [s.start, s.stop],
+            "in_view": s.in_view,
+            "reason": s.reason,
+            "lambda": s.lam,
+            "lambda_std": s.lam_std,
+            "lambda_source": s.lam_note,
+            "team_colors": list(s.team_hex) if s.team_hex else None,
+            "self_check": s.self_check(),
+        }
+        if res.world is not None and single and s.in_view:
+            r = res.world.ratios.as_dict()
+            entry.update(
+                ratios=r,
+                d_l=r.get("d_l"),
+                rvec=res.world.camera.rvec.tolist(),
+                tvec=res.world.camera.tvec.tolist(),
+                not_estimated={k: n for k, n in zip(res.not_estimated, res.not_estimated, strict=True)},
+            )
+        else:
+            why = (
+                "the whole field is not in the picture in this segment"
+                if not s.in_view
+                else res.model_reason or "no model from the walls in this segment"
+            )
+            entry.update(
+                ratios=None,
+                d_l=None,
+                rvec=None,
+                tvec=None,
+                not_estimated={k: why for k in ("ratios", "d_l", "pose", "focal_px")},
+            )
+        out.append(entry)
+    return out
 
 
 def _num(x: float | None) -> float | None:
@@ -406,7 +498,7 @@ def track_video(
     source: str | Path | Sequence[np.ndarray],
     settings: TrackSettings | None = None,
     progress: Progress | None = None,
-    on_frame: Callable[[np.ndarray, FrameTrack, WorldModel], None] | None = None,
+    on_frame: Callable[[np.ndarray, FrameTrack, WorldModel | None], None] | None = None,
 ) -> TrackResult:
     """Estimate what the invariants allow from a video and track the ball in every frame.
 
@@ -422,7 +514,6 @@ def track_video(
         With what was seen and what to try.
     """
     cfg = settings or TrackSettings()
-    layout = cfg.layout
     say = progress or (lambda m: None)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -431,12 +522,118 @@ def track_video(
     if n_frames < 3:
         raise VideoError(f"{video.name} has {n_frames} frame(s); a few seconds of play are needed")
     W, H = video.image_size_px
+    say(f"{video.name}: {n_frames} frames of {W}×{H} px at {video.fps:g} fps")
+    say("scene: camera motion → stable segments; rods as 8 equally spaced lines; field; teams by the layout")
+    scene = analyse_scene(video, n_frames, say)
+    timing["scene"] = time.perf_counter() - t0
+    if not any(s.rods_found == 8 for s in scene.segments) and not any(s.in_view for s in scene.segments):
+        best = max(s.rods_found for s in scene.segments)
+        say(f"scene: no football table found ({best} of 8 rods at most)")
+    if len(scene.segments) > 1:
+        # one model from the walls needs one camera: per-segment models are not built yet
+        reason = (
+            f"the camera moved ({len(scene.segments)} segments): a model from the rods' wall "
+            "positions needs one still camera, and per-segment models are not built yet"
+        )
+        say(f"model: not estimated ({reason})")
+        return _track_without_model(video, cfg, scene, timing, t0, reason, on_frame)
+    try:
+        return _track_with_model(video, cfg, say, on_frame, scene, timing, t0)
+    except (TableLayoutError, CalibrationError) as exc:
+        say(f"model: not estimated ({exc})")
+        return _track_without_model(video, cfg, scene, timing, t0, str(exc), on_frame)
+
+
+def _scene_fields(scene: Scene, i: int) -> dict[str, Any]:
+    fs = scene.frames[i]
+    return {"teams_found": fs.teams_found, "in_view": fs.in_view, "segment": fs.segment}
+
+
+def _track_without_model(
+    video: VideoFrames,
+    cfg: TrackSettings,
+    scene: Scene,
+    timing: dict[str, float],
+    t0: float,
+    reason: str,
+    on_frame: Callable[[np.ndarray, FrameTrack, WorldModel | None], None] | None,
+) -> TrackResult:
+    """What the rods-first reading gives when the walls gave no model: rods, teams, view."""
+    n = cfg.layout.n_controlled_men
+    frames = []
+    for fs in scene.frames:
+        men = fs.men_px
+        frames.append(
+            FrameTrack(
+                fs.index,
+                video.timestamp_s(fs.index),
+                men[0] if men is not None else np.full((n, 2), np.nan),
+                men[1] if men is not None else None,
+                False,
+                fs.rods_found,
+                None,
+                None,
+                None,
+                {r.role: None for r in cfg.layout.controlled},
+                fs.teams_found,
+                fs.in_view,
+                fs.segment,
+            )
+        )
+    if on_frame is not None:
+        for i, img in video:
+            on_frame(img, frames[i], None)
+    segs = [s for s in scene.segments if s.in_view] or list(scene.segments)
+    main = max(segs, key=lambda s: s.stop - s.start)
+    notes = [
+        "encoders: a video has no motors, so rod positions are given as α estimated from the image",
+        f"no model from the rods' wall positions ({reason}): ratios, d_l, f and pose not estimated, "
+        "so no ball position in table coordinates",
+    ]
+    notes += [f"segment {s.index} (frames {s.start}–{s.stop - 1}): {s.reason}" for s in scene.segments]
+    if not any(s.in_view for s in scene.segments):
+        best = max(s.rods_found for s in scene.segments)
+        notes.insert(0, f"no football table in view: at most {best} of 8 rods, and no field with both teams")
+    timing["total"] = time.perf_counter() - t0
+    return TrackResult(
+        video.name,
+        video.image_size_px,
+        video.fps,
+        main.lam,
+        main.lam_std,
+        None,
+        None,
+        "not estimated",
+        None,
+        {},
+        None,
+        tuple(frames),
+        ("encoders", "focal_px", "d_l", "ratios", "pose"),
+        tuple(notes),
+        {k: round(v, 3) for k, v in timing.items()},
+        scene,
+        reason,
+    )
+
+
+def _track_with_model(
+    video: VideoFrames,
+    cfg: TrackSettings,
+    say: Progress,
+    on_frame: Callable[[np.ndarray, FrameTrack, WorldModel | None], None] | None,
+    scene: Scene,
+    timing: dict[str, float],
+    t0: float,
+) -> TrackResult:
+    """The model from the walls (the simulator-proven path), then the ball."""
+    layout = cfg.layout
+    n_frames = len(video)
+    W, H = video.image_size_px
     pp = np.array([W / 2.0, H / 2.0])
     notes: list[str] = []
     not_estimated: list[str] = ["encoders"]
     notes.append("encoders: a video has no motors, so rod positions are given as α estimated from the image")
     samples = [img for _, img in video.sample(cfg.sample_frames)]
-    say(f"{video.name}: {n_frames} frames of {W}×{H} px at {video.fps:g} fps")
 
     # 1. λ (eq. 6) ------------------------------------------------------------------
     say("distortion: fitting circles to the curved images of straight edges (eq. 6)")
@@ -577,6 +774,7 @@ def track_video(
             ball_px,
             ball_xy,
             _alphas(world, ours.uv[i]),
+            **_scene_fields(scene, i),
         )
         ft = replace(ft, rods_found=int(_rods_seen(ft, layout).sum()))
         results.append(ft)
@@ -604,4 +802,5 @@ def track_video(
         tuple(dict.fromkeys(not_estimated)),
         tuple(notes),
         {k: round(v, 3) for k, v in timing.items()},
+        scene,
     )

@@ -1,0 +1,392 @@
+"""Rods first: segments, rods, field and both teams in every frame of a real video (issue #12).
+
+1. Camera motion between frames splits the video into stable segments
+   (:mod:`.shots`).
+2. Per segment, λ from curved straight edges (eq. 6) on a downscaled copy, then the rods
+   as 8 equally spaced lines through one vanishing point on undistorted segment ends
+   (:mod:`foosworld.vision.rodlines`), then the field between the side walls and both
+   team colours by the layout along the rods (:mod:`foosworld.vision.rodteams`).
+3. Per frame, each team's men read along the rod lines; a rod whose men are hidden
+   keeps their last positions in the segment (a resting rod is not scenery, and a
+   hidden man is where he was last seen).
+
+``in_view`` is whether the whole field is in the picture: 8 rods, both side walls,
+both teams' layout held and the field's corners inside the image. Where it is false,
+nothing is identified.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from foosworld.calibration.distortion import estimate_distortion
+from foosworld.camera import distort_px, undistort_px
+from foosworld.errors import CalibrationError
+from foosworld.offline.shots import FrameMotion, frame_motion, motion_grey, segments_from_motion
+from foosworld.vision.rodlines import RodLines, find_rod_lines, working_scale
+from foosworld.vision.rodteams import (
+    PATTERN_TOP_KEEPER,
+    FieldSpan,
+    RodBands,
+    TeamColours,
+    colour_runs,
+    field_span,
+    find_team_colours,
+    men_on_rod,
+    nearest_cluster,
+    sample_bands,
+)
+
+FRAMES_PER_SEGMENT = 3
+"""Frames of a segment on which rods and teams are searched (spread over it)."""
+
+DISTORTION_SIZE_PX = 960
+"""Long side of the copy λ is estimated on (eq. 6 is scale-free: λ_full = λ_small s²)."""
+
+FIELD_END_SPACINGS = 0.6
+"""The end walls lie beyond the keeper rods by about half a rod spacing (invariant 7)."""
+
+MIN_STILL_FRAMES = 3
+"""A segment shorter than this is camera motion (a zoom or pan in progress), not a shot."""
+
+LAYOUT_HELD_MIN = 0.75
+"""Share of each team's rods that must hold the layout for the field to count as in view
+(one rod may be hidden, e.g. a keeper under the goal's cover)."""
+
+
+@dataclass(frozen=True)
+class SegmentScene:
+    """One stable segment: frames [start, stop) and what was found in it.
+
+    ``rods``/``span``: in the working copy (full-res px × ``Scene.scale``); ``lam``,
+    ``field_px``: full-resolution. ``team_hex``: colours of the team whose keeper is on
+    the first / last rod line;
+    ``layout_held``: per team, the share of its 4 rods whose men held the layout on the
+    sampled frames; ``field_px``: (4, 2) distorted corners of the field, or None.
+    """
+
+    index: int
+    start: int
+    stop: int
+    lam: float
+    lam_std: float | None
+    lam_note: str
+    rods: RodLines | None
+    rods_found: int
+    reason: str
+    span: FieldSpan | None
+    teams: TeamColours | None
+    team_hex: tuple[str, str] | None
+    layout_held: tuple[float, float]
+    in_view: bool
+    field_px: np.ndarray | None
+
+    def self_check(self) -> dict[str, object]:
+        """The invariants as they held: 8 rods, 11 + 11 men, straight rods after undistortion."""
+        straight = None if self.rods is None else float(np.max(self.rods.straight_rms_px))
+        return {
+            "rods_8": self.rods_found == 8,
+            "rods_found": self.rods_found,
+            "rod_spacing_fit_rms_spacings": None if self.rods is None else round(float(self.rods.fit_rms), 4),
+            "rod_straightness_rms_px": None if straight is None else round(straight, 2),
+            "side_walls_found": 0 if self.span is None else int(self.span.walls_found),
+            "layout_held_per_team": [round(x, 2) for x in self.layout_held],
+            "in_view": self.in_view,
+        }
+
+
+@dataclass(frozen=True)
+class FrameScene:
+    """One frame: its segment, rods and teams found, and each team's men (distorted px).
+
+    ``men_px``: per team (first-rod keeper team, then the other) (11, 2), NaN where not
+    found; ``men_seen``: per team, how many of its 4 rods were read in this very frame
+    (the others keep earlier positions).
+    """
+
+    index: int
+    segment: int
+    rods_found: int
+    teams_found: int
+    in_view: bool
+    men_px: tuple[np.ndarray, np.ndarray] | None
+    men_seen: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class Scene:
+    frames: tuple[FrameScene, ...]
+    segments: tuple[SegmentScene, ...]
+    image_size_px: tuple[int, int]
+    scale: float
+    timing_s: dict[str, float] = field(default_factory=dict)
+
+
+def _lab_to_hex(lab: np.ndarray) -> str:
+    px = (
+        np.array([[[lab[0] * 255 / 100, lab[1] + 128, lab[2] + 128]]], np.float32)
+        .clip(0, 255)
+        .astype(np.uint8)
+    )
+    b, g, r = cv2.cvtColor(px, cv2.COLOR_LAB2BGR)[0, 0]
+    return f"#{r:02x}{g:02x}{b:02x}"
+
+
+def _lens(images: list[np.ndarray]) -> tuple[float, float | None, str]:
+    """λ (full-res px⁻²) and its std from a downscaled copy of a few frames (eq. 6)."""
+    H, W = images[0].shape[:2]
+    s = min(1.0, DISTORTION_SIZE_PX / max(H, W))
+    small = [cv2.resize(im, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1 else im for im in images]
+    try:
+        d = estimate_distortion(small)
+    except CalibrationError as exc:
+        return 0.0, None, f"not estimated ({exc}); assuming none"
+    return float(d.lam) * s * s, float(d.lam_std) * s * s, "curved straight edges (eq. 6)"
+
+
+def _team_pattern(t: int) -> np.ndarray:
+    p = np.array(PATTERN_TOP_KEEPER)
+    return p if t == 0 else p[::-1]
+
+
+def _read_men(
+    bands: RodBands, span: FieldSpan, teams: TeamColours, labels: np.ndarray
+) -> tuple[list[list[np.ndarray | None]], list[float]]:
+    """Per team, per rod: its men's stations (undistorted px (n, 2)) or None; and the share held."""
+    out: list[list[np.ndarray | None]] = []
+    held = []
+    for t, members in enumerate((teams.top_keeper, teams.bottom_keeper)):
+        pat = _team_pattern(t)
+        runs = colour_runs(bands, span, labels, members)
+        rods: list[np.ndarray | None] = []
+        own = 0
+        for i, n in enumerate(pat):
+            if n == 0:
+                rods.append(None)
+                continue
+            sp = bands.spacing_px[i] / bands.step_px[i]
+            men = men_on_rod(runs[i], int(n), int(span.lo[i]), int(span.hi[i]), sp)
+            if men is None:
+                rods.append(None)
+                continue
+            own += 1
+            st = np.clip(np.round([c for c, _ in men]).astype(int), 0, bands.uv_px.shape[1] - 1)
+            rods.append(bands.uv_px[i, st])
+        out.append(rods)
+        held.append(own / int(np.sum(pat > 0)))
+    return out, held
+
+
+def _field_corners(rods: RodLines, span: FieldSpan, bands: RodBands) -> np.ndarray:
+    """(4, 2) undistorted field corners: walls × rods 0 and 7, pushed out to the end walls."""
+    n_st = bands.uv_px.shape[1]
+    pts = []
+    for i, out in ((0, -1.0), (rods.n_rods - 1, 1.0)):
+        j = 1 if i == 0 else rods.n_rods - 2
+        for st in (span.lo[i], min(span.hi[i], n_st) - 1):
+            p = bands.uv_px[i, int(np.clip(st, 0, n_st - 1))]
+            toward = rods.lines_h[j][:2] @ p + rods.lines_h[j][2]
+            nrm = rods.lines_h[i][:2] * (-np.sign(toward) if toward != 0 else out)
+            pts.append(p + FIELD_END_SPACINGS * bands.spacing_px[i] * nrm)
+    return np.array([pts[0], pts[1], pts[3], pts[2]])
+
+
+def analyse_scene(
+    frames: Iterable[tuple[int, np.ndarray]],
+    n_frames: int,
+    progress: Callable[[str], None] | None = None,
+) -> Scene:
+    """Segments, rods, field, teams and per-frame men of a video (BGR frames in order).
+
+    ``frames`` is iterated twice if it is a re-iterable (e.g. :class:`VideoFrames`);
+    the images needed from the first pass are kept (a few per segment).
+    """
+    say = progress or (lambda m: None)
+    timing: dict[str, float] = {}
+    t0 = time.perf_counter()
+    motion: list[FrameMotion] = []
+    prev = None
+    size = (0, 0)
+    # one decoding pass: the working copies are kept JPEG-compressed (~0.1 MB a frame)
+    store: list[bytes] = []
+    scale = 1.0
+    for _, img in frames:
+        g = motion_grey(img)
+        size = (img.shape[1], img.shape[0])
+        scale = working_scale(size)
+        small = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else img
+        store.append(cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 92])[1].tobytes())
+        motion.append(frame_motion(prev, g) if prev is not None else FrameMotion(0.0, True))
+        prev = g
+    n_frames = len(store)
+    segs = segments_from_motion(motion)
+    timing["read_and_motion"] = time.perf_counter() - t0
+    say(f"scene: {len(segs)} segment(s) by camera motion")
+
+    def work(i: int) -> np.ndarray:
+        img = cv2.imdecode(np.frombuffer(store[i], np.uint8), cv2.IMREAD_COLOR)
+        assert img is not None
+        return np.asarray(img)
+
+    W, H = size
+    w_s, h_s = round(W * scale), round(H * scale)
+    pp = np.array([w_s / 2.0, h_s / 2.0])  # working-copy px from here on
+    want: dict[int, int] = {}
+    for si, (a, b) in enumerate(segs):
+        for i in np.unique(np.linspace(a, b - 1, min(FRAMES_PER_SEGMENT, b - a)).round().astype(int)):
+            want[int(i)] = si
+    kept = {i: work(i) for i in want}
+    t1 = time.perf_counter()
+    longest = max(range(len(segs)), key=lambda s: segs[s][1] - segs[s][0])
+    lens_cache: dict[int, tuple[float, float | None, str]] = {}
+
+    def lens_of(si: int) -> tuple[float, float | None, str]:
+        if si not in lens_cache:
+            imgs = [kept[i] for i in sorted(want) if want[i] == si]
+            if len(imgs) >= 2 or si == longest:
+                lens_cache[si] = _lens(imgs)
+            else:
+                lam, std, _ = lens_of(longest)
+                lens_cache[si] = (lam, std, f"taken from segment {longest} (this one is too short)")
+        return lens_cache[si]
+
+    seg_out: list[SegmentScene] = []
+    for si, (a, b) in enumerate(segs):
+        lam, lam_std, lam_note = lens_of(si)
+
+        def und(uv: np.ndarray, lam: float = lam) -> np.ndarray:
+            return undistort_px(uv, lam, pp)
+
+        def dis(uv: np.ndarray, lam: float = lam) -> np.ndarray:
+            return distort_px(uv, lam, pp)
+
+        moving = b - a < MIN_STILL_FRAMES
+        imgs = [kept[i] for i in sorted(want) if want[i] == si][: 1 if moving else None]
+        best = None
+        found = 0
+        reason = "no frame searched"
+        for img in imgs:
+            r = find_rod_lines(img, und)
+            found = max(found, r.n_found)
+            reason = r.reason
+            if r.rods is not None and (best is None or r.rods.fit_rms < best[1].fit_rms):
+                best = (r, r.rods)
+        rods = span = teams = field_px = None
+        held = (0.0, 0.0)
+        hexes = None
+        in_view = False
+        if best is not None:
+            rods = best[1]
+            per = []
+            for img in imgs:
+                bands = sample_bands(img, rods, dis, 1.0)
+                per.append((bands, field_span(bands, best[0])))
+            span = per[0][1]
+            corners = dis(_field_corners(rods, span, per[0][0]))
+            field_px = corners
+            inside = bool(np.all((corners >= 0) & (corners <= np.array([w_s - 1, h_s - 1]))))
+            if not inside:
+                reason = "the field's corners are outside the picture"
+            elif span.walls_found < 2:
+                reason = "a side wall was not found"
+            elif moving:
+                reason = "the camera is moving (zoom, pan or cut): not identified"
+            else:
+                prior = next((x.teams for x in reversed(seg_out) if x.teams is not None and x.in_view), None)
+                teams = find_team_colours(per, prior=prior)
+                helds = [
+                    _read_men(bb, sp, teams, nearest_cluster(bb.lab, teams.centres))[1] for bb, sp in per
+                ]
+                held = (float(np.mean([h[0] for h in helds])), float(np.mean([h[1] for h in helds])))
+                hexes = (
+                    _lab_to_hex(teams.centres[teams.top_keeper[0]]),
+                    _lab_to_hex(teams.centres[teams.bottom_keeper[0]]),
+                )
+                in_view = min(held) >= LAYOUT_HELD_MIN
+                if not in_view:
+                    reason = "a team's layout did not hold on the rods"
+        s2 = scale * scale  # working → full-resolution px: λ r² is scale-free
+        seg_out.append(
+            SegmentScene(
+                si,
+                a,
+                b,
+                lam * s2,
+                None if lam_std is None else lam_std * s2,
+                lam_note,
+                rods,
+                found,
+                reason,
+                span,
+                teams,
+                hexes,
+                held,
+                in_view,
+                None if field_px is None else field_px / scale,
+            )
+        )
+    timing["segments"] = time.perf_counter() - t1
+    n_in = sum(s.stop - s.start for s in seg_out if s.in_view)
+    say(f"scene: whole field in view in {n_in}/{n_frames} frames")
+    # per frame ---------------------------------------------------------------------------
+    t2 = time.perf_counter()
+    out: list[FrameScene] = []
+    seg_of = np.zeros(n_frames, int)
+    for s in seg_out:
+        seg_of[s.start : s.stop] = s.index
+    last: list[list[np.ndarray | None]] = [[None] * 8, [None] * 8]
+    for i in range(n_frames):
+        s = seg_out[seg_of[i]]
+        if i == s.start:
+            last = [[None] * 8, [None] * 8]
+        if s.rods is None or s.teams is None or s.span is None or not s.in_view:
+            out.append(FrameScene(i, s.index, s.rods_found, 0, False, None, (0, 0)))
+            continue
+        lam = s.lam / (scale * scale)
+
+        def dis2(uv: np.ndarray, lam: float = lam) -> np.ndarray:
+            return distort_px(uv, lam, pp)
+
+        bands = sample_bands(work(i), s.rods, dis2, 1.0)
+        men, _ = _read_men(bands, s.span, s.teams, nearest_cluster(bands.lab, s.teams.centres))
+        found_teams = 0
+        men_px = []
+        seen = []
+        for t in range(2):
+            pat = _team_pattern(t)
+            rows = []
+            n_seen = 0
+            ok = True
+            for ri, n in enumerate(pat):
+                if n == 0:
+                    continue
+                if men[t][ri] is not None:
+                    last[t][ri] = men[t][ri]
+                    n_seen += 1
+                p = last[t][ri]
+                if p is None:
+                    ok = False
+                    rows.append(np.full((int(n), 2), np.nan))
+                else:
+                    rows.append(dis2(p) / scale)
+            found_teams += ok
+            seen.append(n_seen)
+            men_px.append(_team_order(rows, pat))
+        out.append(FrameScene(i, s.index, 8, found_teams, True, (men_px[0], men_px[1]), (seen[0], seen[1])))
+    timing["frames"] = time.perf_counter() - t2
+    timing["frames_per_frame_ms"] = 1000 * timing["frames"] / max(1, n_frames)
+    return Scene(tuple(out), tuple(seg_out), size, scale, timing)
+
+
+def _team_order(rows: list[np.ndarray], pat: np.ndarray) -> np.ndarray:
+    """(11, 2): the team's rods from its keeper (METHOD §3 order: keeper, defence, midfield, attack)."""
+    own = [int(n) for n in pat if n]
+    if pat[0] == 0:  # this team's keeper is on the last rod: read its rods backwards
+        rows = rows[::-1]
+        own = own[::-1]
+    return np.vstack(rows) if rows else np.zeros((0, 2))

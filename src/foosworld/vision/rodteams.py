@@ -1,0 +1,398 @@
+"""Both teams' colours and foosmen read along the 8 rod lines (METHOD §2 invariants 1, 2, 8).
+
+Once the rods are found without colour (:mod:`foosworld.vision.rodlines`), every foosman
+sits on one of 8 known lines, so the search is one-dimensional: the image is sampled in a
+thin band along each rod line and a team colour is a colour whose runs along the rods
+count 1-2-0-5-0-3-0-0 (or, for the other team, 0-0-3-0-5-0-2-1) from one end. Candidate
+colours are the clusters of the band's pixels (k-means in CIE Lab); each band pixel
+belongs to the nearest cluster, so a team colour close to the field colour (a green team
+on a green field) is separated by the local contrast of the band, not by a global hue
+window. Only the band between the side walls counts (the field: the longest run of the
+field's colour on the lines midway between rods), so hands, clothes and team-coloured
+handles beyond the walls are never foosmen. A run's extent *along* the rod is a
+foosman's width, the same whether it hangs or lies flat and a fixed fraction of the
+local rod spacing near or far: the size band is in rod spacings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from itertools import combinations
+
+import cv2
+import numpy as np
+
+from foosworld.vision.rodlines import RodLines, RodSearch
+
+PATTERN_TOP_KEEPER = (1, 2, 0, 5, 0, 3, 0, 0)
+"""Men per rod (rods ordered from one end) of the team whose keeper is on the first rod."""
+
+BAND_HALF_SPACINGS = 0.15
+"""Half-width of the band sampled about each rod line, in local rod spacings."""
+
+MAN_WIDTH_SPACINGS = (0.06, 0.6)
+"""A foosman's width along its rod, in rod spacings (2–5 cm shoulders at 12–20 cm spacing, blurred)."""
+
+
+@dataclass(frozen=True)
+class RodBands:
+    """Pixels sampled along the rod lines.
+
+    ``lab``: (8, n, m, 3) float32 CIE Lab (L 0–100) of ``m`` samples across each of
+    ``n`` stations along each rod; ``uv_px``: (8, n, 2) the stations (undistorted
+    full-res px, on the rod lines); ``spacing_px``: (8,) local rod spacing at each rod's
+    middle; ``step_px``: (8,) distance between stations.
+    """
+
+    lab: np.ndarray
+    uv_px: np.ndarray
+    spacing_px: np.ndarray
+    step_px: np.ndarray
+
+
+def _along(rods: RodLines, i: int) -> tuple[np.ndarray, np.ndarray]:
+    ln = rods.lines_h[i]
+    d = np.array([ln[1], -ln[0]])
+    e = rods.extent_px[i]
+    if (e[1] - e[0]) @ d < 0:
+        d = -d
+    return e[0], d
+
+
+def rod_spacing_px(rods: RodLines) -> np.ndarray:
+    """(8,) distance from each rod's middle to its neighbours' lines (mean of both sides)."""
+    out = []
+    for i in range(rods.n_rods):
+        mid = rods.extent_px[i].mean(axis=0)
+        ds = [
+            abs(rods.lines_h[j][:2] @ mid + rods.lines_h[j][2])
+            for j in (i - 1, i + 1)
+            if 0 <= j < rods.n_rods
+        ]
+        out.append(float(np.mean(ds)))
+    return np.array(out)
+
+
+def sample_bands(
+    image: np.ndarray,
+    rods: RodLines,
+    distort: Callable[[np.ndarray], np.ndarray] | None,
+    scale: float,
+    offsets_spacings: np.ndarray | None = None,
+) -> RodBands:
+    """Sample ``image`` (BGR, full resolution) along every rod line.
+
+    Stations are ``1 / scale`` full-res px apart (the working resolution), ``m`` samples
+    across the band at ``offsets_spacings`` (default: 5 over ±:data:`BAND_HALF_SPACINGS`);
+    only the sampled pixels are converted to Lab, so this costs about a millisecond.
+    """
+    offs = (
+        np.linspace(-BAND_HALF_SPACINGS, BAND_HALF_SPACINGS, 5)
+        if offsets_spacings is None
+        else offsets_spacings
+    )
+    spacing = rod_spacing_px(rods)
+    step = 1.0 / scale
+    n = max(2, int(max(np.linalg.norm(e[1] - e[0]) for e in rods.extent_px) / step))
+    n_r = rods.n_rods
+    uv = np.zeros((n_r, n, 2))
+    grid = np.zeros((n_r, n, len(offs), 2))
+    for i in range(n_r):
+        e0, d = _along(rods, i)
+        length = float(np.linalg.norm(rods.extent_px[i][1] - rods.extent_px[i][0]))
+        pts = e0[None] + np.linspace(0.0, length, n)[:, None] * d[None]
+        uv[i] = pts
+        grid[i] = pts[:, None, :] + offs[None, :, None] * spacing[i] * rods.lines_h[i][None, None, :2]
+    g = grid.reshape(-1, 2)
+    if distort is not None:
+        g = distort(g)
+    g32 = g.astype(np.float32).reshape(n_r * n, len(offs), 2)
+    bgr = cv2.remap(image, g32[..., 0], g32[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).astype(np.float32).reshape(n_r, n, len(offs), 3)
+    lab[..., 0] *= 100.0 / 255.0
+    lab[..., 1:] -= 128.0
+    return RodBands(lab, uv, spacing, np.full(n_r, step))
+
+
+@dataclass(frozen=True)
+class FieldSpan:
+    """Where the playing field is along each rod: stations [lo, hi) of :class:`RodBands`.
+
+    ``lo``/``hi``: (8,) station indices; ``walls_found``: side walls found (0–2; the
+    rods' visible ends stand in for a missing one).
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+    walls_found: int
+
+
+def _kmeans(x: np.ndarray, k: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.5)
+    cv2.setRNGSeed(seed)
+    _, labels, centres = cv2.kmeans(x.astype(np.float32), k, None, crit, 2, cv2.KMEANS_PP_CENTERS)
+    return centres, labels.ravel()
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    best, start, b0, b1 = 0, None, 0, 0
+    for i, v in enumerate(np.append(mask, False)):
+        if v and start is None:
+            start = i
+        elif not v and start is not None:
+            if i - start > best:
+                best, b0, b1 = i - start, start, i
+            start = None
+    return b0, b1
+
+
+def _station(bands: RodBands, i: int, uv: np.ndarray) -> float:
+    d = bands.uv_px[i, -1] - bands.uv_px[i, 0]
+    t = (uv - bands.uv_px[i, 0]) @ d / float(d @ d)
+    return float(t * (bands.uv_px.shape[1] - 1))
+
+
+def field_span(bands: RodBands, search: RodSearch) -> FieldSpan:
+    """The field along each rod: between the side walls (METHOD §2).
+
+    The side walls are straight lines that cross the rod lines (the rods pass through
+    them); a line seen over more than half of the rods and extended to all of them is
+    a wall candidate; of those, the innermost on each side of the table's middle
+    bound the field. The table's middle along each rod is the middle of the rod's
+    visible length (rods stick out on both sides, handles on one).
+    """
+    rods = search.rods
+    assert rods is not None
+    n_st = bands.uv_px.shape[1]
+    lo, hi = np.zeros(rods.n_rods, int), np.full(rods.n_rods, n_st)
+    walls_found = 0
+    if search.other_lines_h is not None and search.other_ends_px is not None and len(search.other_lines_h):
+        cross = np.full((len(search.other_lines_h), rods.n_rods), np.nan)
+        for j, (ln, ends) in enumerate(zip(search.other_lines_h, search.other_ends_px, strict=True)):
+            d = np.array([ln[1], -ln[0]])
+            p0, p1 = sorted([float(ends[0] @ d), float(ends[1] @ d)])
+            within = np.zeros(rods.n_rods, bool)
+            for i in range(rods.n_rods):
+                x = np.cross(ln, rods.lines_h[i])
+                if abs(x[2]) < 1e-12:
+                    continue
+                x = x[:2] / x[2]
+                tol = bands.spacing_px[i]
+                within[i] = p0 - tol <= x @ d <= p1 + tol
+                cross[j, i] = _station(bands, i, x)
+            if within.sum() <= rods.n_rods // 2:
+                cross[j] = np.nan
+        # a wall runs the table's whole length; a field marking parallel to it (goal and
+        # penalty areas) covers less than half of it
+        full = np.sum(np.isfinite(cross), axis=1) >= rods.n_rods - 1
+        mid = 0.5 * (n_st - 1)
+        for side in (-1, 1):
+            c = cross[full]
+            # mean signed station offset from the middle, over the rods it crosses
+            off = np.nanmean(c - mid, axis=1) if len(c) else np.zeros(0)
+            ok = np.flatnonzero(np.sign(off) == side)
+            if not len(ok):
+                continue
+            j = ok[np.argmin(np.abs(off[ok]))]
+            row = c[j]
+            fill = np.where(np.isfinite(row), row, mid + off[j])
+            if side < 0:
+                lo = np.clip(np.round(fill), 0, n_st).astype(int)
+            else:
+                hi = np.clip(np.round(fill) + 1, 0, n_st).astype(int)
+            walls_found += 1
+    return FieldSpan(lo, hi, walls_found)
+
+
+@dataclass(frozen=True)
+class TeamColours:
+    """The two teams as Lab cluster sets, found by the layout along the rods.
+
+    ``top_keeper`` / ``bottom_keeper``: the Lab centres (k, 3) of the clusters making up
+    the team whose keeper is on the first / last rod line; ``centres``: all cluster
+    centres (K, 3); ``score``: rods (of 16) whose run count matched the layout.
+    """
+
+    centres: np.ndarray
+    labels: np.ndarray
+    top_keeper: tuple[int, ...]
+    bottom_keeper: tuple[int, ...]
+    score: float
+
+
+def _runs(mask: np.ndarray, min_len: float, max_len: float) -> list[tuple[float, float]]:
+    """Runs of True in a 1D mask with length in [min_len, max_len]: (centre, length)."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    L = stops - starts
+    keep = (L >= min_len) & (L <= max_len)
+    return [(0.5 * (a + b - 1), float(b - a)) for a, b in zip(starts[keep], stops[keep], strict=True)]
+
+
+def nearest_cluster(lab: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Index of the nearest Lab centre (K, 3) for every pixel of ``lab`` (..., 3)."""
+    d = np.sum((lab[..., None, :] - centres.reshape((1,) * (lab.ndim - 1) + centres.shape)) ** 2, axis=-1)
+    return np.argmin(d, axis=-1)
+
+
+def colour_runs(
+    bands: RodBands, span: FieldSpan, labels: np.ndarray, members: tuple[int, ...], min_share: float = 0.4
+) -> list[list[tuple[float, float]]]:
+    """Per rod, the runs (station, length) of band columns mostly in the given clusters.
+
+    ``labels``: (8, n, m) nearest cluster of every band pixel.
+    """
+    share = np.isin(labels, members).mean(axis=2)  # (8, n)
+    out = []
+    for i in range(labels.shape[0]):
+        sp = bands.spacing_px[i] / bands.step_px[i]
+        m = share[i] >= min_share
+        m[: span.lo[i]] = False
+        m[span.hi[i] :] = False
+        # a gap of a station or two (a highlight on a man's head) does not split a man
+        m = np.convolve(m.astype(float), np.ones(3), mode="same") >= 2
+        out.append(_runs(m, MAN_WIDTH_SPACINGS[0] * sp, MAN_WIDTH_SPACINGS[1] * sp))
+    return out
+
+
+BACKGROUND_SHARE = 0.15
+"""A cluster holding this share of the band's edge (or axis) pixels is field (or rod steel)."""
+
+
+def find_team_colours(
+    frames: list[tuple[RodBands, FieldSpan]], k: int = 10, prior: TeamColours | None = None
+) -> TeamColours:
+    """Candidate colours tested against the 1-2-3-5-5-3-2-1 layout on the rods (METHOD §2).
+
+    ``frames``: the bands and field spans of a few frames of one stable shot. The
+    clusters of the in-field band pixels (and unions of two or three, for a team in light
+    and shade) are candidates. The field (several shades under uneven light) and the
+    rods' steel are the clusters that fill the band's edges and its axis; they are not
+    candidates. Each candidate is scored, summed over the frames, by the rods whose runs
+    hold the pattern of the team with its keeper on the first rod, and of the other.
+    ``prior``: the teams found in an earlier shot of the same video; kept when they hold
+    the layout here at least as well (the same teams play on).
+    """
+    rng = np.random.default_rng(0)
+    sel = []
+    for bands, span in frames:
+        pix = np.vstack(
+            [bands.lab[i, span.lo[i] : span.hi[i]].reshape(-1, 3) for i in range(bands.lab.shape[0])]
+        )
+        if len(pix) > 8000:
+            pix = pix[rng.choice(len(pix), 8000, replace=False)]
+        sel.append(pix)
+    centres, _ = _kmeans(np.vstack(sel), k)
+    labels_all = [nearest_cluster(b.lab, centres) for b, _ in frames]
+    edge = np.zeros(k)
+    axis = np.zeros(k)
+    for labels, (_, span) in zip(labels_all, frames, strict=True):
+        near = np.concatenate([labels[i, span.lo[i] : span.hi[i]] for i in range(labels.shape[0])], axis=0)
+        m = near.shape[1]
+        edge += np.bincount(near[:, [0, -1]].ravel(), minlength=k)
+        axis += np.bincount(near[:, m // 2], minlength=k)
+    background = {int(np.argmax(axis)), int(np.argmax(edge))}
+    background |= set(np.flatnonzero(edge / edge.sum() >= BACKGROUND_SHARE).tolist())
+    fg = [c for c in range(k) if c not in background]
+    cands: list[tuple[int, ...]] = [(c,) for c in fg]
+    cands += list(combinations(fg, 2)) + list(combinations(fg, 3))
+    pat_top = np.array(PATTERN_TOP_KEEPER)
+    pat_bot = pat_top[::-1]
+    scores_top, scores_bot = np.zeros(len(cands)), np.zeros(len(cands))
+    for labels, (bands, span) in zip(labels_all, frames, strict=True):
+        for ci, cand in enumerate(cands):
+            runs = colour_runs(bands, span, labels, cand)
+            scores_top[ci] += layout_score(runs, pat_top, bands, span)
+            scores_bot[ci] += layout_score(runs, pat_bot, bands, span)
+    best = (-1.0, 0, 0)
+    for a in range(len(cands)):
+        for b in range(len(cands)):
+            if set(cands[a]) & set(cands[b]):
+                continue
+            sc = float(scores_top[a] + scores_bot[b])
+            if sc > best[0]:
+                best = (sc, a, b)
+    found = TeamColours(centres, labels_all[0], cands[best[1]], cands[best[2]], best[0] / len(frames))
+    if prior is not None:
+        pattern = np.array(PATTERN_TOP_KEEPER)
+        sc = 0.0
+        lab0 = None
+        for bands, span in frames:
+            labels = nearest_cluster(bands.lab, prior.centres)
+            lab0 = labels if lab0 is None else lab0
+            sc += layout_score(colour_runs(bands, span, labels, prior.top_keeper), pattern, bands, span)
+            sc += layout_score(
+                colour_runs(bands, span, labels, prior.bottom_keeper), pattern[::-1], bands, span
+            )
+        if sc / len(frames) >= found.score and lab0 is not None:
+            return TeamColours(prior.centres, lab0, prior.top_keeper, prior.bottom_keeper, sc / len(frames))
+    return found
+
+
+KEEPER_REACH = 0.3
+"""Half the keeper's reach, over the field width (goal ≈ a third of it, plus his width)."""
+
+WALL_ZONE_SPACINGS = 0.4
+"""Runs this close (in rod spacings) to a side wall may be bumpers, not men."""
+
+
+def men_on_rod(
+    runs: list[tuple[float, float]], n_men: int, lo: int, hi: int, spacing_st: float
+) -> list[tuple[float, float]] | None:
+    """The ``n_men`` runs of one rod that are its men, or None (METHOD §5, eq. 1).
+
+    Men are equally spaced along the rod: for 3 or more the subset whose gaps differ least
+    (a projective image of equal spacing stays close to it across one rod), within 25 %
+    of their mean; the spacing of men is more than a man's width and less than the
+    field's width over (n − 1). Runs in the wall zones (bumpers) are used only when
+    needed to make up the count.
+    """
+    if n_men == 0:
+        inner = [
+            r
+            for r in runs
+            if lo + WALL_ZONE_SPACINGS * spacing_st <= r[0] <= hi - WALL_ZONE_SPACINGS * spacing_st
+        ]
+        return [] if not inner else None
+    if len(runs) < n_men:
+        return None
+    if n_men == 1:
+        # the keeper's stroke is centred between its stoppers (invariant 6) and shorter
+        # than half the field: his run is the widest in the field's middle
+        mid, half = 0.5 * (lo + hi), KEEPER_REACH * (hi - lo)
+        pool = [r for r in runs if abs(r[0] - mid) <= half]
+        return [max(pool, key=lambda r: r[1])] if pool else None
+    best, best_err = None, np.inf
+    width = hi - lo
+    if len(runs) > n_men + 4:  # the widest runs are the men; slivers are noise
+        keep = sorted(range(len(runs)), key=lambda j: -runs[j][1])[: n_men + 4]
+        runs = [runs[j] for j in sorted(keep)]
+    for sub in combinations(range(len(runs)), n_men):
+        c = np.array([runs[j][0] for j in sub])
+        g = np.diff(c)
+        if g.min() < 0.3 * spacing_st or g.mean() > width / max(n_men - 1, 1):
+            continue
+        err = float(np.ptp(g) / g.mean()) if n_men >= 3 else 0.0
+        if err < best_err:
+            best, best_err = [runs[j] for j in sub], err
+    if best is None or best_err > 0.25:
+        return None
+    return best
+
+
+def layout_score(
+    runs: list[list[tuple[float, float]]], pattern: np.ndarray, bands: RodBands, span: FieldSpan
+) -> float:
+    """How well the runs hold ``pattern`` (men per rod): 2 per own rod, 1 per clean other rod.
+
+    A team's own rods weigh more: the other team's rods may show a few of its colour's
+    runs (a rod sleeve, a shadow), while a man missing from an own rod is the stronger
+    evidence against the colour.
+    """
+    ok = 0.0
+    for i, n in enumerate(pattern):
+        sp = bands.spacing_px[i] / bands.step_px[i]
+        hit = men_on_rod(runs[i], int(n), int(span.lo[i]), int(span.hi[i]), sp) is not None
+        ok += (2.0 if n else 1.0) * hit
+    return ok
