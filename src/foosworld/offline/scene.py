@@ -27,19 +27,23 @@ import numpy as np
 from foosworld.calibration.distortion import estimate_distortion
 from foosworld.camera import distort_px, undistort_px
 from foosworld.errors import CalibrationError
+from foosworld.offline.realball import ClusterMask, SceneBall
 from foosworld.offline.shots import FrameMotion, frame_motion, motion_grey, segments_from_motion
 from foosworld.vision.rodlines import RodLines, find_rod_lines, working_scale
 from foosworld.vision.rodteams import (
     PATTERN_TOP_KEEPER,
     FieldSpan,
+    BandGrid,
     RodBands,
     TeamColours,
+    band_grid,
     colour_runs,
     field_span,
     find_team_colours,
     men_on_rod,
     nearest_cluster,
     sample_bands,
+    sample_grid,
 )
 
 FRAMES_PER_SEGMENT = 3
@@ -50,6 +54,13 @@ DISTORTION_SIZE_PX = 960
 
 FIELD_END_SPACINGS = 0.6
 """The end walls lie beyond the keeper rods by about half a rod spacing (invariant 7)."""
+
+MEN_CLUSTER_SHARE = 0.08
+"""A colour cluster holding this share of the pixels over the men is a foosman colour (shading
+and highlights included): the ball, of its own colour (invariant 8), is not of it."""
+
+BACKGROUND_FRAMES = 9
+"""Frames of a segment whose median is its still background (the ball moves, markings do not)."""
 
 MIN_STILL_FRAMES = 3
 """A segment shorter than this is camera motion (a zoom or pan in progress), not a shot."""
@@ -66,7 +77,9 @@ class SegmentScene:
     ``rods``/``span``: in the working copy (full-res px × ``Scene.scale``); ``lam``,
     ``field_px``: full-resolution. ``team_hex``: colours of the team whose keeper is on
     the first / last rod line;
-    ``layout_held``: per team, the share of its 4 rods whose men held the layout on the
+    ``man_width_px``: median foosman width along the rods (full-res px);
+    ``men_clusters``: the colour clusters over the men; ``layout_held``: per team, the
+    share of its 4 rods whose men held the layout on the
     sampled frames; ``field_px``: (4, 2) distorted corners of the field, or None.
     """
 
@@ -85,6 +98,8 @@ class SegmentScene:
     layout_held: tuple[float, float]
     in_view: bool
     field_px: np.ndarray | None
+    man_width_px: float = float("nan")
+    men_clusters: tuple[int, ...] = ()
 
     def self_check(self) -> dict[str, object]:
         """The invariants as they held: 8 rods, 11 + 11 men, straight rods after undistortion."""
@@ -116,6 +131,7 @@ class FrameScene:
     in_view: bool
     men_px: tuple[np.ndarray, np.ndarray] | None
     men_seen: tuple[int, int]
+    ball_px: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -155,9 +171,18 @@ def _team_pattern(t: int) -> np.ndarray:
 
 
 def _read_men(
-    bands: RodBands, span: FieldSpan, teams: TeamColours, labels: np.ndarray
+    bands: RodBands,
+    span: FieldSpan,
+    teams: TeamColours,
+    labels: np.ndarray,
+    widths: list[float] | None = None,
+    men_labels: tuple[list[np.ndarray], list[np.ndarray]] | None = None,
 ) -> tuple[list[list[np.ndarray | None]], list[float]]:
-    """Per team, per rod: its men's stations (undistorted px (n, 2)) or None; and the share held."""
+    """Per team, per rod: its men's stations (undistorted px (n, 2)) or None; and the share held.
+
+    ``widths``: if given, the men's widths along their rods (px) are appended to it;
+    ``men_labels``: per team, the clusters of the band pixels over its men.
+    """
     out: list[list[np.ndarray | None]] = []
     held = []
     for t, members in enumerate((teams.top_keeper, teams.bottom_keeper)):
@@ -175,6 +200,12 @@ def _read_men(
                 rods.append(None)
                 continue
             own += 1
+            if widths is not None:
+                widths += [length * float(bands.step_px[i]) for _, length in men]
+            if men_labels is not None:
+                for c, length in men:
+                    a, b = int(c - 0.5 * length), int(c + 0.5 * length) + 1
+                    men_labels[t].append(labels[i, max(a, 0) : b].ravel())
             st = np.clip(np.round([c for c, _ in men]).astype(int), 0, bands.uv_px.shape[1] - 1)
             rods.append(bands.uv_px[i, st])
         out.append(rods)
@@ -190,8 +221,9 @@ def _field_corners(rods: RodLines, span: FieldSpan, bands: RodBands) -> np.ndarr
         j = 1 if i == 0 else rods.n_rods - 2
         for st in (span.lo[i], min(span.hi[i], n_st) - 1):
             p = bands.uv_px[i, int(np.clip(st, 0, n_st - 1))]
+            # away from the neighbouring rod: along its normal, by the sign of p's side
             toward = rods.lines_h[j][:2] @ p + rods.lines_h[j][2]
-            nrm = rods.lines_h[i][:2] * (-np.sign(toward) if toward != 0 else out)
+            nrm = rods.lines_h[j][:2] * (np.sign(toward) if toward != 0 else out)
             pts.append(p + FIELD_END_SPACINGS * bands.spacing_px[i] * nrm)
     return np.array([pts[0], pts[1], pts[3], pts[2]])
 
@@ -200,11 +232,13 @@ def analyse_scene(
     frames: Iterable[tuple[int, np.ndarray]],
     n_frames: int,
     progress: Callable[[str], None] | None = None,
+    find_ball: bool = False,
 ) -> Scene:
     """Segments, rods, field, teams and per-frame men of a video (BGR frames in order).
 
-    ``frames`` is iterated twice if it is a re-iterable (e.g. :class:`VideoFrames`);
-    the images needed from the first pass are kept (a few per segment).
+    ``frames`` is read once; working copies are kept JPEG-compressed.
+    ``find_ball``: also look for the ball (:mod:`.realball`; not yet reliable on real
+    footage, so off by default).
     """
     say = progress or (lambda m: None)
     timing: dict[str, float] = {}
@@ -277,6 +311,8 @@ def analyse_scene(
             if r.rods is not None and (best is None or r.rods.fit_rms < best[1].fit_rms):
                 best = (r, r.rods)
         rods = span = teams = field_px = None
+        man_width = float("nan")
+        men_clusters: tuple[int, ...] = ()
         held = (0.0, 0.0)
         hexes = None
         in_view = False
@@ -299,9 +335,21 @@ def analyse_scene(
             else:
                 prior = next((x.teams for x in reversed(seg_out) if x.teams is not None and x.in_view), None)
                 teams = find_team_colours(per, prior=prior)
+                widths: list[float] = []
+                on_men: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
                 helds = [
-                    _read_men(bb, sp, teams, nearest_cluster(bb.lab, teams.centres))[1] for bb, sp in per
+                    _read_men(bb, sp, teams, nearest_cluster(bb.lab, teams.centres), widths, on_men)[1]
+                    for bb, sp in per
                 ]
+                man_width = float(np.median(widths)) if widths else float("nan")
+                k_c = len(teams.centres)
+                for team_labels in on_men:
+                    if team_labels:
+                        share = np.bincount(np.concatenate(team_labels), minlength=k_c) / sum(
+                            map(len, team_labels)
+                        )
+                        men_clusters += tuple(int(c) for c in np.flatnonzero(share >= MEN_CLUSTER_SHARE))
+                men_clusters = tuple(sorted(set(men_clusters)))
                 held = (float(np.mean([h[0] for h in helds])), float(np.mean([h[1] for h in helds])))
                 hexes = (
                     _lab_to_hex(teams.centres[teams.top_keeper[0]]),
@@ -328,6 +376,8 @@ def analyse_scene(
                 held,
                 in_view,
                 None if field_px is None else field_px / scale,
+                man_width / scale,
+                men_clusters,
             )
         )
     timing["segments"] = time.perf_counter() - t1
@@ -340,6 +390,11 @@ def analyse_scene(
     for s in seg_out:
         seg_of[s.start : s.stop] = s.index
     last: list[list[np.ndarray | None]] = [[None] * 8, [None] * 8]
+    ball = SceneBall()
+    ball_s = 0.0
+    backgrounds: dict[int, np.ndarray] = {}
+    grids: dict[int, BandGrid] = {}
+    track_s = 0.0
     for i in range(n_frames):
         s = seg_out[seg_of[i]]
         if i == s.start:
@@ -352,7 +407,11 @@ def analyse_scene(
         def dis2(uv: np.ndarray, lam: float = lam) -> np.ndarray:
             return distort_px(uv, lam, pp)
 
-        bands = sample_bands(work(i), s.rods, dis2, 1.0)
+        image = work(i)
+        tf = time.perf_counter()
+        if s.index not in grids:
+            grids[s.index] = band_grid(s.rods, dis2, 1.0)
+        bands = sample_grid(image, grids[s.index])
         men, _ = _read_men(bands, s.span, s.teams, nearest_cluster(bands.lab, s.teams.centres))
         found_teams = 0
         men_px = []
@@ -377,9 +436,44 @@ def analyse_scene(
             found_teams += ok
             seen.append(n_seen)
             men_px.append(_team_order(rows, pat))
-        out.append(FrameScene(i, s.index, 8, found_teams, True, (men_px[0], men_px[1]), (seen[0], seen[1])))
+        tb = time.perf_counter()
+        track_s += tb - tf
+        uv_ball = None
+        if find_ball and s.field_px is not None and np.isfinite(s.man_width_px):
+            if s.index not in backgrounds:
+                pick = np.unique(
+                    np.linspace(s.start, s.stop - 1, min(BACKGROUND_FRAMES, s.stop - s.start)).round()
+                )
+                backgrounds[s.index] = np.median(np.stack([work(int(j)) for j in pick]), axis=0).astype(
+                    np.uint8
+                )
+            uv_ball = ball.find(
+                image,
+                backgrounds[s.index],
+                s.rods,
+                dis2,
+                s.field_px * scale,
+                float(np.median(bands.spacing_px)),
+                s.man_width_px * scale,
+                (ClusterMask(s.teams.centres, s.men_clusters),),
+            )
+        ball_s += time.perf_counter() - tb
+        out.append(
+            FrameScene(
+                i,
+                s.index,
+                8,
+                found_teams,
+                True,
+                (men_px[0], men_px[1]),
+                (seen[0], seen[1]),
+                None if uv_ball is None else uv_ball / scale,
+            )
+        )
     timing["frames"] = time.perf_counter() - t2
-    timing["frames_per_frame_ms"] = 1000 * timing["frames"] / max(1, n_frames)
+    timing["ball"] = ball_s
+    # decoding the kept copy excluded: a live camera hands over decoded frames
+    timing["frames_per_frame_ms"] = 1000 * (track_s + ball_s) / max(1, n_frames)
     return Scene(tuple(out), tuple(seg_out), size, scale, timing)
 
 

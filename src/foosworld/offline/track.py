@@ -572,7 +572,7 @@ def _track_without_model(
                 False,
                 fs.rods_found,
                 None,
-                None,
+                fs.ball_px,
                 None,
                 {r.role: None for r in cfg.layout.controlled},
                 fs.teams_found,

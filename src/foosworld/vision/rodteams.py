@@ -74,19 +74,27 @@ def rod_spacing_px(rods: RodLines) -> np.ndarray:
     return np.array(out)
 
 
-def sample_bands(
-    image: np.ndarray,
+@dataclass(frozen=True)
+class BandGrid:
+    """Where :func:`sample_bands` samples: fixed for one still camera, so computed once.
+
+    ``map_px``: (8·n, m, 2) float32 distorted pixel positions; ``uv_px``: (8, n, 2) the
+    stations (undistorted); ``spacing_px``, ``step_px``: as in :class:`RodBands`.
+    """
+
+    map_px: np.ndarray
+    uv_px: np.ndarray
+    spacing_px: np.ndarray
+    step_px: np.ndarray
+
+
+def band_grid(
     rods: RodLines,
     distort: Callable[[np.ndarray], np.ndarray] | None,
     scale: float,
     offsets_spacings: np.ndarray | None = None,
-) -> RodBands:
-    """Sample ``image`` (BGR, full resolution) along every rod line.
-
-    Stations are ``1 / scale`` full-res px apart (the working resolution), ``m`` samples
-    across the band at ``offsets_spacings`` (default: 5 over ±:data:`BAND_HALF_SPACINGS`);
-    only the sampled pixels are converted to Lab, so this costs about a millisecond.
-    """
+) -> BandGrid:
+    """The sampling positions of :func:`sample_bands`."""
     offs = (
         np.linspace(-BAND_HALF_SPACINGS, BAND_HALF_SPACINGS, 5)
         if offsets_spacings is None
@@ -107,12 +115,36 @@ def sample_bands(
     g = grid.reshape(-1, 2)
     if distort is not None:
         g = distort(g)
-    g32 = g.astype(np.float32).reshape(n_r * n, len(offs), 2)
-    bgr = cv2.remap(image, g32[..., 0], g32[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).astype(np.float32).reshape(n_r, n, len(offs), 3)
+    return BandGrid(g.astype(np.float32).reshape(n_r * n, len(offs), 2), uv, spacing, np.full(n_r, step))
+
+
+def sample_grid(image: np.ndarray, grid: BandGrid) -> RodBands:
+    """The band pixels of ``image`` at a precomputed :class:`BandGrid`, in Lab."""
+    n_r, n = grid.uv_px.shape[:2]
+    m = grid.map_px.shape[1]
+    bgr = cv2.remap(
+        image, grid.map_px[..., 0], grid.map_px[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).astype(np.float32).reshape(n_r, n, m, 3)
     lab[..., 0] *= 100.0 / 255.0
     lab[..., 1:] -= 128.0
-    return RodBands(lab, uv, spacing, np.full(n_r, step))
+    return RodBands(lab, grid.uv_px, grid.spacing_px, grid.step_px)
+
+
+def sample_bands(
+    image: np.ndarray,
+    rods: RodLines,
+    distort: Callable[[np.ndarray], np.ndarray] | None,
+    scale: float,
+    offsets_spacings: np.ndarray | None = None,
+) -> RodBands:
+    """Sample ``image`` (BGR, full resolution) along every rod line.
+
+    Stations are ``1 / scale`` full-res px apart (the working resolution), ``m`` samples
+    across the band at ``offsets_spacings`` (default: 5 over ±:data:`BAND_HALF_SPACINGS`);
+    only the sampled pixels are converted to Lab, so this costs about a millisecond.
+    """
+    return sample_grid(image, band_grid(rods, distort, scale, offsets_spacings))
 
 
 @dataclass(frozen=True)
@@ -232,8 +264,10 @@ def _runs(mask: np.ndarray, min_len: float, max_len: float) -> list[tuple[float,
 
 def nearest_cluster(lab: np.ndarray, centres: np.ndarray) -> np.ndarray:
     """Index of the nearest Lab centre (K, 3) for every pixel of ``lab`` (..., 3)."""
-    d = np.sum((lab[..., None, :] - centres.reshape((1,) * (lab.ndim - 1) + centres.shape)) ** 2, axis=-1)
-    return np.argmin(d, axis=-1)
+    x = lab.reshape(-1, 3).astype(np.float32)
+    c = np.asarray(centres, np.float32)
+    d = (c * c).sum(axis=1)[None, :] - 2.0 * (x @ c.T)  # |x − c|² up to |x|², the same for every c
+    return np.argmin(d, axis=1).reshape(lab.shape[:-1])
 
 
 def colour_runs(
