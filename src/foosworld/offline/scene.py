@@ -32,8 +32,8 @@ from foosworld.offline.shots import FrameMotion, frame_motion, motion_grey, segm
 from foosworld.vision.rodlines import RodLines, find_rod_lines, working_scale
 from foosworld.vision.rodteams import (
     PATTERN_TOP_KEEPER,
-    FieldSpan,
     BandGrid,
+    FieldSpan,
     RodBands,
     TeamColours,
     band_grid,
