@@ -10,9 +10,9 @@ Per clip (``*.mp4`` with ``*.labels.json`` beside it, as in ``../shared/real``):
   segment: everything before the per-frame pass) and for tracking (the per-frame pass:
   rods and men read along the rod lines; decoding excluded).
 
-Usage: ``python benchmarks/bench_real.py [DIR]`` (default ``../shared/real`` relative to
-the repository root). When DIR is missing it says so and exits 0. Numbers only; tests
-never assert times (STYLE §12).
+Usage: ``python benchmarks/bench_real.py [DIR] [--ball]`` (default ``../shared/real``
+relative to the repository root; ``--ball`` turns on the experimental ball search). When
+DIR is missing it says so and exits 0. Numbers only; tests never assert times (STYLE §12).
 """
 
 from __future__ import annotations
@@ -37,8 +37,8 @@ def _labels(video: Path) -> list[dict[str, Any]] | None:
     return frames
 
 
-def bench_clip(video: Path) -> dict[str, Any]:
-    res = track_video(video, TrackSettings())
+def bench_clip(video: Path, ball: bool = False) -> dict[str, Any]:
+    res = track_video(video, TrackSettings(find_ball=ball))
     frames = res.frames
     n = len(frames)
     both = sum(f.teams_found == 2 and f.rods_found == 8 for f in frames)
@@ -76,6 +76,8 @@ def bench_clip(video: Path) -> dict[str, Any]:
 
 
 def main(argv: list[str]) -> int:
+    ball = "--ball" in argv
+    argv = [a for a in argv if a != "--ball"]
     folder = Path(argv[0]) if argv else DEFAULT_DIR
     if not folder.is_dir():
         print(f"bench_real: no real footage at {folder} (give a folder of *.mp4 clips); nothing to measure")
@@ -86,7 +88,7 @@ def main(argv: list[str]) -> int:
         return 0
     rows = []
     for clip in clips:
-        r = bench_clip(clip)
+        r = bench_clip(clip, ball)
         rows.append(r)
         ball = "no labels"
         if "labelled" in r:

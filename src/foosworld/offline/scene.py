@@ -27,7 +27,7 @@ import numpy as np
 from foosworld.calibration.distortion import estimate_distortion
 from foosworld.camera import distort_px, undistort_px
 from foosworld.errors import CalibrationError
-from foosworld.offline.realball import ClusterMask, SceneBall
+from foosworld.offline.realball import SceneBall
 from foosworld.offline.shots import FrameMotion, frame_motion, motion_grey, segments_from_motion
 from foosworld.vision.rodlines import RodLines, find_rod_lines, working_scale
 from foosworld.vision.rodteams import (
@@ -59,6 +59,9 @@ MEN_CLUSTER_SHARE = 0.08
 """A colour cluster holding this share of the pixels over the men is a foosman colour (shading
 and highlights included): the ball, of its own colour (invariant 8), is not of it."""
 
+LEARN_BALL_FRAMES = 15
+"""Frames of a segment searched for ball-shaped moving blobs to learn the ball's colour."""
+
 BACKGROUND_FRAMES = 9
 """Frames of a segment whose median is its still background (the ball moves, markings do not)."""
 
@@ -66,7 +69,7 @@ MIN_STILL_FRAMES = 3
 """A segment shorter than this is camera motion (a zoom or pan in progress), not a shot."""
 
 LAYOUT_HELD_MIN = 0.75
-"""Share of each team's rods that must hold the layout for the field to count as in view
+"""Share of a team's rods that must hold the layout for the table to count as verified
 (one rod may be hidden, e.g. a keeper under the goal's cover)."""
 
 
@@ -237,8 +240,9 @@ def analyse_scene(
     """Segments, rods, field, teams and per-frame men of a video (BGR frames in order).
 
     ``frames`` is read once; working copies are kept JPEG-compressed.
-    ``find_ball``: also look for the ball (:mod:`.realball`; not yet reliable on real
-    footage, so off by default).
+    ``find_ball``: also look for the ball (:mod:`.realball`): experimental, off by
+    default (on the development clips it finds about half the labelled balls and reports
+    one in about half the frames where none is labelled: not yet good enough to print).
     """
     say = progress or (lambda m: None)
     timing: dict[str, float] = {}
@@ -355,9 +359,11 @@ def analyse_scene(
                     _lab_to_hex(teams.centres[teams.top_keeper[0]]),
                     _lab_to_hex(teams.centres[teams.bottom_keeper[0]]),
                 )
-                in_view = min(held) >= LAYOUT_HELD_MIN
+                # the field is in view when the table is verified: a team's layout held on the
+                # rods (the other's men may spin or hide for a while)
+                in_view = max(held) >= LAYOUT_HELD_MIN
                 if not in_view:
-                    reason = "a team's layout did not hold on the rods"
+                    reason = "neither team's layout held on the rods"
         s2 = scale * scale  # working → full-resolution px: λ r² is scale-free
         seg_out.append(
             SegmentScene(
@@ -394,6 +400,8 @@ def analyse_scene(
     ball_s = 0.0
     backgrounds: dict[int, np.ndarray] = {}
     grids: dict[int, BandGrid] = {}
+    insides: dict[int, np.ndarray] = {}
+    learned: set[int] = set()
     track_s = 0.0
     for i in range(n_frames):
         s = seg_out[seg_of[i]]
@@ -447,15 +455,33 @@ def analyse_scene(
                 backgrounds[s.index] = np.median(np.stack([work(int(j)) for j in pick]), axis=0).astype(
                     np.uint8
                 )
+            if s.index not in insides:
+                m = np.zeros(image.shape[:2], np.uint8)
+                cv2.fillConvexPoly(m, (s.field_px * scale).round().astype(np.int32), 1)
+                insides[s.index] = m > 0
+            not_ball = tuple(sorted(set(s.men_clusters) | set(s.teams.background)))
+            if ball.ball_clusters is None and s.index not in learned:
+                # learn the ball's colour over the segment before reading its frames
+                learned.add(s.index)
+                for j in np.unique(
+                    np.linspace(s.start, s.stop - 1, min(LEARN_BALL_FRAMES, s.stop - s.start)).round()
+                ):
+                    ball.learn(
+                        work(int(j)),
+                        backgrounds[s.index],
+                        insides[s.index],
+                        s.teams.centres,
+                        not_ball,
+                        s.man_width_px * scale,
+                    )
             uv_ball = ball.find(
                 image,
                 backgrounds[s.index],
-                s.rods,
-                dis2,
-                s.field_px * scale,
-                float(np.median(bands.spacing_px)),
+                insides[s.index],
+                s.teams.centres,
+                not_ball,
                 s.man_width_px * scale,
-                (ClusterMask(s.teams.centres, s.men_clusters),),
+                s.index,
             )
         ball_s += time.perf_counter() - tb
         out.append(

@@ -89,6 +89,7 @@ class TrackSettings:
     distortion_frames: int = 4
     ball_search_every: int = 5  # frames between shape searches until the ball is first found
     wall_tolerance: float = 0.12
+    find_ball: bool = False  # the experimental rods-first ball search (offline/realball.py)
 
 
 @dataclass(frozen=True)
@@ -524,7 +525,7 @@ def track_video(
     W, H = video.image_size_px
     say(f"{video.name}: {n_frames} frames of {W}×{H} px at {video.fps:g} fps")
     say("scene: camera motion → stable segments; rods as 8 equally spaced lines; field; teams by the layout")
-    scene = analyse_scene(video, n_frames, say)
+    scene = analyse_scene(video, n_frames, say, find_ball=cfg.find_ball)
     timing["scene"] = time.perf_counter() - t0
     if not any(s.rods_found == 8 for s in scene.segments) and not any(s.in_view for s in scene.segments):
         best = max(s.rods_found for s in scene.segments)

@@ -17,7 +17,7 @@ local rod spacing near or far: the size band is in rod spacings.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import combinations
 
 import cv2
@@ -243,7 +243,8 @@ class TeamColours:
 
     ``top_keeper`` / ``bottom_keeper``: the Lab centres (k, 3) of the clusters making up
     the team whose keeper is on the first / last rod line; ``centres``: all cluster
-    centres (K, 3); ``score``: rods (of 16) whose run count matched the layout.
+    centres (K, 3); ``score``: how well the layout held (:func:`layout_score`, summed
+    over both teams, per frame); ``background``: the field's and the rods' clusters.
     """
 
     centres: np.ndarray
@@ -251,6 +252,7 @@ class TeamColours:
     top_keeper: tuple[int, ...]
     bottom_keeper: tuple[int, ...]
     score: float
+    background: tuple[int, ...] = ()
 
 
 def _runs(mask: np.ndarray, min_len: float, max_len: float) -> list[tuple[float, float]]:
@@ -347,7 +349,14 @@ def find_team_colours(
             sc = float(scores_top[a] + scores_bot[b])
             if sc > best[0]:
                 best = (sc, a, b)
-    found = TeamColours(centres, labels_all[0], cands[best[1]], cands[best[2]], best[0] / len(frames))
+    found = TeamColours(
+        centres,
+        labels_all[0],
+        cands[best[1]],
+        cands[best[2]],
+        best[0] / len(frames),
+        tuple(sorted(background)),
+    )
     if prior is not None:
         pattern = np.array(PATTERN_TOP_KEEPER)
         sc = 0.0
@@ -360,7 +369,7 @@ def find_team_colours(
                 colour_runs(bands, span, labels, prior.bottom_keeper), pattern[::-1], bands, span
             )
         if sc / len(frames) >= found.score and lab0 is not None:
-            return TeamColours(prior.centres, lab0, prior.top_keeper, prior.bottom_keeper, sc / len(frames))
+            return replace(prior, labels=lab0, score=sc / len(frames))
     return found
 
 
