@@ -9,10 +9,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from fakes import ManualClock  # noqa: E402
-
 
 @pytest.fixture
-def clock() -> ManualClock:
-    """A clock that moves only when slept on, from t = 0."""
+def clock():  # type: ignore[no-untyped-def]
+    """A clock that moves only when slept on, from t = 0 (``fakes.ManualClock``)."""
+    from fakes import ManualClock
+
     return ManualClock()

@@ -1,0 +1,179 @@
+"""The runtime on fakes of the seam: no MuJoCo, no renderer, no hardware (issue 10, point 6).
+
+``tests/fakes.py`` paints a flat table (field, the controlled team's foosmen, a white ball)
+through a known camera; its rods reach their targets at a finite speed on a manual clock.
+:func:`~foosworld.runtime.session.start_play` finds the ball by shape in that frame and
+builds the real play loop and world-model updater (the deferred one: deterministic), so
+these tests exercise the runtime as it runs on a table, step by step: a camera bump, a
+lost ball, a stalled encoder, a frame that cannot be read.
+
+Truth is the fake table's state. One pixel at this camera is 1 / 190 d_w ≈ 3.6 mm: a
+foosman counts as aligned with the ball within ``ALIGNED_DW`` (2 px), well inside the
+README's 1 cm.
+"""
+
+from __future__ import annotations
+
+import logging
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fakes import FakeFrames, FakeRods, FakeTable, ManualClock, bumped, calibrated
+from foosworld.runtime.play import PlayLoop
+from foosworld.runtime.session import start_play
+from foosworld.vision.ball import BallState
+
+ALIGNED_DW = 0.011  # 2 px here, 7 mm on a 68 cm table
+
+
+class Session:
+    """A fake table, its camera, rods and clock, and the play loop started on them."""
+
+    def __init__(self, table: FakeTable | None = None) -> None:
+        self.clock = ManualClock()
+        self.table = table or FakeTable()
+        self.frames = FakeFrames(self.table, self.clock)
+        self.rods = FakeRods(self.table, self.clock)
+        self.loop: PlayLoop
+        self.loop, self.ident = start_play(self.frames, self.rods, self.clock, calibrated(self.table))
+
+    def run(self, seconds: float, each=None) -> list:  # type: ignore[no-untyped-def]
+        """Tick for ``seconds`` of clock time; every tick must use the model current at its start."""
+        ticks = []
+        t_end = self.clock.now() + seconds
+        while self.clock.now() < t_end - 1e-9:
+            if each is not None:
+                each(self)
+            version = self.loop.model.current.version
+            tk = self.loop.tick()
+            assert tk.model_version == version  # one model for the whole iteration
+            ticks.append(tk)
+        return ticks
+
+    def misalignment_dw(self, role: str) -> float:
+        """|Y of the rod's foosman nearest the ball − Y of the ball| (d_w), from the table's truth."""
+        assert self.table.ball_xy_dw is not None
+        return float(np.min(np.abs(self.table.man_y_dw(role) - self.table.ball_xy_dw[1])))
+
+
+def test_the_runtime_runs_without_the_simulator():
+    """Play on the fakes in a fresh interpreter: neither MuJoCo nor foosworld.sim is ever loaded."""
+    tests = Path(__file__).resolve().parents[1]
+    code = f"""
+import sys
+sys.path.insert(0, {str(tests)!r})
+from fakes import FakeFrames, FakeRods, FakeTable, ManualClock, calibrated
+from foosworld.runtime.session import start_play
+clock = ManualClock(); table = FakeTable()
+loop, _ = start_play(FakeFrames(table, clock), FakeRods(table, clock), clock, calibrated(table))
+ticks = loop.run(0.6)
+assert loop.updater.history, "the world model was never checked"
+assert any(tk.commands for tk in ticks), "no rod was commanded"
+bad = sorted(m for m in sys.modules if m == "mujoco" or m.startswith(("mujoco.", "foosworld.sim")))
+print(len(ticks), bad)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["60", "[]"], out.stdout
+
+
+def test_still_ball_is_found_and_played_deterministically():
+    a, b = Session(), Session()
+    ticks_a, ticks_b = a.run(1.0), b.run(1.0)
+    assert len(ticks_a) == 100  # 100 Hz on the clock
+    assert a.rods.commands == b.rods.commands  # the same frames → the same commands, to the bit
+    assert [tk.ball.uv_px.tolist() for tk in ticks_a] == [tk.ball.uv_px.tolist() for tk in ticks_b]
+    assert np.hypot(*(a.ident.uv_px - a.table.world.ball_px(np.array(a.table.ball_xy_dw))[0])) < 1.0
+    xy = ticks_a[-1].ball_xy_dw
+    assert xy is not None and np.hypot(*(xy - np.array(a.table.ball_xy_dw))) < 0.005  # ~1 px
+    # the ball lies between the midfield and attack rods: both reach it, and align with it
+    for role in ("midfield", "attack"):
+        assert a.misalignment_dw(role) < ALIGNED_DW, role
+    assert [h.message for h in a.loop.updater.history] == ["model agrees with the image"] * 2
+
+
+def test_unreadable_frames_are_skipped_and_the_loop_keeps_its_rate(caplog):
+    s = Session()
+    s.frames.fail = lambda kind, n: kind == "grab" or n % 3 == 0  # every full frame, every 3rd ROI
+    s.table.ball_xy_dw = (0.5 * s.table.ratios.d_l, 0.7)  # it rolled: the rods must follow
+    with caplog.at_level(logging.WARNING):
+        ticks = s.run(1.0)
+    assert len(ticks) == 100
+    assert s.loop.frame_errors == s.frames.failed["roi"] == 33
+    assert sum(tk.ball.skipped for tk in ticks) == 33
+    messages = [r.getMessage() for r in caplog.records]
+    assert sum("frame skipped" in m and "unreadable" in m for m in messages) == 33
+    assert any("world-model check skipped" in m for m in messages)
+    assert s.loop.updater.history == []  # no full frame, no check: and no harm done
+    for role in ("midfield", "attack"):
+        assert s.misalignment_dw(role) < ALIGNED_DW, role
+
+
+def test_a_lost_ball_holds_the_rods_and_is_found_again_where_it_is_put_down():
+    s = Session()
+    s.run(0.5)
+    s.table.ball_xy_dw = None  # picked up
+    n_occluded = s.loop.tracker.config.occluded_frames
+    ticks = s.run(0.3)
+    states = [tk.ball.state for tk in ticks]
+    assert states[:n_occluded] == [BallState.OCCLUDED] * n_occluded
+    assert set(states[n_occluded:]) == {BallState.LOST}
+    lost_at = ticks[n_occluded].time_s
+    assert all(tk.ball_xy_dw is None and not tk.commands for tk in ticks[n_occluded:])
+    assert not [c for c in s.rods.commands if c[0] >= lost_at and c[1] == "move_to"]  # nothing moves
+    new_xy = (0.5 * s.table.ratios.d_l, 0.75)
+    s.table.ball_xy_dw = new_xy  # put down elsewhere
+    ticks = s.run(1.5)
+    found = [i for i, tk in enumerate(ticks) if tk.ball.state == BallState.FOUND]
+    assert found and ticks[found[0]].time_s - ticks[0].time_s < 0.5  # the scan covers the field
+    assert np.hypot(*(ticks[-1].ball_xy_dw - np.array(new_xy))) < 0.005
+    for role in ("midfield", "attack"):
+        assert s.misalignment_dw(role) < ALIGNED_DW, role
+
+
+def test_a_camera_bump_is_noticed_and_the_pose_re_estimated():
+    s = Session()
+    s.run(0.6)
+    assert s.loop.model.current.version == 0
+    s.table.camera = bumped(s.table.camera, 1.5)  # knocked: ~25 px at the table's edge
+    truth = s.table.world
+    old = s.loop.model.current
+    off_px = np.hypot(*(old.predict_foosmen_px(s.table.alphas) - s.table.men_px()).T)
+    assert np.median(off_px) > 10.0  # the bump matters
+    s.run(1.5)
+    new = s.loop.model.current
+    assert new.version >= 1 and new.camera is not old.camera
+    assert any(h.message.startswith("camera moved") for h in s.loop.updater.history)
+    # the re-estimated pose puts the foosmen and the ball where they image now, within a pixel
+    assert np.max(np.hypot(*(new.predict_foosmen_px(s.table.alphas) - s.table.men_px()).T)) < 1.0
+    ball = np.array(s.table.ball_xy_dw)
+    assert np.hypot(*(new.ball_xy(truth.ball_px(ball))[0] - ball)) < 0.005
+    for role in ("midfield", "attack"):
+        assert s.misalignment_dw(role) < ALIGNED_DW, role
+
+
+def test_a_stalled_encoder_is_not_taken_for_a_camera_bump():
+    """The attack rod's encoder stops counting while the rod still moves (it slips).
+
+    Its three foosmen are then seen away from where the model puts them for the reported α;
+    the other eight agree, so the model check keeps the camera where it is.
+    """
+    s = Session()
+    s.run(0.3)
+    s.rods.stall("attack")
+    stuck_alpha = s.loop.encoders.alpha("attack", s.rods.stalled["attack"])
+
+    def roll(sess: Session) -> None:  # the ball rolls slowly towards Y = 0.7
+        x, y = sess.table.ball_xy_dw
+        sess.table.ball_xy_dw = (x, min(y + 0.004, 0.7))
+
+    ticks = s.run(1.5, each=roll)
+    assert all(tk.alphas["attack"] == pytest.approx(stuck_alpha) for tk in ticks)
+    moved = abs(s.table.alphas["attack"] - stuck_alpha) * s.table.ratios.stroke("attack")
+    assert moved > 0.1  # d_w: the rod really went elsewhere (≈ 20 px)
+    assert s.loop.model.current.version == 0
+    assert [h.message for h in s.loop.updater.history] == ["model agrees with the image"] * 4
