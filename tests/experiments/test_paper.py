@@ -1,8 +1,10 @@
 """``foosworld experiments paper``: grid, aggregation, report structure and one real (small) run.
 
 The end-to-end test runs the whole ``--quick`` grid, as CI does (30 runs, about three
-minutes on two cores), and checks the report's structure and sanity bounds; the pending
-sections (alignment not available) are checked on synthetic run records.
+minutes on two cores), and checks the report's structure, that every run keeps the claims
+of README.md's results table (the bounds are the README's numbers), and that the report's
+tables are computed from its runs; the pending sections (alignment not available) are
+checked on synthetic run records.
 """
 
 from __future__ import annotations
@@ -210,30 +212,87 @@ def test_quick_report_structure(quick_report: Path) -> None:
         assert r["reproduce"].startswith(("foosworld calibrate --sim", "python -c"))
 
 
-@pytest.mark.slow
-def test_quick_report_numbers_are_sane(quick_report: Path) -> None:
-    res = json.loads((quick_report / "results.json").read_text())
+# What README.md's results table claims, per camera pose, for calibration on the simulator
+# (bench_calibration.py: 4 tables × 5 seeds; the quick grid is a subset of those runs):
+# |relative focal error| where it is observable, |relative λ error|, the worst |ratio error|
+# (d_w) and |relative d_l error|. A printed "within 1.4 %" covers up to 1.45 %, hence the
+# half unit of the last digit on each. None: no claim at that pose.
+README_CALIBRATION = {
+    1: {"focal_rel": None, "lambda_rel": None, "ratios_max_abs": 0.00215, "d_l_rel": 0.0085},
+    2: {"focal_rel": 0.0145, "lambda_rel": 0.0285, "ratios_max_abs": 0.00115, "d_l_rel": 0.0075},
+    3: {"focal_rel": None, "lambda_rel": None, "ratios_max_abs": 0.00215, "d_l_rel": 0.0085},
+    4: {"focal_rel": 0.0125, "lambda_rel": 0.0175, "ratios_max_abs": 0.00375, "d_l_rel": 0.0065},
+}
+# README: still-ball alignment on EUTAFT, every position under 1 cm at poses 1, 2 and 4;
+# at pose 3, 98 % of them (with a fixed f).
+ALIGNED_CM = 1.0
+
+
+def check_against_the_readme(res: dict[str, Any]) -> list[str]:
+    """Every number of a quick report that breaks a README claim, as a line saying which."""
+    bad: list[str] = []
+    over_1cm_pose3, positions_pose3 = 0, 0
     for r in res["runs"]:
-        if r["job"]["kind"] == "checkerboard":
-            assert abs(r["checkerboard"]["error"]["focal_rel"]) < 0.01
+        job = r["job"]
+        name = f"{job['table']} pose {job['pose']} seed {job['seed']} f {job.get('focal')}"
+        if job["kind"] == "checkerboard":
+            if abs(r["checkerboard"]["error"]["focal_rel"]) >= 0.01:
+                bad.append(
+                    f"checkerboard {job['seed']}: f off by {r['checkerboard']['error']['focal_rel']:+.2%}"
+                )
             continue
         if "failed" in r:
             continue
-        est, err = r["estimate"], r["error"]
-        if est["focal_observable"]:
-            assert abs(err["focal_rel"]) < 0.10
-        assert err["ratios_max_abs"] < 0.02
-        assert abs(err["d_l_rel"]) < 0.05
-        assert all(math.isfinite(v) for v in est["ratios"].values())
+        est, err, claim = r["estimate"], r["error"], README_CALIBRATION[job["pose"]]
+        if job["focal"] == "estimated" and job["pose"] in (1, 3) and est["focal_observable"]:
+            bad.append(f"{name}: f reported observable (README: not observable at poses 1 and 3)")
+        for key, bound in claim.items():
+            if bound is None or (
+                key == "focal_rel" and not (est["focal_observable"] and job["focal"] == "estimated")
+            ):
+                continue
+            if not abs(err[key]) <= bound:
+                bad.append(f"{name}: {key} {err[key]:+.5f} beyond {bound}")
+        if not all(math.isfinite(v) for v in est["ratios"].values()):
+            bad.append(f"{name}: a ratio is not finite")
         if "alignment" in r:
             errs = [p["alignment_cm"] for p in r["alignment"]["positions"]]
-            # single positions can miss (the player occasionally tracks something else);
-            # the mean over the six must stay within the "hits at all" limit
-            assert len(errs) == 6 and all(math.isfinite(e) and e >= 0 for e in errs)
-            assert sum(errs) / 6 < 2.5
-    t3 = res["tables"]["III"]["pose2"]
-    assert t3["focal_px"]["original"] == [1142, 38]
-    assert abs(t3["focal_px"]["ours"]["mean"] / FIXED_FOCAL_PX - 1) < 0.10
+            if len(errs) != 6 or not all(math.isfinite(e) and e >= 0 for e in errs):
+                bad.append(f"{name}: alignment {errs}")
+            elif job["table"] != "eutaft":
+                # no README claim for tables A-C; the player must hit the ball at all
+                if sum(errs) / 6 >= 2.5:
+                    bad.append(f"{name}: mean alignment {sum(errs) / 6:.2f} cm")
+            elif job["pose"] == 3:
+                over_1cm_pose3 += sum(e >= ALIGNED_CM for e in errs)
+                positions_pose3 += len(errs)
+            elif max(errs) >= ALIGNED_CM:
+                bad.append(
+                    f"{name}: a position aligned {max(errs):.2f} cm off (README: every one under 1 cm)"
+                )
+    if over_1cm_pose3 > max(1, round(0.02 * positions_pose3)):
+        bad.append(f"EUTAFT pose 3: {over_1cm_pose3} of {positions_pose3} positions 1 cm off or more")
+    return bad
+
+
+@pytest.mark.slow
+def test_quick_report_numbers_keep_the_readme_claims(quick_report: Path) -> None:
+    res = json.loads((quick_report / "results.json").read_text())
+    assert check_against_the_readme(res) == []
+    # the table's figures are computed from the runs, not copied: pose 2's mean focal length
+    # over the runs that estimated it, against the truth
+    t3 = res["tables"]["III"]["pose2"]["focal_px"]["ours"]
+    f = [
+        r["estimate"]["focal_px"]
+        for r in res["runs"]
+        if r["job"]["kind"] == "calibrate"
+        and r["job"]["pose"] == 2
+        and r["job"]["table"] == "eutaft"
+        and r["job"]["focal"] == "estimated"
+        and "failed" not in r
+    ]
+    assert t3["n"] == len(f) > 0 and t3["mean"] == pytest.approx(sum(f) / len(f), rel=1e-12)
+    assert abs(t3["mean"] / FIXED_FOCAL_PX - 1) <= README_CALIBRATION[2]["focal_rel"]
 
 
 @pytest.mark.slow

@@ -79,15 +79,37 @@ def test_ball_within_1_cm_of_the_truth(clip: SimpleNamespace, tracked: TrackResu
     assert e.max() < 1.5
 
 
+def _attack_direction_px(clip: SimpleNamespace) -> np.ndarray:
+    """The image direction from our keeper to our attack (+X of METHOD §3), from the truth."""
+    t = next(t for t in clip.truth if all(p is not None for p in t["foosmen_px"]))
+    men = np.array(t["foosmen_px"], float)  # METHOD §3 order: keeper, defence ×2, …, attack ×3
+    d = men[-3:].mean(axis=0) - men[0]
+    return d / np.linalg.norm(d)
+
+
 def test_teams_found_by_motion_and_invariants(clip: SimpleNamespace, tracked: TrackResult) -> None:
     teams = tracked.teams
-    assert teams.controlled_side == "bottom"
     assert teams.opponent is not None
     for team, key in ((teams.controlled, "controlled"), (teams.opponent, "opponent")):
         assert abs(float(hue_difference(_hue(team.hex), _hue(clip.info["colors"][key])))) < 8
+    # each team's attack direction, as found in the image, is the truth's (ours) and its reverse
+    truth = _attack_direction_px(clip)
+    assert float(teams.controlled.x_direction_px @ truth) > 0.95
+    assert float(teams.opponent.x_direction_px @ truth) < -0.95
     out = tracked.to_json()
     assert out["controlled_color"] == teams.controlled.hex
     assert len(out["frames"]) == len(clip.truth)
     f0 = out["frames"][0]
     assert set(f0) >= {"index", "ball_px", "ball_xy_dw"}
     assert f0["ball_px"] is not None and len(f0["ball_xy_dw"]) == 2
+
+
+def test_the_side_given_decides_which_team_is_ours(clip: SimpleNamespace, tracked: TrackResult) -> None:
+    """The clip's controlled team defends the bottom goal; told "top", the other team is ours."""
+    from foosworld.offline.teams import find_teams
+
+    samples = list(clip.frames[:: max(1, len(clip.frames) // 12)])
+    teams = find_teams(samples, controlled_side="top")
+    assert teams.controlled_side == "top"
+    assert abs(float(hue_difference(_hue(teams.controlled.hex), _hue(clip.info["colors"]["opponent"])))) < 8
+    assert float(teams.controlled.x_direction_px @ _attack_direction_px(clip)) < -0.95

@@ -22,7 +22,8 @@ def session():
 
 def test_static_ball_alignment_pose_2():
     r = static_ball_alignment("eutaft", pose=2, seed=1)
-    assert r["mean_cm"] <= 0.3, r
+    # README: 0.04 ± 0.02 cm over 10 runs at pose 2, every position under 1 cm
+    assert r["mean_cm"] <= 0.1, r
     assert r["max_cm"] <= 1.0, r
     # the player's own estimate of where the ball is (at the last tick it may be hidden
     # behind the foosman that just aligned with it)
@@ -118,21 +119,50 @@ def test_camera_bump_recovers_and_no_stale_model_is_used(session):
     s.sim.set_camera(scenarios.bumped(s.sim.camera, 0.02, 2.0, s.sim.d_w_m, np.random.default_rng(3)))
     t0, recovered, versions = s.sim.time_s, None, []
     while s.sim.time_s - t0 < 3.0:
+        current = s.loop.model.current.version
         tk = s.loop.tick()
         versions.append(tk.model_version)
-        assert tk.model_version == s.loop.model.current.version or tk.model_version == versions[-1]
+        # the iteration used the model that was current when it began, even when the
+        # updater swapped a new one in during it
+        assert tk.model_version == current
         if recovered is None and tk.model_version > v0 and scenarios.alignment_cm(s.sim, sb.role) < 1.0:
             recovered = s.sim.time_s - t0
-    assert recovered is not None and recovered <= 2.0
+    assert recovered is not None and recovered <= 0.6  # README: 0.1–0.6 s for a 2 cm, 2° bump
     assert versions == sorted(versions)  # once swapped, never an older model again
+    assert versions[-1] > v0 and any(v < versions[-1] for v in versions)  # a swap happened mid-run
     assert scenarios.alignment_cm(s.sim, sb.role) < 1.0
 
 
+def _blocked_by_rods_that_never_move(cfg: GameSettings) -> list[str]:
+    """The same shots as ``play_game(cfg)`` at a table whose rods stay where they start."""
+    from foosworld.sim.poses import reference_pose
+    from foosworld.sim.profiles import load_profile
+    from foosworld.sim.table import SimTable
+
+    profile = load_profile(cfg.table)
+    sim = SimTable(profile, reference_pose(cfg.pose, profile), light=cfg.light, seed=cfg.seed)
+    try:
+        shots = scenarios.random_shots(sim, cfg.shots, cfg.shot_speeds_m_s, np.random.default_rng(cfg.seed))
+        return [scenarios.shoot(sim, shot, sim.clock.sleep) for shot in shots]
+    finally:
+        sim.close()
+
+
 def test_game_is_deterministic_and_blocks_slow_shots():
+    """README: 9 of 10 shots at 1–3 m/s blocked at pose 2 (bench_shots.py); here 4 of them.
+
+    Rods that never move block some of these shots too (a foosman may stand in the way), so
+    the player must block more than they do, and concede at most one, as 9/10 allows.
+    """
     cfg = GameSettings(shots=4, shot_speeds_m_s=(1.0, 3.0), seed=2)
     a = play_game(cfg)
     b = play_game(cfg)
     keys = ("alignment_error_cm", "shot_outcomes", "bump_recovered_s", "model_swaps")
     assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
-    assert a["blocked"] >= a["shots"] // 2  # the rate itself is measured by benchmarks/bench_shots.py
-    assert a["bump_recovered_s"] is not None and a["bump_recovered_s"] <= 2.0
+    still = _blocked_by_rods_that_never_move(cfg)
+    played = [o["outcome"] for o in a["shot_outcomes"]]
+    assert "goal" in still  # the baseline concedes: these shots test the player
+    assert a["blocked"] > still.count("blocked")
+    assert a["shots"] - a["blocked"] <= 1, (played, still)
+    # README: a 2 cm, 2° bump is re-estimated and the rod back under 1 cm in 0.1–0.6 s
+    assert a["bump_recovered_s"] is not None and a["bump_recovered_s"] <= 0.6
