@@ -116,29 +116,75 @@ def test_play_refuses_what_cannot_be_one_table(argv, message, capsys):
     assert message in err and "Traceback" not in err
 
 
-def test_play_on_the_simulator_then_vision_only_on_its_frames(tmp_path, capsys):
-    """--rods sim plays and records; --rods none tracks in the recorded frames, calibrated from it."""
+@pytest.fixture(scope="module")
+def sim_play(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """``play --rods sim`` for 2 s with --record: (what it printed, the recording, a still camera).
+
+    The camera is a folder of 12 copies of the full frame the player found the ball in (the
+    last before the loop's first ROI; later the rods it aligns may hide the ball).
+    """
     pytest.importorskip("mujoco")
+    import contextlib
+    import io
     import shutil
 
-    rec = tmp_path / "rec"
+    tmp = tmp_path_factory.mktemp("play")
+    rec = tmp / "rec"
+    out = io.StringIO()
     # table a: its orange ball stands out from the white centre spot (on EUTAFT's white ball
     # the two can score within the ambiguity margin when the spot is not masked)
-    assert main(["play", "--rods", "sim", "--table", "a", "--seconds", "0.3", "--record", str(rec)]) == 0
-    out = capsys.readouterr().out
-    assert "ball found at" in out and "iterations: ball seen in" in out
+    with contextlib.redirect_stdout(out):
+        rc = main(["play", "--rods", "sim", "--table", "a", "--seconds", "2.05", "--record", str(rec)])
+    assert rc == 0
     events = [json.loads(line) for line in (rec / "events.jsonl").read_text().splitlines()]
-    assert {"frame", "roi", "encoders", "command"} <= {e["kind"] for e in events}
-    last = [e for e in events if e["kind"] == "frame"][-1]  # a full frame with the ball in play
-    shots = tmp_path / "shots"  # the camera: a folder of images
+    first_roi = next(i for i, e in enumerate(events) if e["kind"] == "roi")
+    last = [e for e in events[:first_roi] if e["kind"] == "frame"][-1]
+    shots = tmp / "shots"
     shots.mkdir()
     for i in range(12):
         shutil.copy(rec / last["file"], shots / f"{i:03d}.png")
+    return out.getvalue(), rec, shots, events
+
+
+def test_play_on_the_simulator_then_vision_only_on_its_frames(sim_play, capsys):
+    """--rods sim plays and records; --rods none tracks in the recorded frames, calibrated from it."""
+    out, rec, shots, events = sim_play
+    assert "ball found at" in out and "iterations: ball seen in" in out
+    # progress every 2 s, in time into play (the simulator's clock has run through calibration)
+    assert re.search(r"\] 2\.0 s into play: ball \(", out), out
+    assert {"frame", "roi", "encoders", "command"} <= {e["kind"] for e in events}
     argv = ["play", "--camera", str(shots), "--rods", "none", "--calibration", str(rec), "--seconds", "0.08"]
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "vision only: nothing moves" in out and "ball found at" in out
     assert re.search(r"iterations: ball seen in [1-9]", out) and "the motors are stopped" in out
+
+
+def test_a_camera_folder_that_runs_out_ends_play_in_a_few_lines(sim_play):
+    """The loop skips 100 frames before it gives up: one line says so, not 200 (as a user runs it)."""
+    import subprocess
+    import sys
+
+    _, rec, shots, _ = sim_play
+    argv = ["play", "--camera", str(shots), "--rods", "none", "--calibration", str(rec)]
+    run = subprocess.run(
+        [sys.executable, "-m", "foosworld.cli", *argv], capture_output=True, text=True, timeout=600
+    )
+    assert run.returncode == 2, run.stderr
+    lines = (run.stdout + run.stderr).splitlines()
+    skipped = [ln for ln in lines if "frame skipped" in ln]
+    assert len(skipped) == 1 and re.search(r"frame skipped \d+\.\d{3} s into play: image folder", skipped[0])
+    assert any(re.search(r"and 9\d more warning\(s\) like 'frame skipped", ln) for ln in lines), lines
+    assert lines[-1] == f"foosworld play: error: image folder {shots}: all 12 images used"
+    assert len(lines) < 40, "\n".join(lines)  # calibration's progress, a few lines of play, the end
+
+
+def test_calibration_from_a_folder_that_is_no_recording_says_how_to_make_one(tmp_path, capsys):
+    argv = ["play", "--camera", "0", "--rods", "none", "--calibration", str(tmp_path)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path} is not a foosworld recording" in err
+    assert "record one with --record DIR of `foosworld calibrate` or `foosworld play`" in err
 
 
 @pytest.mark.parametrize("exc, code", [(KeyboardInterrupt, 0), (CalibrationError, 2)])
@@ -169,3 +215,44 @@ def test_play_stops_the_motors_on_ctrl_c_and_on_errors(tmp_path, monkeypatch, ca
         assert all(r.velocity == 0.0 and r.target is None for r in dev.rods)
     events = [json.loads(line) for line in (tmp_path / "rec" / "events.jsonl").read_text().splitlines()]
     assert [e["op"] for e in events if e["kind"] == "command"] == ["drive", "drive", "stop"]
+
+
+def test_a_driver_that_dies_mid_sweep_is_named_live_and_in_the_replay(tmp_path, capsys):
+    """The driver answers every command with an error from its 30th encoder reading on.
+
+    The sweep's clean-up (zero velocities) and the stop on the way out fail too; the error
+    the user reads names the first failure, live and when the recording is replayed.
+    """
+    import os
+    import threading
+
+    import cv2
+    import numpy as np
+
+    if not hasattr(os, "openpty"):
+        pytest.skip("pseudo-terminals need a POSIX system")
+    from foosworld.hardware.fake_driver import FakeMotorDriver
+
+    (tmp_path / "cam").mkdir()
+    for i in range(100):
+        cv2.imwrite(str(tmp_path / "cam" / f"{i:03d}.png"), np.zeros((48, 64, 3), np.uint8))
+    with FakeMotorDriver() as dev:
+
+        def die() -> None:
+            while sum(line == "E?" for line in dev.received) < 30:
+                threading.Event().wait(0.001)
+            dev.garbage = "ERR power stage dead"
+
+        threading.Thread(target=die, daemon=True).start()
+        argv = ["calibrate", "--camera", str(tmp_path / "cam"), "--rods", f"serial:{dev.port}"]
+        assert main([*argv, "--record", str(tmp_path / "rec")]) == 2
+    first = f"motor driver on {dev.port} could not read the encoders: power stage dead"
+    err = capsys.readouterr().err
+    assert f"foosworld calibrate: error: {first} (and " in err, err
+    events = [json.loads(line) for line in (tmp_path / "rec" / "events.jsonl").read_text().splitlines()]
+    errors = [e for e in events if e["kind"] == "error"]
+    assert errors[0]["op"] == "read_encoders" and errors[0]["message"] == first
+    assert main(["calibrate", "--recording", str(tmp_path / "rec")]) == 2
+    err = capsys.readouterr().err
+    assert f"foosworld calibrate: error: {first}" in err and "s into the session)" in err, err
+    assert "did not change between the walls" not in err

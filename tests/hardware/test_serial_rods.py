@@ -92,6 +92,32 @@ def test_a_device_that_stops_answering_is_a_clear_error(device):
     assert rods.consecutive_failures == 0
 
 
+def test_every_error_after_a_failure_names_the_first_one(device):
+    """A driver that dies fails the clean-up's commands too; the error must say what failed first."""
+    rods = _open(device)
+    rods.read_encoders()
+    device.silent = True
+    first = rf"motor driver on {device.port} did not answer 'E\?' within 50 ms \(2 tries\)"
+    with pytest.raises(DeviceError, match=rf"^{first}: check the cable and the firmware$"):
+        rods.read_encoders()
+    with pytest.raises(
+        DeviceError,
+        match=rf"^{first}.*\(and 1 command\(s\) after it failed too, the last: did not answer 'V 0 0'",
+    ):
+        rods.drive("keeper", 0.0)  # the sweep's clean-up
+    with pytest.raises(
+        DeviceError, match=rf"^{first}.*\(and 2 command\(s\) after it failed too, the last: .*'S'"
+    ):
+        rods.stop()  # and the stop on the way out
+    device.silent = False  # it answers again: a new failure is a first one
+    rods.read_encoders()
+    device.garbage = "ERR overcurrent"
+    with pytest.raises(DeviceError, match=r"^motor driver on .* refused 'S': overcurrent$"):
+        rods.stop()
+    device.garbage = None
+    rods.close()
+
+
 def test_a_late_reply_is_not_taken_for_the_next_one(device):
     rods = _open(device, retries=0, timeout_s=0.03)
     device.reply_delay_s = 0.06

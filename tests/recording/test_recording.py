@@ -100,7 +100,7 @@ def test_format_and_replay_semantics(tmp_path, clock):
     rp.clock.sleep(0.04)  # t = 0.14: the reading at 0.2 is nearer than 0.0
     assert rp.rods.read_encoders()["keeper"] == 200.0
     assert rp.clock.now() == pytest.approx(0.2)  # the call "took" until the recorded reading
-    with pytest.raises(FrameError, match=r"camera unplugged \(recorded at t = 0.200 s\)"):
+    with pytest.raises(FrameError, match=r"camera unplugged \(recorded 0.200 s into the session\)"):
         rp.frames.grab()
     with pytest.raises(ValueError, match="unknown rod"):
         rp.rods.move_to("striker", 1.0)
@@ -255,3 +255,43 @@ def test_a_writer_error_is_logged_and_raised_on_close(tmp_path, clock, monkeypat
         with _session(tmp_path / "b", clock)[0] as rec2:
             rec2.frames.grab()
             raise KeyboardInterrupt
+
+
+def test_a_rod_error_is_raised_again_in_the_replay_with_the_time_into_the_session(tmp_path):
+    """Live, the driver fails on a reading (then on the clean-up command); the replay does too."""
+    from fakes import ManualClock
+    from foosworld.hardware.errors import DeviceError
+
+    clock = ManualClock(4450.0)  # a wall clock's reading: not what a user wants to be told
+
+    class DyingRods(CountingRods):
+        dead = False
+
+        def read_encoders(self) -> dict[str, float]:
+            if self.dead:
+                raise DeviceError("motor driver on /dev/ttyUSB0 did not answer 'E?'")
+            return super().read_encoders()
+
+        def drive(self, role: str, velocity: float) -> None:
+            if self.dead:
+                raise DeviceError("motor driver on /dev/ttyUSB0 did not answer 'V 0 0'")
+
+    rods = DyingRods(clock)
+    with Recorder(tmp_path / "rec", CountingSource(clock), rods, clock) as rec:
+        rec.rods.read_encoders()
+        rec.rods.drive("keeper", -0.25)
+        clock.sleep(0.2)
+        rods.dead = True
+        with pytest.raises(DeviceError):
+            rec.rods.read_encoders()
+        with pytest.raises(DeviceError):
+            rec.rods.drive("keeper", 0.0)
+    rp = Replay(tmp_path / "rec")
+    rp.rods.read_encoders()
+    rp.rods.drive("keeper", -0.25)  # recorded as a command: accepted
+    rp.clock.sleep(0.2)
+    with pytest.raises(DeviceError, match=r"did not answer 'E\?' \(recorded 0\.200 s into the session\)$"):
+        rp.rods.read_encoders()
+    with pytest.raises(DeviceError, match=r"did not answer 'V 0 0' \(recorded 0\.200 s into the session\)$"):
+        rp.rods.drive("keeper", 0.0)
+    rp.rods.drive("keeper", 0.0)  # each recorded failure is raised once

@@ -50,6 +50,7 @@ See docs/hardware.md for connecting a camera and motor drivers.
 SIM = "sim"
 LOOP_WATCHDOG_S = 0.25  # the play loop must kick the watchdog this often
 NO_FRAME_TICKS = 100  # iterations in a row without a frame: the camera is gone, stop
+REPEAT_WINDOW_S = 10.0  # a warning repeated within this long is counted, not printed again
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -147,6 +148,44 @@ def resolve_sources(args: argparse.Namespace) -> tuple[str, str]:
     return camera, rods
 
 
+class _Repeats(logging.Filter):
+    """Lets a warning through once per ``window_s``; its repeats are counted, not printed.
+
+    A camera that is gone makes the loop skip a frame each iteration (and the ball tracker
+    say so too) until the loop gives up: one line each says it, the count says how often.
+    "The same" is the same message template from the same logger, whatever its numbers.
+    """
+
+    def __init__(self, window_s: float = REPEAT_WINDOW_S) -> None:
+        super().__init__()
+        self.window_s = window_s
+        self._shown: dict[tuple[str, str], float] = {}  # (logger, template) → when last shown
+        self.hidden: dict[tuple[str, str], int] = {}
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno < logging.WARNING:
+            return True
+        key = (record.name, str(record.msg))
+        last = self._shown.get(key)
+        if last is not None and record.created - last < self.window_s:
+            self.hidden[key] = self.hidden.get(key, 0) + 1
+            return False
+        self._shown[key] = record.created
+        n = self.hidden.pop(key, 0)
+        if n:
+            record.msg = f"{record.msg} (and {n} more like it)"
+        return True
+
+    def summary(self) -> list[str]:
+        """One line per warning that was repeated and not shown since."""
+        out = [
+            f"(and {n} more warning(s) like '{template.split('%')[0].rstrip(' (:=')}…')"
+            for (_, template), n in self.hidden.items()
+        ]
+        self.hidden.clear()
+        return out
+
+
 class _Viewer:
     """A window where a display exists, else an annotated video."""
 
@@ -195,18 +234,30 @@ class _Viewer:
 
 
 def run(args: argparse.Namespace) -> int:
-    from foosworld.calibration.pipeline import CalibrationSettings, calibrate
-    from foosworld.hardware.safety import QUIET_STOP_S, shut_down
-    from foosworld.interfaces import Clock, FrameSource, Rods
-    from foosworld.runtime.play import PlaySettings
-    from foosworld.runtime.session import start_play
-
     camera, rods_spec = resolve_sources(args)
     if not args.rate_hz > 0:
         raise ValueError("--rate-hz must be positive")
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     for noisy in ("OpenGL", "OpenGL.acceleratesupport"):
         logging.getLogger(noisy).setLevel(logging.WARNING)
+    repeats = _Repeats()
+    handlers = list(logging.getLogger().handlers)
+    for h in handlers:
+        h.addFilter(repeats)
+    try:
+        return _run(args, camera, rods_spec, repeats)
+    finally:
+        for h in handlers:
+            h.removeFilter(repeats)
+
+
+def _run(args: argparse.Namespace, camera: str, rods_spec: str, repeats: _Repeats) -> int:
+    from foosworld.calibration.pipeline import CalibrationSettings, calibrate
+    from foosworld.hardware.safety import QUIET_STOP_S, shut_down
+    from foosworld.interfaces import Clock, FrameSource, Rods
+    from foosworld.runtime.play import PlaySettings
+    from foosworld.runtime.session import start_play
+
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
@@ -288,8 +339,9 @@ def run(args: argparse.Namespace) -> int:
         )
         if safe is not None:  # the loop stalls → every rod stops (issue: safety)
             watchdog = safe.watchdog(LOOP_WATCHDOG_S)
-        t_end = clock.now() + seconds
-        next_view, next_report = clock.now(), clock.now() + 2.0
+        t_play = clock.now()  # progress lines give the time into play, not the clock's reading
+        t_end = t_play + seconds
+        next_view, next_report = t_play, t_play + 2.0
         missed_in_a_row = 0
         while clock.now() < t_end:
             n_missed = loop.frame_errors
@@ -317,12 +369,14 @@ def run(args: argparse.Namespace) -> int:
                     else f"({tick.ball_xy_dw[0]:.3f}, {tick.ball_xy_dw[1]:.3f}) d_w"
                 )
                 say(
-                    f"t={tick.time_s:.1f} s ball {xy}; model v{tick.model_version}; "
+                    f"{tick.time_s - t_play:.1f} s into play: ball {xy}; model v{tick.model_version}; "
                     f"{1000 * loop.compute_s / max(loop.ticks, 1):.2f} ms per iteration"
                 )
     except KeyboardInterrupt:
         say("stopped by Ctrl-C")
     finally:
+        for line in repeats.summary():
+            say(line)
         if loop is not None:
             say(
                 f"{loop.ticks} iterations: ball seen in {seen}, {loop.frame_errors} frames missed; "

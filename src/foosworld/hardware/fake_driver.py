@@ -6,6 +6,7 @@ between two walls in raw counts, at ``speed_counts_s`` times the commanded fract
 wall it stalls (its encoder stops changing), which is what the wall-finding sweep looks for.
 
     python -m foosworld.hardware.fake_driver      # prints the port to pass as serial:PORT
+    python -m foosworld.hardware.fake_driver --help
 
 POSIX only (``os.openpty``). Time is the wall clock: it stands for a real device.
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import os
 import select
+import sys
 import threading
 import time
 import tty
@@ -163,15 +165,43 @@ class FakeMotorDriver:
         self.close()
 
 
-def main() -> None:  # pragma: no cover - interactive helper
-    with FakeMotorDriver() as dev:
+def main(argv: list[str] | None = None) -> int:
+    """``python -m foosworld.hardware.fake_driver``: run a fake driver until Ctrl-C."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m foosworld.hardware.fake_driver",
+        description="A software foosworld motor driver (protocol 1) on a pseudo-terminal, for dry "
+        "runs without hardware: it prints the port to pass as --rods serial:PORT and runs until "
+        "Ctrl-C. Each rod slides between two walls and stalls there, as the wall sweep expects. "
+        "POSIX only.",
+    )
+    parser.add_argument("--rods", type=int, default=4, metavar="N", help="number of rods (default 4)")
+    parser.add_argument(
+        "--speed",
+        type=float,
+        default=20000.0,
+        metavar="COUNTS_PER_S",
+        help="full speed in encoder counts per second (default 20000)",
+    )
+    args = parser.parse_args(argv)
+    if args.rods < 1:
+        parser.error("--rods must be at least 1")
+    if not args.speed > 0:
+        parser.error("--speed must be positive")
+    if not hasattr(os, "openpty"):
+        print("the fake motor driver needs pseudo-terminals (a POSIX system)", file=sys.stderr)
+        return 2
+    with FakeMotorDriver(n_rods=args.rods, speed_counts_s=args.speed) as dev:
         print(f"fake foosworld motor driver on {dev.port} (Ctrl-C to end); try --rods serial:{dev.port}")
+        sys.stdout.flush()
         try:
             while True:
                 time.sleep(1.0)
         except KeyboardInterrupt:
             pass
+    return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
-    main()
+    sys.exit(main())

@@ -29,6 +29,8 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from foosworld.hardware.errors import DeviceError
@@ -109,6 +111,8 @@ class SerialRods:
         self.log: deque[tuple[str, str]] = deque(maxlen=200)  # (sent, reply), newest last
         self.n_timeouts = 0
         self.consecutive_failures = 0
+        self._first_failure: str | None = None  # since the last call that worked
+        self._failures_since = 0
         if serial_port is not None:
             self._ser = serial_port
         else:
@@ -249,6 +253,28 @@ class SerialRods:
                 )
         return reply
 
+    @contextmanager
+    def _naming_the_first_failure(self) -> Iterator[None]:
+        """A call's DeviceError names the first call that failed since one last worked.
+
+        A driver that dies mid-sweep fails every command after the one it died on — the
+        clean-up's stop and zero velocities too — and the error that reaches the user is the
+        last of them: it must say what failed first.
+        """
+        try:
+            yield
+        except DeviceError as exc:
+            if self._first_failure is None:
+                self._first_failure, self._failures_since = str(exc), 0
+                raise
+            self._failures_since += 1
+            last = str(exc).removeprefix(f"motor driver on {self.port} ")
+            raise DeviceError(
+                f"{self._first_failure} (and {self._failures_since} command(s) after it failed "
+                f"too, the last: {last})"
+            ) from exc
+        self._first_failure = None
+
     def _send_command(self, kind: str, role: str, value: float) -> None:
         self._command(format_command(kind, self._roles.index(role), value))
 
@@ -264,11 +290,12 @@ class SerialRods:
 
     def ping(self) -> str:
         """The driver's answer to ``P``; raises :class:`DeviceError` if it is gone."""
-        return self.transact("P")
+        with self._lock, self._naming_the_first_failure():
+            return self.transact("P")
 
     def read_encoders(self) -> dict[str, float]:
         """Raw counts of every rod (held-back commands are sent first)."""
-        with self._lock:
+        with self._lock, self._naming_the_first_failure():
             self._limiter.flush()
             reply = self.transact("E?", expect=("E ", "ERR"))
             parts = reply.split()
@@ -295,26 +322,26 @@ class SerialRods:
             return counts
 
     def drive(self, role: str, velocity: float) -> None:
-        with self._lock:
+        with self._lock, self._naming_the_first_failure():
             self._limiter.submit("drive", role, velocity)
 
     def move_to(self, role: str, counts: float) -> None:
-        with self._lock:
+        with self._lock, self._naming_the_first_failure():
             self._limiter.submit("move_to", role, counts)
 
     def set_angle(self, role: str, angle_rad: float) -> None:
-        with self._lock:
+        with self._lock, self._naming_the_first_failure():
             self._limiter.submit("set_angle", role, angle_rad)
 
     def stop(self) -> None:
         """Stop every motor now (``S``; never rate-limited)."""
-        with self._lock:
+        with self._lock, self._naming_the_first_failure():
             self._limiter.stopped()
             self._command("S")
 
     def flush(self) -> None:
         """Send held-back (rate-limited) commands that are due."""
-        with self._lock:
+        with self._lock, self._naming_the_first_failure():
             self._limiter.flush()
 
     def close(self) -> None:

@@ -11,6 +11,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from foosworld.errors import DeviceError
 from foosworld.interfaces import Frame, FrameError, clip_roi_px, crop_frame
 from foosworld.recording.record import FORMAT_NAME, FORMAT_VERSION
 
@@ -108,20 +109,12 @@ class ReplayFrames:
             self._cache[name] = image
         return Frame(image, float(event["timestamp_s"]), tuple(event["roi_px"]), int(event["index"]))
 
-    def _take(self, track: _Track, j: int) -> dict[str, Any]:
-        track.used[j] = True
-        event = track.events[j]
-        self._r.clock.advance_to(event["t"])
-        if event["kind"] == "frame_error":
-            raise FrameError(f"{event['message']} (recorded at t = {event['t']:.3f} s)")
-        return event
-
     def grab(self) -> Frame:
         track = self._r.tracks["grab"]
         j = track.nearest(self._r.clock.now())
         if j is None:
             raise FrameError(f"recording {self._r.directory} has no full frames")
-        return self._load(self._take(track, j))
+        return self._load(self._r.take(track, j))
 
     def grab_roi(self, x0: int, y0: int, w: int, h: int) -> Frame:
         req = clip_roi_px(x0, y0, w, h, self.image_size_px)
@@ -143,11 +136,19 @@ class ReplayFrames:
         if not options:
             raise FrameError(f"recording {self._r.directory} has no frame holding the region {tuple(req)}")
         _, _, track, j = min(options, key=lambda o: (o[0], o[1]))
-        return crop_frame(self._load(self._take(track, j)), *req)
+        return crop_frame(self._load(self._r.take(track, j)), *req)
+
+
+COMMAND_OPS = ("drive", "move_to", "set_angle", "stop")
 
 
 class ReplayRods:
-    """The rods of a recording: recorded encoder readings; commands checked and logged only."""
+    """The rods of a recording: recorded encoder readings; commands checked and logged only.
+
+    A call that raised in the live session (an ``error`` event: the motor driver died, say)
+    raises again here, with the recorded message, when the replay reaches it: the nearest
+    recorded reading (or command of that op and rod) is that error.
+    """
 
     def __init__(self, replay: Replay) -> None:
         self._r = replay
@@ -165,14 +166,18 @@ class ReplayRods:
                 f"recording {self._r.directory} has no encoder readings (it was made without "
                 "rods); calibration needs them"
             )
-        track.used[j] = True
-        event = track.events[j]
-        self._r.clock.advance_to(event["t"])
+        event = self._r.take(track, j)
         return {r: float(event["counts"][r]) for r in self.roles}
 
     def _log(self, op: str, role: str | None, value: float | None) -> None:
         if role is not None and role not in self.roles:
             raise ValueError(f"unknown rod {role!r}: the recording's rods are {', '.join(self.roles)}")
+        track = self._r.tracks[op]
+        j = track.nearest(self._r.clock.now(), lambda e: e.get("role") == role)
+        if j is not None and track.events[j]["kind"] == "error" and not track.used[j]:
+            self._r.take(track, j)  # raises the recorded error
+        if j is not None:
+            track.used[j] = True
         self.commands.append((self._r.clock.now(), op, role, None if value is None else float(value)))
 
     def drive(self, role: str, velocity: float) -> None:
@@ -237,14 +242,37 @@ class Replay:
             "roi": _Track(
                 by(lambda e: e["kind"] == "roi" or (e["kind"] == "frame_error" and e.get("request") == "roi"))
             ),
-            "encoders": _Track(by(lambda e: e["kind"] == "encoders")),
+            "encoders": _Track(
+                by(lambda e: e["kind"] == "encoders" or (e["kind"] == "error" and e["op"] == "read_encoders"))
+            ),
         }
+        for op in COMMAND_OPS:  # a command's own track: the recorded ones, and the ones that raised
+            self.tracks[op] = _Track(by(lambda e, op=op: e["kind"] in ("command", "error") and e["op"] == op))
         self.recorded_commands = [
             (e["t"], e["op"], e.get("role"), e.get("value")) for e in self.events if e["kind"] == "command"
         ]
         t_start = self.meta.get("t_start")
         if t_start is None:
             t_start = self.events[0]["t"] if self.events else 0.0
+        self.t_start = float(t_start)
         self.clock = ReplayClock(float(t_start), [float(e["t"]) for e in self.events])
         self.frames = ReplayFrames(self)
         self.rods = ReplayRods(self)
+
+    def session_s(self, t: float) -> str:
+        """A recorded clock reading as the time into the session, e.g. "12.345 s into the session"."""
+        return f"{float(t) - self.t_start:.3f} s into the session"
+
+    def take(self, track: _Track, j: int) -> dict[str, Any]:
+        """Hand out event ``j`` of ``track``: the clock moves to it; a recorded failure raises again.
+
+        A live call that raised (``frame_error``: :class:`FrameError`; ``error``, a rod call:
+        :class:`DeviceError`) raises here with the recorded message and when it happened.
+        """
+        track.used[j] = True
+        event = track.events[j]
+        self.clock.advance_to(event["t"])
+        if event["kind"] in ("frame_error", "error"):
+            error = FrameError if event["kind"] == "frame_error" else DeviceError
+            raise error(f"{event['message']} (recorded {self.session_s(event['t'])})")
+        return event

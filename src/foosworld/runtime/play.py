@@ -102,6 +102,7 @@ class PlayLoop:
     _angles: dict[str, float] = field(default_factory=dict, init=False)  # last commanded
     _camera: object = field(default=None, init=False)
     _angle_changed_s: dict[str, float] = field(default_factory=dict, init=False)
+    _t_first_s: float | None = field(default=None, init=False)  # the clock at the first tick
 
     def _ball_state(
         self, obs: BallObservation, world: WorldModel
@@ -126,6 +127,8 @@ class PlayLoop:
         cfg = self.settings
         w0 = time.perf_counter()
         t0 = self.clock.now()
+        if self._t_first_s is None:
+            self._t_first_s = t0
         world = self.model.current  # one model for the whole iteration
         if world.camera is not self._camera:  # a new pose was swapped in: the field moved in the image
             if self._camera is not None:
@@ -139,7 +142,7 @@ class PlayLoop:
             w0 += time.perf_counter() - w1  # the camera's time, counted apart
         except FrameError as exc:  # a camera hiccup: skip this frame, keep the rods where they are
             self.frame_errors += 1
-            log.warning("frame skipped at t=%.3f s: %s", t0, exc)
+            log.warning("frame skipped %.3f s into play: %s", t0 - self._t_first_s, exc)
             frame = None
         obs = self.tracker.update(frame)
         xy, v = self._ball_state(obs, world)
