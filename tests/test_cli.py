@@ -146,33 +146,29 @@ def sim_play(tmp_path_factory):  # type: ignore[no-untyped-def]
     return out.getvalue(), rec, shots, events
 
 
-def test_play_on_the_simulator_then_vision_only_on_its_frames(sim_play, capsys):
-    """--rods sim plays and records; --rods none tracks in the recorded frames, calibrated from it."""
+def test_play_on_the_simulator_then_vision_only_on_its_frames_until_they_run_out(sim_play):
+    """--rods sim plays and records; --rods none tracks in the recorded frames, calibrated from it.
+
+    Run as a user runs it, with no --seconds: the folder runs out, and the loop skips 100
+    frames before it gives up; one line says so, not 200.
+    """
+    import subprocess
+    import sys
+
     out, rec, shots, events = sim_play
     assert "ball found at" in out and "iterations: ball seen in" in out
     # progress every 2 s, in time into play (the simulator's clock has run through calibration)
     assert re.search(r"\] 2\.0 s into play: ball \(", out), out
     assert {"frame", "roi", "encoders", "command"} <= {e["kind"] for e in events}
-    argv = ["play", "--camera", str(shots), "--rods", "none", "--calibration", str(rec), "--seconds", "0.08"]
-    assert main(argv) == 0
-    out = capsys.readouterr().out
-    assert "vision only: nothing moves" in out and "ball found at" in out
-    assert re.search(r"iterations: ball seen in [1-9]", out) and "the motors are stopped" in out
-
-
-def test_a_camera_folder_that_runs_out_ends_play_in_a_few_lines(sim_play):
-    """The loop skips 100 frames before it gives up: one line says so, not 200 (as a user runs it)."""
-    import subprocess
-    import sys
-
-    _, rec, shots, _ = sim_play
     argv = ["play", "--camera", str(shots), "--rods", "none", "--calibration", str(rec)]
     run = subprocess.run(
         [sys.executable, "-m", "foosworld.cli", *argv], capture_output=True, text=True, timeout=600
     )
     assert run.returncode == 2, run.stderr
+    assert "vision only: nothing moves" in run.stdout and "ball found at" in run.stdout
+    assert re.search(r"iterations: ball seen in [1-9]", run.stdout) and "the motors are stopped" in run.stdout
     lines = (run.stdout + run.stderr).splitlines()
-    skipped = [ln for ln in lines if "frame skipped" in ln]
+    skipped = [ln for ln in lines if ln.startswith("frame skipped")]
     assert len(skipped) == 1 and re.search(r"frame skipped \d+\.\d{3} s into play: image folder", skipped[0])
     assert any(re.search(r"and 9\d more warning\(s\) like 'frame skipped", ln) for ln in lines), lines
     assert lines[-1] == f"foosworld play: error: image folder {shots}: all 12 images used"
