@@ -30,7 +30,9 @@ def test_bad_options_are_refused():
 def test_it_runs_a_driver_until_ctrl_c():
     if not hasattr(os, "openpty"):
         pytest.skip("pseudo-terminals need a POSIX system")
-    proc = subprocess.Popen([*COMMAND, "--rods", "4"], stdout=subprocess.PIPE, text=True)
+    # a shell's background job inherits SIGINT ignored (so would the driver): as in a terminal
+    restore = lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)  # noqa: E731
+    proc = subprocess.Popen([*COMMAND, "--rods", "4"], stdout=subprocess.PIPE, text=True, preexec_fn=restore)
     try:
         assert proc.stdout is not None
         line = proc.stdout.readline()
