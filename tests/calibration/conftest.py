@@ -69,6 +69,7 @@ def table_lines_image(
     rng: np.random.Generator | None = None,
     noise: float = 3.0,
     pad_px: int = 700,
+    roll_deg: float = 0.0,
 ) -> np.ndarray:
     """Gray (H, W) uint8 image of a table-like line drawing seen through a division lens λ.
 
@@ -76,6 +77,7 @@ def table_lines_image(
     line, two outer table edges) and a centre circle (a true circle: must be rejected) are
     drawn anti-aliased on an undistorted canvas larger than the image, then warped by
     ``cv2.remap`` with each distorted output pixel's source = its undistorted position.
+    ``roll_deg`` turns the drawing about the image centre (a camera rolled about its axis).
     """
     rng = np.random.default_rng(0) if rng is None else rng
     w, h = size_px
@@ -83,8 +85,12 @@ def table_lines_image(
     quad = np.array([(60, 70), (w - 80, 40), (w - 20, h - 60), (30, h - 30)], float) + jitter
     canvas = np.full((h + 2 * pad_px, w + 2 * pad_px), 60, np.uint8)
 
+    c, s = np.cos(np.radians(roll_deg)), np.sin(np.radians(roll_deg))
+    centre = np.array([w / 2, h / 2])
+
     def P(p: np.ndarray) -> tuple[int, int]:
-        return (int(round((p[0] + pad_px) * 16)), int(round((p[1] + pad_px) * 16)))
+        q = centre + np.array([[c, -s], [s, c]]) @ (np.asarray(p, float) - centre)
+        return (int(round((q[0] + pad_px) * 16)), int(round((q[1] + pad_px) * 16)))
 
     def line(a: np.ndarray, b: np.ndarray, thick: int, val: int) -> None:
         cv2.line(canvas, P(a), P(b), val, thick, cv2.LINE_AA, shift=4)

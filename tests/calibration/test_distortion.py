@@ -24,6 +24,22 @@ def test_lambda_within_five_percent_on_synthetic_table_images(scene, lam):
     assert est.lam_std < 0.05 * abs(lam)
 
 
+@pytest.mark.parametrize("roll_deg", [30.0, 45.0, 60.0, 90.0])
+def test_lambda_does_not_depend_on_the_camera_roll(scene, roll_deg):
+    """Nothing in eq. 6 knows the image axes: a table seen rolled gives the same λ.
+
+    Canny draws diagonal edges as staircases whose step pixels have three neighbours;
+    taken for junctions they used to cut every diagonal edge into pieces (issue 11:
+    "0 usable edge arcs" for a table lying diagonally in the image).
+    """
+    lam = -153e-9
+    rng = np.random.default_rng(7)
+    frames = [scene.image(lam, rng=rng, roll_deg=roll_deg) for _ in range(2)]
+    est = estimate_distortion(frames)
+    assert est.lam == pytest.approx(lam, rel=0.05)
+    assert est.n_arcs >= 20
+
+
 def test_no_distortion_gives_small_lambda(scene):
     est = estimate_distortion(scene.image(0.0, rng=np.random.default_rng(3)))
     assert abs(est.lam) < 3e-9  # |λ| below ~2e-9 has only sub-pixel effect (METHOD §4)

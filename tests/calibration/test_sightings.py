@@ -64,3 +64,15 @@ def test_a_rod_hidden_but_for_one_man_says_which_rod():
     hidden[:, att.start + 1 : att.stop] = True  # only one attack man ever seen
     with pytest.raises(CalibrationError, match="attack rod was never seen with two of its foosmen"):
         fit_sightings(ALPHAS, _views(), hidden)
+
+
+@pytest.mark.parametrize("seen_once", [False, True])
+def test_a_rod_never_found_says_which_rod(seen_once):
+    """Issue 11: a rod whose men were never (or once) found crashed in line_fit (IndexError)."""
+    uv = _views()
+    defence = controlled_slices(DEFAULT_LAYOUT)["defence"]
+    uv[:, defence] = np.nan  # the blobs of the team colour missed the rod at every position
+    if seen_once:
+        uv[2, defence.start] = _views()[2, defence.start]
+    with pytest.raises(CalibrationError, match="defence rod was never seen with two of its foosmen"):
+        fit_sightings(ALPHAS, uv, np.zeros((len(ALPHAS), 11), bool))

@@ -69,6 +69,10 @@ class ArcSettings:
     min_points: int = 60
     max_rms_px: float = 0.8
     max_split_depth: int = 3
+    # a frame with fewer arcs than this by the plain chains shows its straight edges
+    # diagonally (a camera rolled about its axis): its chains are then built again across
+    # Canny's staircases
+    min_plain_arcs: int = 10
 
 
 # --------------------------------------------------------------------------------------
@@ -84,12 +88,18 @@ def _gray(image: np.ndarray) -> np.ndarray:
     return img
 
 
-def edge_chains(image: np.ndarray, settings: ArcSettings = ArcSettings()) -> list[np.ndarray]:
+def edge_chains(
+    image: np.ndarray, settings: ArcSettings = ArcSettings(), staircases: bool = False
+) -> list[np.ndarray]:
     """Simple edge curves of a BGR or gray image → list of (N, 2) float pixel arrays (u, v).
 
     Canny edges, minus a clearance disc around each Harris corner and every edge pixel with
     more than two edge neighbours (junctions), split into 8-connected chains of at least
     ``min_points`` pixels.
+
+    ``staircases``: first thin the staircases Canny draws diagonal edges with
+    (:func:`_thin_staircases`), and measure a chain by its extent rather than its pixel
+    count (√2 times fewer pixels on a diagonal than along an axis for the same length).
     """
     gray = _gray(image)
     if settings.blur_sigma_px > 0:
@@ -105,13 +115,19 @@ def edge_chains(image: np.ndarray, settings: ArcSettings = ArcSettings()) -> lis
         edges[near_corner > 0] = 0
 
     on = (edges > 0).astype(np.uint8)
+    if staircases:
+        on = _thin_staircases(on)
     neighbours = cv2.filter2D(on, cv2.CV_16S, np.ones((3, 3), np.int16), borderType=cv2.BORDER_CONSTANT)
     junction = (on > 0) & (neighbours - 1 > 2)
     junction = cv2.dilate(junction.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     on[junction] = 0
 
     n, labels, stats, _ = cv2.connectedComponentsWithStats(on, connectivity=8)
-    big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= settings.min_points)
+    if staircases:
+        size = np.hypot(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
+    else:
+        size = stats[:, cv2.CC_STAT_AREA].astype(float)
+    big = np.flatnonzero(size >= settings.min_points)
     big = big[big != 0]
     if len(big) == 0:
         return []
@@ -129,9 +145,59 @@ def edge_chains(image: np.ndarray, settings: ArcSettings = ArcSettings()) -> lis
     return chains
 
 
-def _fit_arcs(pts: np.ndarray, settings: ArcSettings, depth: int = 0) -> list[CircleFit]:
-    """Circle fits of a chain, halving it (along its length) where one circle does not fit."""
-    if len(pts) < settings.min_points:
+def _redundant_codes() -> np.ndarray:
+    """(256,) bool: which 8-neighbour patterns make an edge pixel redundant (see below).
+
+    Bit i of a pattern is ring neighbour i, N, NE, E, SE, S, SW, W, NW in turn. Redundant:
+    at least two neighbours, and they stay one 8-connected group without the pixel (two
+    side neighbours such as N and E touch each other across the corner between them).
+    """
+    out = np.zeros(256, bool)
+    for code in range(256):
+        ring = [bool(code >> i & 1) for i in range(8)]
+        filled = list(ring)
+        for d in (1, 3, 5, 7):
+            filled[d] = ring[d] or (ring[d - 1] and ring[(d + 1) % 8])
+        groups = sum(not filled[i] and filled[(i + 1) % 8] for i in range(8))
+        out[code] = sum(ring) >= 2 and groups == 1
+    return out
+
+
+_REDUNDANT = _redundant_codes()
+# weights of the 3×3 neighbourhood that give each pixel its ring pattern (cv2.filter2D correlates)
+_RING_WEIGHTS = np.array([[128, 1, 2], [64, 0, 4], [32, 16, 8]], np.float32)
+
+
+def _thin_staircases(on: np.ndarray) -> np.ndarray:
+    """The edge map (H, W) uint8 {0, 1} with the redundant pixels of staircases removed.
+
+    Canny draws an edge at most angles as 8-connected single pixels, but near some angles as
+    a 4-connected staircase whose step pixels have three edge neighbours: taken for
+    junctions, they would cut a diagonal edge into pieces (a table seen rolled in the
+    image would show no usable edge at all). A pixel is redundant when its edge neighbours
+    stay one 8-connected group without it and it is not an end; such pixels are removed in
+    two checkerboard passes, so that no two neighbours go at once.
+    """
+    out = on.copy()
+    H, W = on.shape
+    parity = (np.add.outer(np.arange(H), np.arange(W)) % 2).astype(bool)
+    for field in (~parity, parity):
+        code = cv2.filter2D(out.astype(np.float32), -1, _RING_WEIGHTS, borderType=cv2.BORDER_CONSTANT)
+        out[field & (out > 0) & _REDUNDANT[code.astype(np.uint8)]] = 0
+    return out
+
+
+def _fit_arcs(
+    pts: np.ndarray, settings: ArcSettings, depth: int = 0, staircases: bool = False
+) -> list[CircleFit]:
+    """Circle fits of a chain, cut in two where one circle does not fit.
+
+    Plain chains are halved along their length; chains that may run round a corner
+    (``staircases``: they were not cut at staircase steps) are cut at the corner
+    (:func:`_split_at_corner`).
+    """
+    size = float(np.hypot(*np.ptp(pts, axis=0))) if staircases and len(pts) else float(len(pts))
+    if len(pts) < 3 or size < settings.min_points:
         return []
     try:
         fit = fit_circle(pts)
@@ -141,12 +207,50 @@ def _fit_arcs(pts: np.ndarray, settings: ArcSettings, depth: int = 0) -> list[Ci
         return [fit]
     if depth >= settings.max_split_depth:
         return []
+    first, second = _split_at_corner(pts) if staircases else _halves(pts)
+    return _fit_arcs(first, settings, depth + 1, staircases) + _fit_arcs(
+        second, settings, depth + 1, staircases
+    )
+
+
+def _halves(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A chain (N, 2) cut in halves along its length."""
     t = line_coordinates(pts)
     order = np.argsort(t)
     half = len(pts) // 2
-    return _fit_arcs(pts[order[:half]], settings, depth + 1) + _fit_arcs(
-        pts[order[half:]], settings, depth + 1
-    )
+    return pts[order[:half]], pts[order[half:]]
+
+
+def _split_at_corner(pts: np.ndarray, min_bend_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """A chain (N, 2) that one circle does not fit, cut in two where it bends most.
+
+    The chain's ends are its two points furthest apart; its corner is the point furthest
+    from the chord between them (a table corner the Harris test let through, an edge
+    running into a foosman). Each point goes with the nearer of the two legs end–corner.
+    Nothing here depends on the image axes. A chain without a corner (bent less than
+    ``min_bend_px`` off its chord) is cut in halves along its length.
+    """
+    c = pts.mean(axis=0)
+    a = pts[np.argmax(np.sum((pts - c) ** 2, axis=1))]
+    b = pts[np.argmax(np.sum((pts - a) ** 2, axis=1))]
+    ab = b - a
+    L = float(np.hypot(*ab))
+    if L > 0:
+        off = np.abs((pts - a) @ np.array([-ab[1], ab[0]]) / L)
+        k = int(np.argmax(off))
+        if off[k] >= min_bend_px:
+            corner = pts[k]
+            first = _segment_distance(pts, a, corner) <= _segment_distance(pts, corner, b)
+            return pts[first], pts[~first]
+    return _halves(pts)
+
+
+def _segment_distance(pts: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Distance (N,) of points (N, 2) from the segment p–q."""
+    d = q - p
+    den = float(d @ d)
+    t = np.clip((pts - p) @ d / den, 0.0, 1.0) if den > 0 else np.zeros(len(pts))
+    return np.hypot(*(pts - p - t[:, None] * d).T)
 
 
 def arc_lambda(
@@ -233,21 +337,31 @@ def frame_arcs(
     larger image side (field markings such as the centre circle, the ball, heads — straight
     lines under any plausible division lens curve much less), and arcs implying an absurd λ
     (``|λ| r_max² > max_abs_lam_r2``, ``r_max`` the half-diagonal; the model then folds the
-    image corners).
+    image corners). Where the plain chains give fewer than ``settings.min_plain_arcs`` arcs
+    (the edges lie diagonally), the chains are built across Canny's staircases instead
+    (:func:`edge_chains` with ``staircases``).
     """
     h, w = np.asarray(image).shape[:2]
     p0 = np.array([w / 2.0, h / 2.0]) if principal_point_px is None else np.asarray(principal_point_px)
     r_max2 = (w / 2.0) ** 2 + (h / 2.0) ** 2
-    out = []
-    for chain in edge_chains(image, settings):
-        for fit in _fit_arcs(chain, settings):
-            if fit.radius_px < min_radius_frac * max(w, h):
-                continue
-            lam, lam_std = arc_lambda(fit, p0)
-            if not np.isfinite(lam) or abs(lam) * r_max2 > max_abs_lam_r2:
-                continue
-            out.append(ArcLambda(lam, lam_std, fit.n_points, fit.radius_px, fit.rms_px, frame_index))
-    return out
+
+    def arcs(staircases: bool) -> list[ArcLambda]:
+        out = []
+        for chain in edge_chains(image, settings, staircases):
+            for fit in _fit_arcs(chain, settings, staircases=staircases):
+                if fit.radius_px < min_radius_frac * max(w, h):
+                    continue
+                lam, lam_std = arc_lambda(fit, p0)
+                if not np.isfinite(lam) or abs(lam) * r_max2 > max_abs_lam_r2:
+                    continue
+                out.append(ArcLambda(lam, lam_std, fit.n_points, fit.radius_px, fit.rms_px, frame_index))
+        return out
+
+    plain = arcs(False)
+    if len(plain) >= settings.min_plain_arcs:
+        return plain
+    across = arcs(True)
+    return across if len(across) > len(plain) else plain
 
 
 def estimate_distortion(

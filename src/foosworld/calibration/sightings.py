@@ -171,6 +171,8 @@ def _cross_ratio_rhos(
     from one quadruple shrinks roughly like ``1/(k Δα)``.
     """
     pts = uv_px[seen]
+    if len(pts) < 2:  # never seen (a team colour the blobs missed): no line, no ratio
+        return [], [], 0.0
     centroid, direction = line_fit(pts)
     t = (uv_px - centroid) @ direction  # (M, n), NaN where unseen
     rhos, weights, widest = [], [], 0.0
