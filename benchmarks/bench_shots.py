@@ -1,13 +1,13 @@
-"""Shots at our goal: how many the player blocks, by pose, loop rate and shot speed.
+"""Shots at our goal, scored honestly: ours beside the no-move and oracle baselines (issue 13).
 
-Each configuration calibrates a fresh simulated table, then takes ``--shots`` shots from
-the opponent's attack and midfield rods at a random point of our goal: the ball first rests
-at the shooter's feet for ``--aim-s`` (as in a game, the player sees it coming), or with 0
-appears already moving and must be found cold. Prints one line per
-configuration and a JSON summary; asserts nothing.
+One calibration per (pose, rate, rod limits); every speed band is then shot on it with
+``--n`` on-target shots from the active scripted opponent (see
+``foosworld.experiments.shots``). Prints one line per configuration and, at the end, the
+JSON of every configuration (without the per-shot lists unless ``--shots-json``); asserts nothing.
 
-    python benchmarks/bench_shots.py                       # poses 1 2 4, 100 and 500 Hz
-    python benchmarks/bench_shots.py --poses 2 --rates 100 --shots 20
+    python benchmarks/bench_shots.py                                   # poses 1 2 4, 100 Hz, real limits
+    python benchmarks/bench_shots.py --poses 2 --rates 500 --n 20
+    python benchmarks/bench_shots.py --limits real fast
 """
 
 from __future__ import annotations
@@ -16,65 +16,45 @@ import argparse
 import json
 import os
 
-import numpy as np
-
-
-def run(pose: int, rate_hz: float, speeds: tuple[float, float], n: int, seed: int, aim_s: float) -> dict:
-    from foosworld.experiments.play_sim import new_session
-    from foosworld.runtime.play import PlaySettings
-    from foosworld.sim import scenarios
-
-    s = new_session("eutaft", pose, seed, play=PlaySettings(rate_hz=rate_hz))
-    rng = np.random.default_rng(seed)
-    outcomes = [
-        scenarios.shoot(s.sim, shot, s.loop.run, aim_s=aim_s, lose=s.loop.tracker.lose)
-        for shot in scenarios.random_shots(s.sim, n, speeds, rng)
-    ]
-    s.sim.close()
-    blocked = sum(o == "blocked" for o in outcomes)
-    return {
-        "pose": pose,
-        "rate_hz": rate_hz,
-        "speeds_m_s": list(speeds),
-        "aim_s": aim_s,
-        "shots": n,
-        "blocked": blocked,
-        "blocked_frac": blocked / max(n, 1),
-    }
+BANDS = ((1.0, 3.0), (3.0, 6.0), (6.0, 10.0))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--poses", nargs="+", type=int, default=[1, 2, 4])
-    ap.add_argument("--rates", nargs="+", type=float, default=[100.0, 500.0])
-    ap.add_argument("--shots", type=int, default=10)
+    ap.add_argument("--rates", nargs="+", type=float, default=[100.0])
+    ap.add_argument("--limits", nargs="+", default=["real"], help="'real', 'fast' or SPEED,ACCEL")
+    ap.add_argument("--bands", nargs="+", default=[f"{lo:g}-{hi:g}" for lo, hi in BANDS])
+    ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument(
-        "--aim-s",
-        type=float,
-        nargs="+",
-        default=[0.4, 0.0],
-        help="how long the ball rests at the shooter's feet before the shot (0: it appears "
-        "already moving and the player must find it cold); default both 0.4 and 0",
-    )
+    ap.add_argument("--shots-json", action="store_true", help="keep every shot in the JSON")
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from foosworld.control.limits import parse_limits
+    from foosworld.experiments.shots import ShotsConfig, run_bands
+
+    bands = [tuple(float(v) for v in b.split("-")) for b in args.bands]
     results = []
-    for aim_s in args.aim_s:
+    for limits in args.limits:
         for pose in args.poses:
             for rate in args.rates:
-                for speeds in ((1.0, 3.0), (3.0, 6.0)):
-                    lo, hi = speeds
-                    what = f"aim {aim_s:.1f} s, pose {pose}, {rate:.0f} Hz, shots {lo:.0f}-{hi:.0f} m/s"
-                    try:
-                        r = run(pose, rate, speeds, args.shots, args.seed, aim_s)
-                    except Exception as exc:  # a failed configuration is a result too
-                        r = {"pose": pose, "rate_hz": rate, "speeds_m_s": [lo, hi], "failed": str(exc)[:200]}
+                cfg = ShotsConfig(
+                    pose=pose, n=args.n, seed=args.seed, rate_hz=rate, limits=parse_limits(limits)
+                )
+                for r in run_bands(cfg, bands):  # type: ignore[arg-type]
+                    b = r["baselines"]
+                    lo, hi = r["ci95"]
+                    print(
+                        f"limits {limits}, pose {pose}, {rate:.0f} Hz, {r['config']['speeds_m_s']} m/s: "
+                        f"ours {r['blocked']}/{r['shots']} ({r['blocked_rate']:.0%}, {lo:.0%}-{hi:.0%}) "
+                        f"goal {r['goal']} undecided {r['undecided']}; no_move {b['no_move']['blocked']}; "
+                        f"oracle {b['oracle']['blocked']}"
+                        + (f"; FAILED START {r['failed_start']}" if r["failed_start"] else ""),
+                        flush=True,
+                    )
+                    if not args.shots_json:
+                        r.pop("shot_list")
                     results.append(r)
-                    if "failed" in r:
-                        print(f"{what}: FAILED {r['failed']}", flush=True)
-                    else:
-                        print(f"{what}: {r['blocked']}/{r['shots']} blocked", flush=True)
     print(json.dumps(results))
 
 

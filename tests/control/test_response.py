@@ -14,8 +14,8 @@ MID = dict.fromkeys(("keeper", "defence", "midfield", "attack"), 0.5)
 
 
 @pytest.mark.parametrize("y", [0.05, 0.3, 0.5, 0.71, 0.95])
-def test_each_rod_aligns_a_foosman_with_the_ball(y):
-    cmds = respond(WORLD, np.array([0.9, y]), MID)
+def test_without_cover_each_rod_aligns_a_foosman_with_the_ball(y):
+    cmds = respond(WORLD, np.array([0.9, y]), MID, cover=False)
     for role, cmd in cmds.items():
         ys = men_y(
             cmd.alpha,
@@ -31,8 +31,8 @@ def test_each_rod_aligns_a_foosman_with_the_ball(y):
 
 def test_nearest_qualifying_foosman_is_chosen():
     # at Y = 0.40 both midfielder 1 (α≈0.83) and 2 (α≈0.09) qualify; from α=0 the second is nearer
-    near_left = respond(WORLD, np.array([2.0, 0.40]), {**MID, "midfield": 0.0})["midfield"]
-    near_right = respond(WORLD, np.array([2.0, 0.40]), {**MID, "midfield": 1.0})["midfield"]
+    near_left = respond(WORLD, np.array([2.0, 0.40]), {**MID, "midfield": 0.0}, cover=False)["midfield"]
+    near_right = respond(WORLD, np.array([2.0, 0.40]), {**MID, "midfield": 1.0}, cover=False)["midfield"]
     assert near_left.man == 2 and near_right.man == 1
 
 
@@ -60,3 +60,47 @@ def test_world_model_ball_round_trip():
     xy = np.array([[0.3, 0.2], [1.2, 0.9]])
     np.testing.assert_allclose(world.ball_xy(world.ball_px(xy)), xy, atol=1e-9)
     assert world.predict_foosmen_px(MID).shape == (11, 2)
+
+
+def _shadows(cmds, ball):
+    from foosworld.control.cover import shadow_on_goal
+
+    out = {}
+    for role in ("keeper", "defence"):
+        n = {"keeper": 1, "defence": 2}[role]
+        ys = men_y(cmds[role].alpha, RATIOS.stroke(role), RATIOS.spacing(role), n)
+        x = {"keeper": 0.0, "defence": RATIOS.d_r}[role]
+        out[role] = [
+            shadow_on_goal(ball, x, float(y), -0.5 * RATIOS.d_r, 2 * WORLD.ball_radius_dw) for y in ys
+        ]
+    return out
+
+
+@pytest.mark.parametrize("y", [0.3, 0.5, 0.62])
+def test_keeper_and_defence_cover_different_parts_of_the_goal(y):
+    """A ball held at the opponent's attack: the defence stands on its line, the keeper beside it."""
+    from foosworld.control.cover import open_gaps
+    from foosworld.control.response import goal_mouth_dw
+
+    ball = np.array([1.75 * RATIOS.d_r, y])
+    goal = goal_mouth_dw(WORLD)
+    cmds = respond(WORLD, ball, MID)
+    sh = _shadows(cmds, ball)
+    naive = _shadows(respond(WORLD, ball, MID, cover=False), ball)
+
+    def covered(shadows):
+        return (goal[1] - goal[0]) - sum(b - a for a, b in open_gaps(goal, shadows))
+
+    both = covered(sh["keeper"] + sh["defence"])
+    assert both > covered(naive["keeper"] + naive["defence"]) + 0.02  # more of the mouth hidden
+    assert both > covered(sh["defence"]) + 0.02  # the keeper adds to the defence's shadow
+    assert both / (goal[1] - goal[0]) > 0.6
+
+
+def test_a_shot_is_met_where_it_crosses_each_rod():
+    ball, v = np.array([1.75 * RATIOS.d_r, 0.3]), np.array([-5.0, 1.0])
+    cmds = respond(WORLD, ball, MID, v, horizon_s=1.0)
+    for role, n, x in (("keeper", 1, 0.0), ("defence", 2, RATIOS.d_r)):
+        y = intercept_y(ball, v, x, 1.0)
+        ys = men_y(cmds[role].alpha, RATIOS.stroke(role), RATIOS.spacing(role), n)
+        assert np.min(np.abs(ys - y)) < 1e-9

@@ -60,10 +60,91 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="re-write the report from an earlier results.json without re-running",
     )
+    q = sub.add_parser(
+        "shots",
+        help="shots at our goal with the opponent active: ours beside no-move and oracle baselines",
+        description=SHOTS_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    q.add_argument("--pose", type=int, default=2, choices=[1, 2, 3, 4], help="camera pose (default 2)")
+    q.add_argument("--table", default="eutaft", help="table profile (default eutaft)")
+    q.add_argument("--speed", default="3-6", help="shot speed band LO-HI in m/s (default 3-6)")
+    q.add_argument("--n", type=int, default=50, help="number of shots (default 50)")
+    q.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    q.add_argument("--rate-hz", type=float, default=100.0, help="play loop rate (default 100)")
+    q.add_argument(
+        "--rod-limits",
+        default="real",
+        help="slide limits of the rods: 'real' (1.0 m/s, 4 m/s², a real table's motors), "
+        "'fast' (2 m/s, 30 m/s², the simulator's old drives) or SPEED,ACCEL (default real)",
+    )
+    q.add_argument("--opponent-level", type=int, default=2, choices=[1, 2, 3], help="how its rods defend")
+    q.add_argument("--json", action="store_true", help="print the result as JSON (with every shot)")
     parser.set_defaults(_parser=parser)
 
 
+SHOTS_DESCRIPTION = """\
+Shots from the scripted opponent's attack and midfield rods at our goal (straight, angled,
+bank, pull and push shots, all aimed inside the goal mouth), while its other rods defend.
+Each shot is played from the same state three times: by our player (camera and encoders
+only), by rods that never move, and by an oracle that knows the ball's true path and moves
+our rods within the same limits. Outcomes: blocked, goal or undecided; rates with a 95 %
+Wilson interval. A player that fails to start blocks nothing.
+
+  foosworld experiments shots --pose 2 --speed 3-6 --n 50 --json
+"""
+
+
+def _band(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(p) for p in text.split("-"))
+    except ValueError:
+        raise ValueError(f"--speed {text!r}: write LO-HI in m/s, e.g. 3-6") from None
+    if not 0 < lo <= hi:
+        raise ValueError(f"--speed {text!r}: need 0 < LO <= HI")
+    return lo, hi
+
+
+def run_shots_cli(args: argparse.Namespace) -> int:
+    import json
+
+    from foosworld.control.limits import parse_limits
+    from foosworld.experiments.shots import ShotsConfig, run_shots
+
+    if args.n < 1:
+        raise ValueError(f"--n must be at least 1, got {args.n}")
+    if not args.rate_hz > 0:
+        raise ValueError("--rate-hz must be positive")
+    cfg = ShotsConfig(
+        table=args.table,
+        pose=args.pose,
+        speeds_m_s=_band(args.speed),
+        n=args.n,
+        seed=args.seed,
+        rate_hz=args.rate_hz,
+        limits=parse_limits(args.rod_limits),
+        opponent_level=args.opponent_level,
+    )
+    say = (lambda m: print(m, file=sys.stderr, flush=True)) if not args.json else (lambda m: None)
+    res = run_shots(cfg, say)
+    if args.json:
+        print(json.dumps(res, indent=1))
+        return 0
+    b = res["baselines"]
+    lo, hi = res["ci95"]
+    print(
+        f"{res['shots']} shots at {args.speed} m/s, pose {args.pose}, {args.rate_hz:.0f} Hz: "
+        f"ours {res['blocked']} blocked, {res['goal']} goals, {res['undecided']} undecided "
+        f"({res['blocked_rate']:.0%}, 95 % {lo:.0%}-{hi:.0%}); no_move {b['no_move']['blocked']} blocked; "
+        f"oracle {b['oracle']['blocked']} blocked"
+        + (f"; FAILED START: {res['failed_start']}" if res["failed_start"] else "")
+    )
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "experiment", None) == "shots":
+        return run_shots_cli(args)
     if getattr(args, "experiment", None) != "paper":
         args._parser.print_help()
         return 0

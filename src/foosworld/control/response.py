@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from foosworld.control.cover import cover_y, shadow_on_goal
 from foosworld.topology import Workspace, men_y
 from foosworld.world import WorldModel
 
@@ -65,47 +66,97 @@ def _alpha_for(ws: Workspace, y: float, world: WorldModel) -> float:
     return min(max((y - (ws.y_left)) / s, 0.0), 1.0) if s > 0 else 0.0
 
 
+def goal_mouth_dw(world: WorldModel) -> tuple[float, float]:
+    """Y range (d_w) of our goal mouth a ball's centre can pass through.
+
+    The keeper's stroke spans the goal: at its wall stops its foosman stands at the posts,
+    so the mouth is the keeper's stroke plus about a ball radius either side.
+    """
+    g = 0.5 * world.ratios.s_k + world.ball_radius_dw
+    return 0.5 - g, 0.5 + g
+
+
 def respond(
     world: WorldModel,
     ball_xy: np.ndarray,
     alphas_now: Mapping[str, float],
     ball_v: np.ndarray | None = None,
     horizon_s: float = 0.5,
+    *,
+    cover: bool = True,
+    shot_speed_dw_s: float = 0.5,
 ) -> dict[str, RodCommand]:
     """Commands for every controlled rod given the ball's table position (d_w).
+
+    Each rod between the ball and our goal decides in turn, from the ball towards the goal:
+
+    * a ball moving towards our goal faster than ``shot_speed_dw_s`` (a shot) is met
+      where it will cross the rod (:func:`intercept_y`);
+    * otherwise the rod nearest behind the ball (the one to play it) stands on the ball's
+      line (METHOD §6), and with ``cover`` each further rod covers the widest part of the
+      goal mouth the rods before it leave open (:mod:`foosworld.control.cover`): keeper and
+      defence do not stand on the same line;
+    * rods with the ball behind them follow its Y and turn their men up.
 
     Parameters
     ----------
     world : the current model (workspaces, ratios).
     ball_xy : (2,) ball centre (X, Y) in d_w.
     alphas_now : current α of each controlled rod (from the encoders).
-    ball_v : (2,) ball velocity in d_w/s, if known; the rod aligns with the intercept.
+    ball_v : (2,) ball velocity in d_w/s, if known; a shot is met at its intercept.
     horizon_s : how far ahead an intercept is trusted.
+    cover : cover the goal with the rods behind the one playing the ball.
+    shot_speed_dw_s : slower balls are played where they are, not intercepted.
     """
     out: dict[str, RodCommand] = {}
     x_ball = float(ball_xy[0])
-    for rod in world.layout.controlled:
-        ws_rod = [w for w in world.workspaces if w.role == rod.role]
-        x_rod = ws_rod[0].x
-        y = intercept_y(ball_xy, ball_v, x_rod, horizon_s)
-        now_y = men_y(
-            float(alphas_now.get(rod.role, 0.5)),
-            world.ratios.stroke(rod.role),
-            world.ratios.spacing(rod.role),
-            rod.n_men,
-        )
-        holding = [w for w in ws_rod if w.holds_y(y)]
-        if holding:
-            chosen = min(holding, key=lambda w: abs(now_y[w.man] - y))
-        else:  # a dead spot or beyond the keeper's stoppers: get as close as the stroke allows
-            chosen = min(ws_rod, key=lambda w: min(abs(w.y_left - y), abs(w.y_right - y)))
-        alpha = _alpha_for(chosen, y, world)
-        front, back = chosen.x_front, chosen.x_back
-        if x_ball < back:
-            angle, action = ANGLE_UP_RAD, "up"
-        elif x_ball <= front:
-            angle, action = ANGLE_KICK_RAD, "kick"
+    r = world.ratios
+    shooting = ball_v is not None and float(ball_v[0]) < -shot_speed_dw_s
+    goal = goal_mouth_dw(world)
+    x_goal = -0.5 * r.d_r  # the end wall, half a rod spacing behind the keeper
+    half_width = 2.0 * world.ball_radius_dw  # half a foosman (invariant 8) plus the ball's radius
+    shadows: list[tuple[float, float]] = []
+    rods = sorted(world.layout.controlled, key=lambda rod: -rod.index)  # from the far end towards our goal
+    owner_seen = False
+    for rod in rods:
+        x_rod = rod.index * r.d_r
+        s, dlt = r.stroke(rod.role), r.spacing(rod.role)
+        now_y = men_y(float(alphas_now.get(rod.role, 0.5)), s, dlt, rod.n_men)
+        in_front = x_rod < x_ball
+        if shooting and in_front:
+            y = intercept_y(ball_xy, ball_v, x_rod, horizon_s)
+        elif in_front and not owner_seen:
+            owner_seen = True
+            y = intercept_y(ball_xy, ball_v, x_rod, horizon_s)
+        elif in_front and cover:
+            y = cover_y(ball_xy, x_rod, x_goal, goal, half_width, shadows)
         else:
-            angle, action = ANGLE_BLOCK_RAD, "block"
-        out[rod.role] = RodCommand(rod.role, alpha, angle, chosen.man if holding else None, action)
-    return out
+            y = float(ball_xy[1]) if not in_front else intercept_y(ball_xy, ball_v, x_rod, horizon_s)
+        cmd = command_for_y(world, rod.role, y, now_y, x_ball)
+        if in_front:
+            for y_man in men_y(cmd.alpha, s, dlt, rod.n_men):
+                shadows.append(shadow_on_goal(ball_xy, x_rod, float(y_man), x_goal, half_width))
+        out[rod.role] = cmd
+    return {rod.role: out[rod.role] for rod in world.layout.controlled}
+
+
+def command_for_y(world: WorldModel, role: str, y: float, now_y: np.ndarray, x_ball: float) -> RodCommand:
+    """The command putting a foosman of rod ``role`` at ``y`` (d_w), the nearest that can; angle by ball X.
+
+    ``now_y`` (n,) are the rod's foosmen's Y now. A ball behind the rod turns its men up,
+    within its reach (eq. 25) kicks, in front of it hangs them to block.
+    """
+    ws_rod = [w for w in world.workspaces if w.role == role]
+    holding = [w for w in ws_rod if w.holds_y(y)]
+    if holding:
+        chosen = min(holding, key=lambda w: abs(now_y[w.man] - y))
+    else:  # a dead spot or beyond the keeper's stoppers: get as close as the stroke allows
+        chosen = min(ws_rod, key=lambda w: min(abs(w.y_left - y), abs(w.y_right - y)))
+    alpha = _alpha_for(chosen, y, world)
+    if x_ball < chosen.x_back:
+        angle, action = ANGLE_UP_RAD, "up"
+    elif x_ball <= chosen.x_front:
+        angle, action = ANGLE_KICK_RAD, "kick"
+    else:
+        angle, action = ANGLE_BLOCK_RAD, "block"
+    return RodCommand(role, alpha, angle, chosen.man if holding else None, action)

@@ -530,13 +530,20 @@ def _table_v(runs: Sequence[dict[str, Any]], poses: list[int], orig: dict[str, A
     return out
 
 
-def _alignment_cell(rs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Alignment error statistics (cm) over positions × runs, plus the ball estimate's error."""
+def _alignment_cell(rs: list[dict[str, Any]], failed: int = 0) -> dict[str, Any]:
+    """Alignment error statistics (cm) over positions × runs, plus the ball estimate's error.
+
+    A run that failed to start aligns nothing: its six positions count as misses in the
+    fractions below 1 and 2.5 cm (``failed_runs`` says how many; mean ± std are over the
+    runs that started).
+    """
     errs = [pos["alignment_cm"] for r in rs for pos in r["alignment"]["positions"]]
     s = stats(errs)
     v = np.array([e for e in errs if e is not None and math.isfinite(e)])
-    s["frac_below_1cm"] = float(np.mean(v < 1.0)) if v.size else None
-    s["frac_below_2_5cm"] = float(np.mean(v < 2.5)) if v.size else None
+    n_all = len(errs) + 6 * failed  # a position never measured (NaN) or of a failed run is a miss
+    s["frac_below_1cm"] = float(np.sum(v < 1.0) / n_all) if n_all else None
+    s["frac_below_2_5cm"] = float(np.sum(v < 2.5) / n_all) if n_all else None
+    s["failed_runs"] = failed
     ball = []
     for r in rs:
         for pos in r["alignment"]["positions"]:
@@ -583,7 +590,7 @@ def _table_alignment(
                     and r["job"]["focal"] == focal
                 ]
                 rs = [r for r in cal if "alignment" in r]
-                ours = _alignment_cell(rs)
+                ours = _alignment_cell(rs, failed=len(cal) - len(rs))
                 row[focal] = {
                     "ours": ours,
                     "original": o_pair,

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from foosworld.calibration.pipeline import CalibrationResult, CalibrationSettings, calibrate
+from foosworld.control.limits import RodLimits
 from foosworld.runtime.play import PlayLoop, PlaySettings, Tick
 from foosworld.runtime.session import start_play
 from foosworld.sim import scenarios
@@ -43,12 +44,18 @@ def new_session(
     play: PlaySettings | None = None,
     progress: Progress | None = None,
     camera=None,  # type: ignore[no-untyped-def]
+    rod_limits: RodLimits | None = None,
+    sim: SimTable | None = None,
 ) -> Session:
-    """Build the scene, calibrate from scratch, put a ball down and identify it."""
+    """Build the scene, calibrate from scratch, put a ball down and identify it.
+
+    ``rod_limits`` sets the slides of both teams' rods (the table's motors) before anything
+    moves; None keeps the simulator's own. ``sim`` uses a table built beforehand (so a
+    caller keeps it when calibration fails).
+    """
     profile = table if isinstance(table, TableProfile) else load_profile(table)
-    sim = SimTable(
-        profile, camera if camera is not None else reference_pose(pose, profile), light=light, seed=seed
-    )
+    if sim is None:
+        sim = new_sim(profile, pose, seed, light=light, camera=camera, rod_limits=rod_limits)
     calib = calibrate(
         sim.frames,
         sim.rods,
@@ -61,6 +68,25 @@ def new_session(
     sim.step(0.05)
     loop, _ = start_play(sim.frames, sim.rods, sim.clock, calib, play)
     return Session(sim, calib, loop)
+
+
+def new_sim(
+    table: str | TableProfile = "eutaft",
+    pose: int = 2,
+    seed: int = 0,
+    *,
+    light: str = "bright",
+    camera=None,  # type: ignore[no-untyped-def]
+    rod_limits: RodLimits | None = None,
+) -> SimTable:
+    """The simulated table at a reference pose (or ``camera``), its rods within ``rod_limits``."""
+    profile = table if isinstance(table, TableProfile) else load_profile(table)
+    sim = SimTable(
+        profile, camera if camera is not None else reference_pose(pose, profile), light=light, seed=seed
+    )
+    if rod_limits is not None:
+        sim.set_slide_limits(rod_limits.speed_m_s, rod_limits.accel_m_s2)
+    return sim
 
 
 def static_ball_alignment(

@@ -252,14 +252,17 @@ def _pending(title: str) -> str:
 def _frac(s: dict[str, Any] | None) -> str:
     if not s or s.get("frac_below_1cm") is None:
         return "—"
-    return f"{100 * s['frac_below_1cm']:.0f} % / {100 * s['frac_below_2_5cm']:.0f} %"
+    failed = f" ({s['failed_runs']} failed run(s) counted as misses)" if s.get("failed_runs") else ""
+    return f"{100 * s['frac_below_1cm']:.0f} % / {100 * s['frac_below_2_5cm']:.0f} %{failed}"
 
 
 ALIGN_HOW = (
     "Distance along the rod (Y) between the ball and the nearest foosman of the rod in reach, from the "
     "simulator's truth, after the player has had 1.2 s of simulated time per ball position "
     "(it first finds the ball, then moves); mean ± std over "
-    "6 ball positions × the runs. Limits: < 1 cm hits straight, < 2.5 cm hits at all (ball 3 cm, feet 2 cm). "
+    "6 ball positions × the runs that started; in the fractions below 1 and 2.5 cm a run that failed "
+    "to start counts its 6 positions as misses. "
+    "Limits: < 1 cm hits straight, < 2.5 cm hits at all (ball 3 cm, feet 2 cm). "
     "The last columns are the player's own ball estimate at that moment against the truth (cm; “n lost” = "
     "positions where it had no estimate) — the quantity of Fig. 11."
 )

@@ -156,3 +156,83 @@ def bumped(
     R = d_rot @ camera.R
     centre = camera.position + direction * shift_m / d_w_m
     return camera.with_pose(rotation_vector(R), -R @ centre)
+
+
+# -- honest shot scoring (issue 13) ---------------------------------------------------------
+
+OUTCOMES = ("blocked", "goal", "undecided")
+
+
+@dataclass
+class SimState:
+    """Everything needed to put a simulated table back exactly as it was (physics and drives)."""
+
+    mj: np.ndarray
+    drives: tuple[np.ndarray, ...]
+
+
+def snapshot(sim: SimTable) -> SimState:
+    import mujoco
+
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(sim.model, spec))
+    mujoco.mj_getState(sim.model, sim.data, state, spec)
+    drives = tuple(a.copy() for a in (sim._p_ref, sim._v_ref, sim._v_cmd, sim._p_target, sim._pos_mode))
+    return SimState(state, drives)
+
+
+def restore(sim: SimTable, st: SimState) -> None:
+    import mujoco
+
+    mujoco.mj_setState(sim.model, sim.data, st.mj, mujoco.mjtState.mjSTATE_INTEGRATION)
+    sim._p_ref, sim._v_ref, sim._v_cmd, sim._p_target, sim._pos_mode = (a.copy() for a in st.drives)
+    mujoco.mj_forward(sim.model, sim.data)
+
+
+@dataclass
+class ShotJudge:
+    """Decides a shot at our goal from the simulator's truth, once it has been struck.
+
+    * ``goal``: the ball's centre crossed our goal line inside the mouth;
+    * ``blocked``: it turned back (moving away from our goal) or came to rest in the field;
+    * ``undecided``: neither within ``timeout_s`` of the strike (or it left the table).
+    """
+
+    sim: SimTable
+    timeout_s: float = 2.5
+    _still_since: float | None = None
+
+    def __call__(self, strike_s: float | None) -> str | None:
+        sim = self.sim
+        r = sim.profile.ratios
+        x, y, _ = sim.ball_xyz_dw()
+        if strike_s is None:
+            return None
+        goal_half = 0.5 * (r.s_k + sim.profile.foot_width_dw)
+        if x < -0.5 * r.d_r and abs(y - 0.5) < goal_half:
+            return "goal"
+        t = sim.time_s - strike_s
+        off = not (-0.6 * r.d_r < x < r.d_l + 0.6 * r.d_r and -0.1 < y < 1.1)
+        if off:
+            return "undecided"
+        v = sim.ball_velocity_xy_m_s()
+        if t > 0.02 and v[0] > 0.1:
+            return "blocked"
+        if np.hypot(*v) < 0.05:
+            self._still_since = sim.time_s if self._still_since is None else self._still_since
+            if sim.time_s - self._still_since > 0.2:
+                return "blocked"
+        else:
+            self._still_since = None
+        return "undecided" if t > self.timeout_s else None
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % (z = 1.96) Wilson score interval of a rate k/n; (0, 1) for n = 0."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, c - h), min(1.0, c + h)

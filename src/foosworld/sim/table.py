@@ -317,6 +317,16 @@ class SimTable:
             self._set_axis_now(self._axes(role, team)[1], float(angle))
         mujoco.mj_forward(self.model, self.data)
 
+    def set_slide_limits(self, speed_m_s: float, accel_m_s2: float, team: str | None = None) -> None:
+        """Speed (m/s) and acceleration (m/s²) limits of the rods' slides: the table's motors.
+
+        ``team`` ``"controlled"`` or ``"opponent"`` limits one team's rods, None both.
+        """
+        for rod in self.rod_infos:
+            if team is None or rod.spec.team == team:
+                k = self._axes(rod.spec.role, rod.spec.team)[0]
+                self._vmax[k], self._amax[k] = float(speed_m_s), float(accel_m_s2)
+
     def command_opponent(self, role: str, alpha: float | None = None, angle_rad: float | None = None) -> None:
         """Drive an opponent rod to α (its own, from its left wall) and/or an angle, speed-limited."""
         ks, kh = self._axes(role, "opponent")
