@@ -30,7 +30,7 @@ import numpy as np
 from foosworld.control.limits import REAL_TABLE, RodLimits
 from foosworld.control.response import ANGLE_BLOCK_RAD, ANGLE_UP_RAD, command_for_y, respond
 from foosworld.experiments.play_sim import Session, new_session, new_sim
-from foosworld.runtime.play import PlaySettings
+from foosworld.runtime.play import PlayLoop, PlaySettings
 from foosworld.sim import scenarios
 from foosworld.sim.opponent import LEVELS, Opponent, OpponentLevel, ShotPlan, shot_plans
 from foosworld.sim.table import SimTable
@@ -143,6 +143,15 @@ def _ignore(tick: object) -> None:
     pass
 
 
+def _runner(loop: PlayLoop) -> Callable[[float], None]:
+    """``loop.run`` without keeping the ticks."""
+
+    def advance(dt: float) -> None:
+        loop.run(dt, _ignore)
+
+    return advance
+
+
 def _stolen(sim: SimTable, plan: ShotPlan, opp: Opponent) -> bool:
     """The ball left the shooter before the strike (one of ours took it)."""
     x, _, _ = sim.ball_xyz_dw()
@@ -220,12 +229,7 @@ def _band(
             res["ours"] = "failed_start"
         else:
             session.loop.tracker.lose()  # the ball was put down at the shooter's feet: find it
-            loop = session.loop
-
-            def advance(dt: float) -> None:
-                loop.run(dt, _ignore)
-
-            res["ours"] = play_out(sim, opp, advance)[0]
+            res["ours"] = play_out(sim, opp, _runner(session.loop))[0]
             if res["ours"] == "undecided" and _stolen(sim, plan, opp):
                 res["ours"] = "blocked"
         res["time_s"] = float(sim.time_s)
