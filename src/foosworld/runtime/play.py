@@ -25,6 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
+from foosworld.control.kalman import BallKalman
 from foosworld.control.response import RodCommand, respond
 from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
@@ -41,9 +42,12 @@ class PlaySettings:
     rate_hz: float = 100.0
     update_period_s: float = 0.5  # world-model check at 2 Hz
     processing_latency_s: float = 0.002  # simulated exposure→command delay (0 on hardware)
-    velocity_gain: float = 0.5  # exponential smoothing of the table-frame velocity
     horizon_s: float = 0.6  # how far ahead a ball's crossing of a rod is predicted
-    max_speed_dw_s: float = 15.0  # faster apparent jumps are misdetections, not balls
+    # latency compensation: the rods act on where the ball will be when the command takes
+    # effect, exposure/2 + processing + command after the exposure began (per table)
+    exposure_s: float = 0.0  # the simulator's frames are instantaneous
+    command_latency_s: float = 0.0  # bus and driver delay until a rod starts to move (sim: 0)
+    cover: bool = True  # rods behind the one playing the ball cover the open part of the goal
     angle_settle_s: float = 0.1  # a rod's angle is trusted this long after it was commanded
 
     @property
@@ -95,10 +99,10 @@ class PlayLoop:
     frame_errors: int = 0
     compute_s: float = 0.0  # wall time of our own work (not the grabs, the sleeps or the full frames)
     grab_s: float = 0.0  # wall time spent waiting for ROI frames (the camera, or the simulator's renderer)
+    kalman: BallKalman = field(default_factory=BallKalman)
+    latency_s: float = 0.0  # sum of the measured exposure→command latencies (see mean_latency_s)
+    latency_n: int = 0
     _next_update_s: float = field(default=-np.inf, init=False)
-    _last_xy: np.ndarray | None = field(default=None, init=False)
-    _last_t: float | None = field(default=None, init=False)
-    _v: np.ndarray | None = field(default=None, init=False)
     _angles: dict[str, float] = field(default_factory=dict, init=False)  # last commanded
     _camera: object = field(default=None, init=False)
     _angle_changed_s: dict[str, float] = field(default_factory=dict, init=False)
@@ -107,20 +111,21 @@ class PlayLoop:
     def _ball_state(
         self, obs: BallObservation, world: WorldModel
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Filtered ball (position, velocity) at the observation's time; coasts while it is hidden."""
+        kf = self.kalman
+        t_meas = obs.timestamp_s + 0.5 * self.settings.exposure_s  # the image shows the exposure's middle
         if not obs.visible or obs.uv_px is None:
             if obs.state == BallState.LOST:
-                self._last_xy, self._v = None, None
-            return self._last_xy, self._v
+                kf.reset()
+            est = kf.predict(t_meas)
+            return (None, None) if est is None else est
         xy = world.ball_xy(obs.uv_px[None])[0]
-        t = obs.timestamp_s
-        if self._last_xy is not None and self._last_t is not None and t > self._last_t:
-            v_new = (xy - self._last_xy) / (t - self._last_t)
-            if np.linalg.norm(v_new) > self.settings.max_speed_dw_s:
-                v_new = self._v if self._v is not None else np.zeros(2)
-            g = self.settings.velocity_gain
-            self._v = v_new if self._v is None else (1 - g) * self._v + g * v_new
-        self._last_xy, self._last_t = xy, t
-        return xy, self._v
+        if not np.all(np.isfinite(xy)):
+            est = kf.predict(t_meas)
+            return (None, None) if est is None else est
+        kf.update(xy, t_meas)
+        est = kf.predict(t_meas)
+        return (None, None) if est is None else est
 
     def tick(self) -> Tick:
         """One iteration of the loop (METHOD §7, part 2). Never raises on a bad frame."""
@@ -153,8 +158,14 @@ class PlayLoop:
             w1 = time.perf_counter()
             self.clock.sleep(cfg.processing_latency_s)
             w0 += time.perf_counter() - w1  # simulated waiting is not our compute
-        if xy is not None:
-            commands = respond(world, xy, alphas, v, cfg.horizon_s)
+        if xy is not None and v is not None:
+            # latency compensation: act on the ball as it will be when the rods respond
+            t_act = self.clock.now() + cfg.command_latency_s
+            self.latency_s += t_act - obs.timestamp_s
+            self.latency_n += 1
+            ahead = self.kalman.predict(t_act) if self.kalman.alive else None
+            xy_act, v_act = ahead if ahead is not None else (xy, v)
+            commands = respond(world, xy_act, alphas, v_act, cfg.horizon_s, cover=cfg.cover)
             for role, cmd in commands.items():
                 self.rods.move_to(role, self.encoders.counts(role, cmd.alpha))
                 self.rods.set_angle(role, cmd.angle_rad)
@@ -185,6 +196,11 @@ class PlayLoop:
         elapsed = self.clock.now() - t0
         self.clock.sleep(max(0.0, cfg.period_s - elapsed))
         return Tick(t0, obs, xy, v, alphas, commands, world.version)
+
+    @property
+    def mean_latency_s(self) -> float:
+        """Mean time from a frame's exposure to the moment its commands act (measured, in clock time)."""
+        return self.latency_s / self.latency_n if self.latency_n else 0.0
 
     def run(self, duration_s: float, on_tick=None) -> list[Tick]:  # type: ignore[no-untyped-def]
         """Run for ``duration_s`` of clock time; returns every tick (or passes each to ``on_tick``)."""
