@@ -135,6 +135,8 @@ def test_camera_bump_recovers_and_no_stale_model_is_used(session):
 
 def _blocked_by_rods_that_never_move(cfg: GameSettings) -> list[str]:
     """The same shots as ``play_game(cfg)`` at a table whose rods stay where they start."""
+    from foosworld.experiments.shots import play_out
+    from foosworld.sim.opponent import Opponent, level, shot_plans
     from foosworld.sim.poses import reference_pose
     from foosworld.sim.profiles import load_profile
     from foosworld.sim.table import SimTable
@@ -142,22 +144,26 @@ def _blocked_by_rods_that_never_move(cfg: GameSettings) -> list[str]:
     profile = load_profile(cfg.table)
     sim = SimTable(profile, reference_pose(cfg.pose, profile), light=cfg.light, seed=cfg.seed)
     try:
-        shots = scenarios.random_shots(sim, cfg.shots, cfg.shot_speeds_m_s, np.random.default_rng(cfg.seed))
-        return [scenarios.shoot(sim, shot, sim.clock.sleep) for shot in shots]
+        opp = Opponent(sim, level(cfg.opponent_level))
+        out = []
+        for plan in shot_plans(sim, cfg.shots, cfg.shot_speeds_m_s, np.random.default_rng(cfg.seed)):
+            opp.begin_shot(plan)
+            out.append(play_out(sim, opp, sim.step)[0])
+        return out
     finally:
         sim.close()
 
 
 def test_game_is_deterministic_and_blocks_slow_shots():
-    """README: 9 of 10 shots at 1–3 m/s blocked at pose 2 (bench_shots.py); here 4 of them.
+    """README: at 1–3 m/s, pose 2, the player blocks 84 % of the opponent's shots (bench_shots.py); here 4.
 
     Rods that never move block some of these shots too (a foosman may stand in the way), so
-    the player must block more than they do, and concede at most one, as 9/10 allows.
+    the player must block more than they do, and concede at most one.
     """
-    cfg = GameSettings(shots=4, shot_speeds_m_s=(1.0, 3.0), seed=2)
+    cfg = GameSettings(shots=4, shot_speeds_m_s=(1.0, 3.0), seed=2, match_s=2.0)
     a = play_game(cfg)
     b = play_game(cfg)
-    keys = ("alignment_error_cm", "shot_outcomes", "bump_recovered_s", "model_swaps")
+    keys = ("alignment_error_cm", "shot_outcomes", "bump_recovered_s", "model_swaps", "match")
     assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
     still = _blocked_by_rods_that_never_move(cfg)
     played = [o["outcome"] for o in a["shot_outcomes"]]

@@ -12,7 +12,7 @@ import importlib
 import os
 import sys
 
-COMMANDS = ("demo", "render", "calibrate", "play", "track", "experiments")
+COMMANDS = ("demo", "render", "calibrate", "play", "match", "track", "experiments")
 
 DESCRIPTION = """\
 foosworld gives a football table a self-calibrating autonomous player.

@@ -16,7 +16,10 @@ Run the whole system on the built-in simulator, no hardware needed:
   1. calibrate the camera and the table from the invariants (no checkerboard),
   2. find the ball by its shape and learn its colour,
   3. align the rods with a still ball at six places (rod alignment error, cm),
-  4. defend a series of shots at our goal, with the camera knocked half-way.
+  4. defend the scripted opponent's shots at our goal (3-6 m/s: straight, angled, bank,
+     pull and push), with the camera knocked half-way,
+  5. play a short game against the opponent (level 2, to 3 goals or 30 s of play) and
+     show its statistics: goals, shots, saves, possession, heat map and shot map.
 
 Writes OUT/demo.mp4 (annotated: ball, predicted foosmen, workspaces, rod commands),
 OUT/summary.json, and OUT/pose-1.png .. pose-4.png (what the camera sees at the four
@@ -84,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         shots=args.shots,
         rate_hz=args.rate_hz,
         video=None if args.no_video else out / "demo.mp4",
+        out=out,
     )
     summary = play_game(cfg, say)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
@@ -100,7 +104,8 @@ Done in {summary["wall_s"]:.0f} s ({summary["simulated_s"]:.1f} s of simulated p
 {summary["calibration_error"]["ratios_max_abs"]:.4f} d_w, table length {
         summary["calibration_error"]["d_l_rel"]:+.2%}
   alignment    {a["mean"]:.2f} cm mean, {a["max"]:.2f} cm max (a straight hit needs < 1 cm)
-  shots        {summary["blocked"]} of {summary["shots"]} blocked, {summary["goals_conceded"]} conceded
+  shots        {summary["blocked"]} of {summary["shots"]} blocked, {summary["goals_conceded"]} conceded, \
+{summary["undecided"]} undecided
   camera bump  {bump}
   loop         {summary["loop_rate_hz"]:.0f} Hz: {
         summary["loop_compute_ms_per_tick"]:.2f} ms of our compute per \
@@ -108,6 +113,15 @@ iteration, + {summary["roi_grab_ms_per_tick"]:.2f} ms for the simulator to rende
 Look at:
   {out / "demo.mp4" if summary["video"] else "(no video)"}   the game, annotated
   {out / "summary.json"}   every number above
-  {out}/pose-1.png .. pose-4.png   the four reference camera poses
-""")
+  {out}/pose-1.png .. pose-4.png   the four reference camera poses""")
+    from foosworld.cli.match import summary_text
+
+    m = summary["match"]
+    res = {
+        **m,
+        "finished": max(m["score"].values()) >= m["to"],
+        "wall_s": summary["wall_s"],
+        "video": summary["video"],
+    }
+    print(summary_text(res, out).replace(str(out / "match.json"), str(out / "summary.json")))
     return 0

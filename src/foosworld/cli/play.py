@@ -98,6 +98,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--team-color", default="auto", metavar="auto|#RRGGBB", help="controlled team's colour"
     )
     parser.add_argument("--known-focal-px", type=float, default=None, help="assume this focal length")
+    parser.add_argument(
+        "--opponent-level",
+        type=int,
+        default=2,
+        choices=(0, 1, 2, 3),
+        help="with --rods sim: the scripted opponent's level (0: its rods stand still; default 2)",
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print the session's statistics as JSON at the end"
+    )
+    parser.add_argument(
+        "--rerun", type=Path, metavar="FILE.rrd", help="log frames, ball track and rods for the rerun viewer"
+    )
 
 
 def resolve_sources(args: argparse.Namespace) -> tuple[str, str]:
@@ -235,6 +248,10 @@ class _Viewer:
 
 def run(args: argparse.Namespace) -> int:
     camera, rods_spec = resolve_sources(args)
+    if args.rerun is not None:
+        from foosworld.rerun_log import check_available
+
+        check_available()  # before calibrating: say now that the extra is missing
     if not args.rate_hz > 0:
         raise ValueError("--rate-hz must be positive")
     logging.basicConfig(level=logging.INFO, format="%(message)s")
@@ -271,6 +288,9 @@ def _run(args: argparse.Namespace, camera: str, rods_spec: str, repeats: _Repeat
     clock: Clock
     recorder = sim = safe = watchdog = calib = loop = None
     seen = 0
+    track_t: list[float] = []
+    track_xy: list = []  # type: ignore[type-arg]
+    game = rr = None
     if camera == SIM:
         from foosworld.sim.poses import reference_pose
         from foosworld.sim.profiles import load_profile
@@ -325,6 +345,7 @@ def _run(args: argparse.Namespace, camera: str, rods_spec: str, repeats: _Repeat
             calib = calibrate(frames, rods, clock, settings, progress=lambda m: say(f"calibrate: {m}"))
         if sim is not None:  # someone drops the ball in
             sim.place_ball((3.6 * calib.world.ratios.d_r, 0.4), (-0.8, 0.3))
+            sim.step(0.05)
         loop, ident = start_play(
             frames, rods, clock, calib, PlaySettings(rate_hz=args.rate_hz), threaded_update=threaded
         )
@@ -342,6 +363,11 @@ def _run(args: argparse.Namespace, camera: str, rods_spec: str, repeats: _Repeat
         t_play = clock.now()  # progress lines give the time into play, not the clock's reading
         t_end = t_play + seconds
         next_view, next_report = t_play, t_play + 2.0
+        game = _SimGame(sim, args.opponent_level, args.seed) if sim is not None else None
+        if args.rerun is not None:
+            from foosworld.rerun_log import RerunLog
+
+            rr = RerunLog(args.rerun)
         missed_in_a_row = 0
         while clock.now() < t_end:
             n_missed = loop.frame_errors
@@ -353,6 +379,14 @@ def _run(args: argparse.Namespace, camera: str, rods_spec: str, repeats: _Repeat
                 frames.grab()  # raises the camera's own FrameError, which says why
                 missed_in_a_row = 0
             seen += bool(tick.ball.visible)
+            track_t.append(tick.time_s)
+            track_xy.append(tick.ball_xy_dw if tick.ball_xy_dw is not None else (float("nan"),) * 2)
+            if game is not None and game.step():
+                loop.tracker.lose()  # the referee put the ball back in play: look for it
+                track_t.append(tick.time_s)
+                track_xy.append((float("nan"),) * 2)
+            if rr is not None:
+                rr.log_tick(tick, loop.model.current, frames if sim is None else None, sim)
             if viewer is not None and tick.time_s >= next_view:
                 next_view = tick.time_s + 1 / 30
                 viewer.show(
@@ -382,11 +416,31 @@ def _run(args: argparse.Namespace, camera: str, rods_spec: str, repeats: _Repeat
                 f"{loop.ticks} iterations: ball seen in {seen}, {loop.frame_errors} frames missed; "
                 "the motors are stopped"
             )
+        stats = None
+        if calib is not None and track_t:
+            stats = _session_stats(track_t, track_xy, calib, game, args.out)
+        if rr is not None:
+            rr.close()
         failed = shut_down(watchdog, rods, safe, recorder, sim)
         video = viewer.close() if viewer is not None else None
     if failed:
         print(f"foosworld play: error: {failed}", file=sys.stderr)
         return 2
+    if stats is not None:
+        if args.json:
+            import json
+
+            out = {"iterations": loop.ticks if loop else 0, "ball_seen": seen, "stats": stats}
+            if game is not None:
+                out["score"] = dict(game.ref.score)
+            print(json.dumps(out, indent=1))
+        else:
+            g = stats["goals"]
+            say(
+                f"goals: us {g['ours']}, opponent {g['opponent']}; shots: us "
+                f"{stats['shots_per_team']['ours']}, opponent {stats['shots_per_team']['opponent']}; "
+                f"heat map {stats.get('heat_map')}"
+            )
     if video:
         say(f"wrote the annotated view to {video}")
     if recorder is not None:
@@ -395,3 +449,38 @@ def _run(args: argparse.Namespace, camera: str, rods_spec: str, repeats: _Repeat
         )
         say(f"recorded the session to {args.record}{dropped} (calibrate it again with --recording)")
     return 0
+
+
+class _SimGame:
+    """On the simulator: the scripted opponent plays, and a referee keeps the ball in play."""
+
+    def __init__(self, sim, opponent_level: int, seed: int) -> None:  # type: ignore[no-untyped-def]
+        import numpy as np
+
+        from foosworld.experiments.match import Referee
+        from foosworld.sim.opponent import Opponent, level
+
+        self.sim = sim
+        self.opp = Opponent(sim, level(opponent_level), attacks=True) if opponent_level > 0 else None
+        self.ref = Referee(sim, np.random.default_rng(seed), {"ours": 0, "opponent": 0}, [], t0_s=0.0)
+        self.next_s = sim.time_s
+
+    def step(self) -> bool:
+        """The opponent's move (every 10 ms) and the referee's call; True when the ball was put back."""
+        if self.opp is not None and self.sim.time_s >= self.next_s:
+            self.opp.act()
+            self.next_s = self.sim.time_s + 0.01
+        return self.ref.check() is not None
+
+
+def _session_stats(track_t, track_xy, calib, game, out: Path):  # type: ignore[no-untyped-def]
+    """Match-style statistics of the session from the player's own ball track (d_w)."""
+    import numpy as np
+
+    from foosworld.stats import Field, game_stats
+
+    w = calib.world
+    fld = Field(w.ratios, 64.0 if game is None else game.sim.profile.width_cm, w.layout, w.ball_radius_dw)
+    goals = list(game.ref.goals) if game is not None else None
+    return game_stats(np.array(track_t), np.array(track_xy, float), fld, goals, out)
+

@@ -29,7 +29,11 @@ class GameSettings:
     seed: int = 0
     light: str = "bright"
     shots: int = 8
-    shot_speeds_m_s: tuple[float, float] = (1.0, 3.0)
+    shot_speeds_m_s: tuple[float, float] = (3.0, 6.0)
+    opponent_level: int = 2
+    match_to: int = 3
+    match_s: float = 30.0  # simulated seconds of the game at most
+    out: Path | None = None  # where the heat and shot maps go without a video
     rate_hz: float = 100.0
     bump_shift_m: float = 0.02
     bump_angle_deg: float = 2.0
@@ -47,6 +51,7 @@ class _Video:
     writer: Any = None
     next_s: float = 0.0
     track: list[np.ndarray] = field(default_factory=list)
+    title: Callable[[], str] = lambda: "foosworld demo (simulator)"
 
     def __post_init__(self) -> None:
         from foosworld.viz import VideoWriter
@@ -71,7 +76,7 @@ class _Video:
             tk,
             track_px=np.array(self.track) if self.track else None,
             fps=s.loop.settings.rate_hz,
-            title="foosworld demo (simulator)",
+            title=self.title(),
             scale=0.5,
         )
         self.writer.write(side_by_side(over, top_view(world, tk, size_px=(300, 720))))
@@ -111,18 +116,37 @@ def play_game(cfg: GameSettings, progress: Progress | None = None) -> dict[str, 
         align.append(scenarios.alignment_cm(s.sim, sb.role))
     say(f"  alignment error {np.mean(align):.2f} cm mean, {np.max(align):.2f} cm max")
 
-    # 2. shots at our goal, a camera bump half-way
+    # 2. the opponent's shots at our goal, a camera bump half-way
+    from foosworld.experiments.match import run_game
+    from foosworld.experiments.shots import play_out
+    from foosworld.sim.opponent import Opponent, level, shot_plans
+
     rng = np.random.default_rng(cfg.seed)
-    shots = scenarios.random_shots(s.sim, cfg.shots, cfg.shot_speeds_m_s, rng)
+    lvl = level(cfg.opponent_level)
+    opp = Opponent(s.sim, lvl)
+    plans = shot_plans(s.sim, cfg.shots, cfg.shot_speeds_m_s, rng)
     outcomes, bump_s = [], None
-    for k, shot in enumerate(shots):
-        if k == len(shots) // 2:
+    for k, plan in enumerate(plans):
+        if k == len(plans) // 2:
             bump_s = _bump(s, cfg, rng, run, say)
-        outcome = scenarios.shoot(s.sim, shot, run, lose=s.loop.tracker.lose)
-        outcomes.append({"speed_m_s": shot.speed_m_s, "outcome": outcome})
-        say(f"  shot {k + 1}/{len(shots)} at {shot.speed_m_s:.1f} m/s: {outcome}")
+        opp.begin_shot(plan)
+        s.loop.tracker.lose()  # the ball was put down at the shooter's feet
+        outcome = play_out(s.sim, opp, run)[0]
+        outcomes.append({"kind": plan.kind, "speed_m_s": plan.speed_m_s, "outcome": outcome})
+        say(
+            f"  shot {k + 1}/{len(plans)}: {plan.kind} from its {plan.rod} at "
+            f"{plan.speed_m_s:.1f} m/s: {outcome}"
+        )
+
+    # 3. a game against the opponent
+    score = {"ours": 0, "opponent": 0}
     if video:
-        video.close()
+        video.title = lambda: (
+            f"foosworld demo: us {score['ours']} - {score['opponent']} opponent (level {lvl.level})"
+        )
+    say(f"a game against the level-{lvl.level} opponent: to {cfg.match_to} or {cfg.match_s:.0f} s of play")
+    game = run_game(s, lvl, cfg.seed, cfg.match_to, cfg.match_s, on_tick or (lambda tk: None), say, score)
+    match_stats = game.stats(s.sim, cfg.video.parent if cfg.video else cfg.out)
     blocked = sum(o["outcome"] == "blocked" for o in outcomes)
     sim_s = s.sim.time_s
     summary = {
@@ -137,8 +161,16 @@ def play_game(cfg: GameSettings, progress: Progress | None = None) -> dict[str, 
         },
         "shots": len(outcomes),
         "blocked": blocked,
-        "goals_conceded": len(outcomes) - blocked,
+        "goals_conceded": sum(o["outcome"] == "goal" for o in outcomes),
+        "undecided": sum(o["outcome"] == "undecided" for o in outcomes),
         "shot_outcomes": outcomes,
+        "match": {
+            "score": dict(score),
+            "to": cfg.match_to,
+            "simulated_s": float(game.track_t[-1]) if game.track_t else 0.0,
+            "opponent": lvl.as_dict(),
+            "stats": match_stats,
+        },
         "bump_recovered_s": bump_s,
         "loop_rate_hz": float(cfg.rate_hz),
         "model_swaps": s.loop.model.swaps,

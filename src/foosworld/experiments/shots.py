@@ -133,8 +133,10 @@ def play_out(
             x, y, _ = sim.ball_xyz_dw()
             path.append((sim.time_s, float(x), float(y)))
         out = judge(opp.strike_s)
+        if out is None and opp.strike_s is None and opp.shot is None:
+            out = "blocked"  # the ball was taken from the shooter's feet before the strike
         if out is None and opp.strike_s is None and sim.time_s - t0 > 5.0:
-            out = "undecided"  # never struck (cannot happen with a scripted shooter; kept honest)
+            out = "undecided"  # never struck
         if out is not None:
             return out, np.array(path).reshape(-1, 3)
 
@@ -150,12 +152,6 @@ def _runner(loop: PlayLoop) -> Callable[[float], None]:
         loop.run(dt, _ignore)
 
     return advance
-
-
-def _stolen(sim: SimTable, plan: ShotPlan, opp: Opponent) -> bool:
-    """The ball left the shooter before the strike (one of ours took it)."""
-    x, _, _ = sim.ball_xyz_dw()
-    return opp.strike_s is None and abs(float(x) - plan.start_xy_dw[0]) > 0.3 * sim.profile.ratios.d_r
 
 
 def run_shots(cfg: ShotsConfig, progress: Progress | None = None) -> dict[str, Any]:
@@ -230,8 +226,6 @@ def _band(
         else:
             session.loop.tracker.lose()  # the ball was put down at the shooter's feet: find it
             res["ours"] = play_out(sim, opp, _runner(session.loop))[0]
-            if res["ours"] == "undecided" and _stolen(sim, plan, opp):
-                res["ours"] = "blocked"
         res["time_s"] = float(sim.time_s)
         shots.append(res)
         say(

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from foosworld.camera import Camera
-from foosworld.control.response import ANGLE_BLOCK_RAD, respond
+from foosworld.control.response import ANGLE_BLOCK_RAD, RodCommand, respond
 from foosworld.sim.table import SimTable
 from foosworld.topology import men_y
 from foosworld.world import WorldModel
@@ -175,6 +175,9 @@ class Opponent:
     _shot_t0: float = field(default=0.0, init=False)
     strike_s: float | None = field(default=None, init=False)  # sim time of the last strike
     _pulling: bool = field(default=False, init=False)
+    attacks: bool = False  # in a game: strike whenever a slow ball is in reach of its attack or midfield
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    shots_taken: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
         self._world = _mirror_world(self.sim)
@@ -238,6 +241,11 @@ class Opponent:
                 self.sim.place_ball((float(xy[0]), float(xy[1])), (0.0, vy))
             self.sim.command_opponent(plan.rod, alpha=self._alpha_on(plan.rod, float(xy[1])))
             return True
+        if abs(float(xy[0]) - plan.start_xy_dw[0]) > 0.05 or abs(
+            float(xy[1]) - plan.start_xy_dw[1]
+        ) > 0.1 + abs(plan.pull_dw):
+            self.shot = None  # the ball is gone from the shooter's feet: no shot
+            return False
         v = strike_velocity_m_s(
             self.sim, (float(xy[0]), float(xy[1])), plan.target_y_dw, plan.speed_m_s, plan.kind == "bank"
         )
@@ -249,12 +257,41 @@ class Opponent:
     def act(self) -> None:
         """Drive every opponent rod for the next period: a scripted shooter, the rest by its defence."""
         scripted = self.shot.rod if self._run_shot() and self.shot is not None else None
+        if scripted is None:
+            self.shot = None
         xy, v = self._seen()
         alphas = self.sim.alphas("opponent")
         if not self.lvl.predicts:
             v = np.zeros(2)
         cmds = respond(self._world, xy, alphas, v, horizon_s=0.6, cover=self.lvl.covers)
+        if self.attacks and scripted is None:
+            scripted = self._maybe_shoot(cmds)
         for role, cmd in cmds.items():
             if role == scripted:
                 continue
             self.sim.command_opponent(role, alpha=cmd.alpha, angle_rad=cmd.angle_rad)
+
+    def _maybe_shoot(self, cmds: dict[str, RodCommand]) -> str | None:
+        """A slow ball in reach of its attack or midfield: line up and strike at our goal (a game)."""
+        xy = self.sim.ball_xyz_dw()[:2]
+        speed = float(np.hypot(*self.sim.ball_velocity_xy_m_s()))
+        for role in ("attack", "midfield"):
+            if cmds.get(role) is None or cmds[role].action != "kick" or speed > 0.5:
+                continue
+            g = goal_half_dw(self.sim) - self.sim.profile.ball_radius_dw
+            kind = str(self.rng.choice(["straight", "angled", "bank"]))
+            target = float(xy[1]) if kind == "straight" and abs(xy[1] - 0.5) < g else 0.5
+            if kind != "straight" or target == 0.5:
+                target = float(self.rng.uniform(0.5 - 0.9 * g, 0.5 + 0.9 * g))
+            plan = ShotPlan(
+                kind,
+                role,
+                (float(xy[0]), float(xy[1])),
+                target,
+                float(self.rng.uniform(*self.lvl.shot_speed_m_s)),
+                float(self.rng.uniform(0.2, 0.5)),
+            )
+            self.shot, self._shot_t0, self.strike_s, self._pulling = plan, self.sim.time_s, None, False
+            self.shots_taken += 1
+            return role
+        return None

@@ -1,0 +1,132 @@
+"""``foosworld match``: a whole game on the simulator against the scripted opponent."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+NAME = "match"
+HELP = "a whole game on the simulator against the scripted opponent: score, statistics, video"
+DESCRIPTION = """\
+Calibrate a simulated table from scratch, then play a game against the scripted
+opponent: kick-off from the centre spot, goals, the ball put back in play (after a goal
+towards the team that conceded, and whenever it is dead or leaves the field), until one
+team has --to goals (or --max-s of simulated time have passed).
+
+Opponent levels (its shot speed band; how its rods defend):
+  1   1-3 m/s; sees the ball 0.15 s late, goes where the ball is, no cover
+  2   3-6 m/s; 0.03 s late, goes where the ball will cross, covers the goal
+  3   6-10 m/s; no delay, predicts, covers
+
+  foosworld match --sim --to 5 --opponent-level 2 --seed 0 --out out/match
+  foosworld match --sim --to 3 --json > match.json
+
+Writes OUT/match.mp4 (annotated, with the score), OUT/heatmap.png and OUT/shotmap.png.
+--json prints score {ours, opponent} and stats (goals, shots with time, team, speed in
+km/h and outcome, saves, possession per team and per third, the map files).
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from foosworld.sim.poses import POSES
+
+    parser.add_argument(
+        "--sim", action="store_true", help="on the built-in simulator (the only table so far)"
+    )
+    parser.add_argument("--to", type=int, default=5, help="goals to win (default 5)")
+    parser.add_argument("--opponent-level", type=int, default=2, choices=(1, 2, 3), help="default 2")
+    parser.add_argument("--seed", type=int, default=0, help="seed (default 0): same seed, same game")
+    parser.add_argument("--table", default="eutaft", help="table profile (default eutaft)")
+    parser.add_argument("--pose", type=int, choices=POSES, default=2, help="camera pose 1-4 (default 2)")
+    parser.add_argument("--rate-hz", type=float, default=100.0, help="play loop rate (default 100)")
+    parser.add_argument(
+        "--rod-limits", default="real", help="'real' (1 m/s, 4 m/s²), 'fast' (2 m/s, 30 m/s²) or SPEED,ACCEL"
+    )
+    parser.add_argument("--max-s", type=float, default=600.0, help="simulated seconds at most (default 600)")
+    parser.add_argument("--out", type=Path, default=Path("out/match"), help="folder for video and maps")
+    parser.add_argument("--no-video", action="store_true", help="skip the video (faster)")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    parser.add_argument("--rerun", type=Path, metavar="FILE.rrd", help="a recording for the rerun viewer")
+
+
+def run(args: argparse.Namespace) -> int:
+    from foosworld.control.limits import parse_limits
+    from foosworld.experiments.match import MatchSettings, play_match
+
+    if not args.sim:
+        raise ValueError("match needs --sim: a game against the scripted opponent runs on the simulator")
+    if args.to < 1:
+        raise ValueError(f"--to must be at least 1, got {args.to}")
+    if not args.rate_hz > 0 or not args.max_s > 0:
+        raise ValueError("--rate-hz and --max-s must be positive")
+    if args.rerun is not None:
+        from foosworld.rerun_log import check_available
+
+        check_available()
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        if not args.json:
+            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
+
+    cfg = MatchSettings(
+        table=args.table,
+        pose=args.pose,
+        seed=args.seed,
+        to=args.to,
+        opponent_level=args.opponent_level,
+        rate_hz=args.rate_hz,
+        limits=parse_limits(args.rod_limits),
+        max_s=args.max_s,
+        out=args.out,
+        video=not args.no_video,
+        rerun=args.rerun,
+    )
+    res = play_match(cfg, say)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "match.json").write_text(json.dumps(res, indent=1))
+    if args.json:
+        json.dump(res, sys.stdout, indent=1)
+        print()
+        return 0
+    print(summary_text(res, args.out))
+    return 0
+
+
+def summary_text(res: dict, out: Path) -> str:  # type: ignore[type-arg]
+    """The match-style statistics, readable (also what `foosworld demo` ends with)."""
+    st = res["stats"]
+    sc = res["score"]
+    pos = st["possession"]
+    fast = st["fastest_shot_kmh"]
+
+    def kmh(v: float | None) -> str:
+        return "—" if v is None else f"{v:.0f} km/h"
+
+    thirds = pos.get("thirds") or {}
+    end = f"to {res['to']}" if res["finished"] else f"stopped after {res['simulated_s']:.0f} s"
+    lines = [
+        "",
+        f"Final score: us {sc['ours']} - {sc['opponent']} opponent (level {res['opponent']['level']}, {end})",
+        f"  shots        us {st['shots_per_team']['ours']}, opponent {st['shots_per_team']['opponent']}"
+        f" (fastest: us {kmh(fast['ours'])}, opponent {kmh(fast['opponent'])})",
+        f"  saves        us {st['saves']['ours']}, opponent {st['saves']['opponent']}",
+    ]
+    if pos.get("ours") is not None:
+        lines.append(
+            f"  possession   us {pos['ours']:.0%}, opponent {pos['opponent']:.0%}; ball in our third "
+            f"{thirds.get('our_third', 0):.0%}, middle {thirds.get('middle', 0):.0%}, "
+            f"their third {thirds.get('their_third', 0):.0%}"
+        )
+    lines += [
+        f"  simulated    {res['simulated_s']:.0f} s of play in {res['wall_s']:.0f} s",
+        "Look at:",
+        f"  {res['video'] or '(no video)'}",
+        f"  {st.get('heat_map', '(no heat map)')}   where the ball was",
+        f"  {st.get('shot_map', '(no shot map)')}   every shot",
+        f"  {out / 'match.json'}   every number",
+    ]
+    return "\n".join(lines)

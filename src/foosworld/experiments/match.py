@@ -1,0 +1,224 @@
+"""A whole game on the simulator: our player against the scripted opponent, with a referee.
+
+The player sees the table only through FrameSource and Rods. The referee (simulator
+truth) puts the ball in play, counts goals and puts the ball back: a kick-off from the
+centre spot rolling towards the team that conceded (at the start: a team drawn by the
+seed), and the same serve when the ball is dead (still out of every foosman's reach for
+``DEAD_BALL_S``) or left the field. The opponent (:mod:`foosworld.sim.opponent`) defends
+and, whenever a slow ball is in reach of its attack or midfield, strikes at our goal at
+its level's speed. Statistics (:mod:`foosworld.stats`) come from the referee's ball track.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from foosworld.control.limits import REAL_TABLE, RodLimits
+from foosworld.experiments.game import _Video
+from foosworld.experiments.play_sim import Session, new_session
+from foosworld.runtime.play import PlaySettings, Tick
+from foosworld.sim.opponent import Opponent, OpponentLevel, goal_half_dw, level
+from foosworld.sim.table import SimTable
+from foosworld.stats import Field, game_stats
+
+PERIOD_S = 0.01
+DEAD_BALL_S = 2.0  # a ball this long below DEAD_SPEED_M_S is served again
+DEAD_SPEED_M_S = 0.03
+SERVE_SPEED_M_S = 0.35
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class MatchSettings:
+    table: str = "eutaft"
+    pose: int = 2
+    seed: int = 0
+    to: int = 5
+    opponent_level: int = 2
+    rate_hz: float = 100.0
+    limits: RodLimits = REAL_TABLE
+    max_s: float = 600.0  # simulated time; the game ends there whatever the score
+    out: Path | None = None  # video, maps
+    video: bool = True
+    rerun: Path | None = None  # an .rrd recording for the rerun viewer
+
+
+@dataclass
+class Referee:
+    """Goals, kick-offs and dead balls, from the simulator's truth."""
+
+    sim: SimTable
+    rng: np.random.Generator
+    score: dict[str, int]
+    goals: list[dict[str, Any]]
+    serves: int = 0
+    t0_s: float = 0.0  # goal times are from the kick-off
+    _still_since: float | None = None
+    _next_serve_towards: str = "ours"
+
+    def serve(self, towards: str) -> None:
+        """Ball on the centre spot, rolling slowly towards ``towards``'s midfield."""
+        r = self.sim.profile.ratios
+        vx = -SERVE_SPEED_M_S if towards == "ours" else SERVE_SPEED_M_S
+        vy = float(self.rng.uniform(-0.1, 0.1))
+        self.sim.place_ball((0.5 * r.d_l, 0.5 + float(self.rng.uniform(-0.05, 0.05))), (vx, vy))
+        self.serves += 1
+        self._still_since = None
+        self._next_serve_towards = "opponent" if towards == "ours" else "ours"
+
+    def check(self) -> str | None:
+        """'goal', 'serve' (ball put back in play) or None; serves itself."""
+        sim, r = self.sim, self.sim.profile.ratios
+        x, y, _ = sim.ball_xyz_dw()
+        g = goal_half_dw(sim)
+        if abs(y - 0.5) < g and (x < -0.5 * r.d_r or x > r.d_l + 0.5 * r.d_r):
+            team = "opponent" if x < 0 else "ours"
+            self.score[team] += 1
+            self.goals.append({"time_s": float(sim.time_s - self.t0_s), "team": team})
+            self.serve("ours" if team == "opponent" else "opponent")  # the team conceding serves
+            return "goal"
+        off = not (-0.5 * r.d_r <= x <= r.d_l + 0.5 * r.d_r and -0.05 <= y <= 1.05)
+        speed = float(np.hypot(*sim.ball_velocity_xy_m_s()))
+        if speed < DEAD_SPEED_M_S:
+            self._still_since = sim.time_s if self._still_since is None else self._still_since
+        else:
+            self._still_since = None
+        dead = self._still_since is not None and sim.time_s - self._still_since > DEAD_BALL_S
+        if off or dead:
+            self.serve(self._next_serve_towards)
+            return "serve"
+        return None
+
+
+@dataclass
+class Game:
+    """The course of one game: score, referee, the ball's true track (t from the kick-off, X, Y)."""
+
+    score: dict[str, int]
+    referee: Referee
+    opponent: Opponent
+    track_t: list[float]
+    track_xy: list[np.ndarray]
+
+    def stats(self, sim: SimTable, out_dir: Path | None) -> dict[str, Any]:
+        r = sim.profile
+        fld = Field(r.ratios, r.width_cm, r.layout, r.ball_radius_dw)
+        return game_stats(np.array(self.track_t), np.array(self.track_xy), fld, self.referee.goals, out_dir)
+
+
+def run_game(
+    s: Session,
+    lvl: OpponentLevel,
+    seed: int,
+    to: int,
+    max_s: float,
+    on_tick: Callable[[Tick], None],
+    say: Progress,
+    score: dict[str, int] | None = None,
+) -> Game:
+    """Kick off and play until a team has ``to`` goals or ``max_s`` simulated seconds have passed.
+
+    ``score`` (updated as goals fall) lets a caller show it while the game runs.
+    """
+    sim = s.sim
+    rng = np.random.default_rng(seed)
+    opp = Opponent(sim, lvl, attacks=True, rng=np.random.default_rng([seed, 1]))
+    score = {"ours": 0, "opponent": 0} if score is None else score
+    ref = Referee(sim, rng, score, [], t0_s=sim.time_s)
+    game = Game(score, ref, opp, [], [])
+    ref.serve("ours" if rng.uniform() < 0.5 else "opponent")
+    s.loop.tracker.lose()
+    t0 = sim.time_s
+    while max(score.values()) < to and sim.time_s - t0 < max_s:
+        opp.act()
+        s.loop.run(PERIOD_S, on_tick)
+        game.track_t.append(sim.time_s - t0)
+        game.track_xy.append(sim.ball_xyz_dw()[:2].copy())
+        ev = ref.check()
+        if ev is not None:  # the ball jumped: no velocity across the jump
+            game.track_t.append(sim.time_s - t0)
+            game.track_xy.append(np.full(2, np.nan))
+            s.loop.tracker.lose()  # the ball was put down: the player looks for it
+            if ev == "goal":
+                say(
+                    f"  {sim.time_s - t0:6.1f} s  goal for {ref.goals[-1]['team']}: "
+                    f"{score['ours']}-{score['opponent']}"
+                )
+    return game
+
+
+def play_match(cfg: MatchSettings, progress: Progress | None = None) -> dict[str, Any]:
+    """Play to ``cfg.to`` goals (or ``cfg.max_s`` of simulated time); the result and statistics."""
+    say = progress or (lambda m: None)
+    t_wall = time.perf_counter()
+    lvl = level(cfg.opponent_level)
+    say(f"building the table and calibrating (pose {cfg.pose}, seed {cfg.seed})")
+    s: Session = new_session(
+        cfg.table, cfg.pose, cfg.seed, play=PlaySettings(rate_hz=cfg.rate_hz), rod_limits=cfg.limits
+    )
+    sim = s.sim
+    score: dict[str, int] = {"ours": 0, "opponent": 0}
+    video = None
+    if cfg.out is not None and cfg.video:
+        video = _Video(
+            s,
+            cfg.out / "match.mp4",
+            1 / 30,
+            title=lambda: (
+                f"foosworld match: us {score['ours']} - {score['opponent']} opponent (level {lvl.level})"
+            ),
+        )
+    seen = [0, 0]
+    rr = None
+    if cfg.rerun is not None:
+        from foosworld.rerun_log import RerunLog
+
+        rr = RerunLog(cfg.rerun)
+
+    def on_tick(tk: Tick) -> None:
+        seen[0] += 1
+        seen[1] += tk.ball_xy_dw is not None
+        if video is not None:
+            video.on_tick(tk)
+        if rr is not None:
+            rr.log_tick(tk, s.loop.model.current, None, sim)
+
+    say(f"kick-off against the level-{lvl.level} opponent, to {cfg.to}")
+    game = run_game(s, lvl, cfg.seed, cfg.to, cfg.max_s, on_tick, say, score)
+    if video is not None:
+        video.close()
+    if rr is not None:
+        rr.close()
+    stats = game.stats(sim, cfg.out)
+    opp, ref = game.opponent, game.referee
+    result = {
+        "score": dict(score),
+        "winner": "ours"
+        if score["ours"] > score["opponent"]
+        else "opponent"
+        if score["opponent"] > score["ours"]
+        else "draw",
+        "to": cfg.to,
+        "finished": max(score.values()) >= cfg.to,
+        "opponent": lvl.as_dict(),
+        "opponent_shots_taken": opp.shots_taken,
+        "serves": ref.serves,
+        "pose": cfg.pose,
+        "seed": cfg.seed,
+        "rate_hz": cfg.rate_hz,
+        "rod_limits": cfg.limits.as_dict(),
+        "simulated_s": float(game.track_t[-1]) if game.track_t else 0.0,
+        "wall_s": float(time.perf_counter() - t_wall),
+        "ball_seen_by_player": seen[1] / max(seen[0], 1),
+        "mean_latency_ms": 1000 * s.loop.mean_latency_s,
+        "stats": stats,
+        "video": str(video.writer.path) if video else None,
+    }
+    sim.close()
+    return result
