@@ -32,7 +32,7 @@ def check_available() -> None:
 class RerunLog:
     """Logs each play-loop tick (and every ``frame_every_s`` a camera frame) to an .rrd file."""
 
-    def __init__(self, path: Path, frame_every_s: float = 0.1) -> None:
+    def __init__(self, path: Path, frame_every_s: float = 0.2) -> None:
         rr = _rerun()
         if path.suffix != ".rrd":
             raise ValueError(f"--rerun {path}: the file must end in .rrd")
@@ -67,7 +67,8 @@ class RerunLog:
             elif frames is not None:
                 image = frames.grab().image
             if image is not None:
-                rr.log("camera/image", rr.Image(image[..., ::-1]))
+                img = rr.Image(np.ascontiguousarray(image[..., ::-1]))
+                rr.log("camera/image", img.compress(jpeg_quality=80) if hasattr(img, "compress") else img)
             if tick.ball.uv_px is not None:
                 rr.log("camera/ball", rr.Points2D([tick.ball.uv_px], radii=[4.0]))
 

@@ -8,7 +8,8 @@ cm. Goals may be given (a referee: the simulator's truth) or are detected from t
 * A **shot** starts when the ball moves towards a goal faster than ``SHOT_MIN_M_S`` after
   moving slower (a strike), for at least two frames (a one-frame jump is a misdetection
   or the ball put down elsewhere); its speed is the largest within the next 60 ms. Its outcome
-  is ``goal`` (a goal for the shooting team follows within 1.5 s), ``saved`` (the ball
+  is ``goal`` (a goal for the shooting team follows within 1.5 s, before the ball changes
+  direction), ``saved`` (the ball
   turned back before reaching the goal line) or ``missed``.
 * **Saves** of a team: the other team's shots it saved.
 * **Possession** of a team: the share of the seen time the ball was nearest (along X) to
@@ -98,7 +99,11 @@ def detect_shots(
         j = k
         while j + 1 < len(v) and np.sign(v[j + 1, 0]) == np.sign(v[k, 0]) and not gap[j + 1]:
             j += 1
-        scored = any(g["team"] == team and t0 <= g["time_s"] <= t0 + SHOT_GOAL_WITHIN_S for g in goals)
+        t_next = float(t[j + 1]) if j + 1 < len(t) else np.inf  # the ball's next move is another play
+        scored = any(
+            g["team"] == team and t0 <= g["time_s"] <= min(t0 + SHOT_GOAL_WITHIN_S, t_next + 0.05)
+            for g in goals
+        )
         x_end = float(xy[j + 1, 0])
         reached = x_end < fld.x_goal_ours + 0.05 if team == "opponent" else x_end > fld.x_goal_theirs - 0.05
         outcome = "goal" if scored else ("missed" if reached else "saved")
