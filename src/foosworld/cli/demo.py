@@ -18,7 +18,7 @@ Run the whole system on the built-in simulator, no hardware needed:
   3. align the rods with a still ball at six places (rod alignment error, cm),
   4. defend the scripted opponent's shots at our goal (3-6 m/s: straight, angled, bank,
      pull and push), with the camera knocked half-way,
-  5. play a short game against the opponent (level 2, to 3 goals or 30 s of play) and
+  5. play a short game against the opponent (level 2, to 3 goals or 20 s of play) and
      show its statistics: goals, shots, saves, possession, heat map and shot map.
 
 Writes OUT/demo.mp4 (annotated: ball, predicted foosmen, workspaces, rod commands),

@@ -32,7 +32,7 @@ class GameSettings:
     shot_speeds_m_s: tuple[float, float] = (3.0, 6.0)
     opponent_level: int = 2
     match_to: int = 3
-    match_s: float = 30.0  # simulated seconds of the game at most
+    match_s: float = 20.0  # simulated seconds of the game at most
     out: Path | None = None  # where the heat and shot maps go without a video
     rate_hz: float = 100.0
     bump_shift_m: float = 0.02
