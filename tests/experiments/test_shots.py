@@ -41,7 +41,7 @@ def test_shots_go_in_undefended_and_baselines_score_the_same_shots(sim):
     from foosworld.experiments.shots import Oracle, neutral, play_out
 
     rng = np.random.default_rng(3)
-    plans = shot_plans(sim, 10, (3.0, 6.0), rng)
+    plans = shot_plans(sim, 10, (1.0, 3.0), rng)  # slow: the shooter's script outlasts the strike
     assert {p.kind for p in plans} == set(SHOT_KINDS)
     opp = Opponent(sim, LEVELS[2])
     free, oracle, still = [], [], []
@@ -68,6 +68,7 @@ def test_shots_go_in_undefended_and_baselines_score_the_same_shots(sim):
     n_oracle = sum(oracle[k] == "blocked" for k in on_target)
     n_still = sum(still[k] == "blocked" for k in on_target)
     assert n_oracle >= n_still and n_oracle >= 0.6 * len(on_target)
+    assert n_still < len(on_target)  # rods that never move let some in: the shots were really taken
 
 
 def test_judge_calls_a_rolling_ball_undecided_only_after_the_timeout(sim):

@@ -178,6 +178,7 @@ class Opponent:
     attacks: bool = False  # in a game: strike whenever a slow ball is in reach of its attack or midfield
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     shots_taken: int = field(default=0, init=False)
+    _plan: ShotPlan | None = field(default=None, init=False)  # the shot begin_shot set up
 
     def __post_init__(self) -> None:
         self._world = _mirror_world(self.sim)
@@ -199,6 +200,7 @@ class Opponent:
     def begin_shot(self, plan: ShotPlan) -> None:
         """Put the ball at the shooter's feet, the shooting foosman on it; the shot runs in :meth:`act`."""
         self.shot, self._shot_t0, self.strike_s, self._pulling = plan, self.sim.time_s, None, False
+        self._plan = plan
         self.sim.place_ball(plan.start_xy_dw)
         self.sim.set_alphas({plan.rod: self._alpha_on(plan.rod, plan.start_xy_dw[1])}, team="opponent")
         self.sim.set_angles({plan.rod: ANGLE_BLOCK_RAD}, team="opponent")
@@ -206,7 +208,7 @@ class Opponent:
 
     def rewind(self) -> None:
         """Forget the shot's progress (the simulator was put back to the moment of :meth:`begin_shot`)."""
-        self.strike_s, self._pulling = None, False
+        self.shot, self.strike_s, self._pulling = self._plan, None, False
         self._hist.clear()
 
     def _alpha_on(self, role: str, y_table_dw: float) -> float:
