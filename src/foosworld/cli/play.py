@@ -483,4 +483,3 @@ def _session_stats(track_t, track_xy, calib, game, out: Path):  # type: ignore[n
     fld = Field(w.ratios, 64.0 if game is None else game.sim.profile.width_cm, w.layout, w.ball_radius_dw)
     goals = list(game.ref.goals) if game is not None else None
     return game_stats(np.array(track_t), np.array(track_xy, float), fld, goals, out)
-
