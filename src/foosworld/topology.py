@@ -13,6 +13,7 @@ The rod layout is data (:class:`Layout`), so tables with other invariant sets
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -26,6 +27,14 @@ ROLE_KEYS: dict[str, str] = {"keeper": "k", "defence": "d", "midfield": "m", "at
 
 class TableLayoutError(ValueError):
     """A table (or what the camera sees of it) breaks a topology invariant."""
+
+
+class Eq12Warning(UserWarning):
+    """A table's measured stroke and spacing break eq. 12 slightly (as real tables do)."""
+
+
+EQ12_REFUSE = 0.05
+"""|s + (n − 1) δ − 1| beyond which a table is refused: no real table is 5 % off eq. 12."""
 
 
 @dataclass(frozen=True)
@@ -160,6 +169,10 @@ class TopologyRatios:
     ) -> None:
         """Check eq. 12 and invariant 5; raise :class:`TableLayoutError` naming the rod.
 
+        Eq. 12 off by more than ``tol`` but at most :data:`EQ12_REFUSE` is a measured
+        table's tolerance (the original's table A is off by about 0.9 %): an
+        :class:`Eq12Warning`, not an error.
+
         Invariant 5 says a stroke must be longer than its spacing, so that no ball
         position is out of every foosman's reach. Real tables bend it slightly (the
         original's tables A, B and C have strokes up to 2 cm short of their spacing);
@@ -186,10 +199,19 @@ class TopologyRatios:
                         f"(less a foot of {foot_width_dw:.4f} d_w; METHOD §2 invariant 5): "
                         "some ball positions could never be reached"
                     )
-            if abs(width - 1.0) > tol:
+            if abs(width - 1.0) > EQ12_REFUSE:
                 raise TableLayoutError(
                     f"{rod.role} rod breaks eq. 12: {rule} = {width:.4f} d_w, should be 1 "
-                    f"(stroke {s:.4f}, spacing {d:.4f})"
+                    f"(stroke {s:.4f}, spacing {d:.4f}); a measured table is off by a few per cent "
+                    f"at most (this is {abs(width - 1.0):.1%}): check the stroke and spacing"
+                )
+            if abs(width - 1.0) > tol:
+                warnings.warn(
+                    f"{rod.role} rod breaks eq. 12 by {abs(width - 1.0):.2%}: {rule} = {width:.4f} d_w "
+                    f"(stroke {s:.4f}, spacing {d:.4f}); measured tables do, the estimator measures δ "
+                    "where the views allow",
+                    Eq12Warning,
+                    stacklevel=2,
                 )
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 
 COMMANDS = ("demo", "render", "calibrate", "play", "match", "track", "experiments")
@@ -23,6 +24,16 @@ rods it controls. Start with `foosworld demo` (simulator, no hardware needed).
 """
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse that reads numbers as users type them: ``--lambda -3e-7``, ``--up -1,0,0`` and
+    ``--eye -0.45,0.35,-1`` are values (argparse alone takes only ``-3`` or ``-0.5`` for numbers
+    and calls the rest unknown options: "expected one argument"). Sub-command parsers inherit it."""
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d|\.\d)[\d.eE+\-,]*$")
+
+
 def _load(name: str):  # type: ignore[no-untyped-def]
     try:
         return importlib.import_module(f"foosworld.cli.{name}")
@@ -33,7 +44,7 @@ def _load(name: str):  # type: ignore[no-untyped-def]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="foosworld", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--version", action="version", version=f"foosworld {_version()}")

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 NAME = "experiments"
-HELP = "re-run the original's evaluation (Tables III-VIII, Figs 11-12) on the simulator"
+HELP = "re-run the original's evaluation on the simulator, or calibrate randomized worlds (generalize)"
 DESCRIPTION = """\
 Re-run the evaluation of the original work (METHOD §8) on the simulator and write a
 report beside the original's numbers: focal length and λ per camera pose with an OpenCV
@@ -25,8 +25,35 @@ each run alone) and DIR/*.png.
 """
 
 
+GENERALIZE_DESCRIPTION = """\
+Draw N random simulated worlds (tables, colours, light, people, camera effects, and a
+camera anywhere above the table with a division, Brown-Conrady or fisheye lens), calibrate
+each from a cold start and align the rods with a still ball, and judge both against the
+simulator's truth. Each draw runs in its own process, limited to 60 s of CPU time.
+
+  foosworld experiments generalize --n 20 --seed 0 --jobs 2 --out results/generalize
+  foosworld experiments generalize --n 3 --seed 1 --json --out /tmp/g > g.json
+
+Writes DIR/report.md, DIR/results.json and DIR/*.png; --json also prints the result
+(summary: n, ok, flagged, out_of_bounds, failed, crash, confident_wrong; draws).
+"""
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT")
+    g = sub.add_parser(
+        "generalize",
+        help="calibration on N randomized simulated worlds, judged by truth",
+        description=GENERALIZE_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    g.add_argument("--n", type=int, required=True, help="number of worlds to draw")
+    g.add_argument("--seed", type=int, default=0, help="seed of the grid (default 0)")
+    g.add_argument("--jobs", type=int, default=1, help="draws run at once, one process each (default 1)")
+    g.add_argument("--out", type=Path, required=True, help="directory for report.md, results.json, figures")
+    g.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    g.add_argument("--cpu-limit-s", type=float, default=60.0, help=argparse.SUPPRESS)
+    g.add_argument("--small", action="store_true", help=argparse.SUPPRESS)  # 720p cameras only (tests)
     p = sub.add_parser(
         "paper",
         help="Tables III-VIII and Figs 11-12 of the original, on the simulator",
@@ -142,9 +169,41 @@ def run_shots_cli(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_generalize(args: argparse.Namespace) -> int:
+    import json
+
+    from foosworld.experiments.generalize import failure_messages, run_grid, write_report
+
+    if args.n < 1 or args.jobs < 1:
+        raise ValueError(f"--n and --jobs must be at least 1 (got {args.n}, {args.jobs})")
+    command = "foosworld " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else ""
+    if not command.startswith("foosworld experiments generalize"):
+        command = f"foosworld experiments generalize --n {args.n} --seed {args.seed} --jobs {args.jobs}"
+    result = run_grid(
+        args.n,
+        args.seed,
+        args.jobs,
+        cpu_limit_s=args.cpu_limit_s,
+        small=args.small,
+        log=lambda m: print(m, file=sys.stderr, flush=True),
+    )
+    paths = write_report(result, args.out, command)
+    if args.json:
+        json.dump({k: result[k] for k in ("summary", "draws")}, sys.stdout, indent=1)
+        print()
+    else:
+        s = result["summary"]
+        print(", ".join(f"{k} {v}" for k, v in s.items()) + f"; wrote {paths['report']}")
+        for msg, k in failure_messages(result)[:8]:
+            print(f"  {k}x {msg}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     if getattr(args, "experiment", None) == "shots":
         return run_shots_cli(args)
+    if getattr(args, "experiment", None) == "generalize":
+        return _run_generalize(args)
     if getattr(args, "experiment", None) != "paper":
         args._parser.print_help()
         return 0

@@ -13,7 +13,7 @@ import re
 import numpy as np
 
 from foosworld.camera import Camera
-from foosworld.sim.poses import POSES, default_intrinsics, pose_from_look_at, reference_pose
+from foosworld.sim.poses import POSES, corners_in_view, default_intrinsics, pose_from_look_at, reference_pose
 from foosworld.sim.profiles import BUILTIN_TABLES, TableProfile, load_profile
 from foosworld.sim.scene import LIGHTS
 
@@ -104,6 +104,11 @@ def camera_from_args(args: argparse.Namespace, profile: TableProfile) -> Camera:
     edge = cam.undistort(np.array([[0.0, 0.0], [W - 1.0, H - 1.0]]))
     if not np.all(np.isfinite(edge)):
         raise ValueError(f"--lambda {intr.lam:g} folds a {W}x{H} image over itself; use a smaller |λ|")
+    if not corners_in_view(cam, profile):
+        raise ValueError(
+            f"the camera does not see the whole table (pose {args.pose or 1}, f = {cam.focal_px:g} px, "
+            f"{W}x{H}): a table corner falls outside the image; use a shorter --focal-px or another pose"
+        )
     return cam
 
 

@@ -18,9 +18,9 @@ import math
 
 import numpy as np
 
-from foosworld.camera import Camera, look_at
+from foosworld.camera import Camera, look_at, rotation_matrix, rotation_vector
 from foosworld.sim.profiles import TableProfile
-from foosworld.sim.scene import table_corners_dw
+from foosworld.sim.scene import WALL_TOP_Z_DW, table_corners_dw
 
 POSES = (1, 2, 3, 4)
 DEFAULT_FOCAL_PX = 1152.0
@@ -128,6 +128,12 @@ def pose_from_look_at(
     eye, target, up = (np.asarray(v, float).reshape(3) for v in (eye_m, look_at_m, up_m))
     rvec, tvec = look_at(eye / d, target / d, up)
     cam = (intrinsics or default_intrinsics()).with_pose(rvec, tvec)
+    if not eye[2] / d < WALL_TOP_Z_DW:
+        raise ValueError(
+            f"a camera at ({_xyz(eye)}) m is not above the table (its walls' tops are at Z = "
+            f"{WALL_TOP_Z_DW * d:.3f} m and above the table Z is more negative): give a negative Z, "
+            "e.g. --eye 0.5,0.3,-1.2"
+        )
     if not corners_in_view(cam, profile):
         raise ValueError(
             f"a camera at ({_xyz(eye)}) m looking at ({_xyz(target)}) m does not see the "
@@ -140,3 +146,44 @@ def pose_from_look_at(
 
 def _xyz(v: np.ndarray) -> str:
     return ", ".join(f"{float(x):.3f}" for x in v)
+
+
+def camera_seeing_table(
+    profile: TableProfile,
+    intrinsics: Camera,
+    tilt_deg: float,
+    azimuth_deg: float,
+    roll_deg: float,
+    target_offset_dw: tuple[float, float] | list[float] = (0.0, 0.0),
+    margin_frac: float = 0.04,
+    distance_factor: float = 1.0,
+) -> Camera | None:
+    """A camera looking at the table centre from ``tilt_deg`` off vertical, from ``azimuth_deg``
+    (0: beyond the far end, +X; 90: beyond the side Y = d_w), rolled by ``roll_deg`` about its
+    axis, at ``distance_factor`` times the least distance that keeps the whole table in the image
+    (``margin_frac`` of W from its edges). None if no distance up to 50 d_w does.
+    """
+    r = profile.ratios
+    target = np.array([r.d_l / 2 + target_offset_dw[0], 0.5 + target_offset_dw[1], 0.5 * r.d_h])
+    t, a = math.radians(tilt_deg), math.radians(azimuth_deg)
+    direction = np.array([math.sin(t) * math.cos(a), math.sin(t) * math.sin(a), -math.cos(t)])
+    c, s = math.cos(math.radians(roll_deg)), math.sin(math.radians(roll_deg))
+    roll = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    up = np.array([1.0, 0.0, 0.0]) if tilt_deg < 1e-6 else -np.array([direction[0], direction[1], 0.0])
+
+    def at(dist: float) -> Camera:
+        rvec, tvec = look_at(target + dist * direction, target, up)
+        R = roll @ rotation_matrix(rvec)
+        return intrinsics.with_pose(rotation_vector(R), roll @ tvec)
+
+    lo, hi = 0.3, 50.0
+    if not corners_in_view(at(hi), profile, margin_frac):
+        return None
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if corners_in_view(at(mid), profile, margin_frac):
+            hi = mid
+        else:
+            lo = mid
+    cam = at(hi * distance_factor)
+    return cam if corners_in_view(cam, profile, margin_frac) else None

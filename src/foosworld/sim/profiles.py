@@ -8,7 +8,11 @@ Required TOML keys: ``name``, ``width_cm`` (d_w), ``length_ratio`` (d_l/d_w),
 attack, over d_w) and ``[colors]`` (controlled, opponent, ball, field as sRGB hex).
 Optional: ``[spacings]`` (same roles, over d_w; checked against eq. 12 instead of
 derived from it), ``[opponent_strokes]`` (default: the same as ours) and
-``[[rods]]`` (a custom layout: ``team``, ``role``, ``men`` per rod in X order).
+``[[rods]]`` (a custom layout: ``team``, ``role``, ``men`` per rod in X order; a 3-man
+keeper is ``men = 3`` on both keeper rods), ``foosman_width_cm`` (default: the ball's
+diameter), ``foosman_style`` (:data:`FOOSMAN_STYLES`, default ``"classic"``) and
+``[hardware]`` with ``bumpers`` and ``handles`` (``"none"``, the default, ``"team"``:
+the team's colour, or ``"#rrggbb"``).
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ from foosworld.topology import (
 
 BUILTIN_TABLES = ("eutaft", "a", "b", "c")
 COLOR_KEYS = ("controlled", "opponent", "ball", "field")
+FOOSMAN_STYLES = ("classic", "round", "slim")
+HARDWARE_KEYS = ("bumpers", "handles")
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
 
 
@@ -56,6 +62,9 @@ class TableProfile:
     colors: dict[str, str]
     layout: Layout = field(default_factory=lambda: DEFAULT_LAYOUT)
     opponent_ratios: TopologyRatios | None = None
+    foosman_width_cm: float | None = None  # None: as wide as the ball
+    foosman_style: str = "classic"
+    hardware: dict[str, str] = field(default_factory=dict)  # bumpers/handles: "team" or '#rrggbb'
 
     @property
     def d_w_m(self) -> float:
@@ -68,6 +77,13 @@ class TableProfile:
     @property
     def foot_width_dw(self) -> float:
         return self.foot_width_cm / self.width_cm
+
+    @property
+    def foosman_width_dw(self) -> float:
+        """Width of a foosman's body along the rod (default: the ball's diameter, invariant 8)."""
+        if self.foosman_width_cm is None:
+            return 2 * self.ball_radius_dw
+        return self.foosman_width_cm / self.width_cm
 
 
 def _need(data: dict[str, Any], key: str, where: str) -> Any:
@@ -152,7 +168,27 @@ def profile_from_dict(data: dict[str, Any], where: str = "profile") -> TableProf
         raise ProfileError(
             f"{where}: a {ball_cm} cm ball does not fit under the rods (d_h = {ratios.d_h * width_cm:.1f} cm)"
         )
-    return TableProfile(name, width_cm, ratios, ball_cm, foot_cm, colors, layout, opponent)
+    man_cm = _positive(data, "foosman_width_cm", where) if "foosman_width_cm" in data else None
+    style = str(data.get("foosman_style", "classic"))
+    if style not in FOOSMAN_STYLES:
+        raise ProfileError(f"{where}: foosman_style {style!r}: use one of {', '.join(FOOSMAN_STYLES)}")
+    hardware: dict[str, str] = {}
+    hw_raw = data.get("hardware", {})
+    if not isinstance(hw_raw, dict):
+        raise ProfileError(f"{where}: [hardware] must be a table")
+    for key, value in hw_raw.items():
+        if key not in HARDWARE_KEYS:
+            raise ProfileError(f"{where} [hardware]: unknown key {key!r}; use {', '.join(HARDWARE_KEYS)}")
+        v = str(value).lower()
+        if v not in ("none", "team") and not _HEX.match(v):
+            raise ProfileError(
+                f"{where} [hardware]: {key} must be 'none', 'team' or '#rrggbb', got {value!r}"
+            )
+        if v != "none":
+            hardware[key] = v
+    return TableProfile(
+        name, width_cm, ratios, ball_cm, foot_cm, colors, layout, opponent, man_cm, style, hardware
+    )
 
 
 def load_profile(name_or_path: str | Path) -> TableProfile:

@@ -9,7 +9,12 @@ Pipeline, per frame or region of interest (ROI):
    point, so pixel (u, v) of the window samples exactly the ray of ``camera.ray``.
 2. Resample with :func:`cv2.remap`: every distorted output pixel takes its value from
    ``camera.undistort`` of itself (eq. 4–5), bilinear for colour, nearest for labels.
-3. Add Gaussian sensor noise from a seeded generator.
+3. Apply the camera's effects (:mod:`foosworld.sim.effects`: exposure blur, vignetting,
+   white balance) and Gaussian sensor noise from a seeded generator, then JPEG.
+
+The lens is the camera's: the division model of :mod:`foosworld.camera`, or a
+Brown–Conrady or fisheye :class:`foosworld.sim.lens.LensCamera` (pixels outside a
+fisheye's image circle are dark).
 
 One GL context per renderer; an ROI costs far less than a full frame because only the
 geoms whose bounding spheres meet the ROI's frustum are drawn, into a small viewport.
@@ -24,6 +29,8 @@ import cv2
 import numpy as np
 
 from foosworld.camera import Camera
+from foosworld.sim.effects import MAX_SUBFRAMES, CameraEffects, apply_gain, gain_map, jpeg_round_trip
+from foosworld.sim.lens import LensCamera, lens_key
 from foosworld.sim.scene import TABLE2MJ, Scene
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -54,10 +61,46 @@ class _Maps:
     u_src: np.ndarray  # (H, W) float32, undistorted u of each distorted pixel
     v_src: np.ndarray  # (H, W) float32
     window_px: tuple[int, int, int, int]  # full-frame undistorted window (x0, y0, w, h)
+    dark: np.ndarray | None = None  # (H, W) bool: pixels the lens does not image (fisheye)
 
 
 def _camera_key(cam: Camera) -> tuple:
-    return (cam.focal_px, tuple(cam.principal_point_px), cam.lam, tuple(cam.image_size_px))
+    return (cam.focal_px, tuple(cam.principal_point_px), cam.lam, tuple(cam.image_size_px), lens_key(cam))
+
+
+_LENS_GRID_PX = 4
+
+
+def _lens_source_px(cam: LensCamera) -> np.ndarray:
+    """Undistorted source (H, W, 2) of every pixel of a non-division lens; NaN where it does not image.
+
+    Exact on a grid every :data:`_LENS_GRID_PX` pixels, bilinear in between (the map is
+    smooth: within 0.01 px of the exact one), so a wide lens's map costs a fraction.
+    """
+    W, H = cam.image_size_px
+    g = _LENS_GRID_PX
+    gu, gv = np.arange(0, W + 2 * g, g, dtype=float), np.arange(0, H + 2 * g, g, dtype=float)
+    uu, vv = np.meshgrid(gu, gv)
+    pts = np.stack([uu, vv], axis=-1)
+    lens = cam.lens
+    f, c = float(cam.focal_px), cam.center_px
+    if lens.model == "fisheye":  # clamp to the image circle for the grid; the dark mask is exact
+        theta_max = np.radians(lens.max_theta_deg)
+        d = (pts - c) / f
+        r = np.linalg.norm(d, axis=-1, keepdims=True)
+        pts = np.where(r > theta_max, c + d * (theta_max / np.maximum(r, 1e-12)) * f * (1 - 1e-9), pts)
+    grid = cam.undistort(pts).astype(np.float32)
+    if not np.all(np.isfinite(grid)):
+        raise ValueError("the lens folds the image over itself; use a milder distortion")
+    fu, fv = np.meshgrid(np.arange(W, dtype=np.float32) / g, np.arange(H, dtype=np.float32) / g)
+    src = cv2.remap(grid, fu, fv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
+    if lens.model == "fisheye":
+        uu, vv = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+        theta = np.hypot(uu - c[0], vv - c[1]) / f
+        ring = (theta > theta_max - 3 * g / f) & (theta <= theta_max)  # cells the clamp bent: exact
+        src[ring] = cam.undistort(np.stack([uu[ring], vv[ring]], axis=-1))
+        src[theta > theta_max] = np.nan
+    return src
 
 
 class SceneRenderer:
@@ -167,7 +210,7 @@ class SceneRenderer:
         flags = scn.flags
         flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = int(labels)
         flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = int(labels)
-        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(self.scene.shadows and not labels)
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         rect = mujoco.MjrRect(0, 0, w, h)
@@ -221,11 +264,18 @@ class CameraRenderer:
     """
 
     def __init__(
-        self, renderer: SceneRenderer, camera: Camera, rng: np.random.Generator, noise_sigma: float = 2.0
+        self,
+        renderer: SceneRenderer,
+        camera: Camera,
+        rng: np.random.Generator,
+        noise_sigma: float = 2.0,
+        effects: CameraEffects | None = None,
     ) -> None:
         self.r = renderer
         self.rng = rng
         self.noise_sigma = float(noise_sigma)
+        self.effects = effects or CameraEffects()
+        self._gain: np.ndarray | None = None
         self._maps: _Maps | None = None
         self._full_maps: tuple[np.ndarray, np.ndarray] | None = None
         self._noise: tuple[np.ndarray, np.ndarray] | None = None
@@ -243,18 +293,29 @@ class CameraRenderer:
             self._maps = self._build_maps(cam)
             self._full_maps = None
             self._noise = None
+            self._gain = None
 
     @staticmethod
     def _build_maps(cam: Camera) -> _Maps:
         W, H = cam.image_size_px
-        uu, vv = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
-        src = cam.undistort(np.stack([uu, vv], axis=-1))
+        if isinstance(cam, LensCamera) and cam.lens.model != "division":
+            src = _lens_source_px(cam)
+        else:
+            uu, vv = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+            src = cam.undistort(np.stack([uu, vv], axis=-1))
+        dark = None
         if not np.all(np.isfinite(src)):
-            raise ValueError(f"λ = {cam.lam:g} px⁻² folds the image over itself; use a smaller |λ|")
+            if not isinstance(cam, LensCamera) or cam.lens.model == "division":
+                raise ValueError(f"λ = {cam.lam:g} px⁻² folds the image over itself; use a smaller |λ|")
+            # outside the lens's image circle: sample the centre, then paint it dark
+            dark = ~np.all(np.isfinite(src), axis=-1)
+            if dark.all():
+                raise ValueError("the lens images no pixel of the frame")
+            src[dark] = cam.center_px
         u_src, v_src = src[..., 0].astype(np.float32), src[..., 1].astype(np.float32)
         x0, y0 = int(np.floor(u_src.min())) - 1, int(np.floor(v_src.min())) - 1
         x1, y1 = int(np.ceil(u_src.max())) + 2, int(np.ceil(v_src.max())) + 2
-        return _Maps(_camera_key(cam), u_src, v_src, (x0, y0, x1 - x0, y1 - y0))
+        return _Maps(_camera_key(cam), u_src, v_src, (x0, y0, x1 - x0, y1 - y0), dark)
 
     @property
     def canvas_px(self) -> tuple[int, int]:
@@ -312,15 +373,60 @@ class CameraRenderer:
                 raise ValueError(f"ROI {tuple(roi_px)} lies outside the {W}×{H} image")
             roi = (xa, ya, xb - xa, yb - ya)
         win, map_x, map_y = self._window_for(*roi, fixed=not labels)
-        raw = self.r.render_window(data, self._camera, win, labels=labels)
+        fx = self.effects
+        if labels or fx.exposure_s <= 0:
+            raw = self.r.render_window(data, self._camera, win, labels=labels)
+        else:
+            raw = self._exposed_window(data, win)
+        dark = None
+        if self._maps is not None and self._maps.dark is not None:
+            x0, y0, w, h = roi
+            dark = self._maps.dark[y0 : y0 + h, x0 : x0 + w]
         if labels:
             seg = cv2.remap(raw, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-            return self.r.decode_labels(seg), roi
+            lab = self.r.decode_labels(seg)
+            if dark is not None:
+                lab[dark] = 0
+            return lab, roi
         img = cv2.remap(raw, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
+        if dark is not None:
+            img[dark] = 0
+        if fx.has_gain:
+            if self._gain is None:
+                self._gain = gain_map(fx, self._camera.image_size_px, self._camera.center_px)
+            x0, y0, w, h = roi
+            img = apply_gain(img, self._gain[y0 : y0 + h, x0 : x0 + w])
         if noise and self.noise_sigma > 0:
             img = self._add_noise(img)
+        if fx.jpeg_quality is not None:
+            img = jpeg_round_trip(img, fx.jpeg_quality)
         return img, roi
+
+    def _exposed_window(self, data: mujoco.MjData, win: tuple[int, int, int, int]) -> np.ndarray:
+        """The window averaged over the exposure: sub-frames at the state integrated back in time."""
+        model = self.r.model
+        speed = float(np.max(np.abs(data.qvel), initial=0.0))
+        # sub-frames enough that a part moving at the top speed steps ≤ ~1 mm between them
+        n = int(min(MAX_SUBFRAMES, 1 + np.ceil(speed * self.effects.exposure_s / 1e-3)))
+        if n <= 1:
+            return self.r.render_window(data, self._camera, win)
+        qpos0 = data.qpos.copy()
+        acc: np.ndarray | None = None
+        try:
+            for k in range(n):
+                back_s = -self.effects.exposure_s * k / (n - 1)
+                data.qpos[:] = qpos0
+                if k:
+                    mujoco.mj_integratePos(model, data.qpos, data.qvel, back_s)
+                mujoco.mj_kinematics(model, data)
+                frame = self.r.render_window(data, self._camera, win).astype(np.float32)
+                acc = frame if acc is None else acc + frame
+        finally:
+            data.qpos[:] = qpos0
+            mujoco.mj_kinematics(model, data)
+        assert acc is not None
+        return np.clip(np.rint(acc / n), 0, 255).astype(np.uint8)
 
     def _add_noise(self, img: np.ndarray) -> np.ndarray:
         """Gaussian sensor noise; a seeded bank of noise, read at a random offset per frame."""

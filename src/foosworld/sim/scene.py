@@ -32,7 +32,11 @@ LABEL_BACKGROUND = 0
 LABEL_ROD0 = 24
 LABEL_MARKER0 = 40
 
-LIGHTS = ("bright", "dim")
+LIGHTS = ("bright", "dim", "uneven", "warm", "cool", "spot", "shadows")
+"""Named lights: ``bright`` (even, from above) and ``dim`` (one weak off-centre lamp) as
+always; ``uneven`` (two unequal lamps), ``warm``/``cool`` (tinted), ``spot`` (one narrow
+spot) and ``shadows`` (a low sun whose shadows fall on the field). Any other light is a
+:class:`LightSpec`."""
 
 # Geometry not fixed by the invariants, in units of d_w (scaled from a 64 cm table).
 WALL_THICKNESS_DW = 0.03
@@ -43,6 +47,97 @@ FOOT_CLEARANCE_DW = 0.004  # an upright foosman just clears the field (invariant
 CABINET_DEPTH_DW = 0.28
 FLOOR_BELOW_FIELD_M = 0.8
 MARKER_RADIUS_DW = 0.01
+
+
+@dataclass(frozen=True)
+class Lamp:
+    """One light, placed relative to the table centre (table frame, d_w; above the table Z < 0)."""
+
+    offset_dw: tuple[float, float, float]
+    diffuse: tuple[float, float, float]
+    cutoff_deg: float | None = None  # None: directional, shining at the table centre
+    exponent: float = 2.0
+    castshadow: bool = False
+
+
+@dataclass(frozen=True)
+class LightSpec:
+    """Ambient light and lamps; see :data:`LIGHTS` for the named ones."""
+
+    ambient: tuple[float, float, float]
+    lamps: tuple[Lamp, ...]
+    name: str = "custom"
+
+    @property
+    def shadows(self) -> bool:
+        return any(lamp.castshadow for lamp in self.lamps)
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "name": self.name,
+            "ambient": list(self.ambient),
+            "lamps": [
+                {
+                    "offset_dw": list(lp.offset_dw),
+                    "diffuse": list(lp.diffuse),
+                    "cutoff_deg": lp.cutoff_deg,
+                    "castshadow": lp.castshadow,
+                }
+                for lp in self.lamps
+            ],
+        }
+
+
+NAMED_LIGHTS: dict[str, LightSpec] = {
+    "uneven": LightSpec(
+        (0.2, 0.2, 0.2),
+        (
+            Lamp((0.5, -0.6, -2.2), (0.65, 0.65, 0.62), 70.0, 3.0),
+            Lamp((-0.9, 0.9, -1.8), (0.25, 0.25, 0.25), 60.0),
+        ),
+        "uneven",
+    ),
+    "warm": LightSpec((0.32, 0.27, 0.2), (Lamp((0.0, 0.0, -3.0), (0.7, 0.58, 0.4)),), "warm"),
+    "cool": LightSpec((0.26, 0.3, 0.36), (Lamp((0.0, 0.0, -3.0), (0.5, 0.58, 0.7)),), "cool"),
+    "spot": LightSpec((0.1, 0.1, 0.1), (Lamp((0.3, 0.2, -2.4), (0.9, 0.9, 0.85), 32.0, 8.0),), "spot"),
+    "shadows": LightSpec(
+        (0.3, 0.3, 0.3), (Lamp((0.9, 0.7, -2.2), (0.65, 0.65, 0.62), 50.0, 1.0, castshadow=True),), "shadows"
+    ),
+}
+
+
+@dataclass(frozen=True)
+class People:
+    """Players' hands and arms: on the handles of some rods, and one arm reaching over the table.
+
+    Arms move: a held hand follows its rod, a reaching arm sways over the field
+    (:meth:`foosworld.sim.table.SimTable.render` places them at every frame).
+    """
+
+    skin: str  # '#rrggbb'
+    sleeve: str
+    held_rods: tuple[int, ...] = ()  # rod indices whose handle a hand holds
+    reach: bool = False
+    reach_from: str = "near"  # "near" (Y < 0 side) or "far"
+    sway_hz: float = 0.4
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "skin": self.skin,
+            "sleeve": self.sleeve,
+            "held_rods": list(self.held_rods),
+            "reach": self.reach,
+            "reach_from": self.reach_from,
+        }
+
+
+def light_spec(light: str | LightSpec) -> LightSpec | None:
+    """The :class:`LightSpec` of a light (None for ``bright`` and ``dim``, built as before)."""
+    if isinstance(light, LightSpec):
+        return light
+    if light not in LIGHTS:
+        raise ValueError(f"unknown light {light!r}: use one of {', '.join(LIGHTS)}")
+    return NAMED_LIGHTS.get(light)
 
 
 def table_to_mj(xyz_dw: np.ndarray, d_w_m: float) -> np.ndarray:
@@ -80,8 +175,11 @@ class Scene:
     n_controlled_men: int
     n_opponent_men: int
     n_markers: int
-    light: str
+    light: str | LightSpec
     table_corners_dw: np.ndarray = field(repr=False)  # (8, 3): cabinet top and field corners
+    people: People | None = None
+    arm_bodies: tuple[tuple[str, int, float, float, float], ...] = ()  # (body, rod or -1, X, Y, sign)
+    shadows: bool = False
 
     @property
     def label_ball(self) -> int:
@@ -190,17 +288,18 @@ class _Xml:
 
 def build_scene(
     profile: TableProfile,
-    light: str = "bright",
+    light: str | LightSpec = "bright",
     n_markers: int = 0,
     offscreen_px: tuple[int, int] = (2048, 2048),
+    people: People | None = None,
 ) -> Scene:
     """MJCF (metres, z up) and assets of ``profile``'s table; see the module docstring.
 
     ``n_markers`` adds small mocap spheres (label ``LABEL_MARKER0 + k``) that tests
     place at known table points. ``offscreen_px`` is the initial off-screen buffer.
+    ``people`` adds hands and arms (label 0, scenery).
     """
-    if light not in LIGHTS:
-        raise ValueError(f"unknown light {light!r}: use one of {', '.join(LIGHTS)}")
+    spec_light = light_spec(light)
     r = profile.ratios
     d = profile.d_w_m
     x = _Xml(d)
@@ -309,7 +408,8 @@ def build_scene(
     labels: dict[str, int] = {}
     next_label = {"controlled": 1, "opponent": profile.layout.n_controlled_men + 1}
     n_opp = sum(rr.n_men for rr in profile.layout.opponent)
-    body_w = 2 * r_b  # a foosman is about as wide as the ball (invariant 8)
+    body_w = profile.foosman_width_dw  # default: as wide as the ball (invariant 8)
+    style = profile.foosman_style
     thick = 0.62 * body_w
     z_foot = d_h - FOOT_CLEARANCE_DW
     foot_h = 0.22 * d_h
@@ -339,23 +439,29 @@ def build_scene(
             f'size="{ROD_RADIUS_DW * d:.6g}" material="steel" contype="0" conaffinity="0"/>'
         )
         labels[f"rod{i}"] = LABEL_ROD0 + i
+        for part in _rod_hardware(x, profile, i, spec.team, s, ya, yb, fy0, fy1, team_mat):
+            labels[part.split('"')[1]] = LABEL_ROD0 + i
+            g.append(part)
         for j, y_j in enumerate(ys0):
             lab = first + j
             name = f"{spec.team}_{spec.role}_{j}"
             parts = []
-            head_r = 0.36 * body_w
-            parts.append(
-                f'<geom name="{name}_head" type="sphere" pos="{x.p((0, y_j, -0.032))}" '
-                f'size="{head_r * d:.6g}" material="{team_mat}" contype="0" conaffinity="0"/>'
-            )
-            parts.append(
-                x.box(
-                    f"{name}_torso",
-                    (-thick / 2, y_j - body_w / 2, -0.014),
-                    (thick / 2, y_j + body_w / 2, 0.45 * d_h),
-                    f'material="{team_mat}" contype="1" conaffinity="0"',
+            if style == "classic":
+                head_r = 0.36 * body_w
+                parts.append(
+                    f'<geom name="{name}_head" type="sphere" pos="{x.p((0, y_j, -0.032))}" '
+                    f'size="{head_r * d:.6g}" material="{team_mat}" contype="0" conaffinity="0"/>'
                 )
-            )
+                parts.append(
+                    x.box(
+                        f"{name}_torso",
+                        (-thick / 2, y_j - body_w / 2, -0.014),
+                        (thick / 2, y_j + body_w / 2, 0.45 * d_h),
+                        f'material="{team_mat}" contype="1" conaffinity="0"',
+                    )
+                )
+            else:
+                parts.extend(_figure_upper(x, name, y_j, body_w, thick, d_h, team_mat, style))
             for k, dy in enumerate((-0.24 * body_w, 0.24 * body_w)):
                 parts.append(
                     x.box(
@@ -419,7 +525,9 @@ def build_scene(
         labels[f"marker{k}"] = LABEL_MARKER0 + k
 
     centre_mj = table_to_mj(np.array([d_l / 2, 0.5, 0.0]), d)
-    if light == "bright":
+    if spec_light is not None:
+        lights = _lamps_xml(spec_light, np.array([d_l / 2, 0.5, 0.0]), d)
+    elif light == "bright":
         lights = (
             f'<light name="sun" directional="true" pos="{_fmt(centre_mj + [0, 0, 3])}" dir="0 0 -1" '
             'diffuse="0.62 0.62 0.62" ambient="0.36 0.36 0.36" specular="0.15 0.15 0.15" castshadow="false"/>'
@@ -431,6 +539,8 @@ def build_scene(
             'diffuse="0.55 0.52 0.45" ambient="0.12 0.12 0.13" specular="0.1 0.1 0.1" '
             'attenuation="1 0 0" castshadow="false"/>'
         )
+    arm_xml, arm_bodies, arm_mats = _people_xml(people, profile, rods, d) if people else ("", (), "")
+    extra_mats = _hardware_materials(profile) + arm_mats
     ow, oh = offscreen_px
     xml = f"""<mujoco model="foosworld-{profile.name}">
   <compiler angle="radian" autolimits="true"/>
@@ -438,7 +548,7 @@ def build_scene(
   <visual>
     <headlight active="0" ambient="0 0 0" diffuse="0 0 0" specular="0 0 0"/>
     <global offwidth="{ow}" offheight="{oh}"/>
-    <quality offsamples="0" shadowsize="1024"/>
+    <quality offsamples="0" shadowsize="{4096 if spec_light is not None and spec_light.shadows else 1024}"/>
     <map znear="0.01" zfar="50"/>
     <rgba haze="0.5 0.5 0.5 1"/>
   </visual>
@@ -453,14 +563,14 @@ def build_scene(
     <material name="steel" rgba="0.72 0.74 0.76 1" specular="0.9" shininess="0.8"/>
     <material name="controlled" rgba="{_rgba(profile.colors["controlled"])}" specular="0.25" shininess="0.4"/>
     <material name="opponent" rgba="{_rgba(profile.colors["opponent"])}" specular="0.25" shininess="0.4"/>
-    <material name="ball" rgba="{_rgba(profile.colors["ball"])}" specular="0.2" shininess="0.3"/>
+    <material name="ball" rgba="{_rgba(profile.colors["ball"])}" specular="0.2" shininess="0.3"/>{extra_mats}
   </asset>
   <worldbody>
     {lights}
     {chr(10).join(w)}
     {chr(10).join(rod_bodies)}
     {ball}
-    {chr(10).join(markers)}
+    {chr(10).join(markers)}{arm_xml}
   </worldbody>
   <actuator>
     {chr(10).join(actuators)}
@@ -480,6 +590,9 @@ def build_scene(
         n_markers=n_markers,
         light=light,
         table_corners_dw=corners,
+        people=people,
+        arm_bodies=arm_bodies,
+        shadows=spec_light is not None and spec_light.shadows,
     )
 
 
@@ -491,3 +604,192 @@ def controlled_rod(scene: Scene, role: str) -> RodInfo:
         if rod.spec.team == "controlled" and rod.spec.role == role:
             return rod
     raise KeyError(f"this table has no controlled {role} rod")
+
+
+# -- realism beyond the invariants: figure styles, rod hardware, lamps, people ----------
+BUMPER_LENGTH_DW = 0.02
+BUMPER_RADIUS_DW = 2.0 * ROD_RADIUS_DW
+HANDLE_RADIUS_DW = 2.3 * ROD_RADIUS_DW
+HANDLE_SPAN_DW = (0.10, 0.05)  # handle beyond / within the rod's outer end
+
+
+def _figure_upper(
+    x: _Xml, name: str, y_j: float, body_w: float, thick: float, d_h: float, mat: str, style: str
+) -> list[str]:
+    """Head, torso and arms of a ``round`` or ``slim`` foosman (the rod passes through the chest)."""
+    d = x.d
+    attrs = f'material="{mat}" contype="0" conaffinity="0"'
+    out = []
+    z0, z1 = -0.02, 0.45 * d_h  # shoulders above the rod, hips
+    if style == "round":
+        half = (thick / 2 * d, body_w / 2 * d, (z1 - z0) / 2 * d)
+        out.append(
+            f'<geom name="{name}_torso" type="ellipsoid" pos="{x.p((0, y_j, (z0 + z1) / 2))}" '
+            f'size="{_fmt(half)}" material="{mat}" contype="1" conaffinity="0"/>'
+        )
+        head_r, head_z = 0.4 * body_w, z0 - 0.4 * body_w
+        arm_r = 0.14 * body_w
+        arm_y = body_w / 2 + 0.5 * arm_r
+    else:  # slim: a narrow chest, shoulders across, a neck
+        out.append(
+            x.box(
+                f"{name}_torso",
+                (-0.4 * thick, y_j - 0.38 * body_w, z0),
+                (0.4 * thick, y_j + 0.38 * body_w, z1),
+                f'material="{mat}" contype="1" conaffinity="0"',
+            )
+        )
+        out.append(
+            f'<geom name="{name}_shoulders" type="capsule" '
+            f'fromto="{x.p((0, y_j - 0.42 * body_w, z0 + 0.01))} {x.p((0, y_j + 0.42 * body_w, z0 + 0.01))}" '
+            f'size="{0.12 * body_w * d:.6g}" {attrs}/>'
+        )
+        out.append(
+            f'<geom name="{name}_neck" type="cylinder" '
+            f'fromto="{x.p((0, y_j, z0))} {x.p((0, y_j, z0 - 0.25 * body_w))}" '
+            f'size="{0.12 * body_w * d:.6g}" {attrs}/>'
+        )
+        head_r, head_z = 0.3 * body_w, z0 - 0.5 * body_w
+        arm_r = 0.1 * body_w
+        arm_y = 0.42 * body_w
+    out.append(
+        f'<geom name="{name}_head" type="sphere" pos="{x.p((0, y_j, head_z))}" '
+        f'size="{head_r * d:.6g}" {attrs}/>'
+    )
+    for k, sgn in enumerate((-1.0, 1.0)):
+        top, bottom = (0.0, y_j + sgn * arm_y, z0 + 0.01), (0.0, y_j + sgn * arm_y, 0.7 * z1)
+        out.append(
+            f'<geom name="{name}_arm{k}" type="capsule" fromto="{x.p(top)} {x.p(bottom)}" '
+            f'size="{arm_r * d:.6g}" {attrs}/>'
+        )
+    return out
+
+
+def _rod_hardware(
+    x: _Xml,
+    profile: TableProfile,
+    i: int,
+    team: str,
+    s: float,
+    ya: float,
+    yb: float,
+    fy0: float,
+    fy1: float,
+    team_mat: str,
+) -> list[str]:
+    """Bumpers (outside both side walls; also inside beside a keeper) and a handle, at α = 0."""
+    out: list[str] = []
+    t, bl = WALL_THICKNESS_DW, BUMPER_LENGTH_DW
+    hw = profile.hardware
+    mirror = team != "controlled"
+
+    def y(v: float) -> float:  # controlled-side geometry, mirrored for the opponent
+        return 1.0 - v if mirror else v
+
+    def cyl(name: str, y0: float, y1: float, radius: float, mat: str) -> str:
+        return (
+            f'<geom name="{name}" type="cylinder" fromto="{x.p((0, y(y0), 0))} {x.p((0, y(y1), 0))}" '
+            f'size="{radius * x.d:.6g}" material="{mat}" contype="0" conaffinity="0"/>'
+        )
+
+    if "bumpers" in hw:
+        mat = f"bumper_{team_mat}"
+        spans = [(fy0 - t - s - bl, fy0 - t - s), (fy1 + t, fy1 + t + bl)]
+        rod_spec = profile.layout.rods[i]
+        if rod_spec.role == "keeper" and rod_spec.n_men == 1:
+            spans += [(fy0, fy0 + bl), (fy1 - s - bl, fy1 - s)]
+        for k, (y0, y1) in enumerate(spans):
+            out.append(cyl(f"rod{i}_bumper{k}", y0, y1, BUMPER_RADIUS_DW, mat))
+    if "handles" in hw:
+        end = ya if not mirror else 1.0 - yb  # the rod's outer end on the player's side
+        out.append(
+            cyl(
+                f"rod{i}_handle",
+                end - HANDLE_SPAN_DW[0],
+                end + HANDLE_SPAN_DW[1],
+                HANDLE_RADIUS_DW,
+                f"handle_{team_mat}",
+            )
+        )
+    return out
+
+
+def _hardware_materials(profile: TableProfile) -> str:
+    out = ""
+    for key, kind in (("bumpers", "bumper"), ("handles", "handle")):
+        colour = profile.hardware.get(key)
+        if colour is None:
+            continue
+        for team in ("controlled", "opponent"):
+            hexc = profile.colors[team] if colour == "team" else colour
+            out += (
+                f'\n    <material name="{kind}_{team}" rgba="{_rgba(hexc)}" specular="0.2" shininess="0.3"/>'
+            )
+    return out
+
+
+def _lamps_xml(spec: LightSpec, centre_dw: np.ndarray, d: float) -> str:
+    centre_mj = table_to_mj(centre_dw, d)
+    out = []
+    for k, lamp in enumerate(spec.lamps):
+        pos = table_to_mj(centre_dw + np.asarray(lamp.offset_dw, float), d)
+        amb = spec.ambient if k == 0 else (0.0, 0.0, 0.0)
+        kind = (
+            'directional="true"'
+            if lamp.cutoff_deg is None
+            else f'cutoff="{lamp.cutoff_deg:.4g}" exponent="{lamp.exponent:.4g}"'
+        )
+        out.append(
+            f'<light name="lamp{k}" {kind} pos="{_fmt(pos)}" dir="{_fmt(centre_mj - pos)}" '
+            f'diffuse="{_fmt(lamp.diffuse)}" ambient="{_fmt(amb)}" specular="0.1 0.1 0.1" '
+            f'attenuation="1 0 0" castshadow="{str(lamp.castshadow).lower()}"/>'
+        )
+    return "\n    ".join(out)
+
+
+def _people_xml(
+    people: People, profile: TableProfile, rods: list[RodInfo], d: float
+) -> tuple[str, tuple[tuple[str, int, float, float, float], ...], str]:
+    """Mocap arms: (XML, (body, rod index or −1, X, Y of the grip at slide 0, slide sign), materials)."""
+    mats = (
+        f'\n    <material name="skin" rgba="{_rgba(people.skin)}" specular="0.1" shininess="0.2"/>'
+        f'\n    <material name="sleeve" rgba="{_rgba(people.sleeve)}" specular="0.05"/>'
+    )
+    t = WALL_THICKNESS_DW
+    fy0, fy1 = -profile.foot_width_dw / 2, 1 + profile.foot_width_dw / 2
+    xml, bodies = [], []
+
+    def local(v: tuple[float, float, float]) -> str:  # a table-frame offset (d_w) in body metres
+        return _fmt(TABLE2MJ @ np.asarray(v, float) * d)
+
+    def arm(name: str, out_y: float, reach: bool) -> str:
+        # hand at the body origin; forearm and upper arm go out (∓Y) and up (−Z) from it
+        hand, elbow, shoulder = (0.0, 0.0, 0.0), (0.05, out_y * 0.42, -0.14), (0.12, out_y * 0.75, -0.5)
+        if reach:
+            elbow, shoulder = (0.0, out_y * 0.4, -0.1), (0.05, out_y * 0.8, -0.3)
+        return (
+            f'<body name="{name}" mocap="true" pos="0 0 -9">'
+            f'<geom name="{name}_hand" type="ellipsoid" pos="0 0 0" '
+            f'size="{_fmt(np.array([0.035, 0.05, 0.02]) * d)}" '
+            'material="skin" contype="0" conaffinity="0"/>'
+            f'<geom name="{name}_forearm" type="capsule" fromto="{local(hand)} {local(elbow)}" '
+            f'size="{0.04 * d:.6g}" material="skin" contype="0" conaffinity="0"/>'
+            f'<geom name="{name}_upper" type="capsule" fromto="{local(elbow)} {local(shoulder)}" '
+            f'size="{0.055 * d:.6g}" material="sleeve" contype="0" conaffinity="0"/></body>'
+        )
+
+    for ri in people.held_rods:
+        rod = rods[ri]
+        controlled = rod.spec.team == "controlled"
+        if controlled:
+            grip = fy0 - t - ROD_OVERHANG_DW - rod.stroke_dw - 0.03
+        else:
+            grip = fy1 + t + ROD_OVERHANG_DW + rod.stroke_dw + 0.03
+        name = f"arm{ri}"
+        xml.append(arm(name, -1.0 if controlled else 1.0, False))
+        bodies.append((name, ri, rod.x_dw, grip, 1.0 if controlled else -1.0))
+    if people.reach:
+        out_y = -1.0 if people.reach_from == "near" else 1.0
+        xml.append(arm("reach", out_y, True))
+        bodies.append(("reach", -1, 0.0, 0.0, out_y))
+    return "\n    " + "\n    ".join(xml), tuple(bodies), mats

@@ -16,6 +16,7 @@ offset and scale are drawn from the seed and are not visible through :class:`Sim
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -24,9 +25,11 @@ import numpy as np
 
 from foosworld.camera import Camera
 from foosworld.interfaces import Frame
+from foosworld.sim.effects import CameraEffects
+from foosworld.sim.lens import LensCamera
 from foosworld.sim.profiles import TableProfile, load_profile
 from foosworld.sim.render import CameraRenderer, SceneRenderer, label_centroids
-from foosworld.sim.scene import RodInfo, Scene, build_scene, mj_to_table, table_to_mj
+from foosworld.sim.scene import LightSpec, People, RodInfo, Scene, build_scene, mj_to_table, table_to_mj
 from foosworld.topology import ROLES
 
 SLIDE_SPEED_MAX_M_S = 2.0
@@ -111,34 +114,47 @@ class SimTable:
     camera
         The camera (default: reference pose 1 of the original camera).
     light
-        ``"bright"`` (even, from above) or ``"dim"`` (weak, one off-centre lamp).
+        A name of :data:`foosworld.sim.scene.LIGHTS` (``"bright"``: even, from above;
+        ``"dim"``: weak, one off-centre lamp; ...) or a :class:`LightSpec`.
     seed
         Seeds the sensor noise and the encoders' offsets and scales.
     n_markers
         Small test spheres (label ``LABEL_MARKER0 + k``), placed with :meth:`set_marker`.
     noise_sigma
         Gaussian image noise, 8-bit grey levels.
+    effects
+        Exposure blur, vignetting, white balance, JPEG (:mod:`foosworld.sim.effects`).
+    people
+        Hands and arms at the handles and reaching over the table (:class:`People`).
     """
 
     def __init__(
         self,
         profile: TableProfile | str = "eutaft",
         camera: Camera | None = None,
-        light: str = "bright",
+        light: str | LightSpec = "bright",
         seed: int = 0,
         n_markers: int = 0,
         noise_sigma: float = 2.0,
+        effects: CameraEffects | None = None,
+        people: People | None = None,
     ) -> None:
         from foosworld.sim.poses import reference_pose
 
         self.profile = profile if isinstance(profile, TableProfile) else load_profile(profile)
         self.rng = np.random.default_rng(seed)
         self.noise_sigma = float(noise_sigma)
+        self.effects = effects or CameraEffects()
+        self.render_cpu_s = 0.0  # CPU time spent rendering frames (this process; GL threads included)
         cam = camera if camera is not None else reference_pose(1, self.profile)
         self._camera = cam
         canvas = CameraRenderer._build_maps(cam).window_px
         self.scene: Scene = build_scene(
-            self.profile, light, n_markers, offscreen_px=(max(canvas[2] + 64, 512), max(canvas[3] + 64, 512))
+            self.profile,
+            light,
+            n_markers,
+            offscreen_px=(max(canvas[2] + 64, 512), max(canvas[3] + 64, 512)),
+            people=people,
         )
         self.model = mujoco.MjModel.from_xml_string(self.scene.xml, self.scene.assets)
         self.model.opt.timestep = TIMESTEP_S
@@ -402,17 +418,45 @@ class SimTable:
     def _ensure_view(self) -> CameraRenderer:
         if self._view is None:
             self._renderer = SceneRenderer(self.model, self.scene, self._label_of_geom)
-            self._view = CameraRenderer(self._renderer, self._camera, self._noise_rng)
+            self._view = CameraRenderer(self._renderer, self._camera, self._noise_rng, effects=self.effects)
         self._view.noise_sigma = self.noise_sigma
+        self._place_arms()
         return self._view
+
+    def _place_arms(self) -> None:
+        """Put the people's arms where they are now: on their rods' handles, or reaching over the field."""
+        if not self.scene.arm_bodies:
+            return
+        r = self.profile.ratios
+        people = self.scene.people
+        hz = people.sway_hz if people is not None else 0.4
+        ph = 2.0 * np.pi * hz * self.time_s
+        for name, ri, x_dw, y0_dw, sign in self.scene.arm_bodies:
+            if ri >= 0:
+                slide_m = float(self.data.qpos[self._qadr[2 * ri]])
+                p = np.array([x_dw, y0_dw + sign * slide_m / self.d_w_m, 0.006 * np.sin(3 * ph + ri)])
+            else:  # a hand over the table, swaying over the rods
+                y_tip = 0.18 + 0.12 * np.sin(1.3 * ph)
+                p = np.array(
+                    [
+                        r.d_l * (0.5 + 0.3 * np.sin(ph)),
+                        y_tip if sign < 0 else 1.0 - y_tip,
+                        -0.1 - 0.03 * np.sin(2 * ph),
+                    ]
+                )
+            mocap = int(self.model.body(name).mocapid[0])
+            self.data.mocap_pos[mocap] = table_to_mj(p, self.d_w_m)
 
     def render(
         self, roi_px: tuple[int, int, int, int] | None = None, noise: bool = True
     ) -> tuple[np.ndarray, tuple[int, int, int, int]]:
         """BGR image of the frame (or an ROI, clipped) now, and its ``(x0, y0, w, h)``."""
+        t0 = time.process_time()
         view = self._ensure_view()
         mujoco.mj_kinematics(self.model, self.data)
-        return view.render(self.data, roi_px, labels=False, noise=noise)
+        out = view.render(self.data, roi_px, labels=False, noise=noise)
+        self.render_cpu_s += time.process_time() - t0
+        return out
 
     def labels(self, roi_px: tuple[int, int, int, int] | None = None) -> np.ndarray:
         """Per-pixel labels (h, w) uint8 of the distorted frame (see :mod:`foosworld.sim.scene`)."""
@@ -443,6 +487,9 @@ class SimTable:
                 "rvec": [float(v) for v in cam.rvec],
                 "tvec": [float(v) for v in cam.tvec],
                 "image_size_px": [int(v) for v in cam.image_size_px],
+                "lens": cam.lens.as_dict()
+                if isinstance(cam, LensCamera)
+                else {"model": "division", "lambda": float(cam.lam)},
             },
             "ratios": self.profile.ratios.as_dict(),
             "ball_radius_dw": float(self.profile.ball_radius_dw),
