@@ -57,3 +57,51 @@ def test_calibrate_sim_refuses_a_camera_that_cannot_see_the_table_before_it_star
     out = capsys.readouterr()
     assert message in out.err and "Traceback" not in out.err
     assert "no motion" not in out.err and "[" not in out.out  # refused before any progress line
+
+
+def test_lens_effects_and_people_options_reach_the_simulator(tmp_path):
+    import json
+
+    out, truth = tmp_path / "f.png", tmp_path / "t.json"
+    argv = ["render", "--pose", "2", "--lens", "brown", "--brown", "-0.2,0.04,0,0.001,-0.001"]
+    argv += [
+        "--principal-point",
+        "560,700",
+        "--people",
+        "reach",
+        "--exposure-s",
+        "0.004",
+        "--vignetting",
+        "0.3",
+    ]
+    argv += [
+        "--white-balance",
+        "1.1,1,0.9",
+        "--jpeg-quality",
+        "70",
+        "--light",
+        "warm",
+        "--resolution",
+        "1080x1440",
+    ]
+    assert main([*argv, "--out", str(out), "--truth", str(truth)]) == 0
+    cam = json.loads(truth.read_text())["camera"]
+    assert cam["lens"]["model"] == "brown" and cam["lens"]["p1"] == 0.001
+    assert cam["principal_point_px"] == [560.0, 700.0]
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--lens", "brown", "--lambda", "-1e-7"], "--lambda is the division model's"),
+        (["--lens", "brown", "--brown", "-1,0,0,0,0"], "folds the image over itself"),
+        (["--lens", "fisheye", "--fisheye-max-theta", "95"], "--fisheye-max-theta"),
+        (["--principal-point", "5"], "two numbers U,V"),
+        (["--white-balance", "1,1"], "three gains"),
+        (["--vignetting", "1.5"], "vignetting"),
+    ],
+)
+def test_bad_camera_options_are_clear_errors(tmp_path, argv, message, capsys):
+    assert main(["render", *argv, "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err

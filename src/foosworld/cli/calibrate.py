@@ -108,7 +108,7 @@ def print_table(r: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     from foosworld.calibration.pipeline import CalibrationSettings
     from foosworld.experiments.sim_calibration import run as run_sim
-    from foosworld.sim.options import camera_from_args
+    from foosworld.sim.options import camera_from_args, scene_options
     from foosworld.sim.profiles import load_profile
 
     sources = [bool(args.sim), args.recording is not None, args.camera is not None]
@@ -141,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
         team_colour=colour,
         settings=settings,
         progress=progress,
+        sim_options=scene_options(args),
     )
     _report(args, result)
     return 0

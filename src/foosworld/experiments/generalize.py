@@ -11,7 +11,8 @@ fisheye, division, Brown–Conrady or fisheye lens, the principal point off cent
 On each world (:func:`run_draw`) the calibration runs from a cold start, then a still-ball
 alignment at the six positions of METHOD §8; both are judged against the simulator's truth
 only afterwards. Each draw runs in its own process with a CPU-time limit
-(:data:`CPU_LIMIT_S`; a draw that exceeds it is a crash), so a hung draw cannot hang the grid.
+(:data:`CPU_LIMIT_S` for everything but the simulator's rendering; a draw that exceeds it is
+a crash, reported with where it was), so a hung draw cannot hang the grid.
 
 Status of a draw (:func:`judge`):
 
@@ -44,8 +45,11 @@ from typing import Any
 import numpy as np
 
 CPU_LIMIT_S = 60.0
-"""CPU seconds a draw may use (rendering, calibration and alignment); beyond it the draw is a crash."""
-WALL_LIMIT_S = 900.0
+"""CPU seconds a draw may use for calibration and alignment; beyond it the draw is a crash. The
+simulator's rendering is not counted (a real camera delivers its frames for free); it is reported."""
+RENDER_ALLOWANCE = 4.0
+"""A draw's CPU including rendering is capped at this many times :data:`CPU_LIMIT_S` (a backstop)."""
+WALL_LIMIT_S = 1800.0
 """Wall-clock backstop for a draw that hangs without using the CPU (a shared, loaded machine is slow)."""
 
 BOUNDS = {
@@ -457,6 +461,7 @@ def run_draw(world: dict[str, Any]) -> dict[str, Any]:
 
     profile, cam, kwargs = build_world(world)
     sim = SimTable(profile, cam, **kwargs)
+    _CURRENT_SIM[:] = [sim]
     try:
         t0 = time.process_time()
         result = calibrate(sim.frames, sim.rods, sim.clock, CalibrationSettings(layout=profile.layout))
@@ -509,8 +514,29 @@ class CpuLimitExceeded(BaseException):
     """The draw used up its CPU time (raised from SIGXCPU, so the traceback shows where it was)."""
 
 
-def _on_sigxcpu(signum: int, frame: Any) -> None:
-    raise CpuLimitExceeded(f"the draw used more than {CPU_LIMIT_S:.0f} s of CPU time")
+_CURRENT_SIM: list[Any] = []  # the draw's SimTable, for the CPU watchdog
+
+
+def _own_cpu_s() -> float:
+    """CPU seconds this draw's process used, less the simulator's rendering (a camera's frames are free)."""
+    render = float(_CURRENT_SIM[0].render_cpu_s) if _CURRENT_SIM else 0.0
+    return time.process_time() - render
+
+
+def _on_limit(signum: int, frame: Any) -> None:
+    raise CpuLimitExceeded("CPU limit")
+
+
+def _watch_cpu(limit_s: float) -> None:
+    import signal
+    import threading
+
+    def watch() -> None:
+        while _own_cpu_s() <= limit_s:
+            time.sleep(0.2)
+        os.kill(os.getpid(), signal.SIGUSR1)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def _child(world: dict[str, Any], conn: Any, cpu_limit_s: float) -> None:
@@ -519,9 +545,12 @@ def _child(world: dict[str, Any], conn: Any, cpu_limit_s: float) -> None:
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
-    lim = max(1, int(math.ceil(cpu_limit_s)))
-    signal.signal(signal.SIGXCPU, _on_sigxcpu)
-    resource.setrlimit(resource.RLIMIT_CPU, (lim, lim + 10))  # the hard limit kills a draw stuck in C
+    signal.signal(signal.SIGUSR1, _on_limit)
+    signal.signal(signal.SIGXCPU, _on_limit)
+    _watch_cpu(cpu_limit_s)
+    # backstop with the rendering included, and a hard limit that kills a draw stuck in C
+    total = int(math.ceil(RENDER_ALLOWANCE * cpu_limit_s)) + 30
+    resource.setrlimit(resource.RLIMIT_CPU, (total, total + 10))
     from foosworld.errors import CalibrationError
 
     try:
@@ -529,8 +558,8 @@ def _child(world: dict[str, Any], conn: Any, cpu_limit_s: float) -> None:
     except CpuLimitExceeded:
         out = {
             "status": "crash",
-            "message": f"the draw used more than {cpu_limit_s:.0f} s of CPU time; it was at: "
-            + traceback.format_exc().strip().splitlines()[-3].strip(),
+            "message": f"the draw used more than {cpu_limit_s:.0f} s of CPU time (rendering aside); "
+            "it was at: " + traceback.format_exc().strip().splitlines()[-3].strip(),
             "traceback": traceback.format_exc(),
         }
     except CalibrationError as exc:
@@ -737,7 +766,8 @@ def write_report(result: dict[str, Any], out_dir: Path, command: str = "") -> di
         "Bounds: f within 2 % where reported observable, every ratio within 0.004 d_w, d_l within 1 %, "
         "still-ball alignment within 0.5 cm at each of six positions, straight table edges straight to "
         "0.5 px RMS after undistortion with the estimated λ. A draw is limited to "
-        f"{result['config']['cpu_limit_s']:.0f} s of CPU time.",
+        f"{result['config']['cpu_limit_s']:.0f} s of CPU time, the simulator's rendering aside "
+        "(the timing columns show both).",
         "",
         "## Most common outcomes other than ok/flagged",
         "",
@@ -753,8 +783,8 @@ def write_report(result: dict[str, Any], out_dir: Path, command: str = "") -> di
         "## Draws",
         "",
         "| # | status | lens | tilt ° | roll ° | px | teams | ball/field | light | f err | λ err "
-        "| ratio | d_l | align cm | edges px | note |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| ratio | d_l | align cm | edges px | cpu s (render) | note |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for d in draws:
         w, e = d["world"], d.get("error") or {}
@@ -775,7 +805,9 @@ def write_report(result: dict[str, Any], out_dir: Path, command: str = "") -> di
             f"{tb['names']['ball']}/{tb['names']['field']} | {w['light']['name']} | "
             f"{fmt(e.get('focal_rel'), '+.1%')} | {fmt(e.get('lambda_rel'), '+.0%')} | "
             f"{fmt(e.get('ratios_max_abs'), '.4f')} | {fmt(e.get('d_l_rel'), '+.1%')} | "
-            f"{fmt(e.get('alignment_cm'), '.2f')} | {fmt(e.get('edges_rms_px'), '.2f')} | {note} |"
+            f"{fmt(e.get('alignment_cm'), '.2f')} | {fmt(e.get('edges_rms_px'), '.2f')} | "
+            f"{fmt(d['timing_s'].get('cpu_s'), '.0f')} "
+            f"({fmt(d['timing_s'].get('render_cpu_s'), '.0f')}) | {note} |"
         )
     paths["report"].write_text("\n".join(lines) + "\n")
     return paths

@@ -61,8 +61,13 @@ def run(
     team_colour: str | None = None,
     settings: CalibrationSettings | None = None,
     progress: Callable[[str], None] | None = None,
+    sim_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Build the scene, calibrate it, and report estimate, truth, error and timing as a dict."""
+    """Build the scene, calibrate it, and report estimate, truth, error and timing as a dict.
+
+    ``sim_options`` are further :class:`foosworld.sim.table.SimTable` arguments (noise, camera
+    effects, people; :func:`foosworld.sim.options.scene_options`); they override ``light``/``seed``.
+    """
     from foosworld.sim.poses import reference_pose
     from foosworld.sim.table import SimTable
 
@@ -74,7 +79,7 @@ def run(
         focal_px=focal_px if focal_px is not None else cfg.focal_px,
         team_colour=team_colour if team_colour is not None else cfg.team_colour,
     )
-    sim = SimTable(profile, cam, light=light, seed=seed)
+    sim = SimTable(profile, cam, **{"light": light, "seed": seed, **(sim_options or {})})
     try:
         result = calibrate(sim.frames, sim.rods, sim.clock, cfg, progress=progress)
     finally:
