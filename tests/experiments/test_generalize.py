@@ -138,7 +138,7 @@ def test_tiny_grid_gives_the_schema_and_the_same_result_for_the_same_seed(tmp_pa
     again = gen.run_grid(2, 5, 2, small=True)
 
     def strip(r: dict) -> list:
-        return [{k: v for k, v in d.items() if k != "timing_s"} for d in r["draws"]]
+        return [{k: v for k, v in d.items() if k not in ("timing_s", "traceback")} for d in r["draws"]]
 
     a, b = strip(res), strip(json.loads(json.dumps(again)))
     for da, db in zip(a, b, strict=True):

@@ -21,7 +21,9 @@ Status of a draw (:func:`judge`):
   after undistortion with the estimated lens;
 * ``flagged``: f reported unobservable, the rest within those bounds;
 * ``out_of_bounds``: calibrated without an error, but some quantity outside its bound;
-* ``failed``: a :class:`foosworld.errors.CalibrationError` (with its message);
+* ``failed``: a :class:`foosworld.errors.CalibrationError` or a
+  :class:`foosworld.topology.TableLayoutError` (what was seen breaks an invariant), with its
+  message: the errors the method raises to say it cannot, and why;
 * ``crash``: any other exception (with its traceback), or the CPU-time limit exceeded.
 
 ``confident_wrong`` counts draws where a quantity reported observable is off by more
@@ -552,6 +554,7 @@ def _child(world: dict[str, Any], conn: Any, cpu_limit_s: float) -> None:
     total = int(math.ceil(RENDER_ALLOWANCE * cpu_limit_s)) + 30
     resource.setrlimit(resource.RLIMIT_CPU, (total, total + 10))
     from foosworld.errors import CalibrationError
+    from foosworld.topology import TableLayoutError
 
     try:
         out = run_draw(world)
@@ -562,7 +565,7 @@ def _child(world: dict[str, Any], conn: Any, cpu_limit_s: float) -> None:
             "it was at: " + traceback.format_exc().strip().splitlines()[-3].strip(),
             "traceback": traceback.format_exc(),
         }
-    except CalibrationError as exc:
+    except (CalibrationError, TableLayoutError) as exc:  # the method's own "cannot, because": a message
         out = {"status": "failed", "message": str(exc), "exception": type(exc).__name__}
     except BaseException as exc:  # noqa: BLE001 - a crash is a result here, reported with its traceback
         out = {
