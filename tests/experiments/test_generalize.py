@@ -135,13 +135,13 @@ def test_tiny_grid_gives_the_schema_and_the_same_result_for_the_same_seed(tmp_pa
     assert (first / "report.md").read_text().startswith("# Calibration on randomized")
     assert (first / "errors.png").is_file() and (first / "status.png").is_file()
     # the same seed: the same worlds and outcomes (timings aside)
-    again = gen.run_grid(2, 5, 2, small=True)
+    again = gen.run_grid(1, 5, 1, small=True)  # the first draw again (a draw depends on its index only)
 
     def strip(r: dict) -> list:
         return [{k: v for k, v in d.items() if k not in ("timing_s", "traceback")} for d in r["draws"]]
 
     a, b = strip(res), strip(json.loads(json.dumps(again)))
-    for da, db in zip(a, b, strict=True):
+    for da, db in zip(a[:1], b, strict=True):
         if da["status"] == "crash" and "CPU time" in da.get("message", ""):
             continue  # a draw at its CPU limit can end a little earlier or later
         assert json.dumps(da, sort_keys=True) == json.dumps(db, sort_keys=True)

@@ -274,10 +274,10 @@ def _draw_camera(rng: np.random.Generator, profile: Any, small: bool = False) ->
     cam = camera_seeing_table(profile, intr, tilt, azimuth, roll, offset, margin, factor)
     if cam is None:
         return None
-    from foosworld.sim.render import CameraRenderer
+    from foosworld.sim.render import canvas_window_px
 
     try:
-        win = CameraRenderer._build_maps(cam).window_px
+        win = canvas_window_px(cam)
     except ValueError:
         return None
     if win[2] * win[3] > CANVAS_BUDGET_PX:
@@ -457,7 +457,7 @@ def run_draw(world: dict[str, Any]) -> dict[str, Any]:
     """Calibrate and align on one world; the errors against its truth (exceptions propagate)."""
     from foosworld.calibration.pipeline import CalibrationSettings, calibrate
     from foosworld.experiments.play_sim import Session, static_ball_alignment
-    from foosworld.experiments.sim_calibration import _json_safe, compare
+    from foosworld.experiments.sim_calibration import compare, json_safe
     from foosworld.runtime.session import start_play
     from foosworld.sim.table import SimTable
 
@@ -486,7 +486,7 @@ def run_draw(world: dict[str, Any]) -> dict[str, Any]:
         render_cpu = sim.render_cpu_s
         sim.close()
     status, confident, out = judge(err, est, world["camera"]["lens"]["model"])
-    return _json_safe(
+    return json_safe(
         {
             "status": status,
             "confident_wrong": confident,

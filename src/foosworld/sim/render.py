@@ -443,6 +443,11 @@ class CameraRenderer:
         return cv2.subtract(img, neg[dy : dy + h, dx : dx + w])
 
 
+def canvas_window_px(cam: Camera) -> tuple[int, int, int, int]:
+    """(x0, y0, w, h) of the undistorted window a full frame of ``cam`` renders (ValueError if none)."""
+    return CameraRenderer._build_maps(cam).window_px
+
+
 def label_centroids(labels: np.ndarray, n_labels: int, min_px: int = 4) -> np.ndarray:
     """Centroid (u, v) px of every label in a label image, (n_labels, 2); NaN if < ``min_px`` pixels."""
     h, w = labels.shape
