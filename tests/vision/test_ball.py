@@ -18,7 +18,6 @@ from hypothesis import strategies as st
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Frame
 from foosworld.vision.ball import (
-    BallColour,
     BallIdentificationError,
     BallState,
     BallTracker,
@@ -33,6 +32,7 @@ from foosworld.vision.ball_synthetic import (
     default_camera,
     hex_bgr,
 )
+from foosworld.vision.colour import ColourModel
 
 WHITE, ORANGE, YELLOW = "#fafafa", "#ff7f00", "#ffd600"
 
@@ -43,14 +43,14 @@ def renderer(pose: str, ball_color: str, size=(640, 480), seed: int = 3, **table
     return SyntheticRenderer(default_camera(pose, size), table, seed=seed)
 
 
-def team_colours(r: SyntheticRenderer) -> list[BallColour]:
+def team_colours(r: SyntheticRenderer) -> list[ColourModel]:
     """Team colour models learned from the painted foosmen (what §5's foosmen step gives)."""
     bg = r.background_bgr
     out = []
     for hx in r.table.team_colors:
         ref = np.array(hex_bgr(hx), float)
         sel = (r._cov > 0.99) & (np.abs(bg.astype(float) - ref * r._gain[..., None]).max(axis=2) < 40)
-        out.append(BallColour.from_pixels_bgr(bg[sel]))
+        out.append(ColourModel.from_ball_pixels(bg[sel]))
     return out
 
 
@@ -192,7 +192,7 @@ def test_colour_model_holds_its_own_shaded_pixels_across_hue_wrap(hue, sat, val,
     h = (hue + rng.normal(0, 1.5, 400)) % 180
     hsv = np.column_stack([h, np.full(400, sat), val * shade]).clip(0, 255).astype(np.uint8)
     bgr = cv2.cvtColor(hsv.reshape(-1, 1, 3), cv2.COLOR_HSV2BGR)
-    model = BallColour.from_pixels_bgr(bgr)
+    model = ColourModel.from_ball_pixels(bgr)
     back = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
     assert np.mean(model.mask_hsv(back) > 0) >= 0.9
     if not model.achromatic:

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from foosworld.vision.colour import ColourModel, hue_difference
 
@@ -25,7 +29,7 @@ def test_hue_difference_wraps() -> None:
 
 def test_red_mask_spans_the_hue_wrap() -> None:
     red = ColourModel.from_hex("#c62828")
-    assert red.hue_mean < 5 or red.hue_mean > 175
+    assert red.hue_centre < 5 or red.hue_centre > 175
     for h in (176, 179, 0, 3):
         assert red.mask_hsv(_hsv_image(h, 200, 180)).all(), h
     assert not red.mask_hsv(_hsv_image(30, 200, 180)).any()  # yellow
@@ -45,8 +49,8 @@ def test_from_pixels_is_robust_to_outliers() -> None:
     ).clip(0, 255)
     hsv[:40, 0] = 30  # 2% of another colour (a reflection, a neighbour's edge)
     m = ColourModel.from_pixels(hsv.astype(np.uint8), space="hsv")
-    assert m.hue_mean == pytest.approx(120, abs=1.0)
-    assert m.hue_spread < 15
+    assert m.hue_centre == pytest.approx(120, abs=1.0)
+    assert m.hue_halfwidth < 15
     assert m.contains_hsv(np.array([120, 200, 40])).item()  # darker than every example
     assert not m.contains_hsv(np.array([30, 200, 150])).item()
 
@@ -56,7 +60,7 @@ def test_from_pixels_near_red_wrap() -> None:
     h = rng.normal(0, 3, 1000) % 180
     hsv = np.column_stack([h, np.full(1000, 210), np.full(1000, 180)]).astype(np.uint8)
     m = ColourModel.from_pixels(hsv, space="hsv")
-    assert abs(hue_difference(m.hue_mean, 0)) < 1.5
+    assert abs(hue_difference(m.hue_centre, 0)) < 1.5
     assert m.mask_hsv(hsv.reshape(-1, 1, 3)).mean() > 250
 
 
@@ -79,3 +83,41 @@ def test_distance_orders_colours() -> None:
 def test_from_hex_rejects_bad_input() -> None:
     with pytest.raises(ValueError, match="#rrggbb"):
         ColourModel.from_hex("red")
+
+
+ALL_HUES_HSV = np.stack([np.arange(180), np.full(180, 200), np.full(180, 200)], axis=-1)[None].astype(
+    np.uint8
+)
+"""(1, 180, 3): every 8-bit hue once, well saturated and lit."""
+
+
+def _circular_distance(h: int, centre: float) -> Fraction:
+    """Exact distance of 8-bit hue ``h`` from ``centre`` around the 180-unit hue circle."""
+    d = abs(Fraction(h) - Fraction(centre)) % 180
+    return min(d, 180 - d)
+
+
+@given(
+    centre=st.floats(0.0, 180.0, exclude_max=True, allow_nan=False),
+    halfwidth=st.floats(0.0, 89.99, allow_nan=False),
+)
+@settings(max_examples=400, deadline=None)
+def test_mask_accepts_exactly_the_hues_within_the_halfwidth(centre: float, halfwidth: float) -> None:
+    """Every 8-bit hue 0…179 is in the mask iff it lies within the half-width of the centre,
+    wrapping at 180; only a hue within 1e-9 of the interval's edge may go either way (float
+    rounding). The image mask and the per-pixel membership agree on every hue."""
+    m = ColourModel(centre, halfwidth, (100.0, 255.0), (100.0, 255.0))
+    got = m.mask_hsv(ALL_HUES_HSV)[0] > 0
+    dist = [_circular_distance(h, centre) for h in range(180)]
+    want = np.array([d <= Fraction(halfwidth) for d in dist])
+    clear = np.array([abs(d - Fraction(halfwidth)) > Fraction(1, 10**9) for d in dist])
+    assert got[clear].tolist() == want[clear].tolist()
+    assert m.contains_hsv(ALL_HUES_HSV[0]).tolist() == got.tolist()
+
+
+@pytest.mark.parametrize("centre", [175.0, 176.3, 178.9])
+def test_interval_ending_just_below_180_does_not_accept_every_hue(centre: float) -> None:
+    """``centre + halfwidth`` in (179, 180): the mask once took the empty wrapped part as 0…255."""
+    m = ColourModel(centre, 179.5 - centre, (100.0, 255.0), (100.0, 255.0))
+    got = np.flatnonzero(m.mask_hsv(ALL_HUES_HSV)[0])
+    assert got.min() >= 170 and got.max() == 179

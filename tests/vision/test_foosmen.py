@@ -94,7 +94,7 @@ def test_a_near_colour_opponent_is_rejected_by_geometry() -> None:
     """Opponents inside the team mask double the candidates; the 1-2-_-5-_-3 pattern still holds."""
     cam = camera_pose("top")
     scene = render_scene(cam, "red", np.random.default_rng(3), opponent="orange")
-    mask_colour = ColourModel(hue_mean=5.0, hue_spread=14.0, sat_range=(80, 255), val_range=(40, 255))
+    mask_colour = ColourModel(hue_centre=5.0, hue_halfwidth=14.0, sat_range=(80, 255), val_range=(40, 255))
     blobs = detect_colour_blobs(scene.image, mask_colour)
     assert len(blobs) >= 20
     red = ColourModel.from_hex(bgr_to_hex(COLOURS_BGR["red"]))

@@ -124,7 +124,7 @@ class CalibrationResult:
             "tvec": cam.tvec.tolist(),
             "reprojection_px": float(self.refined.rms_px if self.refined else self.pose.rms_px),
             "blob_depth_of_d_r": float(self.world.blob_z_dw / self.world.ratios.d_r),
-            "team_colour_hsv": [self.team_colour.hue_mean, self.team_colour.hue_spread],
+            "team_colour_hsv": [self.team_colour.hue_centre, self.team_colour.hue_halfwidth],
         }
 
 

@@ -121,16 +121,16 @@ def sharpen_colour(colour: ColourModel, images: Sequence[np.ndarray], max_px: in
     mov_f, sta_f = mov.astype(float), sta.astype(float)
     best, best_score = colour, -np.inf
     if colour.achromatic:
-        hues = [colour.hue_spread]
-        mean = colour.hue_mean
+        halfwidths = [colour.hue_halfwidth]
+        centre = colour.hue_centre
     else:
-        mean = circular_mean_hue(mov_f[:, 0], weights=mov_f[:, 1])
-        hues = list(np.linspace(4.0, max(colour.hue_spread, 4.0), 6))
-    for spread in hues:
+        centre = circular_mean_hue(mov_f[:, 0], weights=mov_f[:, 1])
+        halfwidths = list(np.linspace(4.0, max(colour.hue_halfwidth, 4.0), 6))
+    for halfwidth in halfwidths:
         for s_lo in {colour.sat_range[0], *np.percentile(mov_f[:, 1], [5, 15, 30]).tolist()}:
             for v_lo in {colour.val_range[0], *np.percentile(mov_f[:, 2], [5, 15, 30]).tolist()}:
                 m = ColourModel(
-                    mean, spread, (float(s_lo), colour.sat_range[1]), (float(v_lo), colour.val_range[1])
+                    centre, halfwidth, (float(s_lo), colour.sat_range[1]), (float(v_lo), colour.val_range[1])
                 )
                 score = float(np.mean(m.contains_hsv(mov_f)) - np.mean(m.contains_hsv(sta_f)))
                 if score > best_score + 1e-9:

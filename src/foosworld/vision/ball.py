@@ -37,17 +37,15 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Protocol
 
 import cv2
 import numpy as np
 
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Frame, FrameError, FrameSource
+from foosworld.vision.colour import ColourModel
 
 log = logging.getLogger(__name__)
-
-HUE_PERIOD = 180.0
 
 
 class BallIdentificationError(CalibrationError):
@@ -59,101 +57,6 @@ class BallIdentificationError(CalibrationError):
     def __init__(self, message: str, candidates: tuple = ()) -> None:
         super().__init__(message)
         self.candidates = tuple(candidates)
-
-
-class ColourMask(Protocol):
-    """Anything that turns an HSV image (h, w, 3) uint8 into a mask (h, w) uint8 ∈ {0, 255}."""
-
-    def mask_hsv(self, hsv: np.ndarray) -> np.ndarray: ...
-
-
-# ---------------------------------------------------------------------------------------
-# Colour model
-# ---------------------------------------------------------------------------------------
-
-
-def _hue_diff(h: np.ndarray | float, h0: float) -> np.ndarray:
-    """Signed circular hue difference ``h − h0`` in [−90, 90), OpenCV hue units."""
-    return (np.asarray(h, dtype=float) - h0 + HUE_PERIOD / 2) % HUE_PERIOD - HUE_PERIOD / 2
-
-
-@dataclass(frozen=True)
-class BallColour:
-    """The ball's colour as an HSV box with a circular hue interval (METHOD §5).
-
-    ``hue_center``/``hue_halfwidth`` in OpenCV hue units (interval may wrap at 180;
-    ``hue_halfwidth >= 90`` means any hue: an achromatic ball, white/grey/black).
-    ``sat_range_``/``val_range`` inclusive (lo, hi) in [0, 255].
-    """
-
-    hue_center: float
-    hue_halfwidth: float
-    sat_range: tuple[float, float]
-    val_range: tuple[float, float]
-
-    ACHROMATIC_SAT = 50.0
-    """Median saturation below which the ball is treated as achromatic (hue meaningless)."""
-
-    @property
-    def achromatic(self) -> bool:
-        return self.hue_halfwidth >= HUE_PERIOD / 2
-
-    @classmethod
-    def from_pixels_bgr(cls, pixels_bgr: np.ndarray) -> BallColour:
-        """Learn the model from ball pixels (N, 3) (or (..., 3)) uint8 BGR, robustly.
-
-        Percentiles, not extremes, so a few edge or highlight pixels cannot widen it.
-        Hue: saturation-weighted circular mean, half-width from the 95th percentile of the
-        circular deviation (+ 4 units), clipped to [5, 16] so the model never reaches a
-        neighbouring team colour. Value: down to 45 % of the 10th percentile for a chromatic
-        ball (its shaded side keeps its hue); for an achromatic one, where value is what
-        separates it from grey rods, down to half its lit side's value (95th percentile):
-        the shaded side of a ball under table lights gets at least half the light.
-        """
-        px = np.asarray(pixels_bgr, dtype=np.uint8).reshape(-1, 1, 3)
-        if len(px) < 5:
-            raise ValueError(f"need at least 5 ball pixels to learn a colour, got {len(px)}")
-        hsv = cv2.cvtColor(px, cv2.COLOR_BGR2HSV).reshape(-1, 3).astype(float)
-        h, s, v = hsv[:, 0], hsv[:, 1], hsv[:, 2]
-        v10 = float(np.percentile(v, 10))
-        if float(np.median(s)) < cls.ACHROMATIC_SAT:
-            s_hi = float(np.clip(np.percentile(s, 95) * 1.4 + 15.0, 35.0, 110.0))
-            v_lo = 0.5 * float(np.percentile(v, 95))
-            v_hi = min(255.0, float(np.percentile(v, 95)) * 1.25 + 15.0)
-            return cls(0.0, 90.0, (0.0, s_hi), (v_lo, v_hi))
-        ang = h * (2 * np.pi / HUE_PERIOD)
-        center = float(np.arctan2(np.sum(s * np.sin(ang)), np.sum(s * np.cos(ang))))
-        center = (center * HUE_PERIOD / (2 * np.pi)) % HUE_PERIOD
-        dev = np.abs(_hue_diff(h, center))
-        half = float(np.clip(np.percentile(dev, 95) + 4.0, 5.0, 16.0))
-        s_lo = max(40.0, 0.5 * float(np.percentile(s, 10)))
-        return cls(center, half, (s_lo, 255.0), (max(25.0, 0.45 * v10), 255.0))
-
-    def _hue_intervals(self) -> list[tuple[int, int]]:
-        if self.achromatic:
-            return [(0, 179)]
-        lo = self.hue_center - self.hue_halfwidth
-        hi = self.hue_center + self.hue_halfwidth
-        if lo < 0:
-            return [(0, int(math.floor(hi))), (int(math.ceil(lo + HUE_PERIOD)), 179)]
-        if hi >= HUE_PERIOD:
-            return [(int(math.ceil(lo)), 179), (0, int(math.floor(hi - HUE_PERIOD)))]
-        return [(int(math.ceil(lo)), int(math.floor(hi)))]
-
-    def mask_hsv(self, hsv: np.ndarray) -> np.ndarray:
-        """Mask (h, w) uint8 ∈ {0, 255} of an HSV image (h, w, 3) uint8."""
-        s0, s1 = int(math.ceil(self.sat_range[0])), int(math.floor(self.sat_range[1]))
-        v0, v1 = int(math.ceil(self.val_range[0])), int(math.floor(self.val_range[1]))
-        out = None
-        for h0, h1 in self._hue_intervals():
-            m = cv2.inRange(hsv, (h0, s0, v0), (h1, s1, v1))
-            out = m if out is None else cv2.bitwise_or(out, m)
-        assert out is not None
-        return out
-
-    def mask(self, image_bgr: np.ndarray) -> np.ndarray:
-        """Mask (h, w) uint8 ∈ {0, 255} of the ball-coloured pixels of a BGR image (h, w, 3)."""
-        return self.mask_hsv(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV))
 
 
 # ---------------------------------------------------------------------------------------
@@ -256,7 +159,7 @@ class BallIdentification:
 
     uv_px: np.ndarray
     radius_px: float
-    colour: BallColour
+    colour: ColourModel
     confidence: float
     candidates: tuple[BallCandidate, ...]
     distractors_px: np.ndarray
@@ -317,7 +220,7 @@ def identify_ball(
     expected_radius_px: float | Callable[[np.ndarray], float],
     *,
     markings: Sequence[CircularMarking] = (),
-    exclude_colours: Sequence[ColourMask] = (),
+    exclude_colours: Sequence[ColourModel] = (),
     radius_range: tuple[float, float] = (0.6, 1.6),
     n_colours: int = 8,
     work_radius_px: float = 7.0,
@@ -612,7 +515,7 @@ def _uniformity_lab(lab_px: np.ndarray, med: np.ndarray) -> float:
     return float(np.mean(ok))
 
 
-def _colour_fraction(hsv: np.ndarray, uv: np.ndarray, r: float, colours: Sequence[ColourMask]) -> float:
+def _colour_fraction(hsv: np.ndarray, uv: np.ndarray, r: float, colours: Sequence[ColourModel]) -> float:
     """Fraction of the disc (uv, r) covered by any of ``colours``."""
     H, W = hsv.shape[:2]
     u0, v0 = int(max(0, np.floor(uv[0] - r))), int(max(0, np.floor(uv[1] - r)))
@@ -637,22 +540,22 @@ def _disc_pixels(img: np.ndarray, uv: np.ndarray, r: float) -> np.ndarray:
     return img[v0:v1, u0:u1][disc]
 
 
-def _refine(img: np.ndarray, uv0: np.ndarray, r0: float) -> tuple[np.ndarray, float, BallColour]:
+def _refine(img: np.ndarray, uv0: np.ndarray, r0: float) -> tuple[np.ndarray, float, ColourModel]:
     """Full-resolution centre, radius and colour of the ball near (uv0, r0)."""
     uv, r = np.asarray(uv0, float), float(r0)
-    colour = BallColour.from_pixels_bgr(_disc_pixels(img, uv, 0.7 * r))
+    colour = ColourModel.from_ball_pixels(_disc_pixels(img, uv, 0.7 * r))
     for _ in range(3):
         m = _blob_at(img, colour, uv, r)
         if m is None:
             break
         uv, r = m
         # The whole disc but its anti-aliased rim: the shaded side belongs to the ball.
-        colour = BallColour.from_pixels_bgr(_disc_pixels(img, uv, max(0.9 * r - 0.7, 0.6 * r)))
+        colour = ColourModel.from_ball_pixels(_disc_pixels(img, uv, max(0.9 * r - 0.7, 0.6 * r)))
     return uv, r, colour
 
 
 def _blob_at(
-    img: np.ndarray, colour: BallColour, uv: np.ndarray, r: float
+    img: np.ndarray, colour: ColourModel, uv: np.ndarray, r: float
 ) -> tuple[np.ndarray, float] | None:
     """Centroid and area radius of the ball-coloured blob nearest ``uv`` (holes filled)."""
     H, W = img.shape[:2]
@@ -680,7 +583,7 @@ def _blob_at(
 
 
 def _distractors(
-    img: np.ndarray, poly: np.ndarray, colour: BallColour, uv: np.ndarray, r: float
+    img: np.ndarray, poly: np.ndarray, colour: ColourModel, uv: np.ndarray, r: float
 ) -> np.ndarray:
     """Ball-coloured, ball-sized, roundish blobs in the field other than the ball, (M, 3)."""
     H, W = img.shape[:2]
@@ -788,7 +691,7 @@ class BallTracker:
 
     def __init__(
         self,
-        colour: ColourMask,
+        colour: ColourModel,
         radius_px: float,
         field_polygon_px: np.ndarray,
         image_size_px: tuple[int, int],
@@ -1287,7 +1190,7 @@ class BallTracker:
 
 
 def full_frame_search(
-    image_bgr: np.ndarray, colour: ColourMask, radius_px: float, field_polygon_px: np.ndarray | None = None
+    image_bgr: np.ndarray, colour: ColourModel, radius_px: float, field_polygon_px: np.ndarray | None = None
 ) -> np.ndarray | None:
     """The ball by colour over a whole frame (no ROI): best whole-ball blob centre (2,) or None.
 

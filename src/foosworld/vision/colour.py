@@ -7,11 +7,15 @@ wrap, a saturation interval and a deliberately generous value interval — so th
 a team colour survives shading and uneven light (METHOD §5: "hue separated from
 intensity, for robustness to light"). Colours with almost no saturation (white,
 grey, black teams) have no meaningful hue; they are modelled as *achromatic*: any
-hue, low saturation, and a value interval.
+hue, low saturation, and a value interval. The ball's colour is the same kind of model,
+learned by its own rule (:meth:`ColourModel.from_ball_pixels`): a ball is one uniform
+colour (invariant 8), so its model can be tighter than a team's.
 """
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -22,6 +26,9 @@ HUE_PERIOD = 180.0
 
 ACHROMATIC_SAT = 45.0
 """Median saturation below which a colour is treated as achromatic (hue meaningless)."""
+
+BALL_ACHROMATIC_SAT = 50.0
+"""Median saturation below which a ball is treated as achromatic (:meth:`ColourModel.from_ball_pixels`)."""
 
 MIN_CHROMATIC_VALUE = 16.0
 """Darkest value (0-255) whose hue still means something: deep shadow on a coloured foosman."""
@@ -43,15 +50,18 @@ def circular_mean_hue(h: np.ndarray, weights: np.ndarray | None = None) -> float
 
 @dataclass(frozen=True)
 class ColourModel:
-    """A colour as an HSV box with a circular hue interval (OpenCV 8-bit units).
+    """A colour as an HSV box with a circular hue interval (OpenCV 8-bit units, METHOD §5).
 
-    ``hue_mean`` ∈ [0, 180) and ``hue_spread`` (half-width) describe the hue interval
-    ``hue_mean ± hue_spread`` (wrapping at 180). ``hue_spread >= 90`` means any hue
-    (achromatic colours). ``sat_range``/``val_range`` are inclusive ``(lo, hi)``.
+    The one colour model of the house: team colours and the ball use it.
+    ``hue_centre`` ∈ [0, 180) and ``hue_halfwidth`` describe the hue interval
+    ``hue_centre ± hue_halfwidth`` (wrapping at 180); a hue belongs to it when its circular
+    distance to the centre (:func:`hue_difference`) is at most the half-width.
+    ``hue_halfwidth >= 90`` means any hue (achromatic colours: white, grey, black).
+    ``sat_range``/``val_range`` are inclusive ``(lo, hi)`` in [0, 255].
     """
 
-    hue_mean: float
-    hue_spread: float
+    hue_centre: float
+    hue_halfwidth: float
     sat_range: tuple[float, float]
     val_range: tuple[float, float]
 
@@ -64,18 +74,18 @@ class ColourModel:
         space: str = "bgr",
         hue_margin: float = 4.0,
         hue_scale: float = 1.5,
-        min_hue_spread: float = 7.0,
-        max_hue_spread: float = 20.0,
+        min_hue_halfwidth: float = 7.0,
+        max_hue_halfwidth: float = 20.0,
         val_slack: float = 0.8,
     ) -> ColourModel:
-        """Learn a model from example pixels with robust statistics.
+        """Learn a team colour from example pixels with robust statistics.
 
         Parameters
         ----------
         pixels : (N, 3) uint8 (or (..., 3)), BGR by default, HSV if ``space="hsv"``.
-        hue_margin, hue_scale : the hue half-width is ``hue_scale × P90(|h − mean|) +
-            hue_margin``, clipped to ``[min_hue_spread, max_hue_spread]`` so that a few
-            outlying pixels cannot widen the model to a neighbouring colour.
+        hue_margin, hue_scale : the hue half-width is ``hue_scale × P90(|h − centre|) +
+            hue_margin``, clipped to ``[min_hue_halfwidth, max_hue_halfwidth]`` so that a
+            few outlying pixels cannot widen the model to a neighbouring colour.
         val_slack : the value interval's lower end is ``(1 − val_slack) × P5(V)``: a
             foosman in shadow keeps its hue, not its brightness.
         """
@@ -103,15 +113,45 @@ class ColourModel:
         h, s, v = h[keep], s[keep], v[keep]
         v_lo = (1.0 - val_slack) * float(np.percentile(v, 5))
         # Weight hue by saturation: the hue of a washed-out pixel is noise.
-        mean = circular_mean_hue(h, weights=s)
-        dev = np.abs(hue_difference(h, mean))
-        spread = hue_scale * float(np.percentile(dev, 90)) + hue_margin
-        spread = float(np.clip(spread, min_hue_spread, max_hue_spread))
+        centre = circular_mean_hue(h, weights=s)
+        dev = np.abs(hue_difference(h, centre))
+        half = hue_scale * float(np.percentile(dev, 90)) + hue_margin
+        half = float(np.clip(half, min_hue_halfwidth, max_hue_halfwidth))
         s_lo = max(ACHROMATIC_SAT * 0.6, 0.6 * float(np.percentile(s, 5)))
-        return cls(mean, spread, (s_lo, 255.0), (max(v_lo, MIN_CHROMATIC_VALUE), v_hi))
+        return cls(centre, half, (s_lo, 255.0), (max(v_lo, MIN_CHROMATIC_VALUE), v_hi))
 
     @classmethod
-    def from_hex(cls, color: str, *, hue_spread: float = 10.0) -> ColourModel:
+    def from_ball_pixels(cls, pixels_bgr: np.ndarray) -> ColourModel:
+        """Learn the ball's colour from its pixels (N, 3) (or (..., 3)) uint8 BGR, robustly.
+
+        Percentiles, not extremes, so a few edge or highlight pixels cannot widen it.
+        Hue: saturation-weighted circular mean, half-width from the 95th percentile of the
+        circular deviation (+ 4 units), clipped to [5, 16] so the model never reaches a
+        neighbouring team colour. Value: down to 45 % of the 10th percentile for a chromatic
+        ball (its shaded side keeps its hue); for an achromatic one (median saturation
+        below :data:`BALL_ACHROMATIC_SAT`), where value is what separates it from grey
+        rods, down to half its lit side's value (95th percentile): the shaded side of a
+        ball under table lights gets at least half the light.
+        """
+        px = np.asarray(pixels_bgr, dtype=np.uint8).reshape(-1, 1, 3)
+        if len(px) < 5:
+            raise ValueError(f"need at least 5 ball pixels to learn a colour, got {len(px)}")
+        hsv = cv2.cvtColor(px, cv2.COLOR_BGR2HSV).reshape(-1, 3).astype(float)
+        h, s, v = hsv[:, 0], hsv[:, 1], hsv[:, 2]
+        v10 = float(np.percentile(v, 10))
+        if float(np.median(s)) < BALL_ACHROMATIC_SAT:
+            s_hi = float(np.clip(np.percentile(s, 95) * 1.4 + 15.0, 35.0, 110.0))
+            v_lo = 0.5 * float(np.percentile(v, 95))
+            v_hi = min(255.0, float(np.percentile(v, 95)) * 1.25 + 15.0)
+            return cls(0.0, 90.0, (0.0, s_hi), (v_lo, v_hi))
+        centre = circular_mean_hue(h, weights=s)
+        dev = np.abs(hue_difference(h, centre))
+        half = float(np.clip(np.percentile(dev, 95) + 4.0, 5.0, 16.0))
+        s_lo = max(40.0, 0.5 * float(np.percentile(s, 10)))
+        return cls(centre, half, (s_lo, 255.0), (max(25.0, 0.45 * v10), 255.0))
+
+    @classmethod
+    def from_hex(cls, color: str, *, hue_halfwidth: float = 10.0) -> ColourModel:
         """A model around a user-given sRGB colour ``'#rrggbb'``.
 
         Generous by design: saturation down to half the colour's, value down to a
@@ -130,37 +170,44 @@ class ColourModel:
                 (max(0.0, v * 0.6 - 10), min(255.0, v * 1.4 + 20)),
             )
         return cls(
-            float(h), hue_spread, (max(ACHROMATIC_SAT * 0.6, 0.5 * s), 255.0), (max(20.0, v / 3.0), 255.0)
+            float(h), hue_halfwidth, (max(ACHROMATIC_SAT * 0.6, 0.5 * s), 255.0), (max(20.0, v / 3.0), 255.0)
         )
 
     # -- use -----------------------------------------------------------------------
     @property
     def achromatic(self) -> bool:
-        return self.hue_spread >= HUE_PERIOD / 2
+        return self.hue_halfwidth >= HUE_PERIOD / 2
 
-    def _hue_ranges(self) -> list[tuple[float, float]]:
-        """One or two inclusive hue intervals inside [0, 179] covering mean ± spread."""
+    @functools.cached_property
+    def hue_intervals(self) -> tuple[tuple[int, int], ...]:
+        """The accepted 8-bit hues as inclusive intervals inside [0, 179] (none, one or two).
+
+        Taken from the definition itself (``|hue_difference(h, centre)| ≤ half-width``
+        for every integer hue), so the image mask and :meth:`contains_hsv` agree on every
+        hue, also where the interval wraps at 180.
+        """
+        hues = np.arange(int(HUE_PERIOD))
         if self.achromatic:
-            return [(0.0, 179.0)]
-        lo, hi = self.hue_mean - self.hue_spread, self.hue_mean + self.hue_spread
-        if lo < 0:
-            return [(0.0, hi), (lo + HUE_PERIOD, 179.0)]
-        if hi > 179.0:
-            return [(lo, 179.0), (0.0, hi - HUE_PERIOD)]
-        return [(lo, hi)]
+            return ((0, int(HUE_PERIOD) - 1),)
+        ok = np.abs(hue_difference(hues, self.hue_centre)) <= self.hue_halfwidth
+        idx = np.flatnonzero(ok)
+        if len(idx) == 0:
+            return ()
+        breaks = np.flatnonzero(np.diff(idx) > 1)
+        starts = np.concatenate([idx[:1], idx[breaks + 1]])
+        ends = np.concatenate([idx[breaks], idx[-1:]])
+        return tuple((int(a), int(b)) for a, b in zip(starts, ends, strict=True))
 
     def mask_hsv(self, hsv: np.ndarray) -> np.ndarray:
         """Mask (h, w) uint8 ∈ {0, 255} of an HSV image (h, w, 3) uint8."""
-        s0, s1 = self.sat_range
-        v0, v1 = self.val_range
+        (s_lo, s_hi), (v_lo, v_hi) = self.sat_range, self.val_range
+        s0, s1 = max(math.ceil(s_lo), 0), min(math.floor(s_hi), 255)
+        v0, v1 = max(math.ceil(v_lo), 0), min(math.floor(v_hi), 255)
         out: np.ndarray | None = None
-        for h0, h1 in self._hue_ranges():
-            lower = np.array([np.ceil(h0), np.ceil(s0), np.ceil(v0)], dtype=np.uint8)
-            upper = np.array([np.floor(h1), np.floor(s1), np.floor(v1)], dtype=np.uint8)
-            m = cv2.inRange(hsv, lower, upper)
+        for h0, h1 in self.hue_intervals:
+            m = cv2.inRange(hsv, (h0, s0, v0), (h1, s1, v1))
             out = m if out is None else cv2.bitwise_or(out, m)
-        assert out is not None
-        return out
+        return np.zeros(hsv.shape[:2], np.uint8) if out is None else out
 
     def mask(self, image_bgr: np.ndarray) -> np.ndarray:
         """Mask (h, w) uint8 ∈ {0, 255} of the pixels of this colour in a BGR image (h, w, 3)."""
@@ -172,7 +219,7 @@ class ColourModel:
         ok = (hsv[..., 1] >= self.sat_range[0]) & (hsv[..., 1] <= self.sat_range[1])
         ok &= (hsv[..., 2] >= self.val_range[0]) & (hsv[..., 2] <= self.val_range[1])
         if not self.achromatic:
-            ok &= np.abs(hue_difference(hsv[..., 0], self.hue_mean)) <= self.hue_spread
+            ok &= np.abs(hue_difference(hsv[..., 0], self.hue_centre)) <= self.hue_halfwidth
         return ok
 
     def score_hsv(self, hsv: np.ndarray) -> np.ndarray:
@@ -180,7 +227,7 @@ class ColourModel:
         hsv = np.asarray(hsv, dtype=float)
         if self.achromatic:
             return np.clip(1.0 - hsv[..., 1] / max(self.sat_range[1], 1.0), 0.0, 1.0)
-        d = np.abs(hue_difference(hsv[..., 0], self.hue_mean)) / self.hue_spread
+        d = np.abs(hue_difference(hsv[..., 0], self.hue_centre)) / self.hue_halfwidth
         return np.clip(1.0 - d, 0.0, 1.0)
 
     def distance(self, other: ColourModel) -> float:
@@ -199,5 +246,5 @@ class ColourModel:
         if self.achromatic or other.achromatic:
             chrom, achrom = (other, self) if self.achromatic else (self, other)
             return float(max(chrom.sat_range[0] - achrom.sat_range[1], 0.0) / 30.0 + 1.0)
-        gap = abs(float(hue_difference(self.hue_mean, other.hue_mean)))
-        return gap / (self.hue_spread + other.hue_spread)
+        gap = abs(float(hue_difference(self.hue_centre, other.hue_centre)))
+        return gap / (self.hue_halfwidth + other.hue_halfwidth)
