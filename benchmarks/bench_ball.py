@@ -19,14 +19,21 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from foosworld.interfaces import Frame
-from foosworld.vision.ball import BallTracker, full_frame_search, identify_ball
-from foosworld.vision.ball_synthetic import SyntheticRenderer, SyntheticTable, default_camera
+from foosworld.vision.ball.identify import identify_ball
+from foosworld.vision.ball.measure import full_frame_search
+from foosworld.vision.ball.tracker import BallTracker
+
+# The synthetic painters are test support: they live with the tests that use them.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "vision"))
+from ball_synthetic import SyntheticRenderer, SyntheticTable, default_camera  # noqa: E402
 
 
 def _stats_ms(samples_s: list[float]) -> dict[str, float]:
@@ -92,7 +99,7 @@ def main() -> None:
     full = []
     for i in range(1, min(n, 30)):
         t0 = time.perf_counter()
-        full_frame_search(images[i], ident.colour, ident.radius_px, poly)
+        full_frame_search(images[i], ident.colour, ident.radius_px)
         full.append(time.perf_counter() - t0)
 
     roi_ms = _stats_ms(cost)

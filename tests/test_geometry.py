@@ -12,7 +12,9 @@ from foosworld.geometry import (
     collinearity_rms,
     cross_ratio,
     fit_circle,
+    fit_circle_kasa,
     fit_circle_taubin,
+    homogeneous_cross_ratio,
     line_coordinates,
     rectangle_aspect_sq,
     rectangle_focal,
@@ -45,6 +47,21 @@ def test_cross_ratio_of_equally_spaced_points_is_four_thirds_under_any_homograph
     assert signed_cross_ratio(*t) == pytest.approx(4 / 3, rel=1e-6)
 
 
+def test_the_three_cross_ratios_are_one_eq_1() -> None:
+    """2-D points in any order, their signed positions, and homogeneous points with w = 1 agree."""
+    rng = np.random.default_rng(0)
+    direction = np.array([0.6, -0.8])
+    for _ in range(20):
+        t = rng.uniform(-3, 3, 4)
+        pts = np.array([1.0, 2.0]) + np.outer(t, direction)
+        cr = signed_cross_ratio(*t)
+        assert cross_ratio(*pts) == pytest.approx(cr, rel=1e-9)
+        assert homogeneous_cross_ratio(*(np.array([x, 1.0]) for x in t)) == pytest.approx(cr, rel=1e-9)
+    # 0, 1, 2 and the point at infinity (a vanishing point): Cr = 2
+    hom = [np.array([0.0, 1.0]), np.array([1.0, 1.0]), np.array([2.0, 1.0]), np.array([1.0, 0.0])]
+    assert homogeneous_cross_ratio(*hom) == pytest.approx(2.0)
+
+
 def test_signed_cross_ratio_distinguishes_stroke_shorter_than_spacing():
     s, d = 0.3, 0.34  # stroke shorter than spacing (tables A–C): eq. 11 is negative
     assert signed_cross_ratio(0, d, s, s + d) == pytest.approx(s**2 / (s**2 - d**2))
@@ -70,6 +87,19 @@ def test_circle_fit_exact_on_noise_free_arcs(span):
     cu, cv, cr = fit_circle(pts).cu_cv_cr
     assert (cu, cv, cr) == pytest.approx((c[0], c[1], r), rel=1e-8, abs=1e-6)
     assert fit_circle(pts).rms_px < 1e-6
+
+
+def test_kasa_fit_on_a_ball_outline() -> None:
+    """A closed, ball-sized outline: exact without noise; with contour-pixel noise the centre
+    is off by far less than the 0.5 px the tracker's partial fits are judged by."""
+    c, r = np.array([101.3, 57.8]), 9.5
+    t = np.linspace(0, 2 * math.pi, 60, endpoint=False)
+    pts = c + r * np.column_stack([np.cos(t), np.sin(t)])
+    centre, radius, rms = fit_circle_kasa(pts)
+    assert np.allclose(centre, c, atol=1e-9) and radius == pytest.approx(r, rel=1e-9) and rms < 1e-9
+    noisy = pts + np.random.default_rng(2).uniform(-0.5, 0.5, pts.shape)
+    centre, radius, rms = fit_circle_kasa(noisy)
+    assert np.linalg.norm(centre - c) < 0.15 and radius == pytest.approx(r, abs=0.15) and rms < 0.5
 
 
 def test_circle_fit_handles_a_straight_line_and_noise():

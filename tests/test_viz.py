@@ -11,9 +11,9 @@ import pytest
 from foosworld import viz
 from foosworld.camera import Camera, look_at
 from foosworld.control.response import RodCommand
-from foosworld.runtime.play import Tick
+from foosworld.runtime.tick import Tick
 from foosworld.topology import TopologyRatios, rod_men_xy
-from foosworld.vision.ball import BallObservation, BallState
+from foosworld.vision.ball.tracker import BallObservation, BallState
 from foosworld.world import WorldModel
 
 FIELD_BGR = (40, 140, 40)

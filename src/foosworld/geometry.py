@@ -4,10 +4,12 @@ Pure functions of arrays. Pixels are OpenCV pixels (``u`` right, ``v`` down).
 
 Contents
 --------
-* :func:`cross_ratio`, :func:`signed_cross_ratio` — eq. 1 (and eq. 10 with the L/R order).
+* :func:`cross_ratio`, :func:`signed_cross_ratio`, :func:`homogeneous_cross_ratio` — eq. 1
+  of 2-D points, of 1-D positions (and eq. 10 with the L/R order), of 1-D homogeneous points.
 * :func:`line_fit`, :func:`collinearity_rms` — total-least-squares line through points.
 * :func:`fit_circle_taubin`, :func:`fit_circle` — Taubin algebraic fit, refined by a
-  Levenberg–Marquardt geometric fit (METHOD §6, distortion). Circles are carried in the
+  Levenberg–Marquardt geometric fit (METHOD §6, distortion); :func:`fit_circle_kasa`, the
+  cheap algebraic fit for closed outlines (the ball's contour, METHOD §5). Circles are carried in the
   *generalised* algebraic form ``A |x|² + B·x + C = 0``, which stays well conditioned as an arc
   straightens into a line (``A → 0``); :class:`CircleFit` also gives centre and radius.
 * :func:`rectangle_focal` — eq. 7–9: f² from the image of a world rectangle, with a
@@ -25,20 +27,6 @@ from scipy.optimize import least_squares
 
 # --------------------------------------------------------------------------------------
 # Cross-ratio and collinearity
-
-
-def cross_ratio(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> float:
-    """``Cr = (AC·BD)/(BC·AD)`` of four (nearly) collinear 2-D points (METHOD §5, eq. 1).
-
-    Unsigned distances, exactly as eq. 1. Each point has shape (2,). Four equally spaced
-    points give 4/3 under any homography.
-    """
-    a, b, c, d = (np.asarray(p, dtype=float) for p in (a, b, c, d))
-    ac = np.linalg.norm(c - a)
-    bd = np.linalg.norm(d - b)
-    bc = np.linalg.norm(c - b)
-    ad = np.linalg.norm(d - a)
-    return float(ac * bd / (bc * ad))
 
 
 def line_fit(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -81,6 +69,35 @@ def signed_cross_ratio(a: float, b: float, c: float, d: float) -> float:
     ``s < δ``), where eq. 1's absolute values would fold two configurations together.
     """
     return float((c - a) * (d - b) / ((c - b) * (d - a)))
+
+
+def cross_ratio(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> float:
+    """``Cr = (AC·BD)/(BC·AD)`` of four collinear 2-D points (2,) each (METHOD §5, eq. 1).
+
+    Distances are signed along the line from A to D (:func:`signed_cross_ratio`), so the
+    points may come in any order; for A < B < C < D this is eq. 1 exactly. Four equally
+    spaced points give 4/3 under any homography.
+    """
+    a, b, c, d = (np.asarray(p, dtype=float) for p in (a, b, c, d))
+    u = (d - a) / np.linalg.norm(d - a)
+    ta, tb, tc, td = (float((p - a) @ u) for p in (a, b, c, d))
+    return signed_cross_ratio(ta, tb, tc, td)
+
+
+def homogeneous_cross_ratio(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> float:
+    """Eq. 1 of four 1-D homogeneous points ``(t, w)`` (2,) each; ``inf`` when BC or AD vanishes.
+
+    With ``w = 1`` this is :func:`signed_cross_ratio` of the positions ``t``; ``w = 0`` is
+    the point at infinity (e.g. a vanishing point seen along its line).
+    """
+    den = _det2(b, c) * _det2(a, d)
+    if den == 0:
+        return np.inf
+    return _det2(a, c) * _det2(b, d) / den
+
+
+def _det2(x: np.ndarray, y: np.ndarray) -> float:
+    return float(x[0] * y[1] - x[1] * y[0])
 
 
 # --------------------------------------------------------------------------------------
@@ -196,6 +213,26 @@ def fit_circle_taubin(pts_px: np.ndarray) -> np.ndarray:
     k = np.flatnonzero(ok)[np.argmin(w[ok])]
     coeffs = np.real(v[:, k])
     return _unit_discriminant(_denormalise(coeffs, mean, scale))
+
+
+def fit_circle_kasa(pts_px: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Kåsa's algebraic circle fit of points (N, 2) → (centre (2,), radius, rms distance).
+
+    Linear least squares on ``|x|² = 2 c·x + (r² − |c|²)`` (centred points): one small
+    solve, no iteration, meant for closed outlines such as a ball's contour (METHOD §5).
+    On a short arc it is biased towards smaller circles: :func:`fit_circle` is the fit for
+    arcs (METHOD §6).
+    """
+    p = np.asarray(pts_px, dtype=float)
+    m = p.mean(axis=0)
+    q = p - m
+    A = np.column_stack([q, np.ones(len(q))])
+    b = np.sum(q * q, axis=1)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    c = sol[:2] / 2.0
+    r = float(np.sqrt(max(sol[2] + c @ c, 1e-12)))
+    rms = float(np.sqrt(np.mean((np.linalg.norm(q - c, axis=1) - r) ** 2)))
+    return c + m, r, rms
 
 
 def _geometric_distance(coeffs: np.ndarray, pts: np.ndarray) -> np.ndarray:

@@ -35,7 +35,7 @@ from foosworld.topology import ROLES, Workspace, rod_men_xy, rod_x
 from foosworld.world import WorldModel
 
 if TYPE_CHECKING:
-    from foosworld.runtime.play import Tick
+    from foosworld.runtime.tick import Tick
 
 log = logging.getLogger(__name__)
 
@@ -267,7 +267,7 @@ def draw_overlay(
         The full camera frame, in the pixels ``world.camera`` projects to. Not modified.
     world : WorldModel
         Camera, ratios and workspaces to project.
-    tick : runtime.play.Tick, optional
+    tick : runtime.tick.Tick, optional
         What the loop saw and did: ball observation (state, centre, radius, ROI), α's,
         commands, table position of the ball. Without it only the static model is drawn
         (rod axes and workspaces).

@@ -1,4 +1,4 @@
-"""Make the synthetic-scene helper (``vision_synth``) importable by the vision tests."""
+"""Make the synthetic-scene painters (``vision_synth``, ``ball_synthetic``) importable by the vision tests."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Ball vision (METHOD §5): first identification by shape, then ROI tracking by colour.
 
-Round trips on synthetic frames (:mod:`foosworld.vision.ball_synthetic`): paint a table
+Round trips on synthetic frames (``ball_synthetic``, beside this file): paint a table
 with a Camera (pose + barrel distortion), place the ball at a known table position,
 compare the pixel the vision reports with the projection of the ball's centre.
 """
@@ -12,26 +12,20 @@ import logging
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from foosworld.errors import CalibrationError
-from foosworld.interfaces import Frame
-from foosworld.vision.ball import (
-    BallIdentificationError,
-    BallState,
-    BallTracker,
-    BallTrackerConfig,
-    centre_markings_px,
-    identify_ball,
-)
-from foosworld.vision.ball_synthetic import (
+from ball_synthetic import (
     ListFrameSource,
     SyntheticRenderer,
     SyntheticTable,
     default_camera,
     hex_bgr,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from foosworld.errors import CalibrationError
+from foosworld.interfaces import Frame
+from foosworld.vision.ball.identify import BallIdentificationError, centre_markings_px, identify_ball
+from foosworld.vision.ball.tracker import BallState, BallTracker, BallTrackerConfig
 from foosworld.vision.colour import ColourModel
 
 WHITE, ORANGE, YELLOW = "#fafafa", "#ff7f00", "#ffd600"
@@ -299,7 +293,7 @@ def test_lost_after_a_jump_then_found_by_the_roi_scan():
 
 def test_hidden_behind_a_foosman_is_occluded_then_recovered():
     """A big foosman painted over the ball's path hides it completely for several frames."""
-    from foosworld.vision.ball_synthetic import SyntheticRenderer as SR
+    from ball_synthetic import SyntheticRenderer as SR
 
     base = renderer("top", ORANGE)
     hide_xy = np.array([1.05, 0.35])
@@ -332,7 +326,7 @@ def test_unreadable_frame_is_skipped_with_a_warning(caplog):
     src = ListFrameSource(images, period_s=0.01)
     src.index = 1
     tr = _tracker_for(r, path[0])
-    with caplog.at_level(logging.WARNING, logger="foosworld.vision.ball"):
+    with caplog.at_level(logging.WARNING, logger="foosworld.vision.ball.tracker"):
         obs = [tr.step(src) for _ in range(1, len(path))]
     bad = obs[3]
     assert bad.skipped and bad.state == BallState.TRACKING

@@ -11,14 +11,12 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from vision_synth import COLOURS_BGR, EUTAFT, OPPONENT_OF, bgr_to_hex, camera_pose, render_scene
 
 from foosworld.topology import Layout, RodSpec, TableLayoutError, controlled_men_xy
 from foosworld.vision.blobs import detect_colour_blobs
 from foosworld.vision.colour import ColourModel
-from foosworld.vision.foosmen import cross_ratio, identify_foosmen, y_directions_from_sweep
+from foosworld.vision.foosmen import identify_foosmen, y_directions_from_sweep
 
 POSES = ["top", "top_roll180", "top_roll90", "oblique_end", "oblique_side", "oblique_corner"]
 TEAMS = list(OPPONENT_OF)
@@ -157,20 +155,6 @@ def test_a_described_three_man_keeper_layout_works() -> None:
 
 
 # -- the invariant itself -----------------------------------------------------------------
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.lists(st.floats(-1, 1), min_size=8, max_size=8))
-def test_cross_ratio_of_equal_spacing_is_4_3_under_any_homography(h: list[float]) -> None:
-    H = np.eye(3) + 0.4 * np.array([*h, 0.0]).reshape(3, 3)
-    H[2, 2] = 1.0
-    pts = np.column_stack([np.arange(4) * 0.2 + 0.1, np.full(4, 0.3), np.ones(4)]) @ H.T
-    if np.any(np.abs(pts[:, 2]) < 0.05) or np.any(np.sign(pts[:, 2]) != np.sign(pts[0, 2])):
-        return  # the line crosses the horizon: not an image of a visible rod
-    uv = pts[:, :2] / pts[:, 2:]
-    if np.min(np.linalg.norm(np.diff(uv, axis=0), axis=1)) < 1e-3:
-        return
-    assert cross_ratio(uv) == pytest.approx(4 / 3, rel=1e-6)
 
 
 def test_truth_helper_matches_topology() -> None:

@@ -175,9 +175,9 @@ def _report(args: argparse.Namespace, result: dict) -> None:
 def _run_real(args: argparse.Namespace) -> int:
     """Calibrate from a recording or from a real camera and motor drivers (no truth to compare)."""
     from foosworld.calibration.pipeline import CalibrationSettings, calibrate
-    from foosworld.experiments.sim_calibration import json_safe
     from foosworld.hardware.safety import shut_down
     from foosworld.interfaces import WallClock
+    from foosworld.jsonio import json_safe
     from foosworld.recording import RecordingError
 
     colour = None if args.team_color == "auto" else args.team_color

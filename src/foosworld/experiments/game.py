@@ -16,7 +16,8 @@ import numpy as np
 
 from foosworld.experiments.play_sim import Session, new_session
 from foosworld.experiments.sim_calibration import compare
-from foosworld.runtime.play import PlaySettings, Tick
+from foosworld.runtime.play import PlaySettings
+from foosworld.runtime.tick import Tick
 from foosworld.sim import scenarios
 
 Progress = Callable[[str], None]

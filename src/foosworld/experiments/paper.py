@@ -15,8 +15,9 @@ Which runs feed which table:
 * VII (ratios of tables A, B, C incl. d_l) — fixed f, ``runs_other`` seeds per pose, pooled.
 * VIII (alignment on A, B, C per pose) — fixed f.
 
-Alignment needs :func:`foosworld.runtime.scenarios.static_ball_alignment`; while it does not
-exist, Tables VI and VIII are marked pending rather than filled in.
+Alignment runs :func:`foosworld.experiments.play_sim.static_ball_alignment` after each
+calibration; with ``alignment=False`` (``--no-alignment``) Tables VI and VIII are marked
+pending rather than filled in.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+
+from foosworld.jsonio import json_safe
 
 ORIGINAL_RESULTS_FILE = "original_results.json"
 FIXED_FOCAL_PX = 1152.0  # the simulated camera's true f (and the original's checkerboard value)
@@ -124,31 +127,9 @@ class Job:
             return None
         fp = f", focal_px={FIXED_FOCAL_PX:g}" if self.focal == "fixed" else ""
         return (
-            f'python -c "from {_alignment_module() or ALIGNMENT_MODULES[0]} import static_ball_alignment '
+            'python -c "from foosworld.experiments.play_sim import static_ball_alignment '
             f"as f; print(f('{self.table}', {self.pose}, {self.seed}{fp}, light='{self.light}'))\""
         )
-
-
-# where the play loop's static-ball scenario lives (planned first, where it landed second)
-ALIGNMENT_MODULES = ("foosworld.runtime.scenarios", "foosworld.experiments.play_sim")
-
-
-def _alignment_module() -> str | None:
-    import importlib
-
-    for name in ALIGNMENT_MODULES:
-        try:
-            mod = importlib.import_module(name)
-        except ImportError:
-            continue
-        if hasattr(mod, "static_ball_alignment"):
-            return name
-    return None
-
-
-def alignment_available() -> bool:
-    """Is the play loop's static-ball scenario on this tree yet?"""
-    return _alignment_module() is not None
 
 
 def build_grid(cfg: PaperConfig, with_alignment: bool) -> list[Job]:
@@ -187,9 +168,7 @@ def run_job(job: Job) -> dict[str, Any]:
             from foosworld.experiments.checkerboard import calibrate_checkerboard
             from foosworld.sim.poses import default_intrinsics
 
-            rec["checkerboard"] = _json_safe(
-                calibrate_checkerboard(default_intrinsics(), job.views, job.seed)
-            )
+            rec["checkerboard"] = json_safe(calibrate_checkerboard(default_intrinsics(), job.views, job.seed))
         else:
             raise ValueError(f"unknown job kind {job.kind!r}")
     except Exception as exc:  # noqa: BLE001 - recorded and reported, never silently dropped
@@ -244,21 +223,16 @@ def _calibrate_and_align(job: Job) -> dict[str, Any]:
     Falls back to a plain calibration (alignment recorded as failed) when the scenario
     cannot start, so a ball-identification failure does not lose the calibration numbers.
     """
-    import importlib
-
+    from foosworld.experiments.play_sim import new_session, static_ball_alignment
     from foosworld.experiments.sim_calibration import compare, truth_dict
     from foosworld.sim.profiles import load_profile
 
-    mod = importlib.import_module(_alignment_module() or ALIGNMENT_MODULES[0])
+    if job.pose is None:
+        raise ValueError(f"an alignment run needs a camera pose: {job}")
+    pose = job.pose
     profile = load_profile(job.table)
-    if not hasattr(mod, "new_session"):  # the scenario builds its own table: calibrate twice
-        out = _calibrate(job)
-        out["alignment"] = _json_safe(
-            mod.static_ball_alignment(job.table, job.pose, job.seed, focal_px=job.focal_px, light=job.light)
-        )
-        return out
     try:
-        session = mod.new_session(profile, job.pose, job.seed, light=job.light, focal_px=job.focal_px)
+        session = new_session(profile, pose, job.seed, light=job.light, focal_px=job.focal_px)
     except Exception as exc:  # noqa: BLE001
         out = _calibrate(job)
         out["alignment_failed"] = f"{type(exc).__name__}: {exc}"
@@ -266,19 +240,19 @@ def _calibrate_and_align(job: Job) -> dict[str, Any]:
     try:
         calib = session.calib
         cam = session.sim.camera
-        est = _json_safe(calib.estimate_dict())
+        est = json_safe(calib.estimate_dict())
         out = {
             "estimate": {k: est.get(k) for k in _EST_KEYS},
-            "truth": _json_safe(truth_dict(profile, cam)),
-            "error": _json_safe(compare(calib, profile, cam)),
+            "truth": json_safe(truth_dict(profile, cam)),
+            "error": json_safe(compare(calib, profile, cam)),
             "timing_s": {"total": calib.total_s, "compute": calib.compute_s},
             "notes": list(calib.notes),
             "width_cm": profile.width_cm,
         }
         try:
-            out["alignment"] = _json_safe(
-                mod.static_ball_alignment(
-                    profile, job.pose, job.seed, focal_px=job.focal_px, light=job.light, session=session
+            out["alignment"] = json_safe(
+                static_ball_alignment(
+                    profile, pose, job.seed, focal_px=job.focal_px, light=job.light, session=session
                 )
             )
         except Exception as exc:  # noqa: BLE001
@@ -472,6 +446,22 @@ def _table_iii(runs: Sequence[dict[str, Any]], poses: list[int], orig: dict[str,
     return out
 
 
+def _ratio_cell(
+    rs: Sequence[dict[str, Any]], key: str, o: dict[str, Any], i: int, with_abs_error: bool
+) -> dict[str, Any]:
+    """One ratio over runs ``rs`` (×10⁻³ of d_w) beside the original's ``i``-th (Tables IV, VII)."""
+    ours = stats(r["estimate"]["ratios"][key] * 1e3 for r in rs)
+    truth = rs[0]["truth"]["ratios"][key] * 1e3 if rs else None
+    orig_pair = [o["mean"][i], o["std"][i]]
+    b = better(ours, orig_pair, None, tol=0.05)
+    if truth is not None and ours["mean"] is not None:
+        b["bias"] = _pick(abs(ours["mean"] - truth), abs(o["mean"][i] - o["real"][i]), 0.5)
+    cell: dict[str, Any] = {"ours": ours, "truth": truth}
+    if with_abs_error:
+        cell["abs_error"] = stats(abs(r["error"]["ratios"][key]) * 1e3 for r in rs)
+    return {**cell, "original": orig_pair, "original_real": o["real"][i], "better": b}
+
+
 def _table_iv(runs: Sequence[dict[str, Any]], orig: dict[str, Any]) -> dict[str, Any]:
     o = orig["table_IV_eutaft_ratios_1e-3"]
     rs = _ok(runs, "calibrate", table="eutaft", focal="estimated")
@@ -480,21 +470,7 @@ def _table_iv(runs: Sequence[dict[str, Any]], orig: dict[str, Any]) -> dict[str,
         "runs": len(rs),
     }
     for i, k in enumerate(RATIO_KEYS):
-        ours = stats(r["estimate"]["ratios"][k] * 1e3 for r in rs)
-        truth = rs[0]["truth"]["ratios"][k] * 1e3 if rs else None
-        err = stats(abs(r["error"]["ratios"][k]) * 1e3 for r in rs)
-        orig_pair = [o["mean"][i], o["std"][i]]
-        b = better(ours, orig_pair, None, tol=0.05)
-        if truth is not None and ours["mean"] is not None:
-            b["bias"] = _pick(abs(ours["mean"] - truth), abs(o["mean"][i] - o["real"][i]), 0.5)
-        out[k] = {
-            "ours": ours,
-            "truth": truth,
-            "abs_error": err,
-            "original": orig_pair,
-            "original_real": o["real"][i],
-            "better": b,
-        }
+        out[k] = _ratio_cell(rs, k, o, i, with_abs_error=True)
     if rs:
         out["worst_abs_error_1e-3"] = max(abs(v) * 1e3 for r in rs for v in r["error"]["ratios"].values())
         out["worst_abs_error_cm"] = out["worst_abs_error_1e-3"] * 1e-3 * rs[0]["width_cm"]
@@ -615,19 +591,7 @@ def _table_vii(runs: Sequence[dict[str, Any]], tables: list[str], orig: dict[str
         rs = _ok(runs, "calibrate", table=t, focal="fixed")
         row: dict[str, Any] = {"runs": len(rs), "failed": _failed(runs, "calibrate", table=t, focal="fixed")}
         for i, k in enumerate(keys):
-            ours = stats(r["estimate"]["ratios"][k] * 1e3 for r in rs)
-            truth = rs[0]["truth"]["ratios"][k] * 1e3 if rs else None
-            o_pair = [o["mean"][i], o["std"][i]]
-            b = better(ours, o_pair, None, tol=0.05)
-            if truth is not None and ours["mean"] is not None:
-                b["bias"] = _pick(abs(ours["mean"] - truth), abs(o["mean"][i] - o["real"][i]), 0.5)
-            row[k] = {
-                "ours": ours,
-                "truth": truth,
-                "original": o_pair,
-                "original_real": o["real"][i],
-                "better": b,
-            }
+            row[k] = _ratio_cell(rs, k, o, i, with_abs_error=False)
         out[t] = row
     return out
 
@@ -672,15 +636,8 @@ def run_paper(
     log: Callable[[str], None] | None = None,
 ) -> PaperRun:
     """Build the grid, run it, aggregate. No files: :mod:`report` writes them."""
-    with_align = cfg.alignment and alignment_available()
-    pending = []
-    if cfg.alignment and not with_align:
-        pending = ["VI", "VIII", "fig11", "fig12"]
-        if log:
-            log(
-                "foosworld.runtime.scenarios.static_ball_alignment not found: Tables VI, VIII and "
-                "Figs 11, 12 are pending"
-            )
+    with_align = cfg.alignment
+    pending = [] if with_align else ["VI", "VIII", "fig11", "fig12"]
     jobs = build_grid(cfg, with_align)
     if log:
         log(f"{len(jobs)} runs on {workers} worker(s)")
@@ -709,17 +666,3 @@ def rebuild(results: dict[str, Any]) -> PaperRun:
         meta["command"],
         list(meta["pending"]),
     )
-
-
-def _json_safe(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _json_safe(x.tolist())
-    if isinstance(x, np.floating | np.integer):
-        return _json_safe(x.item())
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x

@@ -14,8 +14,9 @@ import numpy as np
 
 from foosworld.calibration.pipeline import CalibrationResult, CalibrationSettings, calibrate
 from foosworld.control.limits import RodLimits
-from foosworld.runtime.play import PlayLoop, PlaySettings, Tick
+from foosworld.runtime.play import PlayLoop, PlaySettings
 from foosworld.runtime.session import start_play
+from foosworld.runtime.tick import Tick
 from foosworld.sim import scenarios
 from foosworld.sim.poses import reference_pose
 from foosworld.sim.profiles import TableProfile, load_profile

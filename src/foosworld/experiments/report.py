@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from foosworld.experiments.paper import FIXED_FOCAL_PX, RATIO_KEYS, PaperRun, _json_safe
+from foosworld.experiments.paper import FIXED_FOCAL_PX, RATIO_KEYS, PaperRun
+from foosworld.jsonio import json_safe
 
 BETTER_RULE = (
     "**How “better” is judged.** Each cell is judged twice, *bias / spread*. *Bias*: the mean closer "
@@ -151,20 +152,32 @@ def _sec_iii(t: dict[str, Any]) -> str:
     return "\n".join(text)
 
 
+RATIO_HEADER = [
+    "ratio",
+    "real (sim truth)",
+    "ours mean ± std",
+    "real (original)",
+    "original mean ± std",
+    "better (bias / spread)",
+]
+
+
+def _ratio_row(key: str, c: dict[str, Any]) -> list[str]:
+    """One ratio of Tables IV and VII (×10⁻³ of d_w): truth, ours, the original's."""
+    return [
+        RATIO_NAMES[key],
+        f"{c['truth']:.1f}" if c["truth"] is not None else "—",
+        _ms(c["ours"], 2),
+        f"{c['original_real']}",
+        _pair(c["original"], 1),
+        _b(c["better"]),
+    ]
+
+
 def _sec_iv(t: dict[str, Any]) -> str:
     rows = []
     for k in RATIO_KEYS:
-        c = t[k]
-        rows.append(
-            [
-                RATIO_NAMES[k],
-                f"{c['truth']:.1f}" if c["truth"] is not None else "—",
-                _ms(c["ours"], 2),
-                f"{c['original_real']}",
-                _pair(c["original"], 1),
-                _b(c["better"]),
-            ]
-        )
+        rows.append(_ratio_row(k, t[k]))
     worst = ""
     if "worst_abs_error_1e-3" in t:
         worst = (
@@ -177,17 +190,7 @@ def _sec_iv(t: dict[str, Any]) -> str:
             "",
             f"{t['_how']}; {t['runs']} runs.",
             "",
-            _table(
-                [
-                    "ratio",
-                    "real (sim truth)",
-                    "ours mean ± std",
-                    "real (original)",
-                    "original mean ± std",
-                    "better (bias / spread)",
-                ],
-                rows,
-            ),
+            _table(RATIO_HEADER, rows),
             "",
             worst,
         ]
@@ -241,10 +244,8 @@ def _pending(title: str) -> str:
         [
             title,
             "",
-            "**Pending** — needs the play loop's static-ball scenario "
-            "(`static_ball_alignment` in `foosworld.runtime.scenarios` or `foosworld.experiments.play_sim`), "
-            "which is not on this tree yet. "
-            "No numbers are filled in; re-run `foosworld experiments paper` once it lands.",
+            "**Pending** — the static-ball alignment scenario was not run (`--no-alignment`). "
+            "No numbers are filled in; re-run `foosworld experiments paper` without it.",
         ]
     )
 
@@ -275,6 +276,11 @@ def _ball(s: dict[str, Any] | None) -> str:
     return f"{s['ball_error_cm']['median']:.2f} cm (max {s['ball_error_cm']['max']:.1f}{lost})"
 
 
+def _alignment_vs_original(c: dict[str, Any]) -> list[str]:
+    """Ours, the original's and which is better, for one alignment cell (Tables VI, VIII; cm)."""
+    return [_ms(c["ours"], 2), _pair(c["original"], 2), _b(c["better"])]
+
+
 def _sec_vi(t: dict[str, Any]) -> str:
     title = "## Table VI — rod alignment error per pose (EUTAFT, cm)"
     if t.get("pending"):
@@ -287,12 +293,8 @@ def _sec_vi(t: dict[str, Any]) -> str:
         rows.append(
             [
                 key.replace("pose", ""),
-                _ms(e["ours"], 2),
-                _pair(e["original"], 2),
-                _b(e["better"]),
-                _ms(f["ours"], 2),
-                _pair(f["original"], 2),
-                _b(f["better"]),
+                *_alignment_vs_original(e),
+                *_alignment_vs_original(f),
                 _frac(e["ours"]),
                 _frac(f["ours"]),
                 _ball(e["ours"]),
@@ -338,32 +340,13 @@ def _sec_vii(t: dict[str, Any]) -> str:
         for k, c in row.items():
             if k in ("runs", "failed"):
                 continue
-            rows.append(
-                [
-                    RATIO_NAMES[k],
-                    f"{c['truth']:.1f}" if c["truth"] is not None else "—",
-                    _ms(c["ours"], 2),
-                    f"{c['original_real']}",
-                    _pair(c["original"], 1),
-                    _b(c["better"]),
-                ]
-            )
+            rows.append(_ratio_row(k, c))
         fail = f", {row['failed']} failed" if row["failed"] else ""
         out += [
             "",
             f"**Table {tab.upper()}** ({row['runs']} runs{fail})",
             "",
-            _table(
-                [
-                    "ratio",
-                    "real (sim truth)",
-                    "ours mean ± std",
-                    "real (original)",
-                    "original mean ± std",
-                    "better (bias / spread)",
-                ],
-                rows,
-            ),
+            _table(RATIO_HEADER, rows),
         ]
     return "\n".join(out)
 
@@ -382,9 +365,7 @@ def _sec_viii(t: dict[str, Any]) -> str:
                 [
                     tab.upper(),
                     key.replace("pose", ""),
-                    _ms(f["ours"], 2),
-                    _pair(f["original"], 2),
-                    _b(f["better"]),
+                    *_alignment_vs_original(f),
                     _frac(f["ours"]),
                     _ball(f["ours"]),
                 ]
@@ -441,8 +422,8 @@ def render_markdown(pr: PaperRun, figures: list[str]) -> str:
     if pr.pending:
         head += [
             "",
-            "**Pending:** " + ", ".join(pr.pending) + " — the static-ball alignment scenario is not on "
-            "this tree yet; those sections say so instead of showing numbers.",
+            "**Pending:** " + ", ".join(pr.pending) + " — the static-ball alignment scenario was not "
+            "run (`--no-alignment`); those sections say so instead of showing numbers.",
         ]
     body = []
     if "III" in t:
@@ -666,7 +647,7 @@ def results_dict(pr: PaperRun, figures: list[str]) -> dict[str, Any]:
         versions["mujoco"] = mujoco.__version__
     except ImportError:  # pragma: no cover
         pass
-    return _json_safe(
+    return json_safe(
         {
             "meta": {
                 "command": pr.command,

@@ -6,7 +6,6 @@ truth; only :func:`compare` does, afterwards.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -15,6 +14,7 @@ import numpy as np
 
 from foosworld.calibration.pipeline import CalibrationResult, CalibrationSettings, calibrate
 from foosworld.camera import Camera
+from foosworld.jsonio import json_safe
 from foosworld.sim.profiles import TableProfile, load_profile
 
 
@@ -96,15 +96,3 @@ def run(
         "notes": list(result.notes),
     }
     return json_safe(out)
-
-
-def json_safe(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [json_safe(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, np.floating | np.integer):
-        return json_safe(x.item())
-    return x

@@ -12,8 +12,8 @@ import cv2
 import numpy as np
 
 from foosworld.offline.track import FrameTrack
-from foosworld.runtime.play import Tick
-from foosworld.vision.ball import BallObservation, BallState
+from foosworld.runtime.tick import Tick
+from foosworld.vision.ball.tracker import BallObservation, BallState
 from foosworld.viz import OPPONENT_BGR, draw_overlay
 from foosworld.world import WorldModel
 

@@ -48,16 +48,13 @@ from foosworld.topology import (
     TableLayoutError,
     controlled_slices,
 )
-from foosworld.vision.ball import (
+from foosworld.vision.ball.identify import (
     BallIdentification,
     BallIdentificationError,
-    BallObservation,
-    BallState,
-    BallTracker,
-    BallTrackerConfig,
     centre_markings_px,
-    full_frame_search,
 )
+from foosworld.vision.ball.measure import full_frame_search
+from foosworld.vision.ball.tracker import BallObservation, BallState, BallTracker, BallTrackerConfig
 from foosworld.vision.blobs import detect_colour_blobs
 from foosworld.vision.first_ball import find_ball
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen
@@ -748,7 +745,7 @@ def _track_with_model(
             obs = tracker.update(frame)
             if obs.state == BallState.LOST:
                 # offline the whole frame is at hand: look everywhere instead of tile by tile
-                uv = full_frame_search(frame.image, tracker.colour, tracker.radius_px, field_px)
+                uv = full_frame_search(frame.image, tracker.colour, tracker.radius_px)
                 if uv is not None:
                     tracker = BallTracker(
                         tracker.colour,

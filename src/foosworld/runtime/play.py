@@ -29,7 +29,8 @@ from foosworld.control.kalman import BallKalman
 from foosworld.control.response import RodCommand, respond
 from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
-from foosworld.vision.ball import BallObservation, BallState, BallTracker
+from foosworld.runtime.tick import Tick
+from foosworld.vision.ball.tracker import BallObservation, BallState, BallTracker
 from foosworld.world import EncoderCalibration, WorldModel
 
 log = logging.getLogger(__name__)
@@ -53,19 +54,6 @@ class PlaySettings:
     @property
     def period_s(self) -> float:
         return 1.0 / self.rate_hz
-
-
-@dataclass(frozen=True)
-class Tick:
-    """What one iteration saw and did."""
-
-    time_s: float
-    ball: BallObservation
-    ball_xy_dw: np.ndarray | None
-    ball_v_dw_s: np.ndarray | None
-    alphas: dict[str, float]
-    commands: dict[str, RodCommand]
-    model_version: int
 
 
 class Updater(Protocol):

@@ -18,13 +18,12 @@ from foosworld.runtime.model_ref import ModelRef
 from foosworld.runtime.play import PlayLoop, PlaySettings
 from foosworld.runtime.update import DeferredUpdater, FoosmenDetector, ThreadedUpdater, UpdateSettings
 from foosworld.topology import TableLayoutError
-from foosworld.vision.ball import (
+from foosworld.vision.ball.identify import (
     BallIdentification,
-    BallTracker,
-    BallTrackerConfig,
     CircularMarking,
     centre_markings_px,
 )
+from foosworld.vision.ball.tracker import BallTracker, BallTrackerConfig
 from foosworld.vision.blobs import detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.first_ball import ball_radius_px

@@ -165,6 +165,24 @@ class _Publisher:
         self.history = []
         self.errors = 0
 
+    def submit(
+        self,
+        image: np.ndarray,
+        alphas: Mapping[str, float],
+        time_s: float,
+        angles_rad: Mapping[str, float] | None = None,
+        turning: Sequence[str] = (),
+    ) -> None:
+        """Hand a full frame (and the α's, angles and turning rods at its time) to be checked.
+
+        The loop never waits: the result is published by a later :meth:`poll`.
+        """
+        self._start(lambda: self._check(image, alphas, time_s, angles_rad, turning), time_s)
+
+    def _start(self, check: Callable[[], CheckResult | None], time_s: float) -> None:
+        """Run ``check`` (now, or in the background) for a frame taken at ``time_s``."""
+        raise NotImplementedError
+
     def _check(
         self,
         image: np.ndarray,
@@ -234,15 +252,8 @@ class DeferredUpdater(_Publisher):
         super().__init__(ref, detect, settings)
         self._pending: list[tuple[float, CheckResult]] = []
 
-    def submit(
-        self,
-        image: np.ndarray,
-        alphas: Mapping[str, float],
-        time_s: float,
-        angles_rad: Mapping[str, float] | None = None,
-        turning: Sequence[str] = (),
-    ) -> None:
-        result = self._check(image, alphas, time_s, angles_rad, turning)
+    def _start(self, check: Callable[[], CheckResult | None], time_s: float) -> None:
+        result = check()
         if result is not None:
             self._pending.append((time_s + self.settings.latency_s, result))
 
@@ -273,19 +284,12 @@ class ThreadedUpdater(_Publisher):
     def busy(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def submit(
-        self,
-        image: np.ndarray,
-        alphas: Mapping[str, float],
-        time_s: float,
-        angles_rad: Mapping[str, float] | None = None,
-        turning: Sequence[str] = (),
-    ) -> None:
+    def _start(self, check: Callable[[], CheckResult | None], time_s: float) -> None:
         if self.busy:
             return  # the previous check is still running: skip, never queue up
 
         def work() -> None:
-            result = self._check(image, alphas, time_s, angles_rad, turning)
+            result = check()
             if result is not None:
                 with self._lock:
                     self._done.append(result)

@@ -170,3 +170,11 @@ def detect_colour_blobs(
     if size_filter is not None:
         blobs = filter_by_size(blobs, *size_filter)
     return blobs
+
+
+def polygon_mask(shape_hw: tuple[int, int], polygon_px: np.ndarray) -> np.ndarray:
+    """Mask (h, w) uint8 ∈ {0, 255} of a polygon (N, 2) px, vertices rounded to whole pixels."""
+    m = np.zeros(shape_hw, np.uint8)
+    pts = np.round(np.asarray(polygon_px, float)).astype(np.int32)
+    cv2.fillPoly(m, [pts], 255)
+    return m

@@ -15,7 +15,8 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from foosworld.vision.ball import BallIdentification, CircularMarking, ColourMask, identify_ball
+from foosworld.vision.ball.identify import BallIdentification, CircularMarking, identify_ball
+from foosworld.vision.colour import ColourModel
 from foosworld.world import WorldModel
 
 
@@ -62,7 +63,7 @@ def find_ball(
     image: np.ndarray,
     world: WorldModel,
     markings: Sequence[CircularMarking],
-    exclude_colours: Sequence[ColourMask],
+    exclude_colours: Sequence[ColourModel],
 ) -> tuple[BallIdentification, WorldModel]:
     """First identification of the ball by shape (METHOD §5), and its radius in d_w.
 

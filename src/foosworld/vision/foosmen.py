@@ -38,6 +38,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from foosworld.geometry import homogeneous_cross_ratio
 from foosworld.topology import DEFAULT_LAYOUT, Layout, RodSpec, TableLayoutError
 
 UndistortFn = Callable[[np.ndarray], np.ndarray]
@@ -210,32 +211,6 @@ def _line_direction(line_h: np.ndarray) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _det2(x: np.ndarray, y: np.ndarray) -> float:
-    return float(x[0] * y[1] - x[1] * y[0])
-
-
-def cross_ratio_h(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> float:
-    """``Cr = (AC·BD)/(BC·AD)`` (eq. 1) of four 1-D homogeneous points ``(t, w)`` (2,) each.
-
-    With ``w = 1`` this is the usual cross-ratio of positions ``t`` on a line; ``w = 0``
-    is the point at infinity (e.g. a vanishing point seen along its line).
-    """
-    den = _det2(b, c) * _det2(a, d)
-    if den == 0:
-        return np.inf
-    return _det2(a, c) * _det2(b, d) / den
-
-
-def cross_ratio(t: np.ndarray) -> float:
-    """Cross-ratio (eq. 1) of four collinear positions (4,) or points (4, 2), in their given order."""
-    t = np.asarray(t, dtype=float)
-    if t.ndim == 2:
-        d = t[-1] - t[0]
-        t = (t - t[0]) @ (d / np.linalg.norm(d))
-    h = [np.array([x, 1.0]) for x in t]
-    return cross_ratio_h(*h)
-
-
 def _equal_spacing_error(t_sorted: np.ndarray, v1d: np.ndarray | None) -> float:
     """Largest |log(Cr/Cr_expected)| over 4-point sets of equally spaced points (+ V at index ∞)."""
     pts = [np.array([t, 1.0]) for t in t_sorted]
@@ -247,8 +222,8 @@ def _equal_spacing_error(t_sorted: np.ndarray, v1d: np.ndarray | None) -> float:
         return np.nan
     worst = 0.0
     for comb in itertools.combinations(range(len(pts)), 4):
-        cr = cross_ratio_h(*(pts[i] for i in comb))
-        ce = cross_ratio_h(*(idx[i] for i in comb))
+        cr = homogeneous_cross_ratio(*(pts[i] for i in comb))
+        ce = homogeneous_cross_ratio(*(idx[i] for i in comb))
         if not np.isfinite(cr) or cr <= 0:
             return np.inf
         worst = max(worst, abs(np.log(cr / ce)))

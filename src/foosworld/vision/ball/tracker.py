@@ -1,0 +1,443 @@
+"""The ball tracked by colour and position, one ROI per frame (METHOD §5, "Ball, afterwards").
+
+Each step (:class:`BallTracker`) looks only at a region of interest (ROI) around the
+predicted pixel position and measures the ball there by its colour
+(:func:`~foosworld.vision.ball.measure.measure_ball`); an alpha–beta filter smooths
+position and velocity. A ball not seen is held at its last position for a few frames
+(``occluded``), then searched for by cycling the ROI over tiles covering the field
+(``lost``) until seen again (``found``).
+
+Known limitation (measured on synthetic frames and the MuJoCo sim, see
+``benchmarks/bench_ball.py``): light-grey rods hide a *white* ball entirely (occluded)
+while it passes under them.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+
+from foosworld.interfaces import Frame, FrameError, FrameSource
+from foosworld.vision.ball.identify import BallIdentification
+from foosworld.vision.ball.measure import BallMeasurement, BlobLimits, measure_ball
+from foosworld.vision.blobs import polygon_mask
+from foosworld.vision.colour import ColourModel
+
+log = logging.getLogger(__name__)
+
+
+class BallState(StrEnum):
+    """Where the tracker stands (METHOD §5, §7 step 2)."""
+
+    TRACKING = "tracking"  # seen in the ROI around the prediction
+    FOUND = "found"  # seen again after being lost (by the ROI scan)
+    OCCLUDED = "occluded"  # not seen for a few frames; last position held
+    LOST = "lost"  # not seen for longer; the ROI cycles over the field
+
+
+@dataclass(frozen=True)
+class BallTrackerConfig(BlobLimits):
+    """Tuning of :class:`BallTracker`; defaults hold for 100–500 Hz and any table.
+
+    The blob limits (:class:`~foosworld.vision.ball.measure.BlobLimits`) say which blobs of
+    the ball's colour may be the ball in each ROI.
+
+    ``max_speed_px_s``: fastest image speed the ROI must allow; ``None`` derives it from
+    the ball's size: a ~34 mm ball at up to ~6 m/s moves ``max_speed_diameters_s``
+    (180) diameters per second, whatever the camera's scale.
+    """
+
+    max_speed_px_s: float | None = None
+    max_speed_diameters_s: float = 180.0
+    roi_radius_factor: float = 1.6  # ROI half-size = this × r + possible motion
+    max_roi_side_px: int = 400
+    occluded_frames: int = 8  # misses before "lost"
+    alpha: float = 0.85  # alpha–beta filter gains
+    beta: float = 0.5
+    nominal_period_s: float = 0.01
+    scan_tile_px: int | None = None  # default: 12 r, at least 96 and at most 320 px
+    revisit_every: int = 4  # during the scan, every n-th ROI looks at the last position again
+
+
+@dataclass(frozen=True)
+class BallObservation:
+    """The tracker's answer for one frame (full-frame px, s).
+
+    ``uv_px``: measured centre when ``visible``, else the last known one (None before the
+    ball was ever seen). ``predicted_uv_px``: where the next grab will centre its ROI.
+    ``partial``: the ball was only partly visible (centre from a fixed-radius outline fit).
+    ``skipped``: the frame was unreadable; nothing else changed.
+    """
+
+    state: BallState
+    uv_px: np.ndarray | None
+    visible: bool
+    partial: bool
+    radius_px: float
+    velocity_px_s: np.ndarray
+    predicted_uv_px: np.ndarray | None
+    timestamp_s: float
+    roi_px: tuple[int, int, int, int]
+    skipped: bool = False
+
+
+class BallTracker:
+    """Colour + position tracking of the ball in ROIs (METHOD §5, "Ball, afterwards").
+
+    Parameters
+    ----------
+    colour : the ball's colour model (``BallIdentification.colour``).
+    radius_px : the ball's image radius (updated from whole-ball measurements).
+    field_polygon_px : (N, 2) px, where the ball can be; the scan tiles cover it.
+    image_size_px : (W, H) of a full frame.
+    uv_px : last known centre (2,), e.g. from :func:`identify_ball`; None starts "lost".
+    timestamp_s : time of ``uv_px``.
+    distractors_px : (M, 3) (u, v, r) static ball-like blobs a scan must not acquire.
+    radius_at : optional expected image radius at a pixel (2,) (from the world model:
+        in an oblique view the ball images much bigger near the camera than far from
+        it). The tracker then expects ``radius_at(roi centre) × k`` in every ROI, and
+        learns the one factor ``k`` from whole-ball measurements; without it, one radius.
+    """
+
+    def __init__(
+        self,
+        colour: ColourModel,
+        radius_px: float,
+        field_polygon_px: np.ndarray,
+        image_size_px: tuple[int, int],
+        *,
+        uv_px: np.ndarray | None = None,
+        timestamp_s: float | None = None,
+        distractors_px: np.ndarray | None = None,
+        config: BallTrackerConfig | None = None,
+        radius_at: Callable[[np.ndarray], float] | None = None,
+    ) -> None:
+        if not radius_px > 0:
+            raise ValueError(f"radius_px must be positive, got {radius_px}")
+        self.colour = colour
+        self.config = config or BallTrackerConfig()
+        self.radius_px = float(radius_px)
+        self.radius_at = radius_at
+        self._radius_k = 1.0
+        if radius_at is not None and uv_px is not None:
+            self._radius_k = float(radius_px) / max(float(radius_at(np.asarray(uv_px, float))), 1e-6)
+        self.field_polygon_px = np.asarray(field_polygon_px, float).reshape(-1, 2)
+        self.image_size_px = (int(image_size_px[0]), int(image_size_px[1]))
+        self.distractors_px = (
+            np.zeros((0, 3)) if distractors_px is None else np.asarray(distractors_px, float).reshape(-1, 3)
+        )
+        self._x = None if uv_px is None else np.asarray(uv_px, float).copy()  # filtered position
+        self._v = np.zeros(2)
+        self._v_seen = np.zeros(2)
+        self._t = timestamp_s
+        self._t_seen = timestamp_s
+        self._last_uv = None if uv_px is None else np.asarray(uv_px, float).copy()
+        self._period = self.config.nominal_period_s
+        self._misses = 0
+        self.state = BallState.TRACKING if uv_px is not None else BallState.LOST
+        self._scan_i = 0
+        self._scan_calls = 0
+        self._pending_roi: tuple[int, int, int, int] | None = None
+        self._pending_scan = False
+        self.scan_tiles_px = self._make_tiles()
+
+    @classmethod
+    def from_identification(
+        cls,
+        ident: BallIdentification,
+        field_polygon_px: np.ndarray,
+        image_size_px: tuple[int, int],
+        *,
+        timestamp_s: float | None = None,
+        config: BallTrackerConfig | None = None,
+        radius_at: Callable[[np.ndarray], float] | None = None,
+    ) -> BallTracker:
+        """A tracker starting at the identified ball, with its learned colour."""
+        return cls(
+            ident.colour,
+            ident.radius_px,
+            field_polygon_px,
+            image_size_px,
+            uv_px=ident.uv_px,
+            timestamp_s=timestamp_s,
+            distractors_px=ident.distractors_px,
+            config=config,
+            radius_at=radius_at,
+        )
+
+    # -- quantities ------------------------------------------------------------------
+    @property
+    def max_speed_px_s(self) -> float:
+        c = self.config
+        return (
+            c.max_speed_px_s if c.max_speed_px_s is not None else c.max_speed_diameters_s * 2 * self.radius_px
+        )
+
+    @property
+    def uv_px(self) -> np.ndarray | None:
+        """Last measured centre (2,) px, or None if never seen."""
+        return None if self._last_uv is None else self._last_uv.copy()
+
+    @property
+    def velocity_px_s(self) -> np.ndarray:
+        return self._v.copy()
+
+    @property
+    def period_s(self) -> float:
+        """Estimated frame period (s), from timestamps."""
+        return self._period
+
+    def predicted_uv_px(self, dt_s: float | None = None) -> np.ndarray | None:
+        """Where the ball should be ``dt_s`` (default: one frame period) after the last update."""
+        if self._x is None:
+            return None
+        dt = self._period if dt_s is None else dt_s
+        if self.state in (BallState.OCCLUDED, BallState.LOST):
+            return self._x.copy()  # hidden: hold, don't extrapolate into the unknown
+        return self._x + self._v * dt
+
+    # -- ROI choice ------------------------------------------------------------------
+    def _clip_roi(self, cu: float, cv: float, half: float) -> tuple[int, int, int, int]:
+        W, H = self.image_size_px
+        half = min(half, self.config.max_roi_side_px / 2)
+        x0 = int(np.floor(cu - half))
+        y0 = int(np.floor(cv - half))
+        side = int(np.ceil(2 * half)) + 1
+        x0 = min(max(x0, 0), max(W - side, 0))
+        y0 = min(max(y0, 0), max(H - side, 0))
+        return (x0, y0, min(side, W), min(side, H))
+
+    def next_roi(self, predicted_uv_px: np.ndarray | None = None) -> tuple[int, int, int, int]:
+        """The ROI (x0, y0, w, h) px for the next grab; also remembered for :meth:`update`.
+
+        Tracking: centred on the prediction (the caller's, if given), half-size
+        ``roi_radius_factor × r`` plus the distance the ball can deviate in one frame at
+        the maximum speed. Occluded: centred on the last position, growing with the time
+        since it was seen. Lost: the next scan tile (every ``revisit_every``-th call the
+        last position again).
+        """
+        r = self.radius_px
+        vmax = self.max_speed_px_s
+        c = self.config
+        self._pending_scan = False
+        if self.state == BallState.LOST or self._x is None:
+            self._scan_calls += 1
+            if self._x is not None and c.revisit_every > 0 and self._scan_calls % c.revisit_every == 0:
+                roi = self._clip_roi(self._x[0], self._x[1], c.roi_radius_factor * r + vmax * self._period)
+            else:
+                roi = self.scan_tiles_px[self._scan_i % len(self.scan_tiles_px)]
+                self._scan_i += 1
+            self._pending_scan = True
+        elif self.state == BallState.OCCLUDED:
+            dt = self._period * (self._misses + 1)
+            centre = self._x if predicted_uv_px is None else np.asarray(predicted_uv_px, float)
+            roi = self._clip_roi(centre[0], centre[1], c.roi_radius_factor * r + vmax * dt)
+        else:
+            p = self.predicted_uv_px() if predicted_uv_px is None else np.asarray(predicted_uv_px, float)
+            assert p is not None
+            roi = self._clip_roi(p[0], p[1], c.roi_radius_factor * r + vmax * self._period)
+        self._pending_roi = roi
+        if self.radius_at is not None:
+            r_here = float(self.radius_at(np.array([roi[0] + 0.5 * roi[2], roi[1] + 0.5 * roi[3]])))
+            if r_here > 0:  # (not NaN: the ROI's centre is on the table)
+                self.radius_px = self._radius_k * r_here
+        return roi
+
+    def _make_tiles(self) -> list[tuple[int, int, int, int]]:
+        """Tiles (x0, y0, w, h) covering the field polygon, overlapping by a ball diameter + margin,
+        in serpentine row order (deterministic)."""
+        W, H = self.image_size_px
+        r = self.radius_px
+        c = self.config
+        side = c.scan_tile_px or int(np.clip(12 * r, 96, 320))
+        side = min(side, W, H)
+        overlap = int(np.ceil(2.4 * r)) + 2
+        step = max(side - overlap, 1)
+        poly = self.field_polygon_px
+        u0, v0 = max(0, int(np.floor(poly[:, 0].min() - r))), max(0, int(np.floor(poly[:, 1].min() - r)))
+        u1, v1 = min(W, int(np.ceil(poly[:, 0].max() + r))), min(H, int(np.ceil(poly[:, 1].max() + r)))
+        xs = list(range(u0, max(u1 - side, u0) + 1, step))
+        if xs[-1] + side < u1:
+            xs.append(max(u1 - side, 0))
+        ys = list(range(v0, max(v1 - side, v0) + 1, step))
+        if ys[-1] + side < v1:
+            ys.append(max(v1 - side, 0))
+        fmask = polygon_mask((H, W), poly)
+        tiles = []
+        for j, y in enumerate(ys):
+            row = xs if j % 2 == 0 else xs[::-1]
+            for x in row:
+                if fmask[y : y + side, x : x + side].any():
+                    tiles.append((x, y, min(side, W - x), min(side, H - y)))
+        return tiles or [(0, 0, W, H)]
+
+    # -- one step --------------------------------------------------------------------
+    def step(self, source: FrameSource, predicted_uv_px: np.ndarray | None = None) -> BallObservation:
+        """Choose the ROI, grab it from ``source`` and update (METHOD §7, step 2)."""
+        roi = self.next_roi(predicted_uv_px)
+        try:
+            frame = source.grab_roi(*roi)
+        except FrameError as e:
+            return self._skip(f"frame error: {e}")
+        return self.update(frame)
+
+    def update(self, frame: Frame | None) -> BallObservation:
+        """Locate the ball in ``frame`` (an ROI from :meth:`next_roi`, or a full frame).
+
+        A full (or larger) frame is cropped to the pending ROI, so the cost stays that of
+        the ROI. An unreadable frame (None, empty image) is skipped with a warning.
+        """
+        if frame is None or frame.image is None or np.asarray(frame.image).size == 0:
+            return self._skip("no image")
+        img = np.asarray(frame.image)
+        if img.ndim != 3 or img.shape[2] != 3:
+            return self._skip(f"image of shape {img.shape} is not BGR (h, w, 3)")
+        roi = self._pending_roi if self._pending_roi is not None else self.next_roi()
+        scanning = self._pending_scan
+        self._pending_roi = None
+        fx0, fy0, fw, fh = frame.roi_px
+        # Crop the frame to the ROI it was asked for (no-op when the source did it).
+        ax0, ay0 = max(roi[0], fx0), max(roi[1], fy0)
+        ax1, ay1 = min(roi[0] + roi[2], fx0 + img.shape[1]), min(roi[1] + roi[3], fy0 + img.shape[0])
+        if ax1 <= ax0 or ay1 <= ay0:
+            ax0, ay0, ax1, ay1 = fx0, fy0, fx0 + img.shape[1], fy0 + img.shape[0]
+        sub = img[ay0 - fy0 : ay1 - fy0, ax0 - fx0 : ax1 - fx0]
+        used_roi = (ax0, ay0, ax1 - ax0, ay1 - ay0)
+        t = float(frame.timestamp_s)
+        meas = measure_ball(
+            sub,
+            np.array([ax0, ay0], float),
+            self.colour,
+            self.radius_px,
+            self.config,
+            scanning=scanning,
+            predicted_uv_px=self.predicted_uv_px(),
+            gate_px=self.radius_px + self.max_speed_px_s * self._period,
+            distractors_px=self.distractors_px,
+        )
+        if (
+            meas is not None
+            and meas.partial
+            and self.state == BallState.OCCLUDED
+            and self._x is not None
+            and float(np.hypot(*(meas.uv_px - self._x)))
+            > 2.0 * self.radius_px + 1.2 * float(np.hypot(*self._v_seen)) * max(t - (self._t_seen or t), 0.0)
+        ):
+            # While the ball is hidden the ROI grows; a fragment farther from where it
+            # vanished than it could have rolled is more likely a piece of a line or rod
+            # of its colour than the ball: wait for a whole ball there.
+            meas = None
+        return self._advance(meas, t, used_roi)
+
+    def _skip(self, why: str) -> BallObservation:
+        log.warning(
+            "ball tracker: skipping an unreadable frame (%s); keeping state %s", why, self.state.value
+        )
+        self._pending_roi = None
+        if self._pending_scan:  # that tile was never looked at: look at it next time
+            self._scan_i = max(self._scan_i - 1, 0)
+        return self._not_seen(float("nan") if self._t is None else self._t, (0, 0, 0, 0), skipped=True)
+
+    def _not_seen(self, t: float, roi: tuple[int, int, int, int], skipped: bool = False) -> BallObservation:
+        """The observation of a frame without the ball: the last known centre, held."""
+        return BallObservation(
+            self.state,
+            self.uv_px,
+            False,
+            False,
+            self.radius_px,
+            self.velocity_px_s,
+            self.predicted_uv_px(),
+            t,
+            roi,
+            skipped=skipped,
+        )
+
+    def _advance(
+        self, meas: BallMeasurement | None, t: float, roi: tuple[int, int, int, int]
+    ) -> BallObservation:
+        c = self.config
+        if self._t is not None and t > self._t:
+            self._period += 0.2 * (min(t - self._t, 0.1) - self._period)
+        if meas is not None:
+            was_lost = self.state == BallState.LOST or self._x is None
+            if was_lost or self._t is None or not t > self._t:
+                self._x, self._v = meas.uv_px.copy(), np.zeros(2)
+            else:
+                assert self._x is not None  # tracking implies a position
+                dt = t - self._t
+                xp = self._x + self._v * dt
+                res = meas.uv_px - xp
+                a, b = (c.alpha, c.beta) if not meas.partial else (0.6, 0.2)
+                self._x = xp + a * res
+                self._v = self._v + (b / dt) * res
+                vmax = self.max_speed_px_s
+                sp = float(np.hypot(*self._v))
+                if sp > vmax:
+                    self._v *= vmax / sp
+            self._t = t
+            self._t_seen = t
+            self._v_seen = self._v.copy()
+            self._last_uv = meas.uv_px.copy()
+            self._misses = 0
+            if not meas.partial and 0.85 < meas.area_ratio < 1.2:
+                gain = 0.1 * (meas.radius_px - self.radius_px)
+                self._radius_k *= 1.0 + gain / self.radius_px
+                self.radius_px += gain
+            self.state = BallState.FOUND if was_lost else BallState.TRACKING
+            return BallObservation(
+                self.state,
+                meas.uv_px.copy(),
+                True,
+                meas.partial,
+                meas.radius_px,
+                self.velocity_px_s,
+                self.predicted_uv_px(),
+                t,
+                roi,
+            )
+        self._misses += 1
+        if self.state != BallState.LOST:
+            if self._misses > c.occluded_frames:
+                self.state = BallState.LOST
+                self._scan_i = self._nearest_tile()
+                self._scan_calls = 0
+            else:
+                self.state = BallState.OCCLUDED
+            if self._x is not None and self._t is not None and t > self._t:
+                # Held, not extrapolated: a hidden ball is most often stopped by what hides it.
+                self._t = t
+            self._v = np.zeros(2) if self.state == BallState.LOST else self._v * 0.5
+        return self._not_seen(t, roi)
+
+    def set_field(self, field_polygon_px: np.ndarray) -> None:
+        """The field moved in the image (the camera was bumped): new outline, new scan tiles.
+
+        Distractors were found in the old view; they are dropped rather than trusted.
+        """
+        self.field_polygon_px = np.asarray(field_polygon_px, float).reshape(-1, 2)
+        self.scan_tiles_px = self._make_tiles()
+        self._scan_i = 0
+        self.distractors_px = np.zeros((0, 3))
+
+    def lose(self) -> None:
+        """Forget where the ball is (it was picked up and put down elsewhere): scan again.
+
+        The scan accepts only a whole ball, never a fragment near the old position.
+        """
+        self.state = BallState.LOST
+        self._scan_i = self._nearest_tile()
+        self._scan_calls = 0
+        self._misses = self.config.occluded_frames + 1
+        self._v = np.zeros(2)
+
+    def _nearest_tile(self) -> int:
+        """Start the scan at the tile holding the last position (the ball is most likely near)."""
+        if self._x is None:
+            return 0
+        centres = np.array([[x + w / 2, y + h / 2] for x, y, w, h in self.scan_tiles_px])
+        return int(np.argmin(np.linalg.norm(centres - self._x, axis=1)))
