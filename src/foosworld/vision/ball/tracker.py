@@ -56,8 +56,8 @@ class BallTrackerConfig(BlobLimits):
     roi_radius_factor: float = 1.6  # ROI half-size = this × r + possible motion
     max_roi_side_px: int = 400
     occluded_frames: int = 8  # misses before "lost"
-    alpha: float = 0.85  # alpha–beta filter gains
-    beta: float = 0.5
+    gain_pos: float = 0.85  # tracking-filter gains on position and velocity ("alpha-beta" filter)
+    gain_vel: float = 0.5
     nominal_period_s: float = 0.01
     scan_tile_px: int | None = None  # default: 12 r, at least 96 and at most 320 px
     revisit_every: int = 4  # during the scan, every n-th ROI looks at the last position again
@@ -372,7 +372,7 @@ class BallTracker:
                 dt = t - self._t
                 xp = self._x + self._v * dt
                 res = meas.uv_px - xp
-                a, b = (c.alpha, c.beta) if not meas.partial else (0.6, 0.2)
+                a, b = (c.gain_pos, c.gain_vel) if not meas.partial else (0.6, 0.2)
                 self._x = xp + a * res
                 self._v = self._v + (b / dt) * res
                 vmax = self.max_speed_px_s
