@@ -68,11 +68,14 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 # -- sections -------------------------------------------------------------------------------
 
 
+def _pose_cells(t: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """A table's per-pose cells as (pose number, cell), in the table's order."""
+    return [(k.removeprefix("pose"), c) for k, c in t.items() if k.startswith("pose")]
+
+
 def _sec_iii(t: dict[str, Any]) -> str:
     rows = []
-    for key, cell in t.items():
-        if not key.startswith("pose"):
-            continue
+    for pose, cell in _pose_cells(t):
         f, lam = cell["focal_px"], cell["lambda_1e-9"]
         f_ours = _ms(f["ours"], 1) if f["ours"]["n"] else "not observable"
         if f["unobservable"] and f["ours"]["n"]:
@@ -82,7 +85,7 @@ def _sec_iii(t: dict[str, Any]) -> str:
         f_orig = _pair(f["original"], 0) if f["original"] else "not estimable"
         rows.append(
             [
-                key.replace("pose", ""),
+                pose,
                 f_ours,
                 f_orig,
                 _b(f["better"]),
@@ -112,7 +115,7 @@ def _sec_iii(t: dict[str, Any]) -> str:
             rows,
         ),
     ]
-    reasons = sorted({r for k, c in t.items() if k.startswith("pose") for r in c["focal_px"]["reasons"]})
+    reasons = sorted({r for _, c in _pose_cells(t) for r in c["focal_px"]["reasons"]})
     if reasons:
         text += ["", "Why f was flagged not observable: " + "; ".join(f"“{r}”" for r in reasons) + "."]
     cb = t.get("checkerboard")
@@ -199,14 +202,12 @@ def _sec_iv(t: dict[str, Any]) -> str:
 
 def _sec_v(t: dict[str, Any]) -> str:
     rows = []
-    for key, cell in t.items():
-        if not key.startswith("pose"):
-            continue
+    for pose, cell in _pose_cells(t):
         e, f = cell["estimated"], cell["fixed"]
         note = f" ({e['focal_unobservable']} with f not observable)" if e["focal_unobservable"] else ""
         rows.append(
             [
-                key.replace("pose", ""),
+                pose,
                 _ms(e["ours"], 3) + note,
                 _pair(e["original"], 3),
                 _b(e["better"]),
@@ -215,7 +216,7 @@ def _sec_v(t: dict[str, Any]) -> str:
                 _b(f["better"]),
             ]
         )
-    truth = next((c["fixed"]["truth"] for k, c in t.items() if k.startswith("pose")), None)
+    truth = next((c["fixed"]["truth"] for _, c in _pose_cells(t)), None)
     return "\n".join(
         [
             "## Table V — table length d_l/d_w per pose (EUTAFT)",
@@ -286,13 +287,11 @@ def _sec_vi(t: dict[str, Any]) -> str:
     if t.get("pending"):
         return _pending(title)
     rows = []
-    for key, cell in t.items():
-        if not key.startswith("pose"):
-            continue
+    for pose, cell in _pose_cells(t):
         e, f = cell["estimated"], cell["fixed"]
         rows.append(
             [
-                key.replace("pose", ""),
+                pose,
                 *_alignment_vs_original(e),
                 *_alignment_vs_original(f),
                 _frac(e["ours"]),
@@ -357,14 +356,12 @@ def _sec_viii(t: dict[str, Any]) -> str:
         return _pending(title)
     rows = []
     for tab, row in t.items():
-        for key, cell in row.items():
-            if not key.startswith("pose"):
-                continue
+        for pose, cell in _pose_cells(row):
             f = cell["fixed"]
             rows.append(
                 [
                     tab.upper(),
-                    key.replace("pose", ""),
+                    pose,
                     *_alignment_vs_original(f),
                     _frac(f["ours"]),
                     _ball(f["ours"]),
