@@ -25,7 +25,7 @@ import pytest
 from fakes import FakeFrames, FakeRods, FakeTable, ManualClock, bumped, calibrated
 from foosworld.runtime.play import PlayLoop
 from foosworld.runtime.session import start_play
-from foosworld.vision.ball import BallState
+from foosworld.vision.ball.tracker import BallState
 
 ALIGNED_DW = 0.011  # 2 px here, 7 mm on a 68 cm table
 
