@@ -22,7 +22,8 @@ import numpy as np
 from foosworld.control.limits import REAL_TABLE, RodLimits
 from foosworld.experiments.game import _Video
 from foosworld.experiments.play_sim import Session, new_session
-from foosworld.runtime.play import PlaySettings, Tick
+from foosworld.runtime.play import PlaySettings
+from foosworld.runtime.tick import Tick
 from foosworld.sim.opponent import Opponent, OpponentLevel, goal_half_dw, level
 from foosworld.sim.table import SimTable
 from foosworld.stats import Field, game_stats
