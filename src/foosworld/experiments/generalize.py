@@ -457,7 +457,8 @@ def run_draw(world: dict[str, Any]) -> dict[str, Any]:
     """Calibrate and align on one world; the errors against its truth (exceptions propagate)."""
     from foosworld.calibration.pipeline import CalibrationSettings, calibrate
     from foosworld.experiments.play_sim import Session, static_ball_alignment
-    from foosworld.experiments.sim_calibration import compare, json_safe
+    from foosworld.experiments.sim_calibration import compare
+    from foosworld.jsonio import json_safe
     from foosworld.runtime.session import start_play
     from foosworld.sim.table import SimTable
 
