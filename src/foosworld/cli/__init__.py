@@ -12,6 +12,8 @@ import importlib
 import os
 import re
 import sys
+from types import ModuleType
+from typing import Any
 
 COMMANDS = ("demo", "render", "calibrate", "play", "match", "track", "experiments")
 
@@ -29,12 +31,12 @@ class _Parser(argparse.ArgumentParser):
     ``--eye -0.45,0.35,-1`` are values (argparse alone takes only ``-3`` or ``-0.5`` for numbers
     and calls the rest unknown options: "expected one argument"). Sub-command parsers inherit it."""
 
-    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = re.compile(r"^-(\d|\.\d)[\d.eE+\-,]*$")
 
 
-def _load(name: str):  # type: ignore[no-untyped-def]
+def _load(name: str) -> ModuleType | None:
     try:
         return importlib.import_module(f"foosworld.cli.{name}")
     except ModuleNotFoundError as exc:

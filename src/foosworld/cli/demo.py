@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 NAME = "demo"
@@ -45,7 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
-def _render_poses(out: Path, table: str, say) -> list[Path]:  # type: ignore[no-untyped-def]
+def _render_poses(out: Path, table: str, say: Callable[[str], None]) -> list[Path]:
     import cv2
 
     from foosworld.sim.poses import POSES, reference_pose

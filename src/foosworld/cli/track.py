@@ -7,6 +7,10 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
 
 NAME = "track"
 HELP = "find rods, foosmen and ball in a video of any table (no motors) and write per-frame ball positions"
@@ -70,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         from foosworld.offline.annotate import annotate_frame
         from foosworld.viz import VideoWriter
 
-        def on_frame(image, ft: FrameTrack, world: WorldModel | None) -> None:  # type: ignore[no-untyped-def]
+        def on_frame(image: np.ndarray, ft: FrameTrack, world: WorldModel | None) -> None:
             nonlocal writer
             if writer is None:
                 writer = VideoWriter(args.out, fps=fps)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 import re
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,6 +19,9 @@ from foosworld.sim.lens import LENS_MODELS, Lens, LensCamera, make_camera, monot
 from foosworld.sim.poses import POSES, corners_in_view, default_intrinsics, pose_from_look_at, reference_pose
 from foosworld.sim.profiles import BUILTIN_TABLES, TableProfile, load_profile
 from foosworld.sim.scene import LIGHTS, People
+
+if TYPE_CHECKING:
+    from foosworld.sim.table import SimTable
 
 _RES = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 
@@ -203,7 +206,7 @@ def camera_from_args(args: argparse.Namespace, profile: TableProfile) -> Camera:
     return cam
 
 
-def scene_from_args(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+def scene_from_args(args: argparse.Namespace) -> SimTable:
     """Build the :class:`foosworld.sim.table.SimTable` the options describe."""
     from foosworld.sim.table import SimTable
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -42,7 +43,7 @@ NEAR_M = 0.02
 FAR_M = 30.0
 
 
-def _gl_context(width: int, height: int):  # type: ignore[no-untyped-def]
+def _gl_context(width: int, height: int) -> Any:  # the backend's GLContext (egl, osmesa or glfw)
     backend = os.environ.get("MUJOCO_GL", "egl").lower()
     if backend == "egl":
         from mujoco.egl import GLContext
