@@ -35,11 +35,15 @@ from foosworld.topology import ROLES, Workspace, rod_men_xy, rod_x
 from foosworld.world import WorldModel
 
 if TYPE_CHECKING:
+    from foosworld.control.response import RodCommand
     from foosworld.runtime.tick import Tick
 
 log = logging.getLogger(__name__)
 
 # -- palette (BGR) ---------------------------------------------------------------------
+BGR = tuple[int, int, int]
+"""A colour as OpenCV draws it: (blue, green, red), 0–255."""
+
 ROLE_COLOURS_BGR: dict[str, tuple[int, int, int]] = {
     "keeper": (255, 200, 0),  # sky blue
     "defence": (0, 150, 255),  # orange
@@ -107,20 +111,20 @@ def _finite(pts_px: np.ndarray) -> np.ndarray:
     return pts[ok]
 
 
-def _polyline(img: np.ndarray, pts_px: np.ndarray, colour, thickness: int, closed: bool = False) -> None:
+def _polyline(img: np.ndarray, pts_px: np.ndarray, colour: BGR, thickness: int, closed: bool = False) -> None:
     pts = _finite(pts_px)
     if len(pts) >= 2:
         cv2.polylines(img, [_fix(pts)], closed, colour, thickness, cv2.LINE_AA, _SHIFT)
 
 
-def _circle(img: np.ndarray, uv_px: np.ndarray, radius_px: float, colour, thickness: int) -> None:
+def _circle(img: np.ndarray, uv_px: np.ndarray, radius_px: float, colour: BGR, thickness: int) -> None:
     pts = _finite(uv_px)
     if len(pts):
         r = max(1, round(radius_px * _ONE))
         cv2.circle(img, _pt(pts[0]), r, colour, thickness, cv2.LINE_AA, _SHIFT)
 
 
-def _dashed_circle(img: np.ndarray, uv_px: np.ndarray, radius_px: float, colour, thickness: int) -> None:
+def _dashed_circle(img: np.ndarray, uv_px: np.ndarray, radius_px: float, colour: BGR, thickness: int) -> None:
     n_dashes = 12
     theta = np.linspace(0.0, 2 * math.pi, 4 * n_dashes + 1)
     ring = np.asarray(uv_px, float).reshape(2) + radius_px * np.column_stack([np.cos(theta), np.sin(theta)])
@@ -169,7 +173,7 @@ def _text_panel(
         cv2.putText(img, s, base, _FONT, fs, c, ft, cv2.LINE_AA)
 
 
-def _label(img: np.ndarray, text: str, uv_px: np.ndarray, colour, style: _Style, right: bool) -> None:
+def _label(img: np.ndarray, text: str, uv_px: np.ndarray, colour: BGR, style: _Style, right: bool) -> None:
     """Short text beside ``uv_px`` (to its right or left) on a dark backing, kept in the image."""
     fs, ft = style.font_scale, style.font_thickness
     (w, h), b = cv2.getTextSize(text, _FONT, fs, ft)
@@ -239,7 +243,7 @@ def _alphas_of(world: WorldModel, tick: Tick | None) -> dict[str, float] | None:
     return {r: float(tick.alphas[r]) for r in roles}
 
 
-def _command_xy(world: WorldModel, cmd) -> np.ndarray:
+def _command_xy(world: WorldModel, cmd: RodCommand) -> np.ndarray:
     """(X, Y) d_w of the commanded foosman (all of the rod's men if none chosen), (k, 2)."""
     rod = world.layout.rod("controlled", cmd.role)
     xy = rod_men_xy(rod, float(np.clip(cmd.alpha, 0.0, 1.0)), world.ratios)
@@ -371,7 +375,8 @@ def draw_overlay(
         c_new = np.array(BALL_STATE_BGR.get(state, BALL_STATE_BGR["tracking"]), float)
         for i in range(n - 1):
             f = (i + 1) / (n - 1)
-            c_seg = tuple(int(v) for v in (0.25 + 0.75 * f) * c_new)
+            cb, cg, cr = (int(v) for v in (0.25 + 0.75 * f) * c_new)
+            c_seg = (cb, cg, cr)
             _polyline(img, tr[i : i + 2], c_seg, max(1, round(st.px(2.5) * (0.4 + 0.6 * f))))
 
     # the ball

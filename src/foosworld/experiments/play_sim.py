@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from foosworld.calibration.pipeline import CalibrationResult, CalibrationSettings, calibrate
+from foosworld.camera import Camera
 from foosworld.control.limits import RodLimits
 from foosworld.runtime.play import PlayLoop, PlaySettings
 from foosworld.runtime.session import start_play
@@ -44,7 +45,7 @@ def new_session(
     focal_px: float | None = None,
     play: PlaySettings | None = None,
     progress: Progress | None = None,
-    camera=None,  # type: ignore[no-untyped-def]
+    camera: Camera | None = None,
     rod_limits: RodLimits | None = None,
     sim: SimTable | None = None,
 ) -> Session:
