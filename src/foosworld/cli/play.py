@@ -8,6 +8,13 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from foosworld.runtime.play import Tick
+    from foosworld.world import WorldModel
 
 NAME = "play"
 HELP = "calibrate, find the ball and play: on a real camera and motor drivers, or on the simulator"
@@ -212,10 +219,10 @@ class _Viewer:
 
             out.mkdir(parents=True, exist_ok=True)
             self.writer = VideoWriter(out / "play.mp4", fps=30)
-        self.track: list = []
+        self.track: list[np.ndarray] = []
         self.next_s = 0.0
 
-    def show(self, image, world, tick, fps: float) -> None:  # type: ignore[no-untyped-def]
+    def show(self, image: np.ndarray, world: WorldModel, tick: Tick, fps: float) -> None:
         import cv2
 
         from foosworld.viz import draw_overlay

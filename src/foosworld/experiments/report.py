@@ -9,9 +9,12 @@ import datetime as _dt
 import json
 import platform
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from types import ModuleType
 
 from foosworld.experiments.paper import FIXED_FOCAL_PX, RATIO_KEYS, PaperRun
 from foosworld.jsonio import json_safe
@@ -462,7 +465,7 @@ def render_markdown(pr: PaperRun, figures: list[str]) -> str:
 # -- figures ---------------------------------------------------------------------------------
 
 
-def _plt():  # type: ignore[no-untyped-def]
+def _plt() -> ModuleType:  # matplotlib.pyplot, loaded only for figures
     import matplotlib
 
     matplotlib.use("Agg")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -190,7 +191,7 @@ class PlayLoop:
         """Mean time from a frame's exposure to the moment its commands act (measured, in clock time)."""
         return self.latency_s / self.latency_n if self.latency_n else 0.0
 
-    def run(self, duration_s: float, on_tick=None) -> list[Tick]:  # type: ignore[no-untyped-def]
+    def run(self, duration_s: float, on_tick: Callable[[Tick], None] | None = None) -> list[Tick]:
         """Run for ``duration_s`` of clock time; returns every tick (or passes each to ``on_tick``)."""
         out: list[Tick] = []
         t_end = self.clock.now() + duration_s

@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from foosworld.calibration.pose import solve_pose
+from foosworld.calibration.pose import PoseEstimate, solve_pose
 from foosworld.runtime.model_ref import ModelRef
 from foosworld.world import WorldModel
 
@@ -129,7 +129,9 @@ def check_model(
     )
 
 
-def _robust_pose(xyz: np.ndarray, uv: np.ndarray, K: np.ndarray, settings: UpdateSettings):  # type: ignore[no-untyped-def]
+def _robust_pose(
+    xyz: np.ndarray, uv: np.ndarray, K: np.ndarray, settings: UpdateSettings
+) -> tuple[PoseEstimate, int]:
     """PnP that drops the worst sightings (a hand, a wall cutting a blob) while enough remain."""
     keep = np.ones(len(xyz), bool)
     while True:
