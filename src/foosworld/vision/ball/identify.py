@@ -18,6 +18,8 @@ may fail with a clear error. Chromatic balls (orange, yellow) do not have this p
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -29,6 +31,10 @@ from foosworld.errors import CalibrationError
 from foosworld.geometry import fit_circle_kasa
 from foosworld.vision.blobs import polygon_mask
 from foosworld.vision.colour import ColourModel
+
+if TYPE_CHECKING:
+    from foosworld.camera import Camera
+    from foosworld.topology import TopologyRatios
 
 
 class BallIdentificationError(CalibrationError):
@@ -83,7 +89,11 @@ class BallIdentification:
 
 
 def centre_markings_px(
-    camera, ratios, *, spot_radius_dw: float = 0.012, circle_radius_dw: float | None = None
+    camera: Camera,
+    ratios: TopologyRatios,
+    *,
+    spot_radius_dw: float = 0.012,
+    circle_radius_dw: float | None = None,
 ) -> list[CircularMarking]:
     """Centre spot (and circle, if its radius is known) projected on the field (METHOD §3).
 
@@ -103,7 +113,9 @@ def centre_markings_px(
     return out
 
 
-def _kmeans_palette(lab: np.ndarray, k: int, rng: np.random.Generator, n_samples: int = 6000):
+def _kmeans_palette(
+    lab: np.ndarray, k: int, rng: np.random.Generator, n_samples: int = 6000
+) -> tuple[np.ndarray, np.ndarray]:
     """Palette (k, 3) float32 and labels (h, w) int32 of a Lab image (h, w, 3) uint8.
 
     k-means++ seeding with the injected ``rng`` on a pixel sample, then OpenCV's Lloyd
