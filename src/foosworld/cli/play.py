@@ -11,9 +11,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from typing import Any
+
     import numpy as np
 
+    from foosworld.calibration.pipeline import CalibrationResult
     from foosworld.runtime.play import Tick
+    from foosworld.sim.table import SimTable
     from foosworld.world import WorldModel
 
 NAME = "play"
@@ -461,7 +465,7 @@ def _run(args: argparse.Namespace, camera: str, rods_spec: str, repeats: _Repeat
 class _SimGame:
     """On the simulator: the scripted opponent plays, and a referee keeps the ball in play."""
 
-    def __init__(self, sim, opponent_level: int, seed: int) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, sim: SimTable, opponent_level: int, seed: int) -> None:
         import numpy as np
 
         from foosworld.experiments.match import Referee
@@ -480,7 +484,13 @@ class _SimGame:
         return self.ref.check() is not None
 
 
-def _session_stats(track_t, track_xy, calib, game, out: Path):  # type: ignore[no-untyped-def]
+def _session_stats(
+    track_t: list[float],
+    track_xy: list[Any],
+    calib: CalibrationResult,
+    game: _SimGame | None,
+    out: Path,
+) -> dict[str, Any]:
     """Match-style statistics of the session from the player's own ball track (d_w)."""
     import numpy as np
 

@@ -78,7 +78,7 @@ def new_sim(
     seed: int = 0,
     *,
     light: str = "bright",
-    camera=None,  # type: ignore[no-untyped-def]
+    camera: Camera | None = None,
     rod_limits: RodLimits | None = None,
 ) -> SimTable:
     """The simulated table at a reference pose (or ``camera``), its rods within ``rod_limits``."""
