@@ -18,11 +18,10 @@ may fail with a clear error. Chromatic balls (orange, yellow) do not have this p
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
