@@ -115,7 +115,7 @@ Look at:
   {out / "demo.mp4" if summary["video"] else "(no video)"}   the game, annotated
   {out / "summary.json"}   every number above
   {out}/pose-1.png .. pose-4.png   the four reference camera poses""")
-    from foosworld.cli.match import summary_text
+    from foosworld.experiments.match import summary_text
 
     m = summary["match"]
     res = {

@@ -92,41 +92,7 @@ def run(args: argparse.Namespace) -> int:
         json.dump(res, sys.stdout, indent=1)
         print()
         return 0
+    from foosworld.experiments.match import summary_text
+
     print(summary_text(res, args.out))
     return 0
-
-
-def summary_text(res: dict, out: Path) -> str:  # type: ignore[type-arg]
-    """The match-style statistics, readable (also what `foosworld demo` ends with)."""
-    st = res["stats"]
-    sc = res["score"]
-    pos = st["possession"]
-    fast = st["fastest_shot_kmh"]
-
-    def kmh(v: float | None) -> str:
-        return "—" if v is None else f"{v:.0f} km/h"
-
-    thirds = pos.get("thirds") or {}
-    end = f"to {res['to']}" if res["finished"] else f"stopped after {res['simulated_s']:.0f} s"
-    lines = [
-        "",
-        f"Final score: us {sc['ours']} - {sc['opponent']} opponent (level {res['opponent']['level']}, {end})",
-        f"  shots        us {st['shots_per_team']['ours']}, opponent {st['shots_per_team']['opponent']}"
-        f" (fastest: us {kmh(fast['ours'])}, opponent {kmh(fast['opponent'])})",
-        f"  saves        us {st['saves']['ours']}, opponent {st['saves']['opponent']}",
-    ]
-    if pos.get("ours") is not None:
-        lines.append(
-            f"  possession   us {pos['ours']:.0%}, opponent {pos['opponent']:.0%}; ball in our third "
-            f"{thirds.get('our_third', 0):.0%}, middle {thirds.get('middle', 0):.0%}, "
-            f"their third {thirds.get('their_third', 0):.0%}"
-        )
-    lines += [
-        f"  simulated    {res['simulated_s']:.0f} s of play in {res['wall_s']:.0f} s",
-        "Look at:",
-        f"  {res['video'] or '(no video)'}",
-        f"  {st.get('heat_map', '(no heat map)')}   where the ball was",
-        f"  {st.get('shot_map', '(no shot map)')}   every shot",
-        f"  {out / 'match.json'}   every number",
-    ]
-    return "\n".join(lines)
