@@ -153,11 +153,14 @@ class TrackResult:
         return int(np.sum(per_rod >= 0.5 * n))
 
     def to_json(self) -> dict[str, Any]:
-        out = self._model_json() if self.world is not None else self._no_model_json()
+        out = self._no_model_json()
+        if self.world is not None:
+            out.update(self._model_fields())
         out["segments"] = _segments_json(self)
         return out
 
     def _no_model_json(self) -> dict[str, Any]:
+        """Every key of the result, with what depends on a world model left empty."""
         seg_hex = next((s.team_hex for s in self.scene.segments if s.in_view), None) if self.scene else None
         return {
             "video": self.video,
@@ -182,21 +185,15 @@ class TrackResult:
             "timing_s": self.timing_s,
         }
 
-    def _model_json(self) -> dict[str, Any]:
+    def _model_fields(self) -> dict[str, Any]:
+        """The keys a world model fills (teams, camera, ratios, walls)."""
         assert self.world is not None and self.teams is not None and self.walls is not None
         cam = self.world.camera
         return {
-            "video": self.video,
-            "image_size_px": list(self.image_size_px),
-            "fps": self.fps,
-            "lambda": self.lam,
-            "lambda_std": self.lam_std,
-            "rods_found": self.rods_found,
             "controlled_color": self.teams.controlled.hex,
             "opponent_color": self.teams.opponent.hex if self.teams.opponent else None,
             "controlled_side": self.teams.controlled_side,
             "focal_px": float(cam.focal_px) if "focal_px" not in self.not_estimated else None,
-            "focal_used": self.focal_used,
             "ratios": self.world.ratios.as_dict(),
             "ball_radius_dw": self.world.ball_radius_dw,
             "rvec": cam.rvec.tolist(),
@@ -210,10 +207,6 @@ class TrackResult:
                 }
                 for role, e in self.extremes.items()
             },
-            "frames": [_frame_json(f) for f in self.frames],
-            "not_estimated": list(self.not_estimated),
-            "notes": list(self.notes),
-            "timing_s": self.timing_s,
         }
 
 
