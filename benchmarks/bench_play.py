@@ -25,12 +25,12 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=2.0)
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from foosworld.experiments.play_sim import new_session
+    from foosworld.experiments.play_sim import new_session, new_sim
     from foosworld.runtime.play import PlaySettings
     from foosworld.runtime.update import check_model
     from foosworld.sim import scenarios
 
-    s = new_session("eutaft", 2, 0, play=PlaySettings(rate_hz=args.rate_hz))
+    s = new_session(new_sim("eutaft", 2, 0), play=PlaySettings(rate_hz=args.rate_hz))
     sb = scenarios.static_ball_positions(s.sim)[1]
     s.sim.place_ball(sb.xy_dw, (0.0, 0.4))  # rolling slowly along Y: the rods keep working
     s.loop.tracker.lose()

@@ -6,6 +6,7 @@ JSON has no NaN or infinity (``json.dumps`` would write the invalid tokens ``NaN
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -25,3 +26,25 @@ def json_safe(x: Any) -> Any:
     if isinstance(x, float) and not math.isfinite(x):
         return None
     return x
+
+
+def fields_dict(obj: Any, skip: tuple[str, ...] = (), rename: dict[str, str] | None = None) -> dict[str, Any]:
+    """A dataclass as a JSON-ready dict, one key per field (except ``skip``, keys renamed by
+    ``rename``); a field that holds a dataclass or a tuple of them is expanded the same way,
+    by its own ``as_dict`` where it has one."""
+    names = rename or {}
+    return {
+        names.get(f.name, f.name): _field_value(getattr(obj, f.name))
+        for f in dataclasses.fields(obj)
+        if f.name not in skip
+    }
+
+
+def _field_value(v: Any) -> Any:
+    if hasattr(v, "as_dict"):
+        return v.as_dict()
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return fields_dict(v)
+    if isinstance(v, list | tuple):
+        return [_field_value(x) for x in v]
+    return json_safe(v)

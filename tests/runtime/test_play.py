@@ -10,14 +10,14 @@ import pytest
 pytest.importorskip("mujoco")
 
 from foosworld.experiments.game import GameSettings, play_game  # noqa: E402
-from foosworld.experiments.play_sim import new_session, static_ball_alignment  # noqa: E402
+from foosworld.experiments.play_sim import new_session, new_sim, static_ball_alignment  # noqa: E402
 from foosworld.interfaces import FrameError  # noqa: E402
 from foosworld.sim import scenarios  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def session():
-    return new_session("eutaft", pose=2, seed=0)
+    return new_session(new_sim("eutaft", pose=2, seed=0))
 
 
 def test_static_ball_alignment_pose_2():
@@ -43,7 +43,7 @@ def test_static_ball_alignment_pose_4():
 def test_ball_on_the_centre_spot_is_found():
     # a kick-off: the ball covers the spot calibration measured, so the spot is no reason
     # to drop it (table A's ball is about the spot's size in the image)
-    s = new_session("a", pose=2, seed=0)
+    s = new_session(new_sim("a", pose=2, seed=0))
     true_px = np.asarray(s.sim.truth()["ball_px"])
     r = s.sim.profile.ratios
     assert np.hypot(*(s.sim.ball_xyz_dw()[:2] - [0.5 * r.d_l, 0.5])) < 0.5 * s.sim.profile.ball_radius_dw

@@ -22,9 +22,8 @@ import numpy as np
 
 from foosworld.errors import EncoderError
 from foosworld.interfaces import Clock, FrameSource, Rods
+from foosworld.progress import Progress
 from foosworld.world import EncoderCalibration
-
-Progress = Callable[[str], None]
 
 
 @dataclass(frozen=True)

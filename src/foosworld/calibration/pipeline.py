@@ -34,6 +34,7 @@ from foosworld.calibration.solve import FoosmanWidth, Observations, Sightings, S
 from foosworld.camera import undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Clock, Frame, FrameSource, Rods
+from foosworld.progress import Progress
 from foosworld.topology import DEFAULT_LAYOUT, Layout, TableLayoutError
 from foosworld.vision.blobs import clean_mask, detect_colour_blobs
 from foosworld.vision.colour import ColourModel
@@ -41,8 +42,6 @@ from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen, y_
 from foosworld.vision.scenery import blank, static_colour_mask
 from foosworld.vision.tracking import FoosmenTracker
 from foosworld.world import EncoderCalibration, WorldModel
-
-Progress = Callable[[str], None]
 
 
 @dataclass(frozen=True)

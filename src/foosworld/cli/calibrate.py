@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
+
+from foosworld.progress import stamped
 
 NAME = "calibrate"
 HELP = "work out camera and table geometry from the invariants (no checkerboard)"
@@ -125,11 +126,7 @@ def run(args: argparse.Namespace) -> int:
     profile = load_profile(args.table)
     camera = camera_from_args(args, profile)
     settings = CalibrationSettings(layout=profile.layout, refine=args.refine)
-    t0 = time.perf_counter()
-
-    def progress(msg: str) -> None:
-        if not args.json:
-            print(f"[{time.perf_counter() - t0:5.1f} s] {msg}", flush=True)
+    progress = stamped(quiet=args.json)
 
     result = run_sim(
         profile,
@@ -182,11 +179,7 @@ def _run_real(args: argparse.Namespace) -> int:
 
     colour = None if args.team_color == "auto" else args.team_color
     settings = CalibrationSettings(focal_px=args.known_focal_px, team_colour=colour, refine=args.refine)
-    t0 = time.perf_counter()
-
-    def progress(msg: str) -> None:
-        if not args.json:
-            print(f"[{time.perf_counter() - t0:5.1f} s] {msg}", flush=True)
+    progress = stamped(quiet=args.json)
 
     from foosworld.interfaces import Clock, FrameSource, Rods
 

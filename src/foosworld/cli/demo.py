@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
+
+from foosworld.progress import stamped
 
 NAME = "demo"
 HELP = "one simulated game: calibrate from scratch, find the ball, defend shots, survive a camera bump"
@@ -67,6 +68,7 @@ def _render_poses(out: Path, table: str, say: Callable[[str], None]) -> list[Pat
 
 def run(args: argparse.Namespace) -> int:
     from foosworld.experiments.game import GameSettings, play_game
+    from foosworld.sim.options import settings_from_args
 
     if args.shots < 0:
         raise ValueError("--shots must be 0 or more")
@@ -74,22 +76,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--rate-hz must be positive")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-
-    def say(msg: str) -> None:
-        if not args.json:
-            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
+    say = stamped(quiet=args.json)
 
     _render_poses(out, args.table, say)
-    cfg = GameSettings(
-        table=args.table,
-        pose=args.pose,
-        seed=args.seed,
-        shots=args.shots,
-        rate_hz=args.rate_hz,
-        video=None if args.no_video else out / "demo.mp4",
-        out=out,
-    )
+    cfg = settings_from_args(GameSettings, args, video=None if args.no_video else out / "demo.mp4")
     summary = play_game(cfg, say)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     if args.json:

@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
+
+from foosworld.progress import stamped
 
 NAME = "match"
 HELP = "a whole game on the simulator against the scripted opponent: score, statistics, video"
@@ -55,6 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from foosworld.control.limits import parse_limits
     from foosworld.experiments.match import MatchSettings, play_match
+    from foosworld.sim.options import settings_from_args
 
     if not args.sim:
         raise ValueError("match needs --sim: a game against the scripted opponent runs on the simulator")
@@ -66,24 +68,10 @@ def run(args: argparse.Namespace) -> int:
         from foosworld.rerun_log import check_available
 
         check_available()
-    t0 = time.perf_counter()
+    say = stamped(quiet=args.json)
 
-    def say(msg: str) -> None:
-        if not args.json:
-            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
-
-    cfg = MatchSettings(
-        table=args.table,
-        pose=args.pose,
-        seed=args.seed,
-        to=args.to,
-        opponent_level=args.opponent_level,
-        rate_hz=args.rate_hz,
-        limits=parse_limits(args.rod_limits),
-        max_s=args.max_s,
-        out=args.out,
-        video=not args.no_video,
-        rerun=args.rerun,
+    cfg = settings_from_args(
+        MatchSettings, args, limits=parse_limits(args.rod_limits), video=not args.no_video
     )
     res = play_match(cfg, say)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -6,9 +6,10 @@ import argparse
 import logging
 import os
 import sys
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from foosworld.progress import stamped
 
 if TYPE_CHECKING:
     from typing import Any
@@ -286,10 +287,7 @@ def _run(args: argparse.Namespace, camera: str, rods_spec: str, repeats: _Repeat
     from foosworld.runtime.play import PlaySettings
     from foosworld.runtime.session import start_play
 
-    t0 = time.perf_counter()
-
-    def say(msg: str) -> None:
-        print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
+    say = stamped()
 
     settings = CalibrationSettings(
         focal_px=args.known_focal_px, team_colour=None if args.team_color == "auto" else args.team_color

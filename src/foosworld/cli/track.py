@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from foosworld.progress import stamped
 
 if TYPE_CHECKING:
     import numpy as np
@@ -63,10 +64,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--focal-px must be positive")
     if not args.out_scale > 0:
         raise ValueError("--out-scale must be positive")
-    t0 = time.perf_counter()
-
-    def say(msg: str) -> None:
-        print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+    say = stamped(stream=sys.stderr)
 
     writer = None
     on_frame = None

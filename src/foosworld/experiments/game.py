@@ -14,20 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from foosworld.experiments.play_sim import Session, new_session
+from foosworld.experiments.play_sim import Session, new_session, new_sim
 from foosworld.experiments.sim_calibration import compare
+from foosworld.progress import Progress
 from foosworld.runtime.play import PlaySettings
 from foosworld.runtime.tick import Tick
 from foosworld.sim import scenarios
-
-Progress = Callable[[str], None]
+from foosworld.sim.options import SimChoice
 
 
 @dataclass(frozen=True)
-class GameSettings:
-    table: str = "eutaft"
-    pose: int = 2
-    seed: int = 0
+class GameSettings(SimChoice):
     light: str = "bright"
     shots: int = 8
     shot_speeds_m_s: tuple[float, float] = (3.0, 6.0)
@@ -92,9 +89,8 @@ def play_game(cfg: GameSettings, progress: Progress | None = None) -> dict[str, 
     t_wall = time.perf_counter()
     say(f"building the simulated table '{cfg.table}' with the camera at pose {cfg.pose}")
     play = PlaySettings(rate_hz=cfg.rate_hz)
-    s = new_session(
-        cfg.table, cfg.pose, cfg.seed, light=cfg.light, play=play, progress=lambda m: say(f"calibrate: {m}")
-    )
+    sim = new_sim(cfg.table, cfg.pose, cfg.seed, light=cfg.light)
+    s = new_session(sim, play=play, progress=lambda m: say(f"calibrate: {m}"))
     calib_err = compare(s.calib, s.sim.profile, s.sim.camera)
     say(
         f"calibrated: focal {calib_err['focal_rel']:+.1%}, "

@@ -21,10 +21,12 @@ import numpy as np
 
 from foosworld.control.limits import REAL_TABLE, RodLimits
 from foosworld.experiments.game import _Video
-from foosworld.experiments.play_sim import Session, new_session
+from foosworld.experiments.play_sim import Session, new_session, new_sim
+from foosworld.progress import Progress
 from foosworld.runtime.play import PlaySettings
 from foosworld.runtime.tick import Tick
 from foosworld.sim.opponent import Opponent, OpponentLevel, goal_half_dw, level
+from foosworld.sim.options import SimChoice
 from foosworld.sim.table import SimTable
 from foosworld.stats import Field, game_stats
 
@@ -32,14 +34,10 @@ PERIOD_S = 0.01
 DEAD_BALL_S = 2.0  # a ball this long below DEAD_SPEED_M_S is served again
 DEAD_SPEED_M_S = 0.03
 SERVE_SPEED_M_S = 0.35
-Progress = Callable[[str], None]
 
 
 @dataclass(frozen=True)
-class MatchSettings:
-    table: str = "eutaft"
-    pose: int = 2
-    seed: int = 0
+class MatchSettings(SimChoice):
     to: int = 5
     opponent_level: int = 2
     rate_hz: float = 100.0
@@ -161,7 +159,7 @@ def play_match(cfg: MatchSettings, progress: Progress | None = None) -> dict[str
     lvl = level(cfg.opponent_level)
     say(f"building the table and calibrating (pose {cfg.pose}, seed {cfg.seed})")
     s: Session = new_session(
-        cfg.table, cfg.pose, cfg.seed, play=PlaySettings(rate_hz=cfg.rate_hz), rod_limits=cfg.limits
+        new_sim(cfg.table, cfg.pose, cfg.seed, rod_limits=cfg.limits), play=PlaySettings(rate_hz=cfg.rate_hz)
     )
     sim = s.sim
     score: dict[str, int] = {"ours": 0, "opponent": 0}

@@ -223,7 +223,7 @@ def _calibrate_and_align(job: Job) -> dict[str, Any]:
     Falls back to a plain calibration (alignment recorded as failed) when the scenario
     cannot start, so a ball-identification failure does not lose the calibration numbers.
     """
-    from foosworld.experiments.play_sim import new_session, static_ball_alignment
+    from foosworld.experiments.play_sim import new_session, new_sim, static_ball_alignment
     from foosworld.experiments.sim_calibration import compare, truth_dict
     from foosworld.sim.profiles import load_profile
 
@@ -232,7 +232,7 @@ def _calibrate_and_align(job: Job) -> dict[str, Any]:
     pose = job.pose
     profile = load_profile(job.table)
     try:
-        session = new_session(profile, pose, job.seed, light=job.light, focal_px=job.focal_px)
+        session = new_session(new_sim(profile, pose, job.seed, light=job.light), focal_px=job.focal_px)
     except Exception as exc:  # noqa: BLE001
         out = _calibrate(job)
         out["alignment_failed"] = f"{type(exc).__name__}: {exc}"

@@ -6,7 +6,6 @@ ball and the foosmen really are) is read only here, to score it.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -15,6 +14,7 @@ import numpy as np
 from foosworld.calibration.pipeline import CalibrationResult, CalibrationSettings, calibrate
 from foosworld.camera import Camera
 from foosworld.control.limits import RodLimits
+from foosworld.progress import Progress
 from foosworld.runtime.play import PlayLoop, PlaySettings
 from foosworld.runtime.session import start_play
 from foosworld.runtime.tick import Tick
@@ -22,8 +22,6 @@ from foosworld.sim import scenarios
 from foosworld.sim.poses import reference_pose
 from foosworld.sim.profiles import TableProfile, load_profile
 from foosworld.sim.table import SimTable
-
-Progress = Callable[[str], None]
 
 
 @dataclass
@@ -37,27 +35,17 @@ class Session:
 
 
 def new_session(
-    table: str | TableProfile = "eutaft",
-    pose: int = 2,
-    seed: int = 0,
+    sim: SimTable,
     *,
-    light: str = "bright",
     focal_px: float | None = None,
     play: PlaySettings | None = None,
     progress: Progress | None = None,
-    camera: Camera | None = None,
-    rod_limits: RodLimits | None = None,
-    sim: SimTable | None = None,
 ) -> Session:
-    """Build the scene, calibrate from scratch, put a ball down and identify it.
+    """Calibrate ``sim`` (from :func:`new_sim`) from scratch, put a ball down and identify it.
 
-    ``rod_limits`` sets the slides of both teams' rods (the table's motors) before anything
-    moves; None keeps the simulator's own. ``sim`` uses a table built beforehand (so a
-    caller keeps it when calibration fails).
+    ``sim`` stays the caller's, so it keeps the table when calibration fails.
     """
-    profile = table if isinstance(table, TableProfile) else load_profile(table)
-    if sim is None:
-        sim = new_sim(profile, pose, seed, light=light, camera=camera, rod_limits=rod_limits)
+    profile = sim.profile
     calib = calibrate(
         sim.frames,
         sim.rods,
@@ -109,7 +97,7 @@ def static_ball_alignment(
     the simulator's truth, in cm. The ball's estimated table position is reported too
     (as the original's Fig. 11).
     """
-    s = session or new_session(table, pose, seed, light=light, focal_px=focal_px)
+    s = session or new_session(new_sim(table, pose, seed, light=light), focal_px=focal_px)
     out = []
     for sb in scenarios.static_ball_positions(s.sim):
         s.sim.place_ball(sb.xy_dw)

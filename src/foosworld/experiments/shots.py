@@ -30,40 +30,30 @@ import numpy as np
 from foosworld.control.limits import REAL_TABLE, RodLimits
 from foosworld.control.response import ANGLE_BLOCK_RAD, ANGLE_UP_RAD, command_for_y, respond
 from foosworld.experiments.play_sim import Session, new_session, new_sim
+from foosworld.jsonio import fields_dict
+from foosworld.progress import Progress
 from foosworld.runtime.play import PlayLoop, PlaySettings
 from foosworld.sim import scenarios
 from foosworld.sim.opponent import LEVELS, Opponent, OpponentLevel, ShotPlan, shot_plans
+from foosworld.sim.options import SimChoice
 from foosworld.sim.table import SimTable
 from foosworld.topology import men_y
 from foosworld.world import WorldModel
 
 PERIOD_S = 0.01  # the opponent (and the baselines) act every 10 ms of simulated time
 PLAYERS = ("ours", "no_move", "oracle")
-Progress = Callable[[str], None]
 
 
 @dataclass(frozen=True)
-class ShotsConfig:
-    table: str = "eutaft"
-    pose: int = 2
+class ShotsConfig(SimChoice):
     speeds_m_s: tuple[float, float] = (3.0, 6.0)
     n: int = 50
-    seed: int = 0
     rate_hz: float = 100.0
     limits: RodLimits = REAL_TABLE
     opponent_level: int = 2  # how its other rods defend while it shoots
 
     def as_dict(self) -> dict[str, Any]:
-        return {
-            "table": self.table,
-            "pose": self.pose,
-            "speeds_m_s": list(self.speeds_m_s),
-            "n": self.n,
-            "seed": self.seed,
-            "rate_hz": self.rate_hz,
-            "rod_limits": self.limits.as_dict(),
-            "opponent_level": self.opponent_level,
-        }
+        return fields_dict(self, rename={"limits": "rod_limits"})
 
 
 def true_world(sim: SimTable) -> WorldModel:
@@ -168,13 +158,7 @@ def run_bands(
     session: Session | None = None
     failed_start = None
     try:
-        session = new_session(
-            cfg.table,
-            cfg.pose,
-            cfg.seed,
-            play=PlaySettings(rate_hz=cfg.rate_hz),
-            sim=sim,
-        )
+        session = new_session(sim, play=PlaySettings(rate_hz=cfg.rate_hz))
     except Exception as exc:  # a failed start is a result: every shot counts against us
         failed_start = f"{type(exc).__name__}: {exc}"[:300]
         say(f"player failed to start: {failed_start}")

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from foosworld.sim.options import SimChoice
 from foosworld.sim.poses import default_intrinsics, reference_pose
 from foosworld.sim.profiles import load_profile
 from foosworld.sim.table import SimTable
@@ -25,15 +26,12 @@ from foosworld.viz import VideoWriter
 
 
 @dataclass(frozen=True)
-class ClipSettings:
+class ClipSettings(SimChoice):
     """What to render. ``scale`` shrinks the original 1080 × 1440 camera (f and λ follow)."""
 
-    table: str = "eutaft"
-    pose: int = 2
     seconds: float = 4.0
     fps: float = 30.0
     scale: float = 0.5
-    seed: int = 0
     noise_sigma: float = 2.0
 
 

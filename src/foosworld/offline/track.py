@@ -41,6 +41,7 @@ from foosworld.offline.scene import Scene, analyse_scene
 from foosworld.offline.teams import Team, Teams, find_teams
 from foosworld.offline.video import VideoError, VideoFrames
 from foosworld.offline.walls import RodExtremes, WallCheck, check_walls, rod_extremes, usable_sightings
+from foosworld.progress import Progress
 from foosworld.topology import (
     DEFAULT_LAYOUT,
     ROLE_KEYS,
@@ -62,8 +63,6 @@ from foosworld.vision.motion import median_background
 from foosworld.vision.scenery import blank
 from foosworld.vision.tracking import FoosmenTracker
 from foosworld.world import WorldModel
-
-Progress = Callable[[str], None]
 
 
 @dataclass(frozen=True)

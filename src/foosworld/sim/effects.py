@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from foosworld.jsonio import fields_dict
+
 MAX_SUBFRAMES = 5
 
 
@@ -48,12 +50,7 @@ class CameraEffects:
         return self.vignetting > 0 or tuple(self.white_balance_rgb) != (1.0, 1.0, 1.0)
 
     def as_dict(self) -> dict[str, object]:
-        return {
-            "exposure_s": self.exposure_s,
-            "vignetting": self.vignetting,
-            "white_balance_rgb": list(self.white_balance_rgb),
-            "jpeg_quality": self.jpeg_quality,
-        }
+        return fields_dict(self)
 
 
 def gain_map(effects: CameraEffects, size_px: tuple[int, int], centre_px: np.ndarray) -> np.ndarray:

@@ -28,6 +28,7 @@ import numpy as np
 
 from foosworld.camera import Camera
 from foosworld.control.response import ANGLE_BLOCK_RAD, RodCommand, respond
+from foosworld.jsonio import fields_dict
 from foosworld.sim.table import SimTable
 from foosworld.topology import men_y
 from foosworld.world import WorldModel
@@ -48,13 +49,7 @@ class OpponentLevel:
     covers: bool  # rods between the ball and its goal cover the open part of the goal
 
     def as_dict(self) -> dict[str, object]:
-        return {
-            "level": self.level,
-            "shot_speed_m_s": list(self.shot_speed_m_s),
-            "reaction_s": self.reaction_s,
-            "predicts": self.predicts,
-            "covers": self.covers,
-        }
+        return fields_dict(self)
 
 
 LEVELS = {
@@ -83,15 +78,7 @@ class ShotPlan:
     pull_dw: float = 0.0  # pull/push: signed sideways drag before the strike
 
     def as_dict(self) -> dict[str, object]:
-        return {
-            "kind": self.kind,
-            "rod": self.rod,
-            "start_xy_dw": [float(v) for v in self.start_xy_dw],
-            "target_y_dw": float(self.target_y_dw),
-            "speed_m_s": float(self.speed_m_s),
-            "aim_s": float(self.aim_s),
-            "pull_dw": float(self.pull_dw),
-        }
+        return fields_dict(self)
 
 
 def goal_half_dw(sim: SimTable) -> float:

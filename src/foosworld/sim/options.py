@@ -8,8 +8,10 @@ with a message that says what to fix (the CLI prints it and exits 2).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import re
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -21,7 +23,30 @@ from foosworld.sim.profiles import BUILTIN_TABLES, TableProfile, load_profile
 from foosworld.sim.scene import LIGHTS, People
 
 if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
     from foosworld.sim.table import SimTable
+
+T = TypeVar("T", bound="DataclassInstance")
+
+
+@dataclass(frozen=True)
+class SimChoice:
+    """Which simulated world an experiment runs in: a table (a built-in name or a profile
+    TOML file), a reference camera pose (1-4) and the seed of everything random there."""
+
+    table: str = "eutaft"
+    pose: int = 2
+    seed: int = 0
+
+
+def settings_from_args(cls: type[T], args: argparse.Namespace, **overrides: Any) -> T:
+    """``cls`` (a dataclass of settings) from the parsed options of the same names, then
+    ``overrides`` for the fields whose option differs (a flag to negate, a string to parse)."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    given = {k: v for k, v in vars(args).items() if k in names}
+    return cls(**{**given, **overrides})
+
 
 _RES = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from foosworld.jsonio import fields_dict
 from foosworld.sim.profiles import TableProfile, hex_to_rgb
 from foosworld.topology import ROLES, RodSpec, men_y
 
@@ -73,19 +74,7 @@ class LightSpec:
         return any(lamp.castshadow for lamp in self.lamps)
 
     def as_dict(self) -> dict[str, object]:
-        return {
-            "name": self.name,
-            "ambient": list(self.ambient),
-            "lamps": [
-                {
-                    "offset_dw": list(lp.offset_dw),
-                    "diffuse": list(lp.diffuse),
-                    "cutoff_deg": lp.cutoff_deg,
-                    "castshadow": lp.castshadow,
-                }
-                for lp in self.lamps
-            ],
-        }
+        return fields_dict(self)
 
 
 NAMED_LIGHTS: dict[str, LightSpec] = {
@@ -122,13 +111,7 @@ class People:
     sway_hz: float = 0.4
 
     def as_dict(self) -> dict[str, object]:
-        return {
-            "skin": self.skin,
-            "sleeve": self.sleeve,
-            "held_rods": list(self.held_rods),
-            "reach": self.reach,
-            "reach_from": self.reach_from,
-        }
+        return fields_dict(self)
 
 
 def light_spec(light: str | LightSpec) -> LightSpec | None:
