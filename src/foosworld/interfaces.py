@@ -135,3 +135,20 @@ class WallClock:
     def sleep(self, dt_s: float) -> None:
         if dt_s > 0:
             time.sleep(dt_s)
+
+
+class CommandFunnel:
+    """Rods whose three motion commands take one path, :meth:`command` (a rate limiter, a
+    log, a recording): ``drive``, ``move_to`` and ``set_angle`` are ``command(kind, role, value)``."""
+
+    def command(self, kind: str, role: str, value: float) -> None:
+        raise NotImplementedError
+
+    def drive(self, role: str, velocity: float) -> None:
+        self.command("drive", role, velocity)
+
+    def move_to(self, role: str, counts: float) -> None:
+        self.command("move_to", role, counts)
+
+    def set_angle(self, role: str, angle_rad: float) -> None:
+        self.command("set_angle", role, angle_rad)

@@ -25,12 +25,12 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
+from foosworld.lifetime import Closing
 from foosworld.topology import ROLES, Workspace, rod_men_xy, rod_x
 from foosworld.world import WorldModel
 
@@ -569,7 +569,7 @@ def _even(n: int) -> int:
     return max(2, n - (n % 2))
 
 
-class VideoWriter:
+class VideoWriter(Closing):
     """BGR frames → H.264 MP4 (yuv420p) through imageio-ffmpeg's bundled ffmpeg.
 
     ``size`` is (width, height); without it the first frame decides. Both are rounded
@@ -592,15 +592,6 @@ class VideoWriter:
         self._gen = None
         self._cv: cv2.VideoWriter | None = None
         self._closed = False
-
-    # -- context manager ------------------------------------------------------------------
-    def __enter__(self) -> VideoWriter:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
 
     # -- writing --------------------------------------------------------------------------
     def _open(self) -> None:

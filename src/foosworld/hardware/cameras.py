@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from foosworld.interfaces import Clock, Frame, FrameError, FrameSource, WallClock, clip_roi_px, crop_frame
+from foosworld.lifetime import Closing
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm", ".webp")
 URL_SCHEMES = ("rtsp://", "rtsps://", "rtmp://", "http://", "https://", "udp://", "tcp://", "srt://")
@@ -40,7 +41,7 @@ def as_bgr(image: np.ndarray) -> np.ndarray:
     return image
 
 
-class OpenCVCamera:
+class OpenCVCamera(Closing):
     """A :class:`FrameSource` over ``cv2.VideoCapture``.
 
     Parameters
@@ -154,12 +155,6 @@ class OpenCVCamera:
 
     def close(self) -> None:
         self._cap.release()
-
-    def __enter__(self) -> OpenCVCamera:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _read_timestamps(path: Path, names: list[str]) -> list[float]:

@@ -22,6 +22,7 @@ import tty
 from dataclasses import dataclass, field
 
 from foosworld.hardware.serial_rods import PROTOCOL_NAME, PROTOCOL_VERSION, VELOCITY_FULL_SCALE
+from foosworld.lifetime import Closing
 
 
 @dataclass
@@ -45,7 +46,7 @@ class FakeRod:
 
 
 @dataclass
-class FakeMotorDriver:
+class FakeMotorDriver(Closing):
     """The device end of a pseudo-terminal; ``port`` is the path the host opens.
 
     Fault switches (set them from a test): ``silent`` — read commands, never answer (a hung
@@ -157,12 +158,6 @@ class FakeMotorDriver:
                 os.close(fd)
             except OSError:
                 pass
-
-    def __enter__(self) -> FakeMotorDriver:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def main(argv: list[str] | None = None) -> int:

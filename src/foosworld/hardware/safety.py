@@ -22,7 +22,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
-from foosworld.interfaces import Clock, Rods, WallClock
+from foosworld.interfaces import Clock, CommandFunnel, Rods, WallClock
+from foosworld.lifetime import Closing
 
 log = logging.getLogger(__name__)
 
@@ -195,7 +196,7 @@ class CommandLimiter:
         self._last_sent.clear()
 
 
-class Watchdog:
+class Watchdog(Closing):
     """Stops every rod when :meth:`kick` is not called within ``timeout_s``.
 
     With a background thread (wall-clock hardware) it checks on its own; in simulated time
@@ -264,14 +265,8 @@ class Watchdog:
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
 
-    def __enter__(self) -> Watchdog:
-        return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-class SafeRods:
+class SafeRods(Closing, CommandFunnel):
     """A :class:`Rods` wrapper: limits on every command, a watchdog, stop on exit.
 
     Parameters
@@ -331,15 +326,6 @@ class SafeRods:
             self._limiter.note_encoders(counts)
             return counts
 
-    def drive(self, role: str, velocity: float) -> None:
-        self._submit("drive", role, velocity)
-
-    def move_to(self, role: str, counts: float) -> None:
-        self._submit("move_to", role, counts)
-
-    def set_angle(self, role: str, angle_rad: float) -> None:
-        self._submit("set_angle", role, angle_rad)
-
     def stop(self) -> None:
         """Stop every motor now (never rate-limited; drops held-back commands)."""
         self._stop_inner()
@@ -354,7 +340,7 @@ class SafeRods:
         if self._watchdog is not None and self._watchdog.kick_on_calls:
             self._watchdog.kick()
 
-    def _submit(self, kind: str, role: str, value: float) -> None:
+    def command(self, kind: str, role: str, value: float) -> None:
         with self._lock:
             self._activity()
             if self._watchdog is not None and self._watchdog.tripped:
@@ -391,20 +377,8 @@ class SafeRods:
             self._watchdog.close()
         self._stop_inner()
 
-    def __enter__(self) -> SafeRods:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: object) -> None:
-        # On any exit — normal, Ctrl-C (KeyboardInterrupt) or an error — stop the motors; if
-        # stopping itself fails (driver gone), say so without hiding the original exception.
-        try:
-            self.close()
-        except Exception:
-            if exc is None:
-                raise
-            log.exception(
-                "could not stop the rods while handling %s", exc_type.__name__ if exc_type else "exit"
-            )
+    def closing_what(self) -> str:
+        return "stop the rods"
 
 
 QUIET_STOP_S = 1.0

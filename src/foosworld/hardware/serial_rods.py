@@ -35,7 +35,8 @@ from typing import Any
 
 from foosworld.hardware.errors import DeviceError
 from foosworld.hardware.safety import CommandLimiter, RodLimits
-from foosworld.interfaces import Clock, WallClock
+from foosworld.interfaces import Clock, CommandFunnel, WallClock
+from foosworld.lifetime import Closing
 from foosworld.topology import ROLES
 
 log = logging.getLogger(__name__)
@@ -57,7 +58,7 @@ def format_command(kind: str, rod: int, value: float) -> str:
     raise ValueError(f"unknown rod command {kind!r}")
 
 
-class SerialRods:
+class SerialRods(Closing, CommandFunnel):
     """The controlled rods behind a motor driver on a serial port (foosworld protocol 1).
 
     Parameters
@@ -321,17 +322,9 @@ class SerialRods:
             self._limiter.note_encoders(counts)
             return counts
 
-    def drive(self, role: str, velocity: float) -> None:
+    def command(self, kind: str, role: str, value: float) -> None:
         with self._lock, self._naming_the_first_failure():
-            self._limiter.submit("drive", role, velocity)
-
-    def move_to(self, role: str, counts: float) -> None:
-        with self._lock, self._naming_the_first_failure():
-            self._limiter.submit("move_to", role, counts)
-
-    def set_angle(self, role: str, angle_rad: float) -> None:
-        with self._lock, self._naming_the_first_failure():
-            self._limiter.submit("set_angle", role, angle_rad)
+            self._limiter.submit(kind, role, value)
 
     def stop(self) -> None:
         """Stop every motor now (``S``; never rate-limited)."""
@@ -354,14 +347,8 @@ class SerialRods:
             finally:
                 self._ser.close()
 
-    def __enter__(self) -> SerialRods:
-        return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-class NoRods:
+class NoRods(CommandFunnel):
     """The ``none`` backend: accepts every command, moves nothing, reports fixed encoders.
 
     For vision-only runs (tracking with a saved world model, a camera without motors).
@@ -393,17 +380,9 @@ class NoRods:
     def read_encoders(self) -> dict[str, float]:
         return dict(self._counts)
 
-    def drive(self, role: str, velocity: float) -> None:
+    def command(self, kind: str, role: str, value: float) -> None:
         self._check(role)
-        self.commands.append(("drive", role, float(velocity)))
-
-    def move_to(self, role: str, counts: float) -> None:
-        self._check(role)
-        self.commands.append(("move_to", role, float(counts)))
-
-    def set_angle(self, role: str, angle_rad: float) -> None:
-        self._check(role)
-        self.commands.append(("set_angle", role, float(angle_rad)))
+        self.commands.append((kind, role, float(value)))
 
     def stop(self) -> None:
         self.commands.append(("stop", None, None))

@@ -18,7 +18,8 @@ from typing import Any, TextIO
 import cv2
 import numpy as np
 
-from foosworld.interfaces import Clock, Frame, FrameError, FrameSource, Rods
+from foosworld.interfaces import Clock, CommandFunnel, Frame, FrameError, FrameSource, Rods
+from foosworld.lifetime import Closing
 
 log = logging.getLogger(__name__)
 
@@ -205,7 +206,7 @@ class RecordingFrames:
         return frame
 
 
-class RecordingRods:
+class RecordingRods(CommandFunnel):
     """A :class:`Rods` that records every encoder reading and command it passes on."""
 
     def __init__(self, inner: Rods, log: _EventLog) -> None:
@@ -233,20 +234,14 @@ class RecordingRods:
         self._log.write("encoders", counts={r: float(c) for r, c in counts.items()})
         return counts
 
-    def drive(self, role: str, velocity: float) -> None:
-        self._call("drive", lambda: self.inner.drive(role, velocity), role, float(velocity))
-
-    def move_to(self, role: str, counts: float) -> None:
-        self._call("move_to", lambda: self.inner.move_to(role, counts), role, float(counts))
-
-    def set_angle(self, role: str, angle_rad: float) -> None:
-        self._call("set_angle", lambda: self.inner.set_angle(role, angle_rad), role, float(angle_rad))
+    def command(self, kind: str, role: str, value: float) -> None:
+        self._call(kind, lambda: getattr(self.inner, kind)(role, value), role, float(value))
 
     def stop(self) -> None:
         self._call("stop", self.inner.stop)
 
 
-class Recorder:
+class Recorder(Closing):
     """Records a session to ``directory``: use ``.frames``, ``.rods`` and ``.clock`` in its place.
 
     Parameters
@@ -374,13 +369,5 @@ class Recorder:
                     self._log.n_dropped,
                 )
 
-    def __enter__(self) -> Recorder:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: object) -> None:
-        try:
-            self.close()
-        except RecordingError:
-            if exc is None:
-                raise
-            log.exception("recording %s: could not finish it", self.directory)
+    def closing_what(self) -> str:
+        return f"finish the recording {self.directory}"

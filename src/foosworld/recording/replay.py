@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from foosworld.errors import DeviceError
-from foosworld.interfaces import Frame, FrameError, clip_roi_px, crop_frame
+from foosworld.interfaces import CommandFunnel, Frame, FrameError, clip_roi_px, crop_frame
 from foosworld.recording.record import FORMAT_NAME, FORMAT_VERSION
 
 TIE_S = 1e-6  # events closer than this count as simultaneous
@@ -142,7 +142,7 @@ class ReplayFrames:
 COMMAND_OPS = ("drive", "move_to", "set_angle", "stop")
 
 
-class ReplayRods:
+class ReplayRods(CommandFunnel):
     """The rods of a recording: recorded encoder readings; commands checked and logged only.
 
     A call that raised in the live session (an ``error`` event: the motor driver died, say)
@@ -180,14 +180,8 @@ class ReplayRods:
             track.used[j] = True
         self.commands.append((self._r.clock.now(), op, role, None if value is None else float(value)))
 
-    def drive(self, role: str, velocity: float) -> None:
-        self._log("drive", role, velocity)
-
-    def move_to(self, role: str, counts: float) -> None:
-        self._log("move_to", role, counts)
-
-    def set_angle(self, role: str, angle_rad: float) -> None:
-        self._log("set_angle", role, angle_rad)
+    def command(self, kind: str, role: str, value: float) -> None:
+        self._log(kind, role, value)
 
     def stop(self) -> None:
         self._log("stop", None, None)
