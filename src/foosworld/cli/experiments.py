@@ -39,13 +39,22 @@ Writes DIR/report.md, DIR/results.json and DIR/*.png; --json also prints the res
 """
 
 
+def _experiment(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], name: str, help_: str, description: str
+) -> argparse.ArgumentParser:
+    """One experiment's parser; its description (with examples) is printed as written."""
+    return sub.add_parser(
+        name, help=help_, description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT")
-    g = sub.add_parser(
+    g = _experiment(
+        sub,
         "generalize",
-        help="calibration on N randomized simulated worlds, judged by truth",
-        description=GENERALIZE_DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "calibration on N randomized simulated worlds, judged by truth",
+        GENERALIZE_DESCRIPTION,
     )
     g.add_argument("--n", type=int, required=True, help="number of worlds to draw")
     g.add_argument("--seed", type=int, default=0, help="seed of the grid (default 0)")
@@ -54,11 +63,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     g.add_argument("--cpu-limit-s", type=float, default=60.0, help=argparse.SUPPRESS)
     g.add_argument("--small", action="store_true", help=argparse.SUPPRESS)  # 720p cameras only (tests)
-    p = sub.add_parser(
-        "paper",
-        help="Tables III-VIII and Figs 11-12 of the original, on the simulator",
-        description=DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+    p = _experiment(
+        sub, "paper", "Tables III-VIII and Figs 11-12 of the original, on the simulator", DESCRIPTION
     )
     p.add_argument("--out", required=True, type=Path, help="directory for report.md, results.json, figures")
     p.add_argument(
@@ -87,11 +93,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="re-write the report from an earlier results.json without re-running",
     )
-    q = sub.add_parser(
+    q = _experiment(
+        sub,
         "shots",
-        help="shots at our goal with the opponent active: ours beside no-move and oracle baselines",
-        description=SHOTS_DESCRIPTION,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        "shots at our goal with the opponent active: ours beside no-move and oracle baselines",
+        SHOTS_DESCRIPTION,
     )
     q.add_argument("--pose", type=int, default=2, choices=[1, 2, 3, 4], help="camera pose (default 2)")
     q.add_argument("--table", default="eutaft", help="table profile (default eutaft)")

@@ -22,7 +22,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from foosworld.runtime.model_ref import ModelRef
 from foosworld.runtime.tick import Tick
 from foosworld.vision.ball.tracker import BallObservation, BallState, BallTracker
 from foosworld.world import EncoderCalibration, WorldModel
+
+if TYPE_CHECKING:
+    from foosworld.runtime.update import ModelUpdater
 
 log = logging.getLogger(__name__)
 
@@ -57,21 +60,6 @@ class PlaySettings:
         return 1.0 / self.rate_hz
 
 
-class Updater(Protocol):
-    """What the loop needs of a world-model updater (see runtime.update)."""
-
-    def submit(
-        self,
-        image: np.ndarray,
-        alphas: dict[str, float],
-        time_s: float,
-        angles_rad: dict[str, float] | None = None,
-        turning: tuple[str, ...] = (),
-    ) -> None: ...
-
-    def poll(self, now_s: float) -> object: ...
-
-
 @dataclass
 class PlayLoop:
     """The play loop over a FrameSource and Rods; never imports the simulator."""
@@ -82,7 +70,7 @@ class PlayLoop:
     model: ModelRef
     encoders: EncoderCalibration
     tracker: BallTracker
-    updater: Updater | None = None
+    updater: ModelUpdater | None = None
     settings: PlaySettings = field(default_factory=PlaySettings)
     ticks: int = 0
     frame_errors: int = 0

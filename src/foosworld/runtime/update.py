@@ -142,8 +142,9 @@ def _robust_pose(
         keep[np.nonzero(keep)[0][worst]] = False
 
 
-class _Publisher:
-    """Swaps a re-estimated model in when the camera clearly moved.
+class ModelUpdater:
+    """What the play loop hands its full frames to (``submit``, ``poll``); it swaps a
+    re-estimated model in when the camera clearly moved.
 
     A mismatch over twice the threshold is a bump: swap at once. A smaller one must be
     seen by two checks in a row — a bump persists; a transient mismatch (a hand passing,
@@ -210,6 +211,10 @@ class _Publisher:
             log.exception("world-model check failed at t=%.3f s; retrying next period", time_s)
             return None
 
+    def poll(self, now_s: float) -> CheckResult | None:
+        """Publish what has finished by ``now_s``; the check's result, or None."""
+        raise NotImplementedError
+
     def _publish(self, result: CheckResult, now_s: float) -> None:
         self.history.append(result)
         if result.new_world is None:
@@ -247,7 +252,7 @@ class _Publisher:
             self.ref.swap(replace(world, camera=world.camera.with_pose(pose.rvec, pose.tvec)))
 
 
-class DeferredUpdater(_Publisher):
+class DeferredUpdater(ModelUpdater):
     """Simulated-time updater: result published ``latency_s`` after the frame was taken."""
 
     def __init__(self, ref: ModelRef, detect: FoosmenDetector, settings: UpdateSettings | None = None):
@@ -273,7 +278,7 @@ class DeferredUpdater(_Publisher):
         return bool(self._pending)
 
 
-class ThreadedUpdater(_Publisher):
+class ThreadedUpdater(ModelUpdater):
     """Wall-clock updater for hardware: one check at a time in a daemon thread."""
 
     def __init__(self, ref: ModelRef, detect: FoosmenDetector, settings: UpdateSettings | None = None):
