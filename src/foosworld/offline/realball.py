@@ -1,181 +1,369 @@
-"""The ball in a real video without a model: found by shape and motion, then by its colour (METHOD §5).
+"""The ball in a real video without a model: a small round moving blob of its own colour (METHOD §5).
 
-The rods-first reading (:mod:`.scene`) gives, per stable segment, the field's outline, the
-colour clusters of the field, the rods and the foosmen, and the foosmen's width. The ball
-is looked for only inside the field and only where the whole field is in view:
+The rods-first reading (:mod:`.scene`) gives, per stable segment, the rod lines, the
+field's outline and its width along every rod, and the colour clusters of the field and
+of both teams. The ball is looked for only inside the field and only where the whole
+field is in view, in a small copy of the field (the ball a few pixels across), so the
+cost per frame does not depend on the camera's resolution:
 
-* only what differs from the segment's still background (the median of some of its
-  frames) is kept: field lines, the centre spot and the rods never move, a ball in play
-  does (a ball resting for most of a segment is missed);
-* of that, only pixels of none of the foosmen's or the field's colours (invariant 8: the
-  ball's colour is distinct from both teams and the field);
-* a ball is a compact blob of about a foosman's width (invariant 8), 0.3–2× the area of
-  that disc (partly hidden under a rod or a foosman, or blurred).
+* its size is a property of real tables, not of a video: a ball's diameter is about 5 %
+  of the field's width (ITSF: 35 mm over 700 mm; invariant 8: close to a foosman's
+  width), and the field's width along the rods is measured at every rod, so the expected
+  radius follows the perspective from the near end to the far one;
+* its colour is distinct from both teams and from the field (invariant 8): a ball pixel
+  is further than :data:`DISTINCT_DELTA_E` (CIE76) from every team and field colour;
+* it moves: only what differs from the segment's still background (the median of frames
+  spread over it) counts, so field lines, the centre spot, light reflections and resting
+  rods never become the ball; a blob where the background shows a foosman is that
+  foosman moving away (the rod or the field behind him), not the ball;
+* the rods' steel is no evidence (it is as bright as a white ball): a band about each rod
+  line, a rod's diameter wide (16 mm over the ball's 35 mm), is left out;
+* a ball is compact: 0.2–2× the area of its disc (partly hidden under a rod or a
+  foosman, or blurred), neither a line nor a sliver.
 
-The first time, the ball's colour is learned as the colour cluster most blobs of that
-shape have over several frames (the ball recurs, a hand or a shadow does not); after
-that each frame's ball is the best blob of that colour.
+Then a simple tracker with gating: near the last position a candidate continues the
+track, or a still ball of its colour is kept there (a resting ball is part of no
+background difference); elsewhere only a convincing blob starts a track.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from foosworld.vision.rodteams import nearest_cluster
+from foosworld.camera import distort_px, undistort_px
+from foosworld.vision.rodlines import RodLines
+from foosworld.vision.rodteams import bgr_lut, lut_lookup, nearest_cluster
 
-MOVED_OVER_NOISE = 6.0
+BALL_OVER_FIELD_WIDTH = 0.05
+"""A ball's diameter over the field's width (ITSF: 35 mm over 700 mm)."""
+
+ROD_OVER_BALL = 0.45
+"""A rod's diameter over the ball's (16 mm over 35 mm): the steel band left out about each rod."""
+
+WORK_RADIUS_PX = 4.0
+"""The ball's radius in the small copy of the field the search runs on."""
+
+DISTINCT_DELTA_E = 20.0
+"""CIE76 distance from every team and field colour beyond which a colour is clearly another."""
+
+MOVED_OVER_NOISE = 4.0
 """A pixel moved when it differs from the background by this many times the median difference."""
 
-AREA_RANGE = (0.3, 2.0)
-"""A ball blob's area over π r² (r: half a foosman's width): partly hidden … blurred."""
+AREA_RANGE = (0.2, 2.0)
+"""A ball blob's area over its disc's: partly hidden … blurred."""
 
-REST_BALL_SIZES = 2.0
-"""Half-side of the window (in ball radii) about the last position where a still ball is kept."""
+MIN_FILL = 0.4
+"""A blob's area over its bounding box's, at least (a disc fills π/4)."""
 
-LEARN_FRAMES = 3
-"""Frames with ball-shaped candidates needed before the ball's colour is learned."""
+MAX_ASPECT = 2.2
+"""A blob's bounding box's long side over its short one, at most (half a disc is 2)."""
+
+GHOST_SHARE = 0.5
+"""A blob with more than this share of its pixels on a foosman in the background is that man moving."""
+
+ACQUIRE_SCORE = 0.3
+"""Shape score (fill × size fit) a blob needs to start a track."""
+
+GATE_RADII = 4.0
+"""A candidate continues the track within this many ball radii (times the frames since seen)."""
+
+KEEP_FRAMES = 3
+"""Frames without a ball after which the track is forgotten."""
+
+COLOUR_SIGMAS = 3.0
+"""A pixel within this many standard deviations (Mahalanobis) of the learned ball colour is the ball's."""
+
+COLOUR_FLOOR = 3.0
+"""Lab units added in quadrature to the learned spread (JPEG and sensor noise)."""
+
+LEARN_MIN_BLOBS = 3
+"""Convincing blobs needed before the ball's colour is learned."""
+
+MODE_DELTA_E = 10.0
+"""Blobs whose median colours are this close (CIE76) are taken for one thing seen again."""
+
+SHADOW_RATIO_MIN = 0.2
+"""Darkest a shadow makes what is behind it (brightness ratio)."""
+
+SHADOW_HUE_DEG = 6.0
+"""Largest change of the BGR colour direction under a shadow (degrees)."""
+
+BACKGROUND_FRAMES = 9
+"""Frames of a segment whose median is its still background (the ball moves, markings do not)."""
 
 
 def _lab(bgr: np.ndarray) -> np.ndarray:
+    """BGR (N, 3) uint8 → CIE Lab (N, 3), L 0–100."""
     lab = cv2.cvtColor(bgr.reshape(-1, 1, 3), cv2.COLOR_BGR2LAB).reshape(-1, 3).astype(np.float32)
     lab[:, 0] *= 100.0 / 255.0
     lab[:, 1:] -= 128.0
     return lab
 
 
-def moved_mask(image: np.ndarray, background: np.ndarray, inside: np.ndarray) -> np.ndarray:
-    """(H, W) bool: inside the field and different from the still background.
+@dataclass(frozen=True)
+class BallColour:
+    """The ball's colour: Lab mean (3,) and inverse covariance (3, 3)."""
 
-    The threshold is relative: the median difference over the field (image noise and
-    compression) times :data:`MOVED_OVER_NOISE`.
+    mean_lab: np.ndarray
+    inv_cov: np.ndarray
+
+    def holds(self, lab: np.ndarray) -> np.ndarray:
+        """(N,) bool: Lab colours (N, 3) within :data:`COLOUR_SIGMAS` of the ball's (Mahalanobis)."""
+        d = np.asarray(lab, np.float32) - self.mean_lab
+        return np.asarray(np.einsum("ni,ij,nj->n", d, self.inv_cov, d) <= COLOUR_SIGMAS**2)
+
+
+@dataclass(frozen=True)
+class BallCandidate:
+    """A ball-like blob: centre (2,) in working px (distorted) and its shape score (0–1)."""
+
+    uv_px: np.ndarray
+    score: float
+
+
+@dataclass(frozen=True)
+class FieldScale:
+    """The ball's expected radius over the field (working px).
+
+    ``centres_px``: (8, 2) the middle of the field along each rod (undistorted);
+    ``width_px``: (8,) the field's width along each rod; ``lam``, ``pp``: the lens
+    (working px) to undistort a pixel with.
     """
-    diff = cv2.absdiff(image, background).max(axis=2)
-    noise = float(np.median(diff[inside])) + 1.0 if inside.any() else 1.0
-    return (diff > MOVED_OVER_NOISE * noise) & inside
+
+    centres_px: np.ndarray
+    width_px: np.ndarray
+    lam: float
+    pp: np.ndarray
+
+    def radius_px(self, uv_px: np.ndarray) -> np.ndarray:
+        """The ball's radius (working px) at distorted pixels (N, 2) → (N,): interpolated between the rods."""
+        p = undistort_px(np.asarray(uv_px, float).reshape(-1, 2), self.lam, self.pp)
+        c = self.centres_px
+        d = np.diff(c, axis=0)  # (7, 2) from each rod's field middle to the next
+        rel = p[:, None, :] - c[None, :-1]  # (N, 7, 2)
+        t = np.clip(np.einsum("nij,ij->ni", rel, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-9), 0.0, 1.0)
+        dist = np.linalg.norm(rel - t[..., None] * d[None], axis=2)
+        i = np.argmin(dist, axis=1)
+        ti = t[np.arange(len(p)), i]
+        w = self.width_px[i] + ti * (self.width_px[i + 1] - self.width_px[i])
+        return 0.5 * BALL_OVER_FIELD_WIDTH * w
+
+
+class SegmentBall:
+    """The ball search of one still segment, set up once (the initialisation), then per frame.
+
+    Parameters
+    ----------
+    frames : BGR working copies of frames spread over the segment (their median is the
+        background).
+    field_px : (4, 2) the field's corners (working px, distorted).
+    scale : where the ball is expected (:class:`FieldScale`).
+    rods : the rod lines (working px, undistorted).
+    centres : (K, 3) the segment's Lab colour clusters; ``men``: the clusters over the
+        foosmen (both teams, in light and shade); ``field``: those of the field.
+    """
+
+    def __init__(
+        self,
+        frames: list[np.ndarray],
+        field_px: np.ndarray,
+        scale: FieldScale,
+        rods: RodLines,
+        centres: np.ndarray,
+        men: tuple[int, ...],
+        field: tuple[int, ...],
+    ) -> None:
+        H, W = frames[0].shape[:2]
+        x0, y0 = np.floor(field_px.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(field_px.max(axis=0)).astype(int)
+        self.box = (max(int(x0), 0), max(int(y0), 0), min(int(x1), W), min(int(y1), H))
+        self.scale = scale
+        r_med = float(np.median(0.5 * BALL_OVER_FIELD_WIDTH * scale.width_px))
+        self.f = min(1.0, WORK_RADIUS_PX / max(r_med, 1e-6))
+        bx0, by0, bx1, by1 = self.box
+        self.size = (max(1, round((bx1 - bx0) * self.f)), max(1, round((by1 - by0) * self.f)))
+        inside = np.zeros(self.size[::-1], np.uint8)
+        cv2.fillConvexPoly(inside, self._to_small(field_px).round().astype(np.int32), 1)
+        rod_band = np.zeros_like(inside)
+        for i in range(rods.n_rods):
+            ends = distort_px(
+                np.linspace(rods.extent_px[i][0], rods.extent_px[i][1], 40), scale.lam, scale.pp
+            )
+            thick = ROD_OVER_BALL * 2.0 * float(scale.radius_px(ends[20])[0]) * self.f
+            cv2.polylines(
+                rod_band, [self._to_small(ends).round().astype(np.int32)], False, 1, max(1, round(thick))
+            )
+        self.search = (inside > 0) & (rod_band == 0)
+        # the expected radius at every pixel of the small copy (small px)
+        ys, xs = np.mgrid[0 : self.size[1], 0 : self.size[0]]
+        uv = np.column_stack([xs.ravel(), ys.ravel()]) / self.f + np.array(self.box[:2], float)
+        self.radius_small = (scale.radius_px(uv) * self.f).reshape(self.size[1], self.size[0])
+        self.inside = inside > 0
+        self.background = np.median(np.stack([self._small(f) for f in frames]), axis=0).astype(np.uint8)
+        c = np.asarray(centres, np.float32)
+        ref = c[sorted(set(men) | set(field))]
+        # before the ball's own colour is known: clearly none of the men's or the field's
+        self.distinct_lut = bgr_lut(
+            lambda lab: (
+                np.sqrt(((lab[:, None, :] - ref[None]) ** 2).sum(axis=2)).min(axis=1) >= DISTINCT_DELTA_E
+            )
+        )
+        self.other_lut = bgr_lut(lambda lab: ~np.isin(nearest_cluster(lab, c), list(men) + list(field)))
+        self._centres, self._men, self._field = c, list(men), list(field)
+        self.colour: BallColour | None = None
+        man_lut = bgr_lut(lambda lab: np.isin(nearest_cluster(lab, c), list(men)))
+        self.background_man = lut_lookup(man_lut, self.background)
+
+    def learn_colour(self, frames: list[np.ndarray]) -> bool:
+        """Learn the ball's own colour from its most convincing blobs in ``frames`` (working copies).
+
+        The first search knows only what the ball is not (:data:`DISTINCT_DELTA_E` from the
+        teams and the field), which keeps only the ball's brightest part. The moved pixels
+        in the discs of the best blobs give the ball's colour in light and shade (a Lab mean
+        and covariance); from then on a pixel is the ball's when it is within
+        :data:`COLOUR_SIGMAS` of it and nearer to it than to every team and field colour.
+        """
+        blobs: list[np.ndarray] = []  # Lab pixels of each convincing blob's disc
+        ys, xs = np.mgrid[0 : self.size[1], 0 : self.size[0]]
+        for img in frames:
+            small = self._small(img)
+            other = lut_lookup(self.other_lut, small) & self._moved(small)
+            for cand in self.candidates(img):
+                if cand.score < ACQUIRE_SCORE:
+                    continue
+                p = self._to_small(cand.uv_px[None])[0]
+                iy, ix = int(np.clip(p[1], 0, self.size[1] - 1)), int(np.clip(p[0], 0, self.size[0] - 1))
+                r = float(self.radius_small[iy, ix])
+                disc = ((xs - p[0]) ** 2 + (ys - p[1]) ** 2 <= (0.8 * r) ** 2) & other
+                if disc.sum() >= 3:
+                    blobs.append(_lab(small[disc]))
+        if len(blobs) < LEARN_MIN_BLOBS:
+            return False
+        # the ball recurs with one colour; hands, glints and shadows do not: the densest colour
+        med = np.array([np.median(b, axis=0) for b in blobs])
+        near = np.linalg.norm(med[:, None] - med[None], axis=2) <= MODE_DELTA_E
+        mode = near[int(np.argmax(near.sum(axis=1)))]
+        if mode.sum() < LEARN_MIN_BLOBS:
+            return False
+        lab = np.vstack([b for b, m in zip(blobs, mode, strict=True) if m])
+        self.use_colour(
+            BallColour(lab.mean(axis=0), np.linalg.inv(np.cov(lab.T) + np.eye(3) * COLOUR_FLOOR**2))
+        )
+        return True
+
+    def use_colour(self, colour: BallColour) -> None:
+        """Search by the ball's own colour from now on (learned here or in another segment).
+
+        A cluster that is the ball's colour is not a team's (invariant 8): a white glint or
+        steel over the men; it no longer counts as a foosman.
+        """
+        c = self._centres
+        men = [k for k in self._men if not colour.holds(c[k][None])[0]]
+        ref = c[sorted(set(men) | set(self._field))]
+        mu = colour.mean_lab
+
+        def is_ball(x: np.ndarray) -> np.ndarray:
+            to_ref = np.sqrt(((x[:, None, :] - ref[None]) ** 2).sum(axis=2)).min(axis=1)
+            return colour.holds(x) & (np.linalg.norm(x - mu, axis=1) < to_ref)
+
+        self.distinct_lut = bgr_lut(is_ball)
+        man_lut = bgr_lut(lambda lab: np.isin(nearest_cluster(lab, c), men))
+        self.background_man = lut_lookup(man_lut, self.background)
+        self.colour = colour
+
+    def _moved(self, small: np.ndarray) -> np.ndarray:
+        """(h, w) bool: differs from the still background, and not as a shadow on it.
+
+        The threshold is relative: the median difference over the field (image noise and
+        compression) times :data:`MOVED_OVER_NOISE`. A shadow darkens what is behind it and
+        keeps its hue: a pixel darker than the background with (nearly) its colour
+        direction in BGR is a shadow (of a hand, a foosman or the ball), not a new object.
+        """
+        diff = cv2.absdiff(small, self.background).max(axis=2)
+        noise = float(np.median(diff[self.inside])) + 1.0 if self.inside.any() else 1.0
+        moved = diff > MOVED_OVER_NOISE * noise
+        cur = small.astype(np.float32)
+        bg = self.background.astype(np.float32) + 1.0
+        dot = (cur * bg).sum(axis=2)
+        n_cur = np.sqrt((cur * cur).sum(axis=2)) + 1e-3
+        n_bg = np.sqrt((bg * bg).sum(axis=2))
+        ratio = n_cur / n_bg
+        shadow = (
+            (ratio < 1.0)
+            & (ratio > SHADOW_RATIO_MIN)
+            & (dot / (n_cur * n_bg) > np.cos(np.deg2rad(SHADOW_HUE_DEG)))
+        )
+        return moved & ~shadow
+
+    def _to_small(self, uv_px: np.ndarray) -> np.ndarray:
+        return (np.asarray(uv_px, float) - np.array(self.box[:2], float)) * self.f
+
+    def _small(self, image: np.ndarray) -> np.ndarray:
+        x0, y0, x1, y1 = self.box
+        return cv2.resize(image[y0:y1, x0:x1], self.size, interpolation=cv2.INTER_AREA)
+
+    def candidates(self, image: np.ndarray, moving: bool = True) -> list[BallCandidate]:
+        """Ball-like blobs in a working copy (H, W, 3); ``moving=False``: still ones too."""
+        small = self._small(image)
+        ok = lut_lookup(self.distinct_lut, small) & self.search
+        if moving:
+            ok &= self._moved(small)
+        mask = cv2.morphologyEx(ok.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((2, 2), np.uint8))
+        n, lbl, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if n <= 1:
+            return []
+        area = stats[1:, cv2.CC_STAT_AREA].astype(float)
+        w, h = stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT]
+        c = cents[1:]
+        ij = np.clip(c.round().astype(int), 0, [self.size[0] - 1, self.size[1] - 1])
+        area0 = np.pi * self.radius_small[ij[:, 1], ij[:, 0]] ** 2
+        fill = area / (w * h)
+        keep = (area >= AREA_RANGE[0] * area0) & (area <= AREA_RANGE[1] * area0)
+        keep &= (fill >= MIN_FILL) & (np.maximum(w, h) <= MAX_ASPECT * np.maximum(1, np.minimum(w, h)))
+        if moving and keep.any():
+            on_man = np.bincount(lbl.ravel(), weights=self.background_man.ravel(), minlength=n)[1:] / area
+            keep &= on_man <= GHOST_SHARE
+        size_fit = 1.0 - np.abs(np.log(area / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
+        uv = c / self.f + np.array(self.box[:2], float)
+        return [BallCandidate(uv[j], float(fill[j] * size_fit[j])) for j in np.flatnonzero(keep)]
 
 
 @dataclass
-class SceneBall:
-    """Per-frame ball of a video read rods first (working-copy px)."""
+class BallTrack:
+    """Temporal consistency: one ball, continued near its last position, started only by a good blob."""
 
-    ball_clusters: tuple[int, ...] | None = None
-    votes: dict[int, float] = field(default_factory=dict)
-    frames_voted: int = 0
     last_uv: np.ndarray | None = None
+    age: int = 0
     segment: int = -1
-    last_score: float = 1.0
 
-    def _blobs(
-        self, image: np.ndarray, moved: np.ndarray, centres: np.ndarray, allowed: np.ndarray, r_exp: float
-    ) -> list[tuple[np.ndarray, float, int]]:
-        """Ball-shaped blobs of allowed colours: (centre (2,), score, dominant cluster)."""
-        ys, xs = np.nonzero(moved)
-        if not len(ys):
-            return []
-        lab = _lab(image[ys, xs])
-        cl = nearest_cluster(lab, centres)
-        keep = allowed[cl]
-        raw = np.zeros(moved.shape, np.uint8)
-        raw[ys[keep], xs[keep]] = 1
-        mask = cv2.morphologyEx(raw, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-        n, lbl, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        area0 = np.pi * r_exp * r_exp
-        cl_img = np.full(moved.shape, -1, np.int32)
-        cl_img[ys, xs] = cl
-        out = []
-        for j in range(1, n):
-            a = float(stats[j, cv2.CC_STAT_AREA])
-            w, h = stats[j, cv2.CC_STAT_WIDTH], stats[j, cv2.CC_STAT_HEIGHT]
-            if not AREA_RANGE[0] * area0 <= a <= AREA_RANGE[1] * area0:
-                continue
-            # compact: neither a line nor a sliver (a disc fills π/4 of its box)
-            fill = a / float(w * h)
-            aspect = max(w, h) / max(1.0, min(w, h))
-            if fill < 0.45 or aspect > 2.2:
-                continue
-            c = cl_img[lbl == j]
-            c = c[c >= 0]
-            dom = int(np.bincount(c).argmax()) if len(c) else -1
-            size_fit = 1.0 - abs(np.log(a / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
-            out.append((np.array(cents[j], float), float(fill * size_fit), dom))
-        return out
-
-    def find(
-        self,
-        image: np.ndarray,
-        background: np.ndarray,
-        inside: np.ndarray,
-        centres: np.ndarray,
-        not_ball: tuple[int, ...],
-        man_width_px: float,
-        segment: int = 0,
-    ) -> np.ndarray | None:
-        """The ball's centre (2,) in this frame (working px, distorted), or None.
-
-        ``inside``: (H, W) bool field mask; ``centres``: the segment's Lab colour
-        clusters; ``not_ball``: the clusters of the foosmen and the field. Near the last
-        position the ball may rest (colour alone, no motion needed, in a window of a few
-        ball sizes); elsewhere it must have moved, so a still marking of the ball's
-        colour never becomes the ball.
-        """
+    def update(self, finder: SegmentBall, image: np.ndarray, segment: int) -> np.ndarray | None:
+        """The ball's centre (2,) in this frame (working px, distorted), or None."""
         if segment != self.segment:
-            self.segment, self.last_uv = segment, None
-        r_exp = max(2.0, 0.5 * man_width_px)
-        allowed = np.ones(len(centres), bool)
-        allowed[list(not_ball)] = False
-        if self.ball_clusters is not None:
-            only = np.zeros(len(centres), bool)
-            only[list(self.ball_clusters)] = True
-            allowed &= only
-        moved = moved_mask(image, background, inside)
-        if self.ball_clusters is not None and self.last_uv is not None:
-            # a resting ball: still, of its colour, where it was
-            near = np.zeros(inside.shape, bool)
-            c = self.last_uv.round().astype(int)
-            h = int(REST_BALL_SIZES * r_exp)
-            near[max(0, c[1] - h) : c[1] + h + 1, max(0, c[0] - h) : c[0] + h + 1] = True
-            blobs = self._blobs(image, near & inside, centres, allowed, r_exp)
-            blobs = [b for b in blobs if np.hypot(*(b[0] - c)) <= r_exp]
-            if blobs:
-                uv = min(blobs, key=lambda b: float(np.hypot(*(b[0] - c))))[0]
-                self.last_uv = uv
-                return uv
-        blobs = self._blobs(image, moved, centres, allowed, r_exp)
-        if not blobs:
-            self.last_uv = None
-            return None
-        best = max(blobs, key=lambda b: b[1])
-        if self.ball_clusters is None:
-            return None
-        self.last_score = best[1]
-        self.last_uv = best[0]
-        return best[0]
-
-    def learn(
-        self,
-        image: np.ndarray,
-        background: np.ndarray,
-        inside: np.ndarray,
-        centres: np.ndarray,
-        not_ball: tuple[int, ...],
-        man_width_px: float,
-    ) -> None:
-        """One frame's vote for the ball's colour: that of its most ball-like moving blob."""
-        if self.ball_clusters is not None:
-            return
-        r_exp = max(2.0, 0.5 * man_width_px)
-        allowed = np.ones(len(centres), bool)
-        allowed[list(not_ball)] = False
-        blobs = self._blobs(image, moved_mask(image, background, inside), centres, allowed, r_exp)
-        if not blobs:
-            return
-        best = max(blobs, key=lambda b: b[1])
-        self.votes[best[2]] = self.votes.get(best[2], 0.0) + 1.0
-        self.frames_voted += 1
-        if self.frames_voted >= LEARN_FRAMES:
-            top = max(self.votes, key=lambda k: self.votes[k])
-            if self.votes[top] >= 0.5 * self.frames_voted:
-                self.ball_clusters = (top,)
+            self.segment, self.last_uv, self.age = segment, None, 0
+        cands = finder.candidates(image)
+        uv: np.ndarray | None = None
+        if self.last_uv is not None and self.age <= KEEP_FRAMES:
+            last = self.last_uv
+            r = float(finder.scale.radius_px(last)[0])
+            gate = GATE_RADII * r * (1 + self.age)
+            near = [c for c in cands if np.hypot(*(c.uv_px - last)) <= gate]
+            if near:
+                uv = max(near, key=lambda c: c.score).uv_px
+            else:  # a resting ball: of its colour, where it was
+                still = [
+                    c for c in finder.candidates(image, moving=False) if np.hypot(*(c.uv_px - last)) <= r
+                ]
+                if still:
+                    uv = min(still, key=lambda c: float(np.hypot(*(c.uv_px - last)))).uv_px
+        if uv is None:
+            strong = [c for c in cands if c.score >= ACQUIRE_SCORE]
+            if strong:
+                uv = max(strong, key=lambda c: c.score).uv_px
+        if uv is None:
+            self.age += 1
+        else:
+            self.last_uv, self.age = uv, 0
+        return uv

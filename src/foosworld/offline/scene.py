@@ -27,7 +27,7 @@ import numpy as np
 from foosworld.calibration.distortion import estimate_distortion
 from foosworld.camera import distort_px, undistort_px
 from foosworld.errors import CalibrationError
-from foosworld.offline.realball import SceneBall
+from foosworld.offline.realball import BACKGROUND_FRAMES, BallColour, BallTrack, FieldScale, SegmentBall
 from foosworld.offline.shots import FrameMotion, frame_motion, motion_grey, segments_from_motion
 from foosworld.vision.rodlines import RodLines, find_rod_lines, working_scale
 from foosworld.vision.rodteams import (
@@ -37,13 +37,14 @@ from foosworld.vision.rodteams import (
     RodBands,
     TeamColours,
     band_grid,
+    bgr_lut,
     colour_runs,
     field_span,
     find_team_colours,
     men_on_rod,
     nearest_cluster,
     sample_bands,
-    sample_grid,
+    sample_labels,
 )
 
 FRAMES_PER_SEGMENT = 3
@@ -55,18 +56,15 @@ DISTORTION_SIZE_PX = 960
 FIELD_END_SPACINGS = 0.6
 """The end walls lie beyond the keeper rods by about half a rod spacing (invariant 7)."""
 
-MEN_CLUSTER_SHARE = 0.08
-"""A colour cluster holding this share of the pixels over the men is a foosman colour (shading
-and highlights included): the ball, of its own colour (invariant 8), is not of it."""
-
-LEARN_BALL_FRAMES = 15
-"""Frames of a segment searched for ball-shaped moving blobs to learn the ball's colour."""
-
-BACKGROUND_FRAMES = 9
-"""Frames of a segment whose median is its still background (the ball moves, markings do not)."""
+MEN_CLUSTER_SHARE = 0.15
+"""A colour cluster (not the field's) holding this share of the band pixels over a team's men is
+one of that team's colours (its shades in light and shadow)."""
 
 MIN_STILL_FRAMES = 3
 """A segment shorter than this is camera motion (a zoom or pan in progress), not a shot."""
+
+LEARN_BALL_FRAMES = 15
+"""Frames of a segment whose best ball blobs teach the ball's colour (:meth:`SegmentBall.learn_colour`)."""
 
 LAYOUT_HELD_MIN = 0.75
 """Share of a team's rods that must hold the layout for the table to count as verified
@@ -81,7 +79,7 @@ class SegmentScene:
     ``field_px``: full-resolution. ``team_hex``: colours of the team whose keeper is on
     the first / last rod line;
     ``man_width_px``: median foosman width along the rods (full-res px);
-    ``men_clusters``: the colour clusters over the men; ``layout_held``: per team, the
+    ``men_clusters``: both teams' colour clusters (:data:`MEN_CLUSTER_SHARE`); ``layout_held``: per team, the
     share of its 4 rods whose men held the layout on the
     sampled frames; ``field_px``: (4, 2) distorted corners of the field, or None.
     """
@@ -174,7 +172,7 @@ def _team_pattern(t: int) -> np.ndarray:
 
 
 def _read_men(
-    bands: RodBands,
+    bands: RodBands | BandGrid,
     span: FieldSpan,
     teams: TeamColours,
     labels: np.ndarray,
@@ -184,7 +182,7 @@ def _read_men(
     """Per team, per rod: its men's stations (undistorted px (n, 2)) or None; and the share held.
 
     ``widths``: if given, the men's widths along their rods (px) are appended to it;
-    ``men_labels``: per team, the clusters of the band pixels over its men.
+    ``men_labels``: per team, the clusters of the band pixels over its men (off the rod's axis).
     """
     out: list[list[np.ndarray | None]] = []
     held = []
@@ -208,12 +206,35 @@ def _read_men(
             if men_labels is not None:
                 for c, length in men:
                     a, b = int(c - 0.5 * length), int(c + 0.5 * length) + 1
-                    men_labels[t].append(labels[i, max(a, 0) : b].ravel())
+                    # off the rod's axis: the steel in front of a man is not his colour
+                    across = labels[i, max(a, 0) : b]
+                    men_labels[t].append(np.delete(across, across.shape[1] // 2, axis=1).ravel())
             st = np.clip(np.round([c for c, _ in men]).astype(int), 0, bands.uv_px.shape[1] - 1)
             rods.append(bands.uv_px[i, st])
         out.append(rods)
         held.append(own / int(np.sum(pat > 0)))
     return out, held
+
+
+def cluster_lut(centres: np.ndarray) -> np.ndarray:
+    """A :func:`bgr_lut` of the nearest of the Lab ``centres`` (K, 3): band labels by lookup."""
+
+    def nearest(lab: np.ndarray) -> np.ndarray:
+        return nearest_cluster(lab, centres).astype(np.uint8)
+
+    return bgr_lut(nearest)
+
+
+def _men_clusters(teams: TeamColours, on_men: tuple[list[np.ndarray], list[np.ndarray]]) -> tuple[int, ...]:
+    """Both teams' clusters: their own, and those (not the field's) common over their men."""
+    out = set(teams.top_keeper) | set(teams.bottom_keeper)
+    k = len(teams.centres)
+    for team_labels in on_men:
+        if team_labels:
+            x = np.concatenate(team_labels)
+            share = np.bincount(x, minlength=k) / len(x)
+            out |= {int(c) for c in np.flatnonzero(share >= MEN_CLUSTER_SHARE)} - set(teams.field)
+    return tuple(sorted(out))
 
 
 def _field_corners(rods: RodLines, span: FieldSpan, bands: RodBands) -> np.ndarray:
@@ -240,9 +261,9 @@ def analyse_scene(
     """Segments, rods, field, teams and per-frame men of a video (BGR frames in order).
 
     ``frames`` is read once; working copies are kept JPEG-compressed.
-    ``find_ball``: also look for the ball (:mod:`.realball`): experimental, off by
-    default (on the development clips it finds about half the labelled balls and reports
-    one in about half the frames where none is labelled: not yet good enough to print).
+    ``find_ball``: also look for the ball (:mod:`.realball`): off by default (on the
+    development clips it finds about half the labelled balls and reports one in about a
+    third of the frames where none is labelled: not yet good enough to print).
     """
     say = progress or (lambda m: None)
     timing: dict[str, float] = {}
@@ -346,14 +367,7 @@ def analyse_scene(
                     for bb, sp in per
                 ]
                 man_width = float(np.median(widths)) if widths else float("nan")
-                k_c = len(teams.centres)
-                for team_labels in on_men:
-                    if team_labels:
-                        share = np.bincount(np.concatenate(team_labels), minlength=k_c) / sum(
-                            map(len, team_labels)
-                        )
-                        men_clusters += tuple(int(c) for c in np.flatnonzero(share >= MEN_CLUSTER_SHARE))
-                men_clusters = tuple(sorted(set(men_clusters)))
+                men_clusters = _men_clusters(teams, on_men)
                 held = (float(np.mean([h[0] for h in helds])), float(np.mean([h[1] for h in helds])))
                 hexes = (
                     _lab_to_hex(teams.centres[teams.top_keeper[0]]),
@@ -396,12 +410,12 @@ def analyse_scene(
     for s in seg_out:
         seg_of[s.start : s.stop] = s.index
     last: list[list[np.ndarray | None]] = [[None] * 8, [None] * 8]
-    ball = SceneBall()
-    ball_s = 0.0
-    backgrounds: dict[int, np.ndarray] = {}
+    ball = BallTrack()
+    ball_s = init_s = 0.0
+    finders: dict[int, SegmentBall | None] = {}
+    ball_colour: BallColour | None = None
     grids: dict[int, BandGrid] = {}
-    insides: dict[int, np.ndarray] = {}
-    learned: set[int] = set()
+    luts: dict[int, np.ndarray] = {}
     track_s = 0.0
     for i in range(n_frames):
         s = seg_out[seg_of[i]]
@@ -416,11 +430,20 @@ def analyse_scene(
             return distort_px(uv, lam, pp)
 
         image = work(i)
-        tf = time.perf_counter()
-        if s.index not in grids:
+        if s.index not in grids:  # the segment's geometry and colours, once (initialisation)
+            ti = time.perf_counter()
             grids[s.index] = band_grid(s.rods, dis2, 1.0)
-        bands = sample_grid(image, grids[s.index])
-        men, _ = _read_men(bands, s.span, s.teams, nearest_cluster(bands.lab, s.teams.centres))
+            luts[s.index] = cluster_lut(s.teams.centres)
+            finder = _segment_ball(s, grids[s.index], work, scale, pp) if find_ball else None
+            if finder is not None:  # one ball for the whole video: its colour carries over
+                if finder.colour is None and ball_colour is not None:
+                    finder.use_colour(ball_colour)
+                ball_colour = finder.colour or ball_colour
+            finders[s.index] = finder
+            init_s += time.perf_counter() - ti
+        tf = time.perf_counter()
+        grid = grids[s.index]
+        men, _ = _read_men(grid, s.span, s.teams, sample_labels(image, grid, luts[s.index]))
         found_teams = 0
         men_px = []
         seen = []
@@ -446,43 +469,8 @@ def analyse_scene(
             men_px.append(_team_order(rows, pat))
         tb = time.perf_counter()
         track_s += tb - tf
-        uv_ball = None
-        if find_ball and s.field_px is not None and np.isfinite(s.man_width_px):
-            if s.index not in backgrounds:
-                pick = np.unique(
-                    np.linspace(s.start, s.stop - 1, min(BACKGROUND_FRAMES, s.stop - s.start)).round()
-                )
-                backgrounds[s.index] = np.median(np.stack([work(int(j)) for j in pick]), axis=0).astype(
-                    np.uint8
-                )
-            if s.index not in insides:
-                m = np.zeros(image.shape[:2], np.uint8)
-                cv2.fillConvexPoly(m, (s.field_px * scale).round().astype(np.int32), 1)
-                insides[s.index] = m > 0
-            not_ball = tuple(sorted(set(s.men_clusters) | set(s.teams.background)))
-            if ball.ball_clusters is None and s.index not in learned:
-                # learn the ball's colour over the segment before reading its frames
-                learned.add(s.index)
-                for j in np.unique(
-                    np.linspace(s.start, s.stop - 1, min(LEARN_BALL_FRAMES, s.stop - s.start)).round()
-                ):
-                    ball.learn(
-                        work(int(j)),
-                        backgrounds[s.index],
-                        insides[s.index],
-                        s.teams.centres,
-                        not_ball,
-                        s.man_width_px * scale,
-                    )
-            uv_ball = ball.find(
-                image,
-                backgrounds[s.index],
-                insides[s.index],
-                s.teams.centres,
-                not_ball,
-                s.man_width_px * scale,
-                s.index,
-            )
+        finder = finders[s.index]
+        uv_ball = ball.update(finder, image, s.index) if finder is not None else None
         ball_s += time.perf_counter() - tb
         out.append(
             FrameScene(
@@ -498,9 +486,37 @@ def analyse_scene(
         )
     timing["frames"] = time.perf_counter() - t2
     timing["ball"] = ball_s
+    timing["frames_init"] = init_s  # the segments' sampling grids, colour tables, ball backgrounds
     # decoding the kept copy excluded: a live camera hands over decoded frames
     timing["frames_per_frame_ms"] = 1000 * (track_s + ball_s) / max(1, n_frames)
     return Scene(tuple(out), tuple(seg_out), size, scale, timing)
+
+
+def _segment_ball(
+    s: SegmentScene, grid: BandGrid, work: Callable[[int], np.ndarray], scale: float, pp: np.ndarray
+) -> SegmentBall | None:
+    """The ball search of an in-view segment (working px), or None without the field's outline."""
+    if s.field_px is None or s.teams is None or s.span is None or s.rods is None:
+        return None
+    hi = np.minimum(s.span.hi, grid.uv_px.shape[1])
+    lo = np.minimum(s.span.lo, hi - 1)
+    mid = ((lo + hi - 1) // 2).clip(0, grid.uv_px.shape[1] - 1)
+    field_scale = FieldScale(
+        grid.uv_px[np.arange(len(mid)), mid], (hi - lo) * grid.step_px, s.lam / (scale * scale), pp
+    )
+    pick = np.unique(np.linspace(s.start, s.stop - 1, min(BACKGROUND_FRAMES, s.stop - s.start)).round())
+    finder = SegmentBall(
+        [work(int(j)) for j in pick],
+        s.field_px * scale,
+        field_scale,
+        s.rods,
+        s.teams.centres,
+        s.men_clusters,
+        s.teams.field,
+    )
+    learn = np.unique(np.linspace(s.start, s.stop - 1, min(LEARN_BALL_FRAMES, s.stop - s.start)).round())
+    finder.learn_colour([work(int(j)) for j in learn])
+    return finder
 
 
 def _team_order(rows: list[np.ndarray], pat: np.ndarray) -> np.ndarray:

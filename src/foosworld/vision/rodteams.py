@@ -244,7 +244,8 @@ class TeamColours:
     ``top_keeper`` / ``bottom_keeper``: the Lab centres (k, 3) of the clusters making up
     the team whose keeper is on the first / last rod line; ``centres``: all cluster
     centres (K, 3); ``score``: how well the layout held (:func:`layout_score`, summed
-    over both teams, per frame); ``background``: the field's and the rods' clusters.
+    over both teams, per frame); ``background``: the field's and the rods' clusters;
+    ``field``: the field's alone (its shades in light and shadow: the band's edges).
     """
 
     centres: np.ndarray
@@ -253,6 +254,7 @@ class TeamColours:
     bottom_keeper: tuple[int, ...]
     score: float
     background: tuple[int, ...] = ()
+    field: tuple[int, ...] = ()
 
 
 def _runs(mask: np.ndarray, min_len: float, max_len: float) -> list[tuple[float, float]]:
@@ -272,8 +274,50 @@ def nearest_cluster(lab: np.ndarray, centres: np.ndarray) -> np.ndarray:
     return np.argmin(d, axis=1).reshape(lab.shape[:-1])
 
 
+LUT_BITS = 5
+"""Bits per BGR channel of :func:`bgr_lut` (8 levels per bin: below a Lab unit of error)."""
+
+
+def bgr_lut(fn: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """A per-colour table: ``fn`` (Lab (N, 3) → (N,)) at the centre of every BGR bin.
+
+    Evaluated once for a still shot, a table makes any per-pixel colour rule (nearest
+    cluster, distance from the teams) one lookup per pixel (:func:`lut_lookup`).
+    """
+    q = 1 << LUT_BITS
+    step = 256 // q
+    v = np.arange(q, dtype=np.uint8) * step + step // 2
+    b, g, r = np.meshgrid(v, v, v, indexing="ij")
+    bgr = np.stack([b, g, r], axis=-1).reshape(-1, 1, 3)
+    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).reshape(-1, 3).astype(np.float32)
+    lab[:, 0] *= 100.0 / 255.0
+    lab[:, 1:] -= 128.0
+    return np.asarray(fn(lab))
+
+
+def lut_lookup(lut: np.ndarray, bgr: np.ndarray) -> np.ndarray:
+    """``lut`` (:func:`bgr_lut`) at every pixel of a BGR image (..., 3) uint8."""
+    sh = 8 - LUT_BITS
+    x = bgr.astype(np.intp) >> sh
+    return np.asarray(lut[(x[..., 0] << (2 * LUT_BITS)) | (x[..., 1] << LUT_BITS) | x[..., 2]])
+
+
+def sample_labels(image: np.ndarray, grid: BandGrid, lut: np.ndarray) -> np.ndarray:
+    """(8, n, m) cluster of every band pixel at ``grid``, by a :func:`bgr_lut` of the clusters."""
+    n_r, n = grid.uv_px.shape[:2]
+    m = grid.map_px.shape[1]
+    bgr = cv2.remap(
+        image, grid.map_px[..., 0], grid.map_px[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    return lut_lookup(lut, bgr).reshape(n_r, n, m)
+
+
 def colour_runs(
-    bands: RodBands, span: FieldSpan, labels: np.ndarray, members: tuple[int, ...], min_share: float = 0.4
+    bands: RodBands | BandGrid,
+    span: FieldSpan,
+    labels: np.ndarray,
+    members: tuple[int, ...],
+    min_share: float = 0.4,
 ) -> list[list[tuple[float, float]]]:
     """Per rod, the runs (station, length) of band columns mostly in the given clusters.
 
@@ -328,8 +372,8 @@ def find_team_colours(
         m = near.shape[1]
         edge += np.bincount(near[:, [0, -1]].ravel(), minlength=k)
         axis += np.bincount(near[:, m // 2], minlength=k)
-    background = {int(np.argmax(axis)), int(np.argmax(edge))}
-    background |= set(np.flatnonzero(edge / edge.sum() >= BACKGROUND_SHARE).tolist())
+    field = {int(np.argmax(edge))} | set(np.flatnonzero(edge / edge.sum() >= BACKGROUND_SHARE).tolist())
+    background = field | {int(np.argmax(axis))}
     fg = [c for c in range(k) if c not in background]
     cands: list[tuple[int, ...]] = [(c,) for c in fg]
     cands += list(combinations(fg, 2)) + list(combinations(fg, 3))
@@ -356,6 +400,7 @@ def find_team_colours(
         cands[best[2]],
         best[0] / len(frames),
         tuple(sorted(background)),
+        tuple(sorted(field)),
     )
     if prior is not None:
         pattern = np.array(PATTERN_TOP_KEEPER)
@@ -406,22 +451,35 @@ def men_on_rod(
         mid, half = 0.5 * (lo + hi), KEEPER_REACH * (hi - lo)
         pool = [r for r in runs if abs(r[0] - mid) <= half]
         return [max(pool, key=lambda r: r[1])] if pool else None
-    best, best_err = None, np.inf
     width = hi - lo
     if len(runs) > n_men + 4:  # the widest runs are the men; slivers are noise
         keep = sorted(range(len(runs)), key=lambda j: -runs[j][1])[: n_men + 4]
         runs = [runs[j] for j in sorted(keep)]
-    for sub in combinations(range(len(runs)), n_men):
-        c = np.array([runs[j][0] for j in sub])
-        g = np.diff(c)
-        if g.min() < 0.3 * spacing_st or g.mean() > width / max(n_men - 1, 1):
-            continue
-        err = float(np.ptp(g) / g.mean()) if n_men >= 3 else 0.0
-        if err < best_err:
-            best, best_err = [runs[j] for j in sub], err
-    if best is None or best_err > 0.25:
+    if len(runs) < n_men:
         return None
-    return best
+    sub = _subsets(len(runs), n_men)  # (S, n_men) index sets, in order along the rod
+    c = np.array([r[0] for r in runs])[sub]
+    g = np.diff(c, axis=1)
+    mean = g.mean(axis=1)
+    ok = (g.min(axis=1) >= 0.3 * spacing_st) & (mean <= width / max(n_men - 1, 1))
+    if not ok.any():
+        return None
+    err = np.ptp(g, axis=1) / mean if n_men >= 3 else np.zeros(len(sub))
+    err = np.where(ok, err, np.inf)
+    k = int(np.argmin(err))  # the first of equal errors, as a scan in order would keep
+    if err[k] > 0.25:
+        return None
+    return [runs[j] for j in sub[k]]
+
+
+_SUBSETS: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _subsets(n: int, k: int) -> np.ndarray:
+    """All k-subsets of range(n) as an (S, k) index array, in lexicographic order (cached)."""
+    if (n, k) not in _SUBSETS:
+        _SUBSETS[n, k] = np.array(list(combinations(range(n), k)), int).reshape(-1, k)
+    return _SUBSETS[n, k]
 
 
 def layout_score(
