@@ -6,18 +6,20 @@ Per clip (``*.mp4`` with ``*.labels.json`` beside it, as in ``../shared/real``):
 * frames with the whole field in view;
 * the ball within 10 px of the label, of the labelled frames; balls reported where
   none is labelled, of those frames;
-* ms per frame for initialisation (reading, camera motion, rods, λ, teams per
-  segment: everything before the per-frame pass) and for tracking (the per-frame pass:
-  rods and men read along the rod lines; decoding excluded).
+* seconds of initialisation (reading, camera motion, rods, λ, teams per segment, and each
+  segment's sampling grid, colour tables and ball background and colour: everything
+  before the per-frame pass) and ms per frame of tracking (the per-frame pass: men read
+  along the rod lines, the ball; decoding excluded), wall clock and CPU.
 
-Usage: ``python benchmarks/bench_real.py [DIR] [--ball]`` (default ``../shared/real``
-relative to the repository root; ``--ball`` turns on the experimental ball search). When
-DIR is missing it says so and exits 0. Numbers only; tests never assert times (STYLE §12).
+Usage: ``python benchmarks/bench_real.py [DIR]`` (default ``../shared/real`` relative to
+the repository root). When DIR is missing it says so and exits 0. Numbers only; tests
+never assert times (STYLE §12).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -37,8 +39,8 @@ def _labels(video: Path) -> list[dict[str, Any]] | None:
     return frames
 
 
-def bench_clip(video: Path, ball: bool = False) -> dict[str, Any]:
-    res = track_video(video, TrackSettings(find_ball=ball))
+def bench_clip(video: Path) -> dict[str, Any]:
+    res = track_video(video, TrackSettings())
     frames = res.frames
     n = len(frames)
     both = sum(f.teams_found == 2 and f.rods_found == 8 for f in frames)
@@ -67,17 +69,16 @@ def bench_clip(video: Path, ball: bool = False) -> dict[str, Any]:
         out.update(ball_within_10px=hit, labelled=lab_n, ball_where_none=false, unlabelled=none_n)
     t = res.timing_s
     scene_t = res.scene.timing_s if res.scene is not None else {}
-    init_s = float(scene_t.get("read_and_motion", 0.0) + scene_t.get("segments", 0.0))
+    init_s = float(sum(scene_t.get(k, 0.0) for k in ("read_and_motion", "segments", "frames_init")))
     out["init_s"] = round(init_s, 2)
     out["init_ms_per_frame"] = round(1000 * init_s / max(n, 1), 1)
     out["tracking_ms_per_frame"] = round(float(scene_t.get("frames_per_frame_ms", float("nan"))), 1)
+    out["tracking_cpu_ms_per_frame"] = round(float(scene_t.get("frames_cpu_per_frame_ms", float("nan"))), 1)
     out["total_s"] = t.get("total")
     return out
 
 
 def main(argv: list[str]) -> int:
-    ball = "--ball" in argv
-    argv = [a for a in argv if a != "--ball"]
     folder = Path(argv[0]) if argv else DEFAULT_DIR
     if not folder.is_dir():
         print(f"bench_real: no real footage at {folder} (give a folder of *.mp4 clips); nothing to measure")
@@ -86,9 +87,11 @@ def main(argv: list[str]) -> int:
     if not clips:
         print(f"bench_real: no *.mp4 clips in {folder}; nothing to measure")
         return 0
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"bench_real: load average {load} on {os.cpu_count()} cores", flush=True)
     rows = []
     for clip in clips:
-        r = bench_clip(clip, ball)
+        r = bench_clip(clip)
         rows.append(r)
         ball = "no labels"
         if "labelled" in r:
@@ -98,7 +101,7 @@ def main(argv: list[str]) -> int:
         print(
             f"{r['clip']}: both teams + 8 rods {r['both_teams_and_8_rods']}/{n}, in view {r['in_view']}/{n}; "
             f"{ball}; init {r['init_s']} s ({r['init_ms_per_frame']} ms/frame), "
-            f"tracking {r['tracking_ms_per_frame']} ms/frame",
+            f"tracking {r['tracking_ms_per_frame']} ms/frame ({r['tracking_cpu_ms_per_frame']} CPU)",
             flush=True,
         )
     print(json.dumps(rows))

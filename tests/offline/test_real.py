@@ -66,6 +66,20 @@ def test_close_view_rods_teams_and_keys(close_view: dict) -> None:  # type: igno
 
 
 @needs_real
+def test_close_view_ball_near_its_labels(close_view: dict) -> None:  # type: ignore[type-arg]
+    """The hand-made labels are the truth: the ball within 10 px of them in most frames."""
+    labels = json.loads(CLOSE_VIEW.with_suffix(".labels.json").read_text())["frames"]
+    by_index = {f["index"]: f for f in close_view["frames"]}
+    near = [
+        by_index[lab["index"]]["ball_px"] is not None
+        and float(np.hypot(*np.subtract(by_index[lab["index"]]["ball_px"], lab["ball_px"]))) <= 10.0
+        for lab in labels
+        if lab["ball_px"] is not None
+    ]
+    assert np.mean(near) >= 0.7
+
+
+@needs_real
 def test_zoom_in_frames_are_not_in_view() -> None:
     """Clip 668-844 starts zoomed out with the near end cut off: those frames say so."""
     from foosworld.offline.scene import analyse_scene

@@ -202,7 +202,7 @@ class SegmentBall:
         uv = np.column_stack([xs.ravel(), ys.ravel()]) / self.f + np.array(self.box[:2], float)
         self.radius_small = (scale.radius_px(uv) * self.f).reshape(self.size[1], self.size[0])
         self.inside = inside > 0
-        self.background = np.median(np.stack([self._small(f) for f in frames]), axis=0).astype(np.uint8)
+        self.background = np.median(np.stack([self.small(f) for f in frames]), axis=0).astype(np.uint8)
         c = np.asarray(centres, np.float32)
         ref = c[sorted(set(men) | set(field))]
         # before the ball's own colour is known: clearly none of the men's or the field's
@@ -229,9 +229,9 @@ class SegmentBall:
         blobs: list[np.ndarray] = []  # Lab pixels of each convincing blob's disc
         ys, xs = np.mgrid[0 : self.size[1], 0 : self.size[0]]
         for img in frames:
-            small = self._small(img)
+            small = self.small(img)
             other = lut_lookup(self.other_lut, small) & self._moved(small)
-            for cand in self.candidates(img):
+            for cand in self.candidates(small):
                 if cand.score < ACQUIRE_SCORE:
                     continue
                 p = self._to_small(cand.uv_px[None])[0]
@@ -282,32 +282,32 @@ class SegmentBall:
         keeps its hue: a pixel darker than the background with (nearly) its colour
         direction in BGR is a shadow (of a hand, a foosman or the ball), not a new object.
         """
-        diff = cv2.absdiff(small, self.background).max(axis=2)
-        noise = float(np.median(diff[self.inside])) + 1.0 if self.inside.any() else 1.0
-        moved = diff > MOVED_OVER_NOISE * noise
-        cur = small.astype(np.float32)
-        bg = self.background.astype(np.float32) + 1.0
-        dot = (cur * bg).sum(axis=2)
-        n_cur = np.sqrt((cur * cur).sum(axis=2)) + 1e-3
-        n_bg = np.sqrt((bg * bg).sum(axis=2))
-        ratio = n_cur / n_bg
-        shadow = (
-            (ratio < 1.0)
-            & (ratio > SHADOW_RATIO_MIN)
-            & (dot / (n_cur * n_bg) > np.cos(np.deg2rad(SHADOW_HUE_DEG)))
-        )
-        return moved & ~shadow
+        diff = np.asarray(cv2.absdiff(small, self.background).max(axis=2))
+        sample = diff[::2, ::2][self.inside[::2, ::2]]
+        noise = float(np.median(sample)) + 1.0 if len(sample) else 1.0
+        moved = (diff > MOVED_OVER_NOISE * noise) & self.inside
+        ys, xs = np.nonzero(moved)
+        if len(ys):
+            cur = small[ys, xs].astype(np.float32)
+            bg = self.background[ys, xs].astype(np.float32) + 1.0
+            n_cur = np.sqrt((cur * cur).sum(axis=1)) + 1e-3
+            n_bg = np.sqrt((bg * bg).sum(axis=1))
+            ratio = n_cur / n_bg
+            cos = (cur * bg).sum(axis=1) / (n_cur * n_bg)
+            shadow = (ratio < 1.0) & (ratio > SHADOW_RATIO_MIN) & (cos > np.cos(np.deg2rad(SHADOW_HUE_DEG)))
+            moved[ys[shadow], xs[shadow]] = False
+        return moved
 
     def _to_small(self, uv_px: np.ndarray) -> np.ndarray:
         return (np.asarray(uv_px, float) - np.array(self.box[:2], float)) * self.f
 
-    def _small(self, image: np.ndarray) -> np.ndarray:
+    def small(self, image: np.ndarray) -> np.ndarray:
+        """The small copy of the field the search runs on, of a working copy (H, W, 3)."""
         x0, y0, x1, y1 = self.box
         return cv2.resize(image[y0:y1, x0:x1], self.size, interpolation=cv2.INTER_AREA)
 
-    def candidates(self, image: np.ndarray, moving: bool = True) -> list[BallCandidate]:
-        """Ball-like blobs in a working copy (H, W, 3); ``moving=False``: still ones too."""
-        small = self._small(image)
+    def candidates(self, small: np.ndarray, moving: bool = True) -> list[BallCandidate]:
+        """Ball-like blobs in a small copy (:meth:`small`); ``moving=False``: still ones too."""
         ok = lut_lookup(self.distinct_lut, small) & self.search
         if moving:
             ok &= self._moved(small)
@@ -343,7 +343,8 @@ class BallTrack:
         """The ball's centre (2,) in this frame (working px, distorted), or None."""
         if segment != self.segment:
             self.segment, self.last_uv, self.age = segment, None, 0
-        cands = finder.candidates(image)
+        small = finder.small(image)
+        cands = finder.candidates(small)
         uv: np.ndarray | None = None
         if self.last_uv is not None and self.age <= KEEP_FRAMES:
             last = self.last_uv
@@ -354,7 +355,7 @@ class BallTrack:
                 uv = max(near, key=lambda c: c.score).uv_px
             else:  # a resting ball: of its colour, where it was
                 still = [
-                    c for c in finder.candidates(image, moving=False) if np.hypot(*(c.uv_px - last)) <= r
+                    c for c in finder.candidates(small, moving=False) if np.hypot(*(c.uv_px - last)) <= r
                 ]
                 if still:
                     uv = min(still, key=lambda c: float(np.hypot(*(c.uv_px - last)))).uv_px

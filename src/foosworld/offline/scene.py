@@ -256,14 +256,12 @@ def analyse_scene(
     frames: Iterable[tuple[int, np.ndarray]],
     n_frames: int,
     progress: Callable[[str], None] | None = None,
-    find_ball: bool = False,
+    find_ball: bool = True,
 ) -> Scene:
     """Segments, rods, field, teams and per-frame men of a video (BGR frames in order).
 
     ``frames`` is read once; working copies are kept JPEG-compressed.
-    ``find_ball``: also look for the ball (:mod:`.realball`): off by default (on the
-    development clips it finds about half the labelled balls and reports one in about a
-    third of the frames where none is labelled: not yet good enough to print).
+    ``find_ball``: also look for the ball (:mod:`.realball`).
     """
     say = progress or (lambda m: None)
     timing: dict[str, float] = {}
@@ -325,10 +323,11 @@ def analyse_scene(
             return distort_px(uv, lam, pp)
 
         moving = b - a < MIN_STILL_FRAMES
-        imgs = [kept[i] for i in sorted(want) if want[i] == si][: 1 if moving else None]
+        # a frame taken while the camera zooms or pans holds no calibration: not searched
+        imgs = [] if moving else [kept[i] for i in sorted(want) if want[i] == si]
         best = None
         found = 0
-        reason = "no frame searched"
+        reason = "the camera is moving (zoom, pan or cut): not searched" if moving else "no frame searched"
         for img in imgs:
             r = find_rod_lines(img, und)
             found = max(found, r.n_found)
@@ -416,7 +415,7 @@ def analyse_scene(
     ball_colour: BallColour | None = None
     grids: dict[int, BandGrid] = {}
     luts: dict[int, np.ndarray] = {}
-    track_s = 0.0
+    track_s = cpu_s = 0.0
     for i in range(n_frames):
         s = seg_out[seg_of[i]]
         if i == s.start:
@@ -441,7 +440,7 @@ def analyse_scene(
                 ball_colour = finder.colour or ball_colour
             finders[s.index] = finder
             init_s += time.perf_counter() - ti
-        tf = time.perf_counter()
+        tf, cf = time.perf_counter(), time.process_time()
         grid = grids[s.index]
         men, _ = _read_men(grid, s.span, s.teams, sample_labels(image, grid, luts[s.index]))
         found_teams = 0
@@ -472,6 +471,7 @@ def analyse_scene(
         finder = finders[s.index]
         uv_ball = ball.update(finder, image, s.index) if finder is not None else None
         ball_s += time.perf_counter() - tb
+        cpu_s += time.process_time() - cf
         out.append(
             FrameScene(
                 i,
@@ -489,6 +489,7 @@ def analyse_scene(
     timing["frames_init"] = init_s  # the segments' sampling grids, colour tables, ball backgrounds
     # decoding the kept copy excluded: a live camera hands over decoded frames
     timing["frames_per_frame_ms"] = 1000 * (track_s + ball_s) / max(1, n_frames)
+    timing["frames_cpu_per_frame_ms"] = 1000 * cpu_s / max(1, n_frames)  # less sensitive to a loaded machine
     return Scene(tuple(out), tuple(seg_out), size, scale, timing)
 
 

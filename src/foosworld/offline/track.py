@@ -85,7 +85,7 @@ class TrackSettings:
     distortion_frames: int = 4
     ball_search_every: int = 5  # frames between shape searches until the ball is first found
     wall_tolerance: float = 0.12
-    find_ball: bool = False  # the experimental rods-first ball search (offline/realball.py)
+    find_ball: bool = True  # the rods-first ball search of real footage (offline/realball.py)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,114 @@
+"""The pieces of the real-footage reading that need no footage: colour tables, the layout test, the ball."""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import cv2
+import numpy as np
+
+from foosworld.offline.realball import BALL_OVER_FIELD_WIDTH, BallTrack, FieldScale, SegmentBall
+from foosworld.vision.rodlines import RodLines
+from foosworld.vision.rodteams import bgr_lut, lut_lookup, men_on_rod, nearest_cluster
+
+
+def _lab(bgr: np.ndarray) -> np.ndarray:
+    lab = cv2.cvtColor(bgr.reshape(-1, 1, 3), cv2.COLOR_BGR2LAB).reshape(-1, 3).astype(np.float32)
+    lab[:, 0] *= 100.0 / 255.0
+    lab[:, 1:] -= 128.0
+    return lab
+
+
+def test_colour_table_agrees_with_the_rule_it_tabulates() -> None:
+    rng = np.random.default_rng(0)
+    centres = rng.uniform([0, -60, -60], [100, 60, 60], (8, 3)).astype(np.float32)
+    lut = bgr_lut(lambda lab: nearest_cluster(lab, centres))
+    bgr = rng.integers(0, 256, (2000, 3), dtype=np.uint8)
+    direct = nearest_cluster(_lab(bgr), centres)
+    # a bin is 8 levels wide: only colours near a boundary between two clusters may differ
+    assert np.mean(lut_lookup(lut, bgr) == direct) > 0.97
+
+
+def _men_on_rod_by_loops(
+    runs: list[tuple[float, float]], n_men: int, lo: int, hi: int, spacing_st: float
+) -> list[tuple[float, float]] | None:
+    """The layout test as a plain scan over the subsets (the reference for the vectorised one)."""
+    width = hi - lo
+    if len(runs) > n_men + 4:
+        keep = sorted(range(len(runs)), key=lambda j: -runs[j][1])[: n_men + 4]
+        runs = [runs[j] for j in sorted(keep)]
+    best, best_err = None, np.inf
+    for sub in combinations(range(len(runs)), n_men):
+        g = np.diff([runs[j][0] for j in sub])
+        if g.min() < 0.3 * spacing_st or g.mean() > width / max(n_men - 1, 1):
+            continue
+        err = float(np.ptp(g) / g.mean()) if n_men >= 3 else 0.0
+        if err < best_err:
+            best, best_err = [runs[j] for j in sub], err
+    return None if best is None or best_err > 0.25 else best
+
+
+def test_men_on_rod_matches_the_plain_scan() -> None:
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        n_men = int(rng.choice([2, 3, 5]))
+        k = int(rng.integers(n_men, n_men + 7))
+        centres = np.sort(rng.uniform(0, 400, k))
+        if rng.random() < 0.5:  # an equally spaced set among the clutter
+            centres[:n_men] = 40 + 70 * np.arange(n_men) + rng.normal(0, 3, n_men)
+            centres = np.sort(centres)
+        runs = [(float(c), float(rng.uniform(4, 20))) for c in centres]
+        assert men_on_rod(runs, n_men, 0, 400, 50.0) == _men_on_rod_by_loops(runs, n_men, 0, 400, 50.0)
+
+
+def _table(n_frames: int, ball_uv: list[tuple[float, float] | None], seed: int = 0) -> list[np.ndarray]:
+    """A green field with 8 grey rods and black men, a white ball at ``ball_uv`` (px) per frame."""
+    rng = np.random.default_rng(seed)
+    frames = []
+    for k in range(n_frames):
+        img = np.full((540, 960, 3), (70, 120, 40), np.uint8)  # BGR field green
+        for i in range(8):
+            v = 60 + 60 * i
+            cv2.line(img, (200, v), (760, v), (170, 170, 170), 4)
+            for j in range(3):  # resting men
+                cv2.rectangle(img, (300 + 150 * j, v - 12), (316 + 150 * j, v + 14), (20, 20, 20), -1)
+        uv = ball_uv[k]
+        if uv is not None:
+            cv2.circle(img, (round(uv[0]), round(uv[1])), 12, (235, 240, 240), -1)
+        frames.append(np.clip(img + rng.normal(0, 2, img.shape), 0, 255).astype(np.uint8))
+    return frames
+
+
+def _finder(frames: list[np.ndarray]) -> SegmentBall:
+    lines = np.array([[0.0, 1.0, -(60.0 + 60 * i)] for i in range(8)])
+    extent = np.array([[[200.0, 60 + 60 * i], [760.0, 60 + 60 * i]] for i in range(8)])
+    rods = RodLines(lines, np.array([1.0, 0, 0]), np.full(8, 560.0), extent, 0.0, np.zeros(8))
+    width = np.full(8, 24.0 / BALL_OVER_FIELD_WIDTH)  # a ball 24 px across
+    scale = FieldScale(extent.mean(axis=1), width, 0.0, np.array([480.0, 270.0]))
+    corners = np.array([[200.0, 30.0], [760.0, 30.0], [760.0, 510.0], [200.0, 510.0]])
+    field_bgr, grey, black = (70, 120, 40), (170, 170, 170), (20, 20, 20)
+    centres = _lab(np.array([field_bgr, grey, black], np.uint8))
+    return SegmentBall(frames, corners, scale, rods, centres, men=(2,), field=(0,))
+
+
+def test_a_moving_ball_is_found_and_none_is_invented() -> None:
+    # between two rods (a ball under a rod or behind a man is partly hidden: another matter)
+    path: list[tuple[float, float] | None] = [(230.0 + 32 * k, 90.0 + 2 * (k % 3)) for k in range(16)]
+    path[8:11] = [None, None, None]  # in a goal
+    frames = _table(16, path)
+    finder = _finder(frames)
+    track = BallTrack()
+    for k, img in enumerate(frames):
+        uv = track.update(finder, img, 0)
+        truth = path[k]
+        if truth is None:
+            assert uv is None, k
+        else:
+            assert uv is not None and np.hypot(uv[0] - truth[0], uv[1] - truth[1]) < 4.0, k
+
+
+def test_a_still_field_has_no_ball() -> None:
+    frames = _table(10, [None] * 10, seed=2)
+    finder = _finder(frames)
+    track = BallTrack()
+    assert all(track.update(finder, img, 0) is None for img in frames)
