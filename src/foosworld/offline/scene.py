@@ -6,9 +6,11 @@
    as 8 equally spaced lines through one vanishing point on undistorted segment ends
    (:mod:`foosworld.vision.rodlines`), then the field between the side walls and both
    team colours by the layout along the rods (:mod:`foosworld.vision.rodteams`).
-3. Per frame, each team's men read along the rod lines; a rod whose men are hidden
-   keeps their last positions in the segment (a resting rod is not scenery, and a
-   hidden man is where he was last seen).
+3. Per frame, each team's men read along the rod lines (colour by lookup table, on the
+   segment's fixed sampling grid: nothing is searched again until the next shot); a rod
+   whose men are hidden keeps their last positions in the segment, and before they are
+   first seen their first ones (a resting rod is not scenery, and a hidden man is where
+   he was last seen); and the ball (:mod:`.realball`).
 
 ``in_view`` is whether the whole field is in the picture: 8 rods, both side walls,
 both teams' layout held and the field's corners inside the image. Where it is false,
@@ -408,7 +410,8 @@ def analyse_scene(
     seg_of = np.zeros(n_frames, int)
     for s in seg_out:
         seg_of[s.start : s.stop] = s.index
-    last: list[list[np.ndarray | None]] = [[None] * 8, [None] * 8]
+    last: list[list[np.ndarray | None]] | None = None
+    read: dict[int, tuple[list[list[np.ndarray | None]], np.ndarray | None]] = {}
     ball = BallTrack()
     ball_s = init_s = 0.0
     finders: dict[int, SegmentBall | None] = {}
@@ -418,10 +421,7 @@ def analyse_scene(
     track_s = cpu_s = 0.0
     for i in range(n_frames):
         s = seg_out[seg_of[i]]
-        if i == s.start:
-            last = [[None] * 8, [None] * 8]
         if s.rods is None or s.teams is None or s.span is None or not s.in_view:
-            out.append(FrameScene(i, s.index, s.rods_found, 0, False, None, (0, 0)))
             continue
         lam = s.lam / (scale * scale)
 
@@ -443,6 +443,23 @@ def analyse_scene(
         tf, cf = time.perf_counter(), time.process_time()
         grid = grids[s.index]
         men, _ = _read_men(grid, s.span, s.teams, sample_labels(image, grid, luts[s.index]))
+        tb = time.perf_counter()
+        track_s += tb - tf
+        finder = finders[s.index]
+        uv_ball = ball.update(finder, image, s.index) if finder is not None else None
+        ball_s += time.perf_counter() - tb
+        cpu_s += time.process_time() - cf
+        read[i] = (men, None if uv_ball is None else uv_ball / scale)
+    tf = time.perf_counter()
+    for i in range(n_frames):
+        s = seg_out[seg_of[i]]
+        if i not in read:
+            out.append(FrameScene(i, s.index, s.rods_found, 0, False, None, (0, 0)))
+            continue
+        if i == s.start or last is None:
+            last = _first_sightings(read, s)
+        men, uv_ball = read[i]
+        lam = s.lam / (scale * scale)
         found_teams = 0
         men_px = []
         seen = []
@@ -462,28 +479,14 @@ def analyse_scene(
                     ok = False
                     rows.append(np.full((int(n), 2), np.nan))
                 else:
-                    rows.append(dis2(p) / scale)
+                    rows.append(distort_px(p, lam, pp) / scale)
             found_teams += ok
             seen.append(n_seen)
             men_px.append(_team_order(rows, pat))
-        tb = time.perf_counter()
-        track_s += tb - tf
-        finder = finders[s.index]
-        uv_ball = ball.update(finder, image, s.index) if finder is not None else None
-        ball_s += time.perf_counter() - tb
-        cpu_s += time.process_time() - cf
         out.append(
-            FrameScene(
-                i,
-                s.index,
-                8,
-                found_teams,
-                True,
-                (men_px[0], men_px[1]),
-                (seen[0], seen[1]),
-                None if uv_ball is None else uv_ball / scale,
-            )
+            FrameScene(i, s.index, 8, found_teams, True, (men_px[0], men_px[1]), (seen[0], seen[1]), uv_ball)
         )
+    track_s += time.perf_counter() - tf
     timing["frames"] = time.perf_counter() - t2
     timing["ball"] = ball_s
     timing["frames_init"] = init_s  # the segments' sampling grids, colour tables, ball backgrounds
@@ -491,6 +494,26 @@ def analyse_scene(
     timing["frames_per_frame_ms"] = 1000 * (track_s + ball_s) / max(1, n_frames)
     timing["frames_cpu_per_frame_ms"] = 1000 * cpu_s / max(1, n_frames)  # less sensitive to a loaded machine
     return Scene(tuple(out), tuple(seg_out), size, scale, timing)
+
+
+def _first_sightings(
+    read: dict[int, tuple[list[list[np.ndarray | None]], np.ndarray | None]], s: SegmentScene
+) -> list[list[np.ndarray | None]]:
+    """Per team, per rod: its men where they are first seen in the segment (None: never).
+
+    A rod rests for long stretches, and the video is at hand: before a rod's men are
+    first seen in a segment, they are where they are first seen (after that, where
+    they were last seen).
+    """
+    first: list[list[np.ndarray | None]] = [[None] * 8, [None] * 8]
+    for i in range(s.start, s.stop):
+        if i not in read:
+            continue
+        for t in range(2):
+            for r, p in enumerate(read[i][0][t]):
+                if first[t][r] is None and p is not None:
+                    first[t][r] = p
+    return first
 
 
 def _segment_ball(
