@@ -198,20 +198,29 @@ class ColourModel:
         ends = np.concatenate([idx[breaks], idx[-1:]])
         return tuple((int(a), int(b)) for a, b in zip(starts, ends, strict=True))
 
-    def mask_hsv(self, hsv: np.ndarray) -> np.ndarray:
-        """Mask (h, w) uint8 ∈ {0, 255} of an HSV image (h, w, 3) uint8."""
+    @functools.cached_property
+    def _in_range_bounds(self) -> tuple[tuple[tuple[int, int, int], tuple[int, int, int]], ...]:
+        """``cv2.inRange`` bounds (lo, hi) per hue interval: the HSV box in 8-bit integers."""
         (s_lo, s_hi), (v_lo, v_hi) = self.sat_range, self.val_range
         s0, s1 = max(math.ceil(s_lo), 0), min(math.floor(s_hi), 255)
         v0, v1 = max(math.ceil(v_lo), 0), min(math.floor(v_hi), 255)
+        return tuple(((h0, s0, v0), (h1, s1, v1)) for h0, h1 in self.hue_intervals)
+
+    def mask_hsv(self, hsv: np.ndarray) -> np.ndarray:
+        """Mask (h, w) uint8 ∈ {0, 255} of an HSV image (h, w, 3) uint8."""
         out: np.ndarray | None = None
-        for h0, h1 in self.hue_intervals:
-            m = cv2.inRange(hsv, (h0, s0, v0), (h1, s1, v1))
+        for lo, hi in self._in_range_bounds:
+            m = cv2.inRange(hsv, lo, hi)
             out = m if out is None else cv2.bitwise_or(out, m)
         return np.zeros(hsv.shape[:2], np.uint8) if out is None else out
 
     def mask(self, image_bgr: np.ndarray) -> np.ndarray:
         """Mask (h, w) uint8 ∈ {0, 255} of the pixels of this colour in a BGR image (h, w, 3)."""
-        return self.mask_hsv(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV))
+        h, w = image_bgr.shape[:2]
+        # Converted as one long row: OpenCV (5.1) converts rows shorter than 64 px to HSV
+        # pixel by pixel, ~3x slower than its vectorised path (a ball ROI's window is ~50 px).
+        row = np.ascontiguousarray(image_bgr).reshape(1, h * w, 3)
+        return self.mask_hsv(cv2.cvtColor(row, cv2.COLOR_BGR2HSV)).reshape(h, w)
 
     def contains_hsv(self, hsv: np.ndarray) -> np.ndarray:
         """Boolean membership of HSV values (..., 3) (float or uint8)."""

@@ -34,6 +34,10 @@ class BlobLimits:
     acquire_area_ratio: tuple[float, float] = (0.6, 1.6)  # a scan accepts only a whole ball
 
 
+_MERGED_AREA_RATIO = 1.2
+"""A whole blob larger than this × π r² may be the ball merged with a line of its colour."""
+
+
 @dataclass(frozen=True)
 class BallMeasurement:
     """The ball seen in one image: full-frame centre (2,) px, area radius px, area / π r²."""
@@ -55,6 +59,7 @@ def measure_ball(
     predicted_uv_px: np.ndarray | None = None,
     gate_px: float = math.inf,
     distractors_px: np.ndarray | None = None,
+    first_look_px: float | None = None,
 ) -> BallMeasurement | None:
     """The ball in an image (h, w, 3) BGR whose pixel (0, 0) is ``offset_px`` in the frame, or None.
 
@@ -69,12 +74,26 @@ def measure_ball(
         top speed): a blob this far from the prediction costs as much as one of e× the
         expected area.
     distractors_px : (M, 3) rows (u, v, r) of static ball-like blobs a scan must not acquire.
+    first_look_px : when tracking, first look only within this half-size (px) of
+        ``predicted_uv_px``: a whole ball there, clear of that window's border, is the
+        answer, and the rest of the image is not looked at. The usual frame then costs a
+        window of a few ball diameters, however far the ball *could* have gone (the
+        image's size); a ball not found whole there (a kick, a rod over it) is looked
+        for in the whole image.
     """
-    hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
-    mask = colour.mask_hsv(hsv)
     blobs = _BlobPicker(radius_px, limits, scanning, predicted_uv_px, gate_px, distractors_px)
+    if first_look_px is not None and predicted_uv_px is not None and not scanning:
+        H, W = image_bgr.shape[:2]
+        cu, cv_ = float(predicted_uv_px[0] - offset_px[0]), float(predicted_uv_px[1] - offset_px[1])
+        x0, y0 = max(math.floor(cu - first_look_px), 0), max(math.floor(cv_ - first_look_px), 0)
+        x1, y1 = min(math.ceil(cu + first_look_px) + 1, W), min(math.ceil(cv_ + first_look_px) + 1, H)
+        if x1 > x0 and y1 > y0 and (x1 - x0 < W or y1 - y0 < H):
+            near = blobs.best(colour.mask(image_bgr[y0:y1, x0:x1]), offset_px + (x0, y0), whole_only=True)
+            if near is not None and not near.partial and near.area_ratio <= _MERGED_AREA_RATIO:
+                return near
+    mask = colour.mask(image_bgr)
     m = blobs.best(mask, offset_px)
-    if m is None or m.partial or m.area_ratio > 1.2:
+    if m is None or m.partial or m.area_ratio > _MERGED_AREA_RATIO:
         # The ball may have merged with a thin same-coloured line (a white ball on a
         # white marking): an opening with a disc smaller than the ball but wider than a
         # line splits them. Only when needed, so the usual frame stays cheap.
@@ -109,7 +128,7 @@ def full_frame_search(image_bgr: np.ndarray, colour: ColourModel, radius_px: flo
     return None if m is None else m.uv_px
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class _BlobPicker:
     """The ball among a mask's blobs, for one expected radius and one prediction."""
 
@@ -120,81 +139,92 @@ class _BlobPicker:
     gate_px: float
     distractors_px: np.ndarray | None
 
-    def best(self, mask: np.ndarray, offset_px: np.ndarray) -> BallMeasurement | None:
-        """Pick the ball among the mask's blobs (mask px) → full-frame measurement, or None."""
+    def best(
+        self, mask: np.ndarray, offset_px: np.ndarray, whole_only: bool = False
+    ) -> BallMeasurement | None:
+        """Pick the ball among the mask's blobs (mask px) → full-frame measurement, or None.
+
+        ``whole_only``: None rather than fit a partly seen ball (a first look, which
+        leaves such a ball to the whole ROI).
+        """
+        # Per blob in plain Python floats: a mask holds a handful of candidates once the
+        # area bounds have dropped the noise, and numpy's per-call cost on arrays of a few
+        # elements is what an ROI would otherwise spend most of its time on.
         c = self.limits
         r = self.radius_px
         scanning = self.scanning
-        a_exp = np.pi * r * r
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        a_exp = math.pi * r * r
+        H, W = mask.shape
+        # 16-bit labels are quicker to write; they suffice while ⌈H/2⌉·⌈W/2⌉ (the most
+        # 8-connected blobs an image can hold) fits, as in any ROI.
+        ltype = cv2.CV_16U if ((H + 1) // 2) * ((W + 1) // 2) < 2**16 else cv2.CV_32S
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
         if n <= 1:
             return None
-        areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
-        x0s, y0s = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
-        x1s, y1s = x0s + stats[1:, cv2.CC_STAT_WIDTH], y0s + stats[1:, cv2.CC_STAT_HEIGHT]
-        wh = np.column_stack([x1s - x0s, y1s - y0s]).astype(float)
-        extent = 2.0 * r * 1.3 + 2  # a (slightly elongated) ball's bounding box side
-        ok = (
-            (wh.max(axis=1) <= extent)
-            & (areas >= 0.4 * wh[:, 0] * wh[:, 1])
-            & (areas <= c.max_area_ratio * a_exp)
-        )
+        a_lo, a_hi = max(3.0, 0.03 * a_exp), c.max_area_ratio * a_exp  # pieces of a ball split by a rod count
         if scanning:
             lo, hi = c.acquire_area_ratio
-            ok &= (areas >= lo * a_exp) & (areas <= hi * a_exp)
+            a_lo, a_hi = lo * a_exp, min(hi * a_exp, a_hi)
+        if n > 17:  # noise: drop the specks before the loop
+            areas = stats[:, cv2.CC_STAT_AREA]
+            keep = np.flatnonzero((areas >= a_lo) & (areas <= a_hi))
+            keep = keep[keep > 0]
+            labs, rows, centres = keep.tolist(), stats[keep].tolist(), cents[keep].tolist()
         else:
-            ok &= areas >= max(3.0, 0.03 * a_exp)  # pieces of a ball split by a rod count
-        idx = np.flatnonzero(ok)
-        if len(idx) == 0:
-            return None
-        cents_full = cents[1:][idx] + offset_px
-        if scanning and self.distractors_px is not None and len(self.distractors_px):
-            d = np.linalg.norm(cents_full[:, None, :] - self.distractors_px[None, :, :2], axis=2)
-            keep = d.min(axis=1) > 0.6 * r
-            idx, cents_full = idx[keep], cents_full[keep]
-            if len(idx) == 0:
-                return None
-        ref = self.predicted_uv_px
-        cost = np.abs(np.log(np.maximum(areas[idx] / a_exp, 1e-3)))
-        if ref is not None and not scanning:
-            cost = cost + np.linalg.norm(cents_full - ref, axis=1) / self.gate_px
-        order = np.argsort(cost)
-        H, W = mask.shape
-        for j in order[:3]:
-            seed = idx[j]
-            group = [seed]
+            labs, rows, centres = list(range(1, n)), stats[1:].tolist(), cents[1:].tolist()
+        extent = 2.0 * r * 1.3 + 2  # a (slightly elongated) ball's bounding box side
+        ou, ov = float(offset_px[0]), float(offset_px[1])
+        ref = None if scanning or self.predicted_uv_px is None else self.predicted_uv_px
+        ru, rv = (0.0, 0.0) if ref is None else (float(ref[0]), float(ref[1]))
+        distractors = (
+            self.distractors_px[:, :2].tolist()
+            if scanning and self.distractors_px is not None and len(self.distractors_px)
+            else []
+        )
+        blobs: list[tuple[float, int, int, int, int, int, float, float, float]] = []
+        for lab, (x, y, w, h, area), (cu, cv_) in zip(labs, rows, centres, strict=True):
+            if not a_lo <= area <= a_hi or max(w, h) > extent or area < 0.4 * w * h:
+                continue
+            cu, cv_ = cu + ou, cv_ + ov
+            if any(math.hypot(cu - du, cv_ - dv) <= 0.6 * r for du, dv in distractors):
+                continue
+            cost = abs(math.log(max(area / a_exp, 1e-3)))
+            if ref is not None:
+                cost += math.hypot(cu - ru, cv_ - rv) / self.gate_px
+            blobs.append((cost, lab, x, y, x + w, y + h, float(area), cu, cv_))
+        by_cost = sorted(blobs, key=lambda b: b[0])
+        for seed in by_cost[:3]:
+            _, lab, gx0, gy0, gx1, gy1, g_area, cu, cv_ = seed
+            group = [lab]
             if not scanning:
                 # Join the other pieces that fit in one ball's bounding box with the seed.
-                for k in idx:
-                    if k == seed:
+                for b in blobs:
+                    if b is seed:
                         continue
-                    gx0 = min(x0s[group].min(), x0s[k])
-                    gy0 = min(y0s[group].min(), y0s[k])
-                    gx1 = max(x1s[group].max(), x1s[k])
-                    gy1 = max(y1s[group].max(), y1s[k])
-                    if max(gx1 - gx0, gy1 - gy0) <= extent:
-                        group.append(k)
-            g_area = float(areas[group].sum())
+                    bx0, by0, bx1, by1 = min(gx0, b[2]), min(gy0, b[3]), max(gx1, b[4]), max(gy1, b[5])
+                    if max(bx1 - bx0, by1 - by0) <= extent:
+                        group.append(b[1])
+                        gx0, gy0, gx1, gy1, g_area = bx0, by0, bx1, by1, g_area + b[6]
             ar = g_area / a_exp
             if not c.min_area_ratio <= ar <= c.max_area_ratio:
                 continue
-            gx0, gy0 = int(x0s[group].min()), int(y0s[group].min())
-            gx1, gy1 = int(x1s[group].max()), int(y1s[group].max())
             touches = gx0 == 0 or gy0 == 0 or gx1 == W or gy1 == H
             partial = ar < c.full_area_ratio or touches or len(group) > 1
-            box = (gx0, gy0, gx1 - gx0, gy1 - gy0)
             if scanning:
-                if partial or not _thick_enough(labels[gy0:gy1, gx0:gx1] == seed + 1, r):
+                if partial or not _thick_enough(labels[gy0:gy1, gx0:gx1] == lab, r):
                     continue
-                uv = cents_full[j]
+                uv = np.array([cu, cv_])
             elif not partial:
-                uv = cents_full[j]
+                uv = np.array([cu, cv_])
+            elif whole_only:
+                return None
             else:
-                fit = _partial_centre(labels, [k + 1 for k in group], box, offset_px, (H, W), r)
+                box = (gx0, gy0, gx1 - gx0, gy1 - gy0)
+                fit = _partial_centre(labels, group, box, offset_px, (H, W), r)
                 if fit is None:
                     continue
                 uv = fit
-            return BallMeasurement(np.asarray(uv, float), math.sqrt(g_area / np.pi), ar, bool(partial))
+            return BallMeasurement(uv, math.sqrt(g_area / math.pi), ar, partial)
         return None
 
 

@@ -15,6 +15,7 @@ while it passes under them.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
@@ -54,6 +55,7 @@ class BallTrackerConfig(BlobLimits):
     max_speed_px_s: float | None = None
     max_speed_diameters_s: float = 180.0
     roi_radius_factor: float = 1.6  # ROI half-size = this × r + possible motion
+    first_look_factor: float | None = 1.6  # look first within this × r of the prediction (None: never)
     max_roi_side_px: int = 400
     occluded_frames: int = 8  # misses before "lost"
     gain_pos: float = 0.85  # tracking-filter gains on position and velocity ("alpha-beta" filter)
@@ -130,12 +132,14 @@ class BallTracker:
         self.distractors_px = (
             np.zeros((0, 3)) if distractors_px is None else np.asarray(distractors_px, float).reshape(-1, 3)
         )
-        self._x = None if uv_px is None else np.asarray(uv_px, float).copy()  # filtered position
-        self._v = np.zeros(2)
-        self._v_seen = np.zeros(2)
+        # The filter's state in plain floats (px, px/s): a frame's arithmetic on 2-vectors
+        # costs less in Python than numpy's per-call overhead.
+        self._x: tuple[float, float] | None = None if uv_px is None else _pair(uv_px)  # filtered position
+        self._v = (0.0, 0.0)
+        self._v_seen = (0.0, 0.0)
         self._t = timestamp_s
         self._t_seen = timestamp_s
-        self._last_uv = None if uv_px is None else np.asarray(uv_px, float).copy()
+        self._last_uv = self._x
         self._period = self.config.nominal_period_s
         self._misses = 0
         self.state = BallState.TRACKING if uv_px is not None else BallState.LOST
@@ -180,11 +184,11 @@ class BallTracker:
     @property
     def uv_px(self) -> np.ndarray | None:
         """Last measured centre (2,) px, or None if never seen."""
-        return None if self._last_uv is None else self._last_uv.copy()
+        return None if self._last_uv is None else np.array(self._last_uv)
 
     @property
     def velocity_px_s(self) -> np.ndarray:
-        return self._v.copy()
+        return np.array(self._v)
 
     @property
     def period_s(self) -> float:
@@ -193,20 +197,24 @@ class BallTracker:
 
     def predicted_uv_px(self, dt_s: float | None = None) -> np.ndarray | None:
         """Where the ball should be ``dt_s`` (default: one frame period) after the last update."""
+        p = self._predicted(dt_s)
+        return None if p is None else np.array(p)
+
+    def _predicted(self, dt_s: float | None = None) -> tuple[float, float] | None:
         if self._x is None:
             return None
-        dt = self._period if dt_s is None else dt_s
         if self.state in (BallState.OCCLUDED, BallState.LOST):
-            return self._x.copy()  # hidden: hold, don't extrapolate into the unknown
-        return self._x + self._v * dt
+            return self._x  # hidden: hold, don't extrapolate into the unknown
+        dt = self._period if dt_s is None else dt_s
+        return (self._x[0] + self._v[0] * dt, self._x[1] + self._v[1] * dt)
 
     # -- ROI choice ------------------------------------------------------------------
     def _clip_roi(self, cu: float, cv: float, half: float) -> tuple[int, int, int, int]:
         W, H = self.image_size_px
         half = min(half, self.config.max_roi_side_px / 2)
-        x0 = int(np.floor(cu - half))
-        y0 = int(np.floor(cv - half))
-        side = int(np.ceil(2 * half)) + 1
+        x0 = math.floor(cu - half)
+        y0 = math.floor(cv - half)
+        side = math.ceil(2 * half) + 1
         x0 = min(max(x0, 0), max(W - side, 0))
         y0 = min(max(y0, 0), max(H - side, 0))
         return (x0, y0, min(side, W), min(side, H))
@@ -234,10 +242,10 @@ class BallTracker:
             self._pending_scan = True
         elif self.state == BallState.OCCLUDED:
             dt = self._period * (self._misses + 1)
-            centre = self._x if predicted_uv_px is None else np.asarray(predicted_uv_px, float)
-            roi = self._clip_roi(centre[0], centre[1], c.roi_radius_factor * r + vmax * dt)
+            cu, cv = self._x if predicted_uv_px is None else _pair(predicted_uv_px)
+            roi = self._clip_roi(cu, cv, c.roi_radius_factor * r + vmax * dt)
         else:
-            p = self.predicted_uv_px() if predicted_uv_px is None else np.asarray(predicted_uv_px, float)
+            p = self._predicted() if predicted_uv_px is None else _pair(predicted_uv_px)
             assert p is not None
             roi = self._clip_roi(p[0], p[1], c.roi_radius_factor * r + vmax * self._period)
         self._pending_roi = roi
@@ -308,24 +316,28 @@ class BallTracker:
         sub = img[ay0 - fy0 : ay1 - fy0, ax0 - fx0 : ax1 - fx0]
         used_roi = (ax0, ay0, ax1 - ax0, ay1 - ay0)
         t = float(frame.timestamp_s)
+        c = self.config
+        r = self.radius_px
+        p = self._predicted()
         meas = measure_ball(
             sub,
             np.array([ax0, ay0], float),
             self.colour,
-            self.radius_px,
-            self.config,
+            r,
+            c,
             scanning=scanning,
-            predicted_uv_px=self.predicted_uv_px(),
-            gate_px=self.radius_px + self.max_speed_px_s * self._period,
+            predicted_uv_px=None if p is None else np.array(p),
+            gate_px=r + self.max_speed_px_s * self._period,
             distractors_px=self.distractors_px,
+            first_look_px=None if c.first_look_factor is None else c.first_look_factor * r,
         )
         if (
             meas is not None
             and meas.partial
             and self.state == BallState.OCCLUDED
             and self._x is not None
-            and float(np.hypot(*(meas.uv_px - self._x)))
-            > 2.0 * self.radius_px + 1.2 * float(np.hypot(*self._v_seen)) * max(t - (self._t_seen or t), 0.0)
+            and math.hypot(meas.uv_px[0] - self._x[0], meas.uv_px[1] - self._x[1])
+            > 2.0 * r + 1.2 * math.hypot(*self._v_seen) * max(t - (self._t_seen or t), 0.0)
         ):
             # While the ball is hidden the ROI grows; a fragment farther from where it
             # vanished than it could have rolled is more likely a piece of a line or rod
@@ -365,24 +377,27 @@ class BallTracker:
             self._period += 0.2 * (min(t - self._t, 0.1) - self._period)
         if meas is not None:
             was_lost = self.state == BallState.LOST or self._x is None
+            mu, mv = float(meas.uv_px[0]), float(meas.uv_px[1])
             if was_lost or self._t is None or not t > self._t:
-                self._x, self._v = meas.uv_px.copy(), np.zeros(2)
+                self._x, self._v = (mu, mv), (0.0, 0.0)
             else:
                 assert self._x is not None  # tracking implies a position
                 dt = t - self._t
-                xp = self._x + self._v * dt
-                res = meas.uv_px - xp
+                (xu, xv), (vu, vv) = self._x, self._v
+                pu, pv = xu + vu * dt, xv + vv * dt
+                ru, rv = mu - pu, mv - pv
                 a, b = (c.gain_pos, c.gain_vel) if not meas.partial else (0.6, 0.2)
-                self._x = xp + a * res
-                self._v = self._v + (b / dt) * res
+                self._x = (pu + a * ru, pv + a * rv)
+                vu, vv = vu + (b / dt) * ru, vv + (b / dt) * rv
                 vmax = self.max_speed_px_s
-                sp = float(np.hypot(*self._v))
+                sp = math.hypot(vu, vv)
                 if sp > vmax:
-                    self._v *= vmax / sp
+                    vu, vv = vu * (vmax / sp), vv * (vmax / sp)
+                self._v = (vu, vv)
             self._t = t
             self._t_seen = t
-            self._v_seen = self._v.copy()
-            self._last_uv = meas.uv_px.copy()
+            self._v_seen = self._v
+            self._last_uv = (mu, mv)
             self._misses = 0
             if not meas.partial and 0.85 < meas.area_ratio < 1.2:
                 gain = 0.1 * (meas.radius_px - self.radius_px)
@@ -411,7 +426,7 @@ class BallTracker:
             if self._x is not None and self._t is not None and t > self._t:
                 # Held, not extrapolated: a hidden ball is most often stopped by what hides it.
                 self._t = t
-            self._v = np.zeros(2) if self.state == BallState.LOST else self._v * 0.5
+            self._v = (0.0, 0.0) if self.state == BallState.LOST else (0.5 * self._v[0], 0.5 * self._v[1])
         return self._not_seen(t, roi)
 
     def set_field(self, field_polygon_px: np.ndarray) -> None:
@@ -433,11 +448,16 @@ class BallTracker:
         self._scan_i = self._nearest_tile()
         self._scan_calls = 0
         self._misses = self.config.occluded_frames + 1
-        self._v = np.zeros(2)
+        self._v = (0.0, 0.0)
 
     def _nearest_tile(self) -> int:
         """Start the scan at the tile holding the last position (the ball is most likely near)."""
         if self._x is None:
             return 0
         centres = np.array([[x + w / 2, y + h / 2] for x, y, w, h in self.scan_tiles_px])
-        return int(np.argmin(np.linalg.norm(centres - self._x, axis=1)))
+        return int(np.argmin(np.linalg.norm(centres - np.array(self._x), axis=1)))
+
+
+def _pair(uv_px: np.ndarray) -> tuple[float, float]:
+    """A pixel (2,) as two floats."""
+    return float(uv_px[0]), float(uv_px[1])
