@@ -235,6 +235,29 @@ def test_tracking_follows_a_moving_ball(pose, color):
     assert seen >= 0.85 * (len(path) - 1)  # the rest: (almost) hidden under rods
 
 
+@pytest.mark.parametrize("color", [ORANGE, WHITE])
+def test_first_look_near_the_prediction_changes_no_answer(color):
+    """The first look (a window of 1.6 r around the prediction) is only a shortcut: on a path
+    across rods, foosmen and lines, the tracker answers as when it looks at the whole ROI."""
+    r = renderer("oblique", color)
+    path = _path((0.35, 0.2), (1.4, 0.85), 40)
+    images = [r.render(p) for p in path]
+    answers = []
+    for factor in (1.6, None):
+        src = ListFrameSource(images, period_s=0.01)
+        src.index = 1
+        tr = _tracker_for(r, path[0], first_look_factor=factor)
+        answers.append([tr.step(src) for _ in range(1, len(path))])
+    fast, whole = answers
+    assert [o.state for o in fast] == [o.state for o in whole]
+    assert [o.partial for o in fast] == [o.partial for o in whole]
+    for a, b in zip(fast, whole, strict=True):
+        assert (a.uv_px is None) == (b.uv_px is None)
+        if a.uv_px is not None:
+            np.testing.assert_allclose(a.uv_px, b.uv_px, atol=1e-9)
+        assert a.roi_px == b.roi_px
+
+
 def test_white_ball_tracked_along_a_path_clear_of_lines():
     r = renderer("oblique", WHITE)
     path = _path((1.05, 0.2), (1.29, 0.6), 30)
