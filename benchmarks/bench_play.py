@@ -2,7 +2,13 @@
 
 * ``loop_iteration_ms``: one whole iteration of the play loop — ball in the ROI, table
   coordinates, rod decisions and commands — without the time the simulator needs to render
-  the ROI (``roi_render_ms``, which on hardware is the camera's transfer) or to step physics.
+  the ROI (``roi_render_ms``, which on hardware is the camera's transfer) or to step physics,
+  mean and median over the iterations.
+* ``world_model_update_ms_per_iteration``: the world-model checks the simulator's updater
+  runs in the loop's thread (one every 0.5 s), spread over the iterations; on hardware they
+  run beside the loop (``ThreadedUpdater``), so they are not in ``loop_iteration_ms``.
+* ``stages_ms_per_iteration``: where an iteration's time goes (the ROI's choice, the ball
+  in it, its table position and filter, the rods' decisions, the encoders and commands).
 * ``world_model_check_ms``: one world-model check (detect the 11 foosmen, compare, PnP).
 * ``ball_roi_track_ms``: the ball tracker's work per ROI frame.
 
@@ -15,8 +21,22 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+
+
+def _timed(samples: list[float], fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn``, appending its wall time (s) to ``samples`` at every call."""
+
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        t = time.perf_counter()
+        out = fn(*args, **kwargs)
+        samples.append(time.perf_counter() - t)
+        return out
+
+    return wrapper
 
 
 def main() -> None:
@@ -25,28 +45,39 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=2.0)
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
+    import foosworld.runtime.play as play
     from foosworld.experiments.play_sim import new_session, new_sim
-    from foosworld.runtime.play import PlaySettings
     from foosworld.runtime.update import check_model
     from foosworld.sim import scenarios
 
-    s = new_session(new_sim("eutaft", 2, 0), play=PlaySettings(rate_hz=args.rate_hz))
+    s = new_session(new_sim("eutaft", 2, 0), play=play.PlaySettings(rate_hz=args.rate_hz))
     sb = scenarios.static_ball_positions(s.sim)[1]
     s.sim.place_ball(sb.xy_dw, (0.0, 0.4))  # rolling slowly along Y: the rods keep working
     s.loop.tracker.lose()
     s.loop.run(0.5)
-    c0, g0, n0 = s.loop.compute_s, s.loop.grab_s, s.loop.ticks
-    track = []
-    orig_update = s.loop.tracker.update
+    c0, g0, u0, n0 = s.loop.compute_s, s.loop.grab_s, s.loop.update_s, s.loop.ticks
+    stages: dict[str, list[float]] = {
+        k: [] for k in ("roi_choice", "ball_roi_track", "ball_table_and_filter", "rod_decisions", "rod_io")
+    }
+    loop, tracker, rods = s.loop, s.loop.tracker, s.loop.rods
+    tracker.next_roi = _timed(stages["roi_choice"], tracker.next_roi)  # type: ignore[method-assign]
+    tracker.update = _timed(stages["ball_roi_track"], tracker.update)  # type: ignore[method-assign]
+    loop._ball_state = _timed(stages["ball_table_and_filter"], loop._ball_state)  # type: ignore[method-assign]
+    respond = play.respond
+    play.respond = _timed(stages["rod_decisions"], respond)  # type: ignore[assignment]
+    for name in ("read_encoders", "move_to", "set_angle"):
+        setattr(rods, name, _timed(stages["rod_io"], getattr(rods, name)))
+    per_tick: list[float] = []
+    last = [s.loop.compute_s]
 
-    def timed_update(frame):  # type: ignore[no-untyped-def]
-        t = time.perf_counter()
-        out = orig_update(frame)
-        track.append(time.perf_counter() - t)
-        return out
+    def on_tick(_tick: object) -> None:
+        per_tick.append(s.loop.compute_s - last[0])
+        last[0] = s.loop.compute_s
 
-    s.loop.tracker.update = timed_update  # type: ignore[method-assign]
-    s.loop.run(args.seconds)
+    try:
+        s.loop.run(args.seconds, on_tick=on_tick)
+    finally:
+        play.respond = respond
     n = s.loop.ticks - n0
     world = s.loop.model.current
     image = s.sim.frames.grab().image
@@ -57,13 +88,18 @@ def main() -> None:
         check_model(world, image, alphas, s.loop.updater.detect, s.loop.updater.settings)
         checks.append(time.perf_counter() - t)
     ms = lambda x: round(1000 * float(x), 3)  # noqa: E731
+    track = stages["ball_roi_track"]
     print(
         json.dumps(
             {
                 "rate_hz": args.rate_hz,
                 "iterations": n,
                 "loop_iteration_ms": ms((s.loop.compute_s - c0) / n),
+                "loop_iteration_ms_median": ms(np.median(per_tick)),
+                "loop_iteration_ms_p95": ms(np.percentile(per_tick, 95)),
+                "world_model_update_ms_per_iteration": ms((s.loop.update_s - u0) / n),
                 "roi_render_ms": ms((s.loop.grab_s - g0) / n),
+                "stages_ms_per_iteration": {k: ms(sum(v) / n) for k, v in stages.items()},
                 "ball_roi_track_ms_median": ms(np.median(track)),
                 "ball_roi_track_ms_p95": ms(np.percentile(track, 95)),
                 "world_model_check_ms_median": ms(np.median(checks)),

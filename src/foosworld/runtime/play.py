@@ -76,6 +76,9 @@ class PlayLoop:
     frame_errors: int = 0
     compute_s: float = 0.0  # wall time of our own work (not the grabs, the sleeps or the full frames)
     grab_s: float = 0.0  # wall time spent waiting for ROI frames (the camera, or the simulator's renderer)
+    # wall time of world-model checks run in the loop's own thread (the simulator's
+    # DeferredUpdater; on hardware a ThreadedUpdater checks beside the loop): not in compute_s
+    update_s: float = 0.0
     kalman: BallKalman = field(default_factory=BallKalman)
     latency_s: float = 0.0  # sum of the measured exposure→command latencies (see mean_latency_s)
     latency_n: int = 0
@@ -164,7 +167,11 @@ class PlayLoop:
                         for r, t in self._angle_changed_s.items()
                         if full.timestamp_s - t < cfg.angle_settle_s
                     )
+                    w1 = time.perf_counter()
                     self.updater.submit(full.image, at_grab, full.timestamp_s, dict(self._angles), turning)
+                    checked_s = time.perf_counter() - w1
+                    self.update_s += checked_s
+                    w0 += checked_s
                 except FrameError as exc:
                     log.warning("world-model check skipped: %s", exc)
             self.updater.poll(now)
