@@ -10,6 +10,7 @@ and ``c`` the principal point. Barrel distortion has ``λ < 0``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -20,7 +21,7 @@ def undistort_px(uv_d: np.ndarray, lam: float, center_px: np.ndarray) -> np.ndar
     """Undistort pixels by the division model (eq. 4–5). ``uv_d``: (..., 2) → (..., 2)."""
     uv_d = np.asarray(uv_d, dtype=float)
     d = uv_d - center_px
-    r2 = np.sum(d * d, axis=-1, keepdims=True)
+    r2 = np.add.reduce(d * d, axis=-1, keepdims=True)
     return d / (1.0 + lam * r2) + center_px
 
 
@@ -33,7 +34,7 @@ def distort_px(uv_u: np.ndarray, lam: float, center_px: np.ndarray) -> np.ndarra
     """
     uv_u = np.asarray(uv_u, dtype=float)
     d = uv_u - center_px
-    r_u = np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
+    r_u = np.sqrt(np.add.reduce(d * d, axis=-1, keepdims=True))
     disc = 1.0 - 4.0 * lam * r_u * r_u
     with np.errstate(invalid="ignore"):
         scale = 2.0 / (1.0 + np.sqrt(disc))  # r_d / r_u
@@ -96,18 +97,25 @@ class Camera:
         f = self.focal_px
         return np.array([[f, 0.0, u0], [0.0, f, v0], [0.0, 0.0, 1.0]])
 
-    @property
+    @functools.cached_property
     def R(self) -> np.ndarray:
-        return rotation_matrix(self.rvec)
+        """Rotation (3, 3) ``table2cam`` of ``rvec``, computed once per camera (read-only)."""
+        R = rotation_matrix(self.rvec)
+        R.flags.writeable = False
+        return R
 
-    @property
+    @functools.cached_property
     def center_px(self) -> np.ndarray:
-        return np.asarray(self.principal_point_px, dtype=float)
+        c = np.asarray(self.principal_point_px, dtype=float)
+        c.flags.writeable = False
+        return c
 
-    @property
+    @functools.cached_property
     def position(self) -> np.ndarray:
-        """Camera centre in table coordinates (d_w), shape (3,)."""
-        return -self.R.T @ self.tvec
+        """Camera centre in table coordinates (d_w), shape (3,) (read-only)."""
+        c = -self.R.T @ self.tvec
+        c.flags.writeable = False
+        return c
 
     def with_pose(self, rvec: np.ndarray, tvec: np.ndarray) -> Camera:
         return replace(self, rvec=np.asarray(rvec, float), tvec=np.asarray(tvec, float))
@@ -141,21 +149,22 @@ class Camera:
         """Pixels (N, 2) → table (X, Y) (N, 2) on the plane ``Z = z_dw`` (eq. 18–21).
 
         Solves ``[r13 Z + t_x, r23 Z + t_y, r33 Z + t_z]ᵀ = B [Z_c, X, Y]ᵀ`` per pixel
-        with ``B = [[x', −r11, −r12], [y', −r21, −r22], [1, −r31, −r32]]``. A singular
-        ``B`` (ray parallel to the plane) is nudged by one pixel, as METHOD §6 allows.
+        with ``B = [[x', −r11, −r12], [y', −r21, −r22], [1, −r31, −r32]]``, all pixels in
+        one batched solve. A singular ``B`` (ray parallel to the plane) is nudged by one
+        pixel, as METHOD §6 allows.
         """
         uv = np.atleast_2d(np.asarray(uv_px, dtype=float))
         R, t = self.R, self.tvec
         rhs = R[:, 2] * z_dw + t
-        out = np.empty((len(uv), 2))
-        for i, p in enumerate(uv):
-            for nudge in (0.0, 1.0):
-                xn, yn = self.ray(p + nudge)[0]
-                B = np.array([[xn, -R[0, 0], -R[0, 1]], [yn, -R[1, 0], -R[1, 1]], [1.0, -R[2, 0], -R[2, 1]]])
-                if abs(np.linalg.det(B)) > 1e-12:
-                    break
-            out[i] = np.linalg.solve(B, rhs)[1:]
-        return out
+        B = np.empty((len(uv), 3, 3))
+        B[:, :, 1:] = -R[:, :2]
+        B[:, 2, 0] = 1.0
+        B[:, :2, 0] = self.ray(uv)
+        # det B = (x', y', 1) · (r1 × r2) = (x', y', 1) · r3: the ray's Z component
+        flat = np.abs(B[:, :, 0] @ R[:, 2]) <= 1e-12
+        if flat.any():
+            B[flat, :2, 0] = self.ray(uv[flat] + 1.0)
+        return np.linalg.solve(B, np.broadcast_to(rhs[:, None], (len(uv), 3, 1)))[:, 1:, 0]
 
 
 def perpendicular_camera(
