@@ -7,8 +7,8 @@
 * ``world_model_update_ms_per_iteration``: the world-model checks the simulator's updater
   runs in the loop's thread (one every 0.5 s), spread over the iterations; on hardware they
   run beside the loop (``ThreadedUpdater``), so they are not in ``loop_iteration_ms``.
-* ``stages_ms_per_iteration``: where an iteration's time goes (the ROI's choice, the ball
-  in it, its table position and filter, the rods' decisions, the encoders and commands).
+* ``stages_ms_median``: where an iteration's time goes (the ROI's choice, the ball in it,
+  its table position and filter, the rods' decisions, the encoders and commands).
 * ``world_model_check_ms``: one world-model check (detect the 11 foosmen, compare, PnP).
 * ``ball_roi_track_ms``: the ball tracker's work per ROI frame.
 
@@ -27,13 +27,13 @@ from typing import Any
 import numpy as np
 
 
-def _timed(samples: list[float], fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``fn``, appending its wall time (s) to ``samples`` at every call."""
+def _timed(spent: dict[str, float], stage: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn``, adding its wall time (s) to ``spent[stage]`` at every call."""
 
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         t = time.perf_counter()
         out = fn(*args, **kwargs)
-        samples.append(time.perf_counter() - t)
+        spent[stage] += time.perf_counter() - t
         return out
 
     return wrapper
@@ -56,23 +56,27 @@ def main() -> None:
     s.loop.tracker.lose()
     s.loop.run(0.5)
     c0, g0, u0, n0 = s.loop.compute_s, s.loop.grab_s, s.loop.update_s, s.loop.ticks
-    stages: dict[str, list[float]] = {
-        k: [] for k in ("roi_choice", "ball_roi_track", "ball_table_and_filter", "rod_decisions", "rod_io")
-    }
+    # Per iteration: the loop's own time and each stage's (wall s).
+    names = ("roi_choice", "ball_roi_track", "ball_table_and_filter", "rod_decisions", "rod_io")
+    spent = dict.fromkeys(names, 0.0)
     loop, tracker, rods = s.loop, s.loop.tracker, s.loop.rods
-    tracker.next_roi = _timed(stages["roi_choice"], tracker.next_roi)  # type: ignore[method-assign]
-    tracker.update = _timed(stages["ball_roi_track"], tracker.update)  # type: ignore[method-assign]
-    loop._ball_state = _timed(stages["ball_table_and_filter"], loop._ball_state)  # type: ignore[method-assign]
+    tracker.next_roi = _timed(spent, "roi_choice", tracker.next_roi)  # type: ignore[method-assign]
+    tracker.update = _timed(spent, "ball_roi_track", tracker.update)  # type: ignore[method-assign]
+    loop._ball_state = _timed(spent, "ball_table_and_filter", loop._ball_state)  # type: ignore[method-assign]
     respond = play.respond
-    play.respond = _timed(stages["rod_decisions"], respond)  # type: ignore[assignment]
+    play.respond = _timed(spent, "rod_decisions", respond)  # type: ignore[assignment]
     for name in ("read_encoders", "move_to", "set_angle"):
-        setattr(rods, name, _timed(stages["rod_io"], getattr(rods, name)))
+        setattr(rods, name, _timed(spent, "rod_io", getattr(rods, name)))
     per_tick: list[float] = []
+    stages: dict[str, list[float]] = {k: [] for k in names}
     last = [s.loop.compute_s]
 
     def on_tick(_tick: object) -> None:
         per_tick.append(s.loop.compute_s - last[0])
         last[0] = s.loop.compute_s
+        for k in names:
+            stages[k].append(spent[k])
+            spent[k] = 0.0
 
     try:
         s.loop.run(args.seconds, on_tick=on_tick)
@@ -99,7 +103,7 @@ def main() -> None:
                 "loop_iteration_ms_p95": ms(np.percentile(per_tick, 95)),
                 "world_model_update_ms_per_iteration": ms((s.loop.update_s - u0) / n),
                 "roi_render_ms": ms((s.loop.grab_s - g0) / n),
-                "stages_ms_per_iteration": {k: ms(sum(v) / n) for k, v in stages.items()},
+                "stages_ms_median": {k: ms(np.median(v)) for k, v in stages.items()},
                 "ball_roi_track_ms_median": ms(np.median(track)),
                 "ball_roi_track_ms_p95": ms(np.percentile(track, 95)),
                 "world_model_check_ms_median": ms(np.median(checks)),

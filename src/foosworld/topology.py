@@ -12,6 +12,7 @@ The rod layout is data (:class:`Layout`), so tables with other invariant sets
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from collections.abc import Mapping
@@ -87,7 +88,7 @@ class Layout:
     def n_rods(self) -> int:
         return len(self.rods)
 
-    @property
+    @functools.cached_property
     def controlled(self) -> tuple[RodSpec, ...]:
         """Controlled rods, in the numbering order of METHOD §3 (keeper first)."""
         rods = [r for r in self.rods if r.team == "controlled"]

@@ -90,6 +90,12 @@ class WorldModel:
     def workspaces(self) -> list[Workspace]:
         return workspaces(self.ratios, self.ball_radius_dw, self.layout)
 
+    @cached_property
+    def workspaces_by_role(self) -> dict[str, list[Workspace]]:
+        """:attr:`workspaces` of each controlled rod, by role."""
+        roles = [rod.role for rod in self.layout.controlled]
+        return {role: [w for w in self.workspaces if w.role == role] for role in roles}
+
     def foosmen_xyz(
         self, alphas: Mapping[str, float], angles_rad: Mapping[str, float] | None = None
     ) -> np.ndarray:

@@ -27,6 +27,8 @@ import numpy as np
 from foosworld.control.response import fold_into_width
 
 _J = np.diag([1.0, -1.0, 1.0, -1.0])  # reflection about a side wall
+_I4 = np.eye(4)
+_I4.flags.writeable = False
 
 
 @dataclass
@@ -61,17 +63,21 @@ class BallKalman:
         self.t_s = t_s
 
     @staticmethod
-    def _propagate(x: np.ndarray, P: np.ndarray, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
-        F = np.eye(4)
+    def _propagate(
+        x: np.ndarray, P: np.ndarray | None, dt: float, q: float
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """State and covariance ``dt`` later (a ``None`` covariance stays None: a prediction only)."""
+        F = _I4.copy()
         F[0, 2] = F[1, 3] = dt
         x = F @ x
-        P = F @ P @ F.T
-        dt2, dt3, dt4 = dt * dt, dt**3, dt**4
-        for i in (0, 1):
-            P[i, i] += q * dt4 / 4
-            P[i, i + 2] += q * dt3 / 2
-            P[i + 2, i] += q * dt3 / 2
-            P[i + 2, i + 2] += q * dt2
+        if P is not None:
+            P = F @ P @ F.T
+            dt2, dt3, dt4 = dt * dt, dt**3, dt**4
+            for i in (0, 1):
+                P[i, i] += q * dt4 / 4
+                P[i, i + 2] += q * dt3 / 2
+                P[i + 2, i] += q * dt3 / 2
+                P[i + 2, i + 2] += q * dt2
         y = x[1]
         folded = fold_into_width(float(y))
         if folded != y:  # bounced off a side wall (an odd number of times)
@@ -80,7 +86,8 @@ class BallKalman:
             x[1] = folded
             if odd:
                 x[3] = -x[3]
-                P = _J @ P @ _J
+                if P is not None:
+                    P = _J @ P @ _J
         return x, P
 
     def update(self, z_dw: np.ndarray, t_s: float) -> None:
@@ -91,9 +98,11 @@ class BallKalman:
         else:
             dt = max(t_s - self.t_s, 0.0)
             x, P = self._propagate(self.x, self.P, dt, self.accel_sigma_dw_s2**2)
+            assert P is not None
             nu = z - x[:2]
-            S = P[:2, :2] + np.eye(2) * self.meas_sigma_dw**2
-            d2 = float(nu @ np.linalg.solve(S, nu))
+            (s00, s01), (s10, s11) = (P[:2, :2] + np.eye(2) * self.meas_sigma_dw**2).tolist()
+            S_inv = np.array([[s11, -s01], [-s10, s00]]) / (s00 * s11 - s01 * s10)  # 2×2: closed form
+            d2 = float(nu @ S_inv @ nu)
             if d2 > self.gate_sigma**2:
                 v = None
                 if self._last_z is not None and t_s > self._last_z_t:
@@ -104,9 +113,11 @@ class BallKalman:
                 self.restarts += 1
                 self._start(z, t_s, v)
             else:
-                K = P[:, :2] @ np.linalg.inv(S)
+                K = P[:, :2] @ S_inv
                 self.x = x + K @ nu
-                self.P = (np.eye(4) - K[:, :2] @ np.eye(2, 4)) @ P
+                i_kh = _I4.copy()
+                i_kh[:, :2] -= K  # I − K H with H = [I₂ 0]
+                self.P = i_kh @ P
                 self.t_s = t_s
         self.last_seen_s = t_s
         self._last_z, self._last_z_t = z, t_s
@@ -115,5 +126,5 @@ class BallKalman:
         """(position (2,), velocity (2,)) at ``t_s``, or None if there is no ball (lost or coasted out)."""
         if self.x is None or t_s - self.last_seen_s > self.coast_s:
             return None
-        x, _ = self._propagate(self.x, self.P, max(t_s - self.t_s, 0.0), 0.0)
+        x, _ = self._propagate(self.x, None, max(t_s - self.t_s, 0.0), 0.0)
         return x[:2].copy(), x[2:].copy()

@@ -146,7 +146,7 @@ def command_for_y(world: WorldModel, role: str, y: float, now_y: np.ndarray, x_b
     ``now_y`` (n,) are the rod's foosmen's Y now. A ball behind the rod turns its men up,
     within its reach (eq. 25) kicks, in front of it hangs them to block.
     """
-    ws_rod = [w for w in world.workspaces if w.role == role]
+    ws_rod = world.workspaces_by_role[role]
     holding = [w for w in ws_rod if w.holds_y(y)]
     if holding:
         chosen = min(holding, key=lambda w: abs(now_y[w.man] - y))

@@ -287,7 +287,7 @@ class SimTable:
         self._pos_mode[k] = True
 
     def _target(self, k: int, value: float) -> None:
-        self._p_target[k] = float(np.clip(value, self._lo[k], self._hi[k]))
+        self._p_target[k] = float(min(max(value, self._lo[k]), self._hi[k]))  # (np.clip: slow on scalars)
         self._pos_mode[k] = True
 
     # -- controlled rods (behind SimRods) ------------------------------------------------

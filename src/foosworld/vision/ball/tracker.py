@@ -299,9 +299,11 @@ class BallTracker:
         A full (or larger) frame is cropped to the pending ROI, so the cost stays that of
         the ROI. An unreadable frame (None, empty image) is skipped with a warning.
         """
-        if frame is None or frame.image is None or np.asarray(frame.image).size == 0:
+        if frame is None or frame.image is None:
             return self._skip("no image")
         img = np.asarray(frame.image)
+        if img.size == 0:
+            return self._skip("no image")
         if img.ndim != 3 or img.shape[2] != 3:
             return self._skip(f"image of shape {img.shape} is not BGR (h, w, 3)")
         roi = self._pending_roi if self._pending_roi is not None else self.next_roi()
@@ -406,7 +408,7 @@ class BallTracker:
             self.state = BallState.FOUND if was_lost else BallState.TRACKING
             return BallObservation(
                 self.state,
-                meas.uv_px.copy(),
+                meas.uv_px,  # the measurement's own array: nothing else holds it
                 True,
                 meas.partial,
                 meas.radius_px,
