@@ -9,14 +9,7 @@ import numpy as np
 
 from foosworld.offline.realball import BALL_OVER_FIELD_WIDTH, BallTrack, FieldScale, SegmentBall
 from foosworld.vision.rodlines import RodLines
-from foosworld.vision.rodteams import bgr_lut, lut_lookup, men_on_rod, nearest_cluster
-
-
-def _lab(bgr: np.ndarray) -> np.ndarray:
-    lab = cv2.cvtColor(bgr.reshape(-1, 1, 3), cv2.COLOR_BGR2LAB).reshape(-1, 3).astype(np.float32)
-    lab[:, 0] *= 100.0 / 255.0
-    lab[:, 1:] -= 128.0
-    return lab
+from foosworld.vision.rodteams import bgr_lut, bgr_to_lab, lut_lookup, men_on_rod, nearest_cluster
 
 
 def test_colour_table_agrees_with_the_rule_it_tabulates() -> None:
@@ -24,7 +17,7 @@ def test_colour_table_agrees_with_the_rule_it_tabulates() -> None:
     centres = rng.uniform([0, -60, -60], [100, 60, 60], (8, 3)).astype(np.float32)
     lut = bgr_lut(lambda lab: nearest_cluster(lab, centres))
     bgr = rng.integers(0, 256, (2000, 3), dtype=np.uint8)
-    direct = nearest_cluster(_lab(bgr), centres)
+    direct = nearest_cluster(bgr_to_lab(bgr), centres)
     # a bin is 8 levels wide: only colours near a boundary between two clusters may differ
     assert np.mean(lut_lookup(lut, bgr) == direct) > 0.97
 
@@ -87,7 +80,7 @@ def _finder(frames: list[np.ndarray]) -> SegmentBall:
     scale = FieldScale(extent.mean(axis=1), width, 0.0, np.array([480.0, 270.0]))
     corners = np.array([[200.0, 30.0], [760.0, 30.0], [760.0, 510.0], [200.0, 510.0]])
     field_bgr, grey, black = (70, 120, 40), (170, 170, 170), (20, 20, 20)
-    centres = _lab(np.array([field_bgr, grey, black], np.uint8))
+    centres = bgr_to_lab(np.array([field_bgr, grey, black], np.uint8))
     return SegmentBall(frames, corners, scale, rods, centres, men=(2,), field=(0,))
 
 

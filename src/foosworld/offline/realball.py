@@ -10,12 +10,16 @@ cost per frame does not depend on the camera's resolution:
   of the field's width (ITSF: 35 mm over 700 mm; invariant 8: close to a foosman's
   width), and the field's width along the rods is measured at every rod, so the expected
   radius follows the perspective from the near end to the far one;
-* its colour is distinct from both teams and from the field (invariant 8): a ball pixel
-  is further than :data:`DISTINCT_DELTA_E` (CIE76) from every team and field colour;
+* its colour is distinct from both teams and from the field (invariant 8): at first a
+  ball pixel is one further than :data:`DISTINCT_DELTA_E` (CIE76) from every team and
+  field colour; then the ball's own colour (in light and shade) is learned from the
+  densest colour of the convincing blobs (the ball recurs, glints and hands do not)
+  and carried to the video's other segments;
 * it moves: only what differs from the segment's still background (the median of frames
-  spread over it) counts, so field lines, the centre spot, light reflections and resting
-  rods never become the ball; a blob where the background shows a foosman is that
-  foosman moving away (the rod or the field behind him), not the ball;
+  spread over it), and not as a shadow does, counts, so field lines, the centre spot,
+  light reflections and resting rods never become the ball; a blob where the background
+  shows a foosman or the ball's colour is that man (or a ball that rested there) moving
+  away, not the ball arriving;
 * the rods' steel is no evidence (it is as bright as a white ball): a band about each rod
   line, a rod's diameter wide (16 mm over the ball's 35 mm), is left out;
 * a ball is compact: 0.2–2× the area of its disc (partly hidden under a rod or a
@@ -35,7 +39,7 @@ import numpy as np
 
 from foosworld.camera import distort_px, undistort_px
 from foosworld.vision.rodlines import RodLines
-from foosworld.vision.rodteams import bgr_lut, lut_lookup, nearest_cluster
+from foosworld.vision.rodteams import bgr_lut, bgr_to_lab, lut_lookup, nearest_cluster
 
 BALL_OVER_FIELD_WIDTH = 0.05
 """A ball's diameter over the field's width (ITSF: 35 mm over 700 mm)."""
@@ -59,10 +63,13 @@ MIN_FILL = 0.4
 """A blob's area over its bounding box's, at least (a disc fills π/4)."""
 
 MAX_ASPECT = 2.2
-"""A blob's bounding box's long side over its short one, at most (half a disc is 2)."""
+"""A blob's bounding box's long side over its short one, at most (half a disc is 2). A fast
+ball's blur is longer: allowing 3:1 finds ~3 % more balls on the development clips, and
+about half as many false ones again."""
 
 GHOST_SHARE = 0.5
-"""A blob with more than this share of its pixels on a foosman in the background is that man moving."""
+"""A blob with more than this share of its pixels on a foosman (or on the ball's colour) in the
+background is that man (or a ball that rested there) moving away, not the ball arriving."""
 
 ACQUIRE_SCORE = 0.3
 """Shape score (fill × size fit) a blob needs to start a track."""
@@ -93,14 +100,6 @@ SHADOW_HUE_DEG = 6.0
 
 BACKGROUND_FRAMES = 9
 """Frames of a segment whose median is its still background (the ball moves, markings do not)."""
-
-
-def _lab(bgr: np.ndarray) -> np.ndarray:
-    """BGR (N, 3) uint8 → CIE Lab (N, 3), L 0–100."""
-    lab = cv2.cvtColor(bgr.reshape(-1, 1, 3), cv2.COLOR_BGR2LAB).reshape(-1, 3).astype(np.float32)
-    lab[:, 0] *= 100.0 / 255.0
-    lab[:, 1:] -= 128.0
-    return lab
 
 
 @dataclass(frozen=True)
@@ -216,6 +215,7 @@ class SegmentBall:
         self.colour: BallColour | None = None
         man_lut = bgr_lut(lambda lab: np.isin(nearest_cluster(lab, c), list(men)))
         self.background_man = lut_lookup(man_lut, self.background)
+        self.background_ball = lut_lookup(self.distinct_lut, self.background)
 
     def learn_colour(self, frames: list[np.ndarray]) -> bool:
         """Learn the ball's own colour from its most convincing blobs in ``frames`` (working copies).
@@ -239,7 +239,7 @@ class SegmentBall:
                 r = float(self.radius_small[iy, ix])
                 disc = ((xs - p[0]) ** 2 + (ys - p[1]) ** 2 <= (0.8 * r) ** 2) & other
                 if disc.sum() >= 3:
-                    blobs.append(_lab(small[disc]))
+                    blobs.append(bgr_to_lab(small[disc]))
         if len(blobs) < LEARN_MIN_BLOBS:
             return False
         # the ball recurs with one colour; hands, glints and shadows do not: the densest colour
@@ -272,6 +272,7 @@ class SegmentBall:
         self.distinct_lut = bgr_lut(is_ball)
         man_lut = bgr_lut(lambda lab: np.isin(nearest_cluster(lab, c), men))
         self.background_man = lut_lookup(man_lut, self.background)
+        self.background_ball = lut_lookup(self.distinct_lut, self.background)
         self.colour = colour
 
     def _moved(self, small: np.ndarray) -> np.ndarray:
@@ -324,8 +325,9 @@ class SegmentBall:
         keep = (area >= AREA_RANGE[0] * area0) & (area <= AREA_RANGE[1] * area0)
         keep &= (fill >= MIN_FILL) & (np.maximum(w, h) <= MAX_ASPECT * np.maximum(1, np.minimum(w, h)))
         if moving and keep.any():
-            on_man = np.bincount(lbl.ravel(), weights=self.background_man.ravel(), minlength=n)[1:] / area
-            keep &= on_man <= GHOST_SHARE
+            # what moved away: a foosman, or the ball itself (resting in most background frames)
+            behind = (self.background_man | self.background_ball).ravel()
+            keep &= np.bincount(lbl.ravel(), weights=behind, minlength=n)[1:] / area <= GHOST_SHARE
         size_fit = 1.0 - np.abs(np.log(area / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
         uv = c / self.f + np.array(self.box[:2], float)
         return [BallCandidate(uv[j], float(fill[j] * size_fit[j])) for j in np.flatnonzero(keep)]

@@ -65,6 +65,10 @@ one of that team's colours (its shades in light and shadow)."""
 MIN_STILL_FRAMES = 3
 """A segment shorter than this is camera motion (a zoom or pan in progress), not a shot."""
 
+TRACK_STATIONS_PER_PX = 0.5
+"""Stations per working px along the rods when tracking: a man is still several stations wide
+(at least 6 % of a rod spacing, tens of working px), at half the cost per frame."""
+
 LEARN_BALL_FRAMES = 15
 """Frames of a segment whose best ball blobs teach the ball's colour (:meth:`SegmentBall.learn_colour`)."""
 
@@ -418,6 +422,7 @@ def analyse_scene(
     ball_colour: BallColour | None = None
     grids: dict[int, BandGrid] = {}
     luts: dict[int, np.ndarray] = {}
+    spans: dict[int, FieldSpan] = {}
     track_s = cpu_s = 0.0
     for i in range(n_frames):
         s = seg_out[seg_of[i]]
@@ -431,9 +436,10 @@ def analyse_scene(
         image = work(i)
         if s.index not in grids:  # the segment's geometry and colours, once (initialisation)
             ti = time.perf_counter()
-            grids[s.index] = band_grid(s.rods, dis2, 1.0)
+            grids[s.index] = band_grid(s.rods, dis2, TRACK_STATIONS_PER_PX)
+            spans[s.index] = _coarser(s.span, TRACK_STATIONS_PER_PX)
             luts[s.index] = cluster_lut(s.teams.centres)
-            finder = _segment_ball(s, grids[s.index], work, scale, pp) if find_ball else None
+            finder = _segment_ball(s, grids[s.index], spans[s.index], work, scale, pp) if find_ball else None
             if finder is not None:  # one ball for the whole video: its colour carries over
                 if finder.colour is None and ball_colour is not None:
                     finder.use_colour(ball_colour)
@@ -442,7 +448,7 @@ def analyse_scene(
             init_s += time.perf_counter() - ti
         tf, cf = time.perf_counter(), time.process_time()
         grid = grids[s.index]
-        men, _ = _read_men(grid, s.span, s.teams, sample_labels(image, grid, luts[s.index]))
+        men, _ = _read_men(grid, spans[s.index], s.teams, sample_labels(image, grid, luts[s.index]))
         tb = time.perf_counter()
         track_s += tb - tf
         finder = finders[s.index]
@@ -516,14 +522,26 @@ def _first_sightings(
     return first
 
 
+def _coarser(span: FieldSpan, stations_per_px: float) -> FieldSpan:
+    """A field span (stations 1 working px apart) on a grid of ``stations_per_px`` stations a px."""
+    lo = np.floor(span.lo * stations_per_px).astype(int)
+    hi = np.ceil(span.hi * stations_per_px).astype(int)
+    return FieldSpan(lo, hi, span.walls_found)
+
+
 def _segment_ball(
-    s: SegmentScene, grid: BandGrid, work: Callable[[int], np.ndarray], scale: float, pp: np.ndarray
+    s: SegmentScene,
+    grid: BandGrid,
+    span: FieldSpan,
+    work: Callable[[int], np.ndarray],
+    scale: float,
+    pp: np.ndarray,
 ) -> SegmentBall | None:
     """The ball search of an in-view segment (working px), or None without the field's outline."""
-    if s.field_px is None or s.teams is None or s.span is None or s.rods is None:
+    if s.field_px is None or s.teams is None or s.rods is None:
         return None
-    hi = np.minimum(s.span.hi, grid.uv_px.shape[1])
-    lo = np.minimum(s.span.lo, hi - 1)
+    hi = np.minimum(span.hi, grid.uv_px.shape[1])
+    lo = np.minimum(span.lo, hi - 1)
     mid = ((lo + hi - 1) // 2).clip(0, grid.uv_px.shape[1] - 1)
     field_scale = FieldScale(
         grid.uv_px[np.arange(len(mid)), mid], (hi - lo) * grid.step_px, s.lam / (scale * scale), pp

@@ -288,11 +288,16 @@ def bgr_lut(fn: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
     step = 256 // q
     v = np.arange(q, dtype=np.uint8) * step + step // 2
     b, g, r = np.meshgrid(v, v, v, indexing="ij")
-    bgr = np.stack([b, g, r], axis=-1).reshape(-1, 1, 3)
-    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).reshape(-1, 3).astype(np.float32)
-    lab[:, 0] *= 100.0 / 255.0
-    lab[:, 1:] -= 128.0
-    return np.asarray(fn(lab))
+    return np.asarray(fn(bgr_to_lab(np.stack([b, g, r], axis=-1).reshape(-1, 3))))
+
+
+def bgr_to_lab(bgr: np.ndarray) -> np.ndarray:
+    """BGR colours (N, 3) uint8 → CIE Lab (N, 3) float32, L 0–100 (as the bands are)."""
+    lab = cv2.cvtColor(np.ascontiguousarray(bgr, np.uint8).reshape(-1, 1, 3), cv2.COLOR_BGR2LAB)
+    out = lab.reshape(-1, 3).astype(np.float32)
+    out[:, 0] *= 100.0 / 255.0
+    out[:, 1:] -= 128.0
+    return out
 
 
 def lut_lookup(lut: np.ndarray, bgr: np.ndarray) -> np.ndarray:
