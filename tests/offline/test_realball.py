@@ -3,13 +3,23 @@
 from __future__ import annotations
 
 from itertools import combinations
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
 
 from foosworld.offline.realball import BALL_OVER_FIELD_WIDTH, BallTrack, FieldScale, SegmentBall
 from foosworld.vision.rodlines import RodLines
-from foosworld.vision.rodteams import bgr_lut, bgr_to_lab, lut_lookup, men_on_rod, nearest_cluster
+from foosworld.vision.rodteams import (
+    MAN_WIDTH_SPACINGS,
+    FieldSpan,
+    bgr_lut,
+    bgr_to_lab,
+    colour_runs,
+    lut_lookup,
+    men_on_rod,
+    nearest_cluster,
+)
 
 
 def test_colour_table_agrees_with_the_rule_it_tabulates() -> None:
@@ -52,6 +62,34 @@ def test_men_on_rod_matches_the_plain_scan() -> None:
             centres = np.sort(centres)
         runs = [(float(c), float(rng.uniform(4, 20))) for c in centres]
         assert men_on_rod(runs, n_men, 0, 400, 50.0) == _men_on_rod_by_loops(runs, n_men, 0, 400, 50.0)
+
+
+def test_colour_runs_match_a_plain_scan() -> None:
+    """All rods at once give the runs a rod-by-rod scan of the smoothed mask gives."""
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        n = int(rng.integers(20, 300))
+        labels = np.repeat(rng.integers(0, 6, (8, n // 4 + 1, 5)), 4, axis=1)[:, :n]
+        labels = np.where(rng.random(labels.shape) < 0.1, rng.integers(0, 6, labels.shape), labels)
+        bands = SimpleNamespace(spacing_px=rng.uniform(20, 80, 8), step_px=np.full(8, 2.0))
+        span = FieldSpan(rng.integers(0, n // 3, 8), rng.integers(2 * n // 3, n + 3, 8), 2)
+        members = (1, 4)
+        got = colour_runs(bands, span, labels, members)  # type: ignore[arg-type]
+        for i in range(8):
+            m = np.isin(labels[i], members).mean(axis=1) >= 0.4
+            m[: span.lo[i]] = False
+            m[span.hi[i] :] = False
+            m = np.convolve(m.astype(float), np.ones(3), mode="same") >= 2
+            sp = bands.spacing_px[i] / bands.step_px[i]
+            want, start = [], None
+            for j, v in enumerate(np.append(m, False)):
+                if v and start is None:
+                    start = j
+                elif not v and start is not None:
+                    if MAN_WIDTH_SPACINGS[0] * sp <= j - start <= MAN_WIDTH_SPACINGS[1] * sp:
+                        want.append((0.5 * (start + j - 1), float(j - start)))
+                    start = None
+            assert got[i] == want
 
 
 def _table(n_frames: int, ball_uv: list[tuple[float, float] | None], seed: int = 0) -> list[np.ndarray]:

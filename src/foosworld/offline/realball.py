@@ -202,6 +202,11 @@ class SegmentBall:
         self.radius_small = (scale.radius_px(uv) * self.f).reshape(self.size[1], self.size[0])
         self.inside = inside > 0
         self.background = np.median(np.stack([self.small(f) for f in frames]), axis=0).astype(np.uint8)
+        self._background_f = self.background.astype(np.float32) + 1.0
+        self._background_norm = np.sqrt((self._background_f**2).sum(axis=2))
+        every_other = np.zeros_like(self.inside)
+        every_other[::2, ::2] = True
+        self._noise_at = np.flatnonzero(self.inside & every_other)  # where image noise is measured
         c = np.asarray(centres, np.float32)
         ref = c[sorted(set(men) | set(field))]
         # before the ball's own colour is known: clearly none of the men's or the field's
@@ -216,6 +221,7 @@ class SegmentBall:
         man_lut = bgr_lut(lambda lab: np.isin(nearest_cluster(lab, c), list(men)))
         self.background_man = lut_lookup(man_lut, self.background)
         self.background_ball = lut_lookup(self.distinct_lut, self.background)
+        self._behind = (self.background_man | self.background_ball).ravel().astype(float)
 
     def learn_colour(self, frames: list[np.ndarray]) -> bool:
         """Learn the ball's own colour from its most convincing blobs in ``frames`` (working copies).
@@ -273,6 +279,7 @@ class SegmentBall:
         man_lut = bgr_lut(lambda lab: np.isin(nearest_cluster(lab, c), men))
         self.background_man = lut_lookup(man_lut, self.background)
         self.background_ball = lut_lookup(self.distinct_lut, self.background)
+        self._behind = (self.background_man | self.background_ball).ravel().astype(float)
         self.colour = colour
 
     def _moved(self, small: np.ndarray) -> np.ndarray:
@@ -283,18 +290,19 @@ class SegmentBall:
         keeps its hue: a pixel darker than the background with (nearly) its colour
         direction in BGR is a shadow (of a hand, a foosman or the ball), not a new object.
         """
-        diff = np.asarray(cv2.absdiff(small, self.background).max(axis=2))
-        sample = diff[::2, ::2][self.inside[::2, ::2]]
+        d = cv2.absdiff(small, self.background)
+        diff = np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
+        sample = diff.ravel()[self._noise_at]
         noise = float(np.median(sample)) + 1.0 if len(sample) else 1.0
         moved = (diff > MOVED_OVER_NOISE * noise) & self.inside
         ys, xs = np.nonzero(moved)
         if len(ys):
             cur = small[ys, xs].astype(np.float32)
-            bg = self.background[ys, xs].astype(np.float32) + 1.0
-            n_cur = np.sqrt((cur * cur).sum(axis=1)) + 1e-3
-            n_bg = np.sqrt((bg * bg).sum(axis=1))
+            bg = self._background_f[ys, xs]
+            n_cur = np.sqrt(np.einsum("ij,ij->i", cur, cur)) + 1e-3
+            n_bg = self._background_norm[ys, xs]
             ratio = n_cur / n_bg
-            cos = (cur * bg).sum(axis=1) / (n_cur * n_bg)
+            cos = np.einsum("ij,ij->i", cur, bg) / (n_cur * n_bg)
             shadow = (ratio < 1.0) & (ratio > SHADOW_RATIO_MIN) & (cos > np.cos(np.deg2rad(SHADOW_HUE_DEG)))
             moved[ys[shadow], xs[shadow]] = False
         return moved
@@ -326,8 +334,8 @@ class SegmentBall:
         keep &= (fill >= MIN_FILL) & (np.maximum(w, h) <= MAX_ASPECT * np.maximum(1, np.minimum(w, h)))
         if moving and keep.any():
             # what moved away: a foosman, or the ball itself (resting in most background frames)
-            behind = (self.background_man | self.background_ball).ravel()
-            keep &= np.bincount(lbl.ravel(), weights=behind, minlength=n)[1:] / area <= GHOST_SHARE
+            behind = np.bincount(lbl.ravel(), weights=self._behind, minlength=n)[1:]
+            keep &= behind / area <= GHOST_SHARE
         size_fit = 1.0 - np.abs(np.log(area / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
         uv = c / self.f + np.array(self.box[:2], float)
         return [BallCandidate(uv[j], float(fill[j] * size_fit[j])) for j in np.flatnonzero(keep)]

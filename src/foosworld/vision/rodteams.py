@@ -257,15 +257,6 @@ class TeamColours:
     field: tuple[int, ...] = ()
 
 
-def _runs(mask: np.ndarray, min_len: float, max_len: float) -> list[tuple[float, float]]:
-    """Runs of True in a 1D mask with length in [min_len, max_len]: (centre, length)."""
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-    L = stops - starts
-    keep = (L >= min_len) & (L <= max_len)
-    return [(0.5 * (a + b - 1), float(b - a)) for a, b in zip(starts[keep], stops[keep], strict=True)]
-
-
 def nearest_cluster(lab: np.ndarray, centres: np.ndarray) -> np.ndarray:
     """Index of the nearest Lab centre (K, 3) for every pixel of ``lab`` (..., 3)."""
     x = lab.reshape(-1, 3).astype(np.float32)
@@ -302,9 +293,11 @@ def bgr_to_lab(bgr: np.ndarray) -> np.ndarray:
 
 def lut_lookup(lut: np.ndarray, bgr: np.ndarray) -> np.ndarray:
     """``lut`` (:func:`bgr_lut`) at every pixel of a BGR image (..., 3) uint8."""
-    sh = 8 - LUT_BITS
-    x = bgr.astype(np.intp) >> sh
-    return np.asarray(lut[(x[..., 0] << (2 * LUT_BITS)) | (x[..., 1] << LUT_BITS) | x[..., 2]])
+    x = np.right_shift(bgr, 8 - LUT_BITS)
+    idx = np.left_shift(x[..., 0], 2 * LUT_BITS, dtype=np.int32)
+    idx |= np.left_shift(x[..., 1], LUT_BITS, dtype=np.int32)
+    idx |= x[..., 2]
+    return np.asarray(lut[idx])
 
 
 def sample_labels(image: np.ndarray, grid: BandGrid, lut: np.ndarray) -> np.ndarray:
@@ -328,16 +321,26 @@ def colour_runs(
 
     ``labels``: (8, n, m) nearest cluster of every band pixel.
     """
-    share = np.isin(labels, members).mean(axis=2)  # (8, n)
-    out = []
-    for i in range(labels.shape[0]):
-        sp = bands.spacing_px[i] / bands.step_px[i]
-        m = share[i] >= min_share
-        m[: span.lo[i]] = False
-        m[span.hi[i] :] = False
-        # a gap of a station or two (a highlight on a man's head) does not split a man
-        m = np.convolve(m.astype(float), np.ones(3), mode="same") >= 2
-        out.append(_runs(m, MAN_WIDTH_SPACINGS[0] * sp, MAN_WIDTH_SPACINGS[1] * sp))
+    member = np.zeros(max(int(labels.max(initial=0)), *members) + 1, bool)
+    member[list(members)] = True
+    n_r, n = labels.shape[:2]
+    st = np.arange(n)[None, :]
+    m = (member[labels].mean(axis=2) >= min_share) & (st >= span.lo[:, None]) & (st < span.hi[:, None])
+    # a gap of a station or two (a highlight on a man's head) does not split a man
+    mi = m.astype(np.int8)
+    near = mi.copy()
+    near[:, 1:] += mi[:, :-1]
+    near[:, :-1] += mi[:, 1:]
+    edges = np.diff(np.pad((near >= 2).astype(np.int8), ((0, 0), (1, 1))), axis=1)
+    rod, starts = np.nonzero(edges == 1)  # row-major: each start is followed by its stop
+    stops = np.nonzero(edges == -1)[1]
+    length = stops - starts
+    sp = bands.spacing_px / bands.step_px
+    lo_len, hi_len = MAN_WIDTH_SPACINGS[0] * sp[rod], MAN_WIDTH_SPACINGS[1] * sp[rod]
+    keep = (length >= lo_len) & (length <= hi_len)
+    out: list[list[tuple[float, float]]] = [[] for _ in range(n_r)]
+    for r, a, b in zip(rod[keep], starts[keep], stops[keep], strict=True):
+        out[int(r)].append((0.5 * (a + b - 1), float(b - a)))
     return out
 
 
