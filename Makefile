@@ -21,9 +21,8 @@ gl: $(STAMP)
 demo: $(STAMP) gl
 	$(BIN)/foosworld demo
 
-# one worker per core; a test file's tests stay together (module fixtures are built once)
 test: $(STAMP) gl
-	$(BIN)/python -m pytest -q -n auto --dist loadfile
+	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
