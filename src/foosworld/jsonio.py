@@ -28,16 +28,12 @@ def json_safe(x: Any) -> Any:
     return x
 
 
-def fields_dict(obj: Any, skip: tuple[str, ...] = (), rename: dict[str, str] | None = None) -> dict[str, Any]:
-    """A dataclass as a JSON-ready dict, one key per field (except ``skip``, keys renamed by
-    ``rename``); a field that holds a dataclass or a tuple of them is expanded the same way,
-    by its own ``as_dict`` where it has one."""
+def fields_dict(obj: Any, rename: dict[str, str] | None = None) -> dict[str, Any]:
+    """A dataclass as a JSON-ready dict, one key per field (keys renamed by ``rename``); a
+    field that holds a dataclass or a tuple of them is expanded the same way, by its own
+    ``as_dict`` where it has one."""
     names = rename or {}
-    return {
-        names.get(f.name, f.name): _field_value(getattr(obj, f.name))
-        for f in dataclasses.fields(obj)
-        if f.name not in skip
-    }
+    return {names.get(f.name, f.name): _field_value(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
 
 
 def _field_value(v: Any) -> Any:
