@@ -21,8 +21,9 @@ gl: $(STAMP)
 demo: $(STAMP) gl
 	$(BIN)/foosworld demo
 
+# one worker per core; a test file's tests stay together (module fixtures are built once)
 test: $(STAMP) gl
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile --durations=15
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
