@@ -34,7 +34,10 @@ def _within_bounds(r: dict, focal: bool = True, d_l_rel: float = D_L_REL) -> Non
         assert abs(e["focal_rel"]) < FOCAL_REL, e
 
 
-@pytest.mark.parametrize("table, pose, seed", [("eutaft", 2, 0), ("c", 4, 1), ("a", 2, 2), ("eutaft", 4, 1)])
+# EUTAFT at every pose (seeds 0 and 1, f estimated and known) is checked against README's
+# tighter claims by tests/experiments/test_paper.py, on the runs of the `--quick` report
+# the suite builds anyway; here the other tables with f estimated.
+@pytest.mark.parametrize("table, pose, seed", [("c", 4, 1), ("a", 2, 2)])
 def test_oblique_poses_recover_everything(table, pose, seed):
     r = run(table, pose=pose, seed=seed)
     _within_bounds(r)
@@ -46,20 +49,6 @@ def test_perpendicular_camera_says_focal_is_unobservable():
     assert r["estimate"]["focal_observable"] is False
     assert "perpendicular" in r["estimate"]["focal_reason"]
     assert any("focal length not estimated" in n for n in r["notes"])
-    _within_bounds(r, focal=False)
-
-
-def test_little_perspective_is_accurate_or_flagged():
-    r = run("eutaft", pose=3, seed=1)
-    if r["estimate"]["focal_observable"]:
-        assert abs(r["error"]["focal_rel"]) < FOCAL_REL
-    _within_bounds(r, focal=False)
-
-
-def test_known_focal_is_used():
-    r = run("eutaft", pose=3, seed=0, focal_px=1152.0)
-    assert r["estimate"]["focal_used"] == "known"
-    assert r["estimate"]["focal_px"] == 1152.0
     _within_bounds(r, focal=False)
 
 

@@ -226,6 +226,26 @@ README_CALIBRATION = {
 # README: still-ball alignment on EUTAFT, every position under 1 cm at poses 1, 2 and 4;
 # at pose 3, 98 % of them (with a fixed f).
 ALIGNED_CM = 1.0
+# README: a run's mean alignment 0.04 ± 0.02 cm at pose 2 and 0.23 ± 0.16 at pose 4 (EUTAFT);
+# these per-run bounds are the ones the play tests held before they moved here (the quick
+# grid has those tests' runs: pose 2 seed 1, pose 4 seed 0).
+MEAN_ALIGNED_CM = {2: 0.10, 4: 0.30}
+# the player's own estimate of a still ball's table position, where it sees the ball, d_w
+BALL_EST_DW = 0.02
+REPROJECTION_PX = 3.0  # the rms reprojection of the fitted pose (every table and pose, px)
+
+
+def _ball_estimate_breaches(name: str, positions: list[dict[str, Any]]) -> list[str]:
+    """Where the player put a still ball, against the truth: seen at ≥ 5 of 6 positions (at
+    the last tick it may be hidden behind the foosman that just aligned with it), each within
+    ``BALL_EST_DW``."""
+    seen = [p for p in positions if p["ball_xy_est_dw"] is not None]
+    bad = [] if len(seen) >= 5 else [f"{name}: the ball seen at {len(seen)} of 6 positions"]
+    for p in seen:
+        off = math.dist(p["ball_xy_est_dw"], p["ball_xy_true_dw"])
+        if not off < BALL_EST_DW:
+            bad.append(f"{name}: a still ball estimated {off:.4f} d_w off")
+    return bad
 
 
 def check_against_the_readme(res: dict[str, Any]) -> list[str]:
@@ -241,11 +261,20 @@ def check_against_the_readme(res: dict[str, Any]) -> list[str]:
                     f"checkerboard {job['seed']}: f off by {r['checkerboard']['error']['focal_rel']:+.2%}"
                 )
             continue
+        if job["table"] == "eutaft" and ("failed" in r or "alignment_failed" in r):
+            # README's alignment claims are every EUTAFT run's: a run that failed breaks them
+            bad.append(f"{name}: {r.get('failed') or r.get('alignment_failed')}")
         if "failed" in r:
             continue
         est, err, claim = r["estimate"], r["error"], README_CALIBRATION[job["pose"]]
         if job["focal"] == "estimated" and job["pose"] in (1, 3) and est["focal_observable"]:
             bad.append(f"{name}: f reported observable (README: not observable at poses 1 and 3)")
+        if job["focal"] == "estimated" and job["pose"] in (2, 4) and not est["focal_observable"]:
+            bad.append(f"{name}: f not estimated ({est['focal_reason']}; README: within 1.4 % at pose 2)")
+        if job["focal"] == "fixed" and (est["focal_used"] != "known" or est["focal_px"] != FIXED_FOCAL_PX):
+            bad.append(f"{name}: the known f was not used ({est['focal_used']}, {est['focal_px']} px)")
+        if not err["reprojection_px"] < REPROJECTION_PX:
+            bad.append(f"{name}: reprojection {err['reprojection_px']:.2f} px")
         for key, bound in claim.items():
             if bound is None or (
                 key == "focal_rel" and not (est["focal_observable"] and job["focal"] == "estimated")
@@ -266,10 +295,15 @@ def check_against_the_readme(res: dict[str, Any]) -> list[str]:
             elif job["pose"] == 3:
                 over_1cm_pose3 += sum(e >= ALIGNED_CM for e in errs)
                 positions_pose3 += len(errs)
-            elif max(errs) >= ALIGNED_CM:
-                bad.append(
-                    f"{name}: a position aligned {max(errs):.2f} cm off (README: every one under 1 cm)"
-                )
+            else:
+                if max(errs) >= ALIGNED_CM:
+                    bad.append(
+                        f"{name}: a position aligned {max(errs):.2f} cm off (README: every one under 1 cm)"
+                    )
+                if sum(errs) / 6 > MEAN_ALIGNED_CM.get(job["pose"], math.inf):
+                    bad.append(f"{name}: mean alignment {sum(errs) / 6:.2f} cm")
+                if job["pose"] in MEAN_ALIGNED_CM:
+                    bad += _ball_estimate_breaches(name, r["alignment"]["positions"])
     if over_1cm_pose3 > max(1, round(0.02 * positions_pose3)):
         bad.append(f"EUTAFT pose 3: {over_1cm_pose3} of {positions_pose3} positions 1 cm off or more")
     return bad

@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from foosworld.experiments.game import GameSettings, play_game  # noqa: E402
-from foosworld.experiments.play_sim import new_session, new_sim, static_ball_alignment  # noqa: E402
+from foosworld.experiments.play_sim import new_session, new_sim  # noqa: E402
 from foosworld.interfaces import FrameError  # noqa: E402
 from foosworld.sim import scenarios  # noqa: E402
 
@@ -20,24 +20,8 @@ def session():
     return new_session(new_sim("eutaft", pose=2, seed=0))
 
 
-def test_static_ball_alignment_pose_2():
-    r = static_ball_alignment("eutaft", pose=2, seed=1)
-    # README: 0.04 ± 0.02 cm over 10 runs at pose 2, every position under 1 cm
-    assert r["mean_cm"] <= 0.1, r
-    assert r["max_cm"] <= 1.0, r
-    # the player's own estimate of where the ball is (at the last tick it may be hidden
-    # behind the foosman that just aligned with it)
-    seen = [p for p in r["positions"] if p["ball_xy_est_dw"] is not None]
-    assert len(seen) >= 5
-    for p in seen:
-        assert np.hypot(*np.subtract(p["ball_xy_est_dw"], p["ball_xy_true_dw"])) < 0.02
-
-
-def test_static_ball_alignment_pose_4():
-    # 35° oblique: the ball images about twice as big near our goal as at the far end
-    r = static_ball_alignment("eutaft", pose=4, seed=0)
-    assert r["mean_cm"] <= 0.3, r
-    assert r["max_cm"] <= 1.0, r
+# Still-ball alignment on EUTAFT (every position under 1 cm, a run's mean, where the player
+# puts the ball) is checked on the `--quick` report's runs: tests/experiments/test_paper.py.
 
 
 def test_ball_on_the_centre_spot_is_found():
