@@ -92,8 +92,16 @@ def test_colour_runs_match_a_plain_scan() -> None:
             assert got[i] == want
 
 
-def _table(n_frames: int, ball_uv: list[tuple[float, float] | None], seed: int = 0) -> list[np.ndarray]:
-    """A green field with 8 grey rods and black men, a white ball at ``ball_uv`` (px) per frame."""
+def _table(
+    n_frames: int,
+    ball_uv: list[tuple[float, float] | None],
+    seed: int = 0,
+    spot_uv: tuple[int, int] | None = None,
+) -> list[np.ndarray]:
+    """A green field with 8 grey rods and black men, a white ball at ``ball_uv`` (px) per frame.
+
+    ``spot_uv``: a still white marking the size of the ball (a penalty spot).
+    """
     rng = np.random.default_rng(seed)
     frames = []
     for k in range(n_frames):
@@ -103,6 +111,8 @@ def _table(n_frames: int, ball_uv: list[tuple[float, float] | None], seed: int =
             cv2.line(img, (200, v), (760, v), (170, 170, 170), 4)
             for j in range(3):  # resting men
                 cv2.rectangle(img, (300 + 150 * j, v - 12), (316 + 150 * j, v + 14), (20, 20, 20), -1)
+        if spot_uv is not None:
+            cv2.circle(img, spot_uv, 12, (235, 240, 240), -1)
         uv = ball_uv[k]
         if uv is not None:
             cv2.circle(img, (round(uv[0]), round(uv[1])), 12, (235, 240, 240), -1)
@@ -143,3 +153,16 @@ def test_a_still_field_has_no_ball() -> None:
     finder = _finder(frames)
     track = BallTrack()
     assert all(track.update(finder, img, 0) is None for img in frames)
+
+
+def test_a_marking_of_the_balls_colour_is_no_resting_ball() -> None:
+    """A still white spot of the ball's size is in the still background: scenery, not a ball at rest."""
+    path: list[tuple[float, float] | None] = [(230.0 + 32 * k, 90.0) for k in range(10)]
+    frames = _table(len(path), path, spot_uv=(600, 330))
+    finder = _finder(frames)
+    track = BallTrack()
+    for img in frames:
+        track.update(finder, img, 0)
+    still = finder.candidates(finder.small(frames[-1]), moving=False)
+    assert all(np.hypot(*(c.uv_px - (600, 330))) > 12 for c in still)
+    assert any(np.hypot(*(c.uv_px - path[-1])) < 4 for c in still)  # the ball itself is still found

@@ -59,6 +59,10 @@ MOVED_OVER_NOISE = 4.0
 AREA_RANGE = (0.2, 2.0)
 """A ball blob's area over its disc's: partly hidden … blurred."""
 
+SEEN_SHARE = (0.3, 1.0)
+"""Share of its disc a ball shows in its own colour, seen whole: lit from above, its lower side is
+in its own shadow (and nearer the field's colour), so from its lit cap (about a third) to all of it."""
+
 MIN_FILL = 0.4
 """A blob's area over its bounding box's, at least (a disc fills π/4)."""
 
@@ -121,6 +125,7 @@ class BallCandidate:
 
     uv_px: np.ndarray
     score: float
+    whole: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -219,6 +224,7 @@ class SegmentBall:
         self._centres, self._men, self._field = c, list(men), list(field)
         self.colour: BallColour | None = None
         man_lut = bgr_lut(lambda lab: np.isin(nearest_cluster(lab, c), list(men)))
+        self._man_lut = man_lut
         self.background_man = lut_lookup(man_lut, self.background)
         self.background_ball = lut_lookup(self.distinct_lut, self.background)
         self._behind = (self.background_man | self.background_ball).ravel().astype(float)
@@ -277,6 +283,7 @@ class SegmentBall:
 
         self.distinct_lut = bgr_lut(is_ball)
         man_lut = bgr_lut(lambda lab: np.isin(nearest_cluster(lab, c), men))
+        self._man_lut = man_lut
         self.background_man = lut_lookup(man_lut, self.background)
         self.background_ball = lut_lookup(self.distinct_lut, self.background)
         self._behind = (self.background_man | self.background_ball).ravel().astype(float)
@@ -316,10 +323,18 @@ class SegmentBall:
         return cv2.resize(image[y0:y1, x0:x1], self.size, interpolation=cv2.INTER_AREA)
 
     def candidates(self, small: np.ndarray, moving: bool = True) -> list[BallCandidate]:
-        """Ball-like blobs in a small copy (:meth:`small`); ``moving=False``: still ones too."""
+        """Ball-like blobs in a small copy (:meth:`small`); ``moving=False``: still ones too.
+
+        Two shape scores (fill × size fit): ``score`` takes anything from the ball's lit cap
+        to its whole disc for its size (:data:`SEEN_SHARE`), ``whole`` the whole disc only.
+        """
         ok = lut_lookup(self.distinct_lut, small) & self.search
         if moving:
             ok &= self._moved(small)
+        else:
+            # a still thing of the ball's colour that the still background shows too is a
+            # marking (a spot, a line), not a ball that came to rest there
+            ok &= ~self.background_ball
         mask = cv2.morphologyEx(ok.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((2, 2), np.uint8))
         n, lbl, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
         if n <= 1:
@@ -336,9 +351,16 @@ class SegmentBall:
             # what moved away: a foosman, or the ball itself (resting in most background frames)
             behind = np.bincount(lbl.ravel(), weights=self._behind, minlength=n)[1:]
             keep &= behind / area <= GHOST_SHARE
-        size_fit = 1.0 - np.abs(np.log(area / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
+        # anything from the lit cap to the whole disc is the ball's size; beyond, blur or another thing
+        over = np.log(np.maximum(area / area0, SEEN_SHARE[1]) / SEEN_SHARE[1])
+        under = np.log(SEEN_SHARE[0] / np.minimum(area / area0, SEEN_SHARE[0]))
+        size_fit = 1.0 - (over + under) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
+        whole_fit = 1.0 - np.abs(np.log(area / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
         uv = c / self.f + np.array(self.box[:2], float)
-        return [BallCandidate(uv[j], float(fill[j] * size_fit[j])) for j in np.flatnonzero(keep)]
+        return [
+            BallCandidate(uv[j], float(fill[j] * size_fit[j]), float(fill[j] * whole_fit[j]))
+            for j in np.flatnonzero(keep)
+        ]
 
 
 @dataclass
@@ -370,9 +392,9 @@ class BallTrack:
                 if still:
                     uv = min(still, key=lambda c: float(np.hypot(*(c.uv_px - last)))).uv_px
         if uv is None:
-            strong = [c for c in cands if c.score >= ACQUIRE_SCORE]
+            strong = [c for c in cands if c.whole >= ACQUIRE_SCORE]
             if strong:
-                uv = max(strong, key=lambda c: c.score).uv_px
+                uv = max(strong, key=lambda c: c.whole).uv_px
         if uv is None:
             self.age += 1
         else:
