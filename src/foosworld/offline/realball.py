@@ -188,6 +188,7 @@ class SegmentBall:
         r_med = float(np.median(0.5 * BALL_OVER_FIELD_WIDTH * scale.width_px))
         self.f = min(1.0, WORK_RADIUS_PX / max(r_med, 1e-6))
         bx0, by0, bx1, by1 = self.box
+        self._blur_px = max(1, round(1.0 / self.f))
         self.size = (max(1, round((bx1 - bx0) * self.f)), max(1, round((by1 - by0) * self.f)))
         inside = np.zeros(self.size[::-1], np.uint8)
         cv2.fillConvexPoly(inside, self._to_small(field_px).round().astype(np.int32), 1)
@@ -227,7 +228,7 @@ class SegmentBall:
         self._man_lut = man_lut
         self.background_man = lut_lookup(man_lut, self.background)
         self.background_ball = lut_lookup(self.distinct_lut, self.background)
-        self._behind = (self.background_man | self.background_ball).ravel().astype(float)
+        self._behind = (self.background_man | self.background_ball).astype(float)
 
     def learn_colour(self, frames: list[np.ndarray]) -> bool:
         """Learn the ball's own colour from its most convincing blobs in ``frames`` (working copies).
@@ -286,11 +287,14 @@ class SegmentBall:
         self._man_lut = man_lut
         self.background_man = lut_lookup(man_lut, self.background)
         self.background_ball = lut_lookup(self.distinct_lut, self.background)
-        self._behind = (self.background_man | self.background_ball).ravel().astype(float)
+        self._behind = (self.background_man | self.background_ball).astype(float)
         self.colour = colour
 
-    def _moved(self, small: np.ndarray) -> np.ndarray:
+    def _moved(self, small: np.ndarray, window: tuple[slice, slice] | None = None) -> np.ndarray:
         """(h, w) bool: differs from the still background, and not as a shadow on it.
+
+        ``window``: (rows, columns) of the small copy to answer for (the noise is the
+        whole field's all the same).
 
         The threshold is relative: the median difference over the field (image noise and
         compression) times :data:`MOVED_OVER_NOISE`. A shadow darkens what is behind it and
@@ -299,15 +303,15 @@ class SegmentBall:
         """
         d = cv2.absdiff(small, self.background)
         diff = np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
-        sample = diff.ravel()[self._noise_at]
-        noise = float(np.median(sample)) + 1.0 if len(sample) else 1.0
-        moved = (diff > MOVED_OVER_NOISE * noise) & self.inside
+        noise = _median_u8(diff.ravel()[self._noise_at]) + 1.0
+        win = window or (slice(None), slice(None))
+        moved = (diff[win] > MOVED_OVER_NOISE * noise) & self.inside[win]
         ys, xs = np.nonzero(moved)
         if len(ys):
-            cur = small[ys, xs].astype(np.float32)
-            bg = self._background_f[ys, xs]
+            cur = small[win][ys, xs].astype(np.float32)
+            bg = self._background_f[win][ys, xs]
             n_cur = np.sqrt(np.einsum("ij,ij->i", cur, cur)) + 1e-3
-            n_bg = self._background_norm[ys, xs]
+            n_bg = self._background_norm[win][ys, xs]
             ratio = n_cur / n_bg
             cos = np.einsum("ij,ij->i", cur, bg) / (n_cur * n_bg)
             shadow = (ratio < 1.0) & (ratio > SHADOW_RATIO_MIN) & (cos > np.cos(np.deg2rad(SHADOW_HUE_DEG)))
@@ -320,28 +324,47 @@ class SegmentBall:
     def small(self, image: np.ndarray) -> np.ndarray:
         """The small copy of the field the search runs on, of a working copy (H, W, 3)."""
         x0, y0, x1, y1 = self.box
-        return cv2.resize(image[y0:y1, x0:x1], self.size, interpolation=cv2.INTER_AREA)
+        # a box average about every pixel sampled at the small grid: the area average of
+        # INTER_AREA (no aliasing of a ball a few px across) at a fraction of its cost
+        k = self._blur_px
+        crop = image[y0:y1, x0:x1]
+        return cv2.resize(
+            cv2.blur(crop, (k, k)) if k > 1 else crop, self.size, interpolation=cv2.INTER_LINEAR
+        )
 
-    def candidates(self, small: np.ndarray, moving: bool = True) -> list[BallCandidate]:
+    def candidates(
+        self, small: np.ndarray, moving: bool = True, near_uv: tuple[np.ndarray, float] | None = None
+    ) -> list[BallCandidate]:
         """Ball-like blobs in a small copy (:meth:`small`); ``moving=False``: still ones too.
 
         Two shape scores (fill × size fit): ``score`` takes anything from the ball's lit cap
         to its whole disc for its size (:data:`SEEN_SHARE`), ``whole`` the whole disc only.
+        ``near_uv``: (centre (2,) working px, radius px): only there, and two ball
+        diameters about it (a blob reaching that far is no ball), at the cost of that window.
         """
-        ok = lut_lookup(self.distinct_lut, small) & self.search
+        x0, y0, x1, y1 = 0, 0, self.size[0], self.size[1]
+        if near_uv is not None:
+            p = self._to_small(np.asarray(near_uv[0], float)[None])[0]
+            reach = near_uv[1] * self.f + 4.0 * float(self.radius_small.max())
+            x0, y0 = max(0, int(p[0] - reach)), max(0, int(p[1] - reach))
+            x1, y1 = min(self.size[0], int(p[0] + reach) + 2), min(self.size[1], int(p[1] + reach) + 2)
+            if x1 <= x0 or y1 <= y0:
+                return []
+        win = (slice(y0, y1), slice(x0, x1))
+        ok = lut_lookup(self.distinct_lut, small[win]) & self.search[win]
         if moving:
-            ok &= self._moved(small)
+            ok &= self._moved(small, win)
         else:
             # a still thing of the ball's colour that the still background shows too is a
             # marking (a spot, a line), not a ball that came to rest there
-            ok &= ~self.background_ball
+            ok &= ~self.background_ball[win]
         mask = cv2.morphologyEx(ok.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((2, 2), np.uint8))
         n, lbl, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
         if n <= 1:
             return []
         area = stats[1:, cv2.CC_STAT_AREA].astype(float)
         w, h = stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT]
-        c = cents[1:]
+        c = cents[1:] + np.array([x0, y0], float)
         ij = np.clip(c.round().astype(int), 0, [self.size[0] - 1, self.size[1] - 1])
         area0 = np.pi * self.radius_small[ij[:, 1], ij[:, 0]] ** 2
         fill = area / (w * h)
@@ -349,7 +372,7 @@ class SegmentBall:
         keep &= (fill >= MIN_FILL) & (np.maximum(w, h) <= MAX_ASPECT * np.maximum(1, np.minimum(w, h)))
         if moving and keep.any():
             # what moved away: a foosman, or the ball itself (resting in most background frames)
-            behind = np.bincount(lbl.ravel(), weights=self._behind, minlength=n)[1:]
+            behind = np.bincount(lbl.ravel(), weights=self._behind[win].ravel(), minlength=n)[1:]
             keep &= behind / area <= GHOST_SHARE
         # anything from the lit cap to the whole disc is the ball's size; beyond, blur or another thing
         over = np.log(np.maximum(area / area0, SEEN_SHARE[1]) / SEEN_SHARE[1])
@@ -361,6 +384,17 @@ class SegmentBall:
             BallCandidate(uv[j], float(fill[j] * size_fit[j]), float(fill[j] * whole_fit[j]))
             for j in np.flatnonzero(keep)
         ]
+
+
+def _median_u8(x: np.ndarray) -> float:
+    """The median of uint8 values (N,) by their histogram (0 when empty): np.median sorts."""
+    if len(x) == 0:
+        return 0.0
+    c = np.cumsum(np.bincount(x, minlength=256))
+    n = int(c[-1])
+    lo = int(np.searchsorted(c, (n + 1) // 2))  # the lower and upper middle values
+    hi = int(np.searchsorted(c, n // 2 + 1))
+    return 0.5 * (lo + hi)
 
 
 @dataclass
@@ -376,23 +410,29 @@ class BallTrack:
         if segment != self.segment:
             self.segment, self.last_uv, self.age = segment, None, 0
         small = finder.small(image)
-        cands = finder.candidates(small)
         uv: np.ndarray | None = None
         if self.last_uv is not None and self.age <= KEEP_FRAMES:
+            # the gate first (the whole field only when the ball is not there)
             last = self.last_uv
             r = float(finder.scale.radius_px(last)[0])
             gate = GATE_RADII * r * (1 + self.age)
-            near = [c for c in cands if np.hypot(*(c.uv_px - last)) <= gate]
+            near = [
+                c
+                for c in finder.candidates(small, near_uv=(last, gate))
+                if np.hypot(*(c.uv_px - last)) <= gate
+            ]
             if near:
                 uv = max(near, key=lambda c: c.score).uv_px
             else:  # a resting ball: of its colour, where it was
                 still = [
-                    c for c in finder.candidates(small, moving=False) if np.hypot(*(c.uv_px - last)) <= r
+                    c
+                    for c in finder.candidates(small, moving=False, near_uv=(last, r))
+                    if np.hypot(*(c.uv_px - last)) <= r
                 ]
                 if still:
                     uv = min(still, key=lambda c: float(np.hypot(*(c.uv_px - last)))).uv_px
         if uv is None:
-            strong = [c for c in cands if c.whole >= ACQUIRE_SCORE]
+            strong = [c for c in finder.candidates(small) if c.whole >= ACQUIRE_SCORE]
             if strong:
                 uv = max(strong, key=lambda c: c.whole).uv_px
         if uv is None:

@@ -321,11 +321,12 @@ def colour_runs(
 
     ``labels``: (8, n, m) nearest cluster of every band pixel.
     """
-    member = np.zeros(max(int(labels.max(initial=0)), *members) + 1, bool)
-    member[list(members)] = True
+    member = np.zeros(max(int(labels.max(initial=0)), *members) + 1, np.uint8)
+    member[list(members)] = 1
     n_r, n = labels.shape[:2]
     st = np.arange(n)[None, :]
-    m = (member[labels].mean(axis=2) >= min_share) & (st >= span.lo[:, None]) & (st < span.hi[:, None])
+    share = member[labels].sum(axis=2, dtype=np.int32) / labels.shape[2]  # an integer sum: no float mean
+    m = (share >= min_share) & (st >= span.lo[:, None]) & (st < span.hi[:, None])
     # a gap of a station or two (a highlight on a man's head) does not split a man
     mi = m.astype(np.int8)
     near = mi.copy()
