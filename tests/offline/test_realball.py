@@ -8,7 +8,13 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 
-from foosworld.offline.realball import BALL_OVER_FIELD_WIDTH, BallTrack, FieldScale, SegmentBall
+from foosworld.offline.realball import (
+    BALL_OVER_FIELD_WIDTH,
+    BallCandidate,
+    BallTrack,
+    FieldScale,
+    SegmentBall,
+)
 from foosworld.vision.rodlines import RodLines
 from foosworld.vision.rodteams import (
     MAN_WIDTH_SPACINGS,
@@ -166,3 +172,33 @@ def test_a_marking_of_the_balls_colour_is_no_resting_ball() -> None:
     still = finder.candidates(finder.small(frames[-1]), moving=False)
     assert all(np.hypot(*(c.uv_px - (600, 330))) > 12 for c in still)
     assert any(np.hypot(*(c.uv_px - path[-1])) < 4 for c in still)  # the ball itself is still found
+
+
+class _Blobs:
+    """A stand-in for :class:`SegmentBall` seeing given blobs per frame (the image is its index)."""
+
+    def __init__(self, per_frame: dict[int, list[BallCandidate]]) -> None:
+        self.per_frame = per_frame
+        self.scale = SimpleNamespace(radius_px=lambda uv: np.full(len(np.atleast_2d(uv)), 10.0))
+
+    def small(self, image: int) -> int:
+        return image
+
+    def candidates(self, small: int, moving: bool = True, **kw: object) -> list[BallCandidate]:
+        return self.per_frame.get(small, []) if moving else []
+
+
+def test_a_lit_cap_starts_a_track_only_when_the_next_frame_continues_it() -> None:
+    """A ball showing only its lit cap is reported once confirmed; a lone flash of that size never."""
+    cap = [BallCandidate(np.array([100.0 + 30 * k, 50.0]), score=0.6, whole=0.2) for k in range(3)]
+    flash = BallCandidate(np.array([400.0, 200.0]), score=0.6, whole=0.2)
+    finder = _Blobs({3: [cap[0]], 4: [cap[1]], 5: [cap[2]], 9: [flash]})
+    track = BallTrack()
+    got, confirmed = [], []
+    for k in range(12):
+        got.append(track.update(finder, k, 0))  # type: ignore[arg-type]
+        confirmed.append(track.confirmed)
+    assert got[3] is None and confirmed[4] is not None  # frame 3 is filled in when frame 4 continues it
+    assert np.allclose(confirmed[4], cap[0].uv_px)
+    assert got[4] is not None and got[5] is not None
+    assert got[9] is None and got[10] is None and all(c is None for c in confirmed[9:])

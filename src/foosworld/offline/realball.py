@@ -63,6 +63,13 @@ SEEN_SHARE = (0.3, 1.0)
 """Share of its disc a ball shows in its own colour, seen whole: lit from above, its lower side is
 in its own shadow (and nearer the field's colour), so from its lit cap (about a third) to all of it."""
 
+TRACKED_AREA_MIN = 0.1
+"""Where a track expects the ball, a blob this share of its disc will do: most of a ball beside a
+foosman is hidden by him (seen from one end, the man stands between the camera and the ball)."""
+
+TRACKED_MAX_ASPECT = 3.0
+"""Where a track expects the ball, a blob this elongated will do: a fast ball blurs along its path."""
+
 MIN_FILL = 0.4
 """A blob's area over its bounding box's, at least (a disc fills π/4)."""
 
@@ -333,7 +340,12 @@ class SegmentBall:
         )
 
     def candidates(
-        self, small: np.ndarray, moving: bool = True, near_uv: tuple[np.ndarray, float] | None = None
+        self,
+        small: np.ndarray,
+        moving: bool = True,
+        near_uv: tuple[np.ndarray, float] | None = None,
+        tracked: bool = False,
+        blurred: bool = False,
     ) -> list[BallCandidate]:
         """Ball-like blobs in a small copy (:meth:`small`); ``moving=False``: still ones too.
 
@@ -341,6 +353,8 @@ class SegmentBall:
         to its whole disc for its size (:data:`SEEN_SHARE`), ``whole`` the whole disc only.
         ``near_uv``: (centre (2,) working px, radius px): only there, and two ball
         diameters about it (a blob reaching that far is no ball), at the cost of that window.
+        ``tracked``: where the ball was just seen, less of it may show (:data:`TRACKED_AREA_MIN`);
+        ``blurred``: within a track's gate, a ball blurred by its speed (:data:`TRACKED_MAX_ASPECT`).
         """
         x0, y0, x1, y1 = 0, 0, self.size[0], self.size[1]
         if near_uv is not None:
@@ -368,8 +382,10 @@ class SegmentBall:
         ij = np.clip(c.round().astype(int), 0, [self.size[0] - 1, self.size[1] - 1])
         area0 = np.pi * self.radius_small[ij[:, 1], ij[:, 0]] ** 2
         fill = area / (w * h)
-        keep = (area >= AREA_RANGE[0] * area0) & (area <= AREA_RANGE[1] * area0)
-        keep &= (fill >= MIN_FILL) & (np.maximum(w, h) <= MAX_ASPECT * np.maximum(1, np.minimum(w, h)))
+        lo = TRACKED_AREA_MIN if tracked else AREA_RANGE[0]
+        aspect = TRACKED_MAX_ASPECT if blurred else MAX_ASPECT
+        keep = (area >= lo * area0) & (area <= AREA_RANGE[1] * area0)
+        keep &= (fill >= MIN_FILL) & (np.maximum(w, h) <= aspect * np.maximum(1, np.minimum(w, h)))
         if moving and keep.any():
             # what moved away: a foosman, or the ball itself (resting in most background frames)
             behind = np.bincount(lbl.ravel(), weights=self._behind[win].ravel(), minlength=n)[1:]
@@ -399,16 +415,25 @@ def _median_u8(x: np.ndarray) -> float:
 
 @dataclass
 class BallTrack:
-    """Temporal consistency: one ball, continued near its last position, started only by a good blob."""
+    """Temporal consistency: one ball, continued near its last position, started only by a good blob.
+
+    A blob that shows a ball's lit cap but not its whole disc starts a track only on trial:
+    it is reported once the next frame continues it (``confirmed``: that earlier centre,
+    for the caller to fill in; the video is at hand offline), and dropped otherwise.
+    """
 
     last_uv: np.ndarray | None = None
     age: int = 0
     segment: int = -1
+    on_trial: bool = False
+    confirmed: np.ndarray | None = None
 
     def update(self, finder: SegmentBall, image: np.ndarray, segment: int) -> np.ndarray | None:
         """The ball's centre (2,) in this frame (working px, distorted), or None."""
         if segment != self.segment:
-            self.segment, self.last_uv, self.age = segment, None, 0
+            self.segment, self.last_uv, self.age, self.on_trial = segment, None, 0, False
+        self.confirmed = None
+        was_trial = self.on_trial
         small = finder.small(image)
         uv: np.ndarray | None = None
         if self.last_uv is not None and self.age <= KEEP_FRAMES:
@@ -418,25 +443,34 @@ class BallTrack:
             gate = GATE_RADII * r * (1 + self.age)
             near = [
                 c
-                for c in finder.candidates(small, near_uv=(last, gate))
+                for c in finder.candidates(small, near_uv=(last, gate), blurred=True)
                 if np.hypot(*(c.uv_px - last)) <= gate
             ]
             if near:
                 uv = max(near, key=lambda c: c.score).uv_px
-            else:  # a resting ball: of its colour, where it was
+            elif not was_trial:  # a resting ball: of its colour, where it was
                 still = [
                     c
-                    for c in finder.candidates(small, moving=False, near_uv=(last, r))
+                    for c in finder.candidates(small, moving=False, near_uv=(last, r), tracked=True)
                     if np.hypot(*(c.uv_px - last)) <= r
                 ]
                 if still:
                     uv = min(still, key=lambda c: float(np.hypot(*(c.uv_px - last)))).uv_px
+            if was_trial and uv is not None:
+                self.confirmed = last
+        trial = False
         if uv is None:
-            strong = [c for c in finder.candidates(small) if c.whole >= ACQUIRE_SCORE]
+            cands = finder.candidates(small)
+            strong = [c for c in cands if c.whole >= ACQUIRE_SCORE]
             if strong:
                 uv = max(strong, key=lambda c: c.whole).uv_px
-        if uv is None:
+            else:
+                capped = [c for c in cands if c.score >= ACQUIRE_SCORE]
+                if capped:
+                    uv, trial = max(capped, key=lambda c: c.score).uv_px, True
+        if uv is None:  # a start on trial that the frame did not continue is forgotten
             self.age += 1
+            self.last_uv, self.on_trial = (None, False) if was_trial else (self.last_uv, False)
         else:
-            self.last_uv, self.age = uv, 0
-        return uv
+            self.last_uv, self.age, self.on_trial = uv, 0, trial
+        return None if trial else uv

@@ -453,6 +453,8 @@ def analyse_scene(
         track_s += tb - tf
         finder = finders[s.index]
         uv_ball = ball.update(finder, image, s.index) if finder is not None else None
+        if ball.confirmed is not None and i - 1 in read and read[i - 1][1] is None:
+            read[i - 1] = (read[i - 1][0], ball.confirmed / scale)  # a start on trial, continued here
         ball_s += time.perf_counter() - tb
         cpu_s += time.process_time() - cf
         read[i] = (men, None if uv_ball is None else uv_ball / scale)
