@@ -297,11 +297,13 @@ class SegmentBall:
         self._behind = (self.background_man | self.background_ball).astype(float)
         self.colour = colour
 
-    def _moved(self, small: np.ndarray, window: tuple[slice, slice] | None = None) -> np.ndarray:
+    def _moved(
+        self, small: np.ndarray, window: tuple[slice, slice] | None = None, where: np.ndarray | None = None
+    ) -> np.ndarray:
         """(h, w) bool: differs from the still background, and not as a shadow on it.
 
         ``window``: (rows, columns) of the small copy to answer for (the noise is the
-        whole field's all the same).
+        whole field's all the same); ``where``: only there (bool, the window's shape).
 
         The threshold is relative: the median difference over the field (image noise and
         compression) times :data:`MOVED_OVER_NOISE`. A shadow darkens what is behind it and
@@ -313,6 +315,8 @@ class SegmentBall:
         noise = _median_u8(diff.ravel()[self._noise_at]) + 1.0
         win = window or (slice(None), slice(None))
         moved = (diff[win] > MOVED_OVER_NOISE * noise) & self.inside[win]
+        if where is not None:
+            moved &= where
         ys, xs = np.nonzero(moved)
         if len(ys):
             cur = small[win][ys, xs].astype(np.float32)
@@ -367,7 +371,7 @@ class SegmentBall:
         win = (slice(y0, y1), slice(x0, x1))
         ok = lut_lookup(self.distinct_lut, small[win]) & self.search[win]
         if moving:
-            ok &= self._moved(small, win)
+            ok = self._moved(small, win, where=ok)
         else:
             # a still thing of the ball's colour that the still background shows too is a
             # marking (a spot, a line), not a ball that came to rest there

@@ -323,25 +323,30 @@ def colour_runs(
     """
     member = np.zeros(max(int(labels.max(initial=0)), *members) + 1, np.uint8)
     member[list(members)] = 1
-    n_r, n = labels.shape[:2]
+    n_r, n, m_px = labels.shape
     st = np.arange(n)[None, :]
-    share = member[labels].sum(axis=2, dtype=np.int32) / labels.shape[2]  # an integer sum: no float mean
-    m = (share >= min_share) & (st >= span.lo[:, None]) & (st < span.hi[:, None])
+    inside = (st >= span.lo[:, None]) & (st < span.hi[:, None])
+    flags = np.take(member, labels)
+    count = flags[..., 0].astype(np.int16)
+    for j in range(1, m_px):  # a sum over the band's few columns: no reduction over a short axis
+        count += flags[..., j]
+    m = (count / m_px >= min_share) & inside
     # a gap of a station or two (a highlight on a man's head) does not split a man
     mi = m.astype(np.int8)
     near = mi.copy()
     near[:, 1:] += mi[:, :-1]
     near[:, :-1] += mi[:, 1:]
-    edges = np.diff(np.pad((near >= 2).astype(np.int8), ((0, 0), (1, 1))), axis=1)
-    rod, starts = np.nonzero(edges == 1)  # row-major: each start is followed by its stop
-    stops = np.nonzero(edges == -1)[1]
+    on = np.zeros((n_r, n + 2), bool)
+    on[:, 1:-1] = near >= 2
+    rod, starts = np.nonzero(on[:, 1:] & ~on[:, :-1])  # row-major: each start is followed by its stop
+    stops = np.nonzero(~on[:, 1:] & on[:, :-1])[1]
     length = stops - starts
     sp = bands.spacing_px / bands.step_px
     lo_len, hi_len = MAN_WIDTH_SPACINGS[0] * sp[rod], MAN_WIDTH_SPACINGS[1] * sp[rod]
     keep = (length >= lo_len) & (length <= hi_len)
     out: list[list[tuple[float, float]]] = [[] for _ in range(n_r)]
-    for r, a, b in zip(rod[keep], starts[keep], stops[keep], strict=True):
-        out[int(r)].append((0.5 * (a + b - 1), float(b - a)))
+    for r, a, b in zip(rod[keep].tolist(), starts[keep].tolist(), stops[keep].tolist(), strict=True):
+        out[r].append((0.5 * (a + b - 1), float(b - a)))
     return out
 
 
