@@ -137,26 +137,3 @@ def test_rectangle_focal_degenerate_views():
     assert rectangle_aspect_sq(perp.n_w, perp.n_h, None) == pytest.approx(0.47**2, rel=1e-9)
     edge = rectangle_focal(_rect_image((0.8, -0.8, -1.6)), (540.0, 720.0))
     assert edge.conditioning < 1e-6
-
-
-def test_circle_fit_jacobian_is_the_derivative_of_the_distance():
-    # the LM fit uses the analytic ∂d/∂(A, θ, C); central differences agree at circles,
-    # near-lines and lines (A = 0), for points on and off the curve
-    from foosworld.geometry import _coeffs_from_params, _geometric_distance, _geometric_distance_jac
-
-    rng = np.random.default_rng(0)
-    pts = rng.normal(size=(40, 2))
-    for p in ([0.01, 0.3, -0.2], [1e-4, 2.0, 0.5], [-0.2, -1.0, 0.1], [0.0, 0.5, 0.0]):
-        p = np.array(p)
-        h = 1e-6
-        numeric = np.column_stack(
-            [
-                (
-                    _geometric_distance(_coeffs_from_params(p + e), pts)
-                    - _geometric_distance(_coeffs_from_params(p - e), pts)
-                )
-                / (2 * h)
-                for e in np.eye(3) * h
-            ]
-        )
-        assert np.allclose(_geometric_distance_jac(p, pts), numeric, atol=1e-7)

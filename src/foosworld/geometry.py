@@ -253,31 +253,6 @@ def _coeffs_from_params(p: np.ndarray) -> np.ndarray:
     return np.array([A, b * math.cos(theta), b * math.sin(theta), C])
 
 
-def _geometric_distance_jac(p: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """∂d/∂(A, θ, C) (N, 3) of :func:`_geometric_distance` at ``_coeffs_from_params(p)``.
-
-    With ``b = sqrt(1 + 4AC)``, ``B = b(cos θ, sin θ)``, ``P = A|x|² + B·x + C``,
-    ``s = sqrt(1 + 4AP)`` and ``d = 2P/(1 + s)``: ``∂d/∂P = (2 − 2Ad/s)/(1 + s)`` and, at
-    fixed P, ``∂d/∂A = −2dP/(s(1 + s))``. Analytic, so the LM fit needs no finite differences.
-    """
-    A, theta, C = (float(v) for v in p)
-    b = math.sqrt(max(1 + 4 * A * C, 1e-300))
-    ct, st = math.cos(theta), math.sin(theta)
-    x, y = pts[:, 0], pts[:, 1]
-    z = x * x + y * y
-    u = ct * x + st * y  # B·x / b
-    P = A * z + b * u + C
-    s = np.sqrt(np.maximum(1 + 4 * A * P, 1e-12))
-    d = 2 * P / (1 + s)
-    dd_dP = (2 - 2 * A * d / s) / (1 + s)
-    dd_dA_direct = -2 * d * P / (s * (1 + s))
-    J = np.empty((len(pts), 3))
-    J[:, 0] = dd_dP * (z + (2 * C / b) * u) + dd_dA_direct
-    J[:, 1] = dd_dP * (b * (ct * y - st * x))
-    J[:, 2] = dd_dP * ((2 * A / b) * u + 1)
-    return J
-
-
 def fit_circle(pts_px: np.ndarray, init: np.ndarray | None = None) -> CircleFit:
     """Geometric (LM) circle fit of points (N, 2) px, started from Taubin's fit (METHOD §6).
 
@@ -295,15 +270,7 @@ def fit_circle(pts_px: np.ndarray, init: np.ndarray | None = None) -> CircleFit:
     def resid(p: np.ndarray) -> np.ndarray:
         return _geometric_distance(_coeffs_from_params(p), y)
 
-    sol = least_squares(
-        resid,
-        p0,
-        jac=lambda p: _geometric_distance_jac(p, y),
-        method="lm",
-        xtol=1e-12,
-        ftol=1e-12,
-        gtol=1e-12,
-    )
+    sol = least_squares(resid, p0, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12)
     cn = _coeffs_from_params(sol.x)
     dof = max(len(y) - 3, 1)
     sigma2 = float(np.sum(sol.fun**2) / dof)
