@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -88,6 +89,9 @@ def test_a_draw_over_its_cpu_time_is_a_crash_that_says_where_it_was():
     d = res["draws"][0]
     assert d["status"] == "crash" and "CPU time" in d["message"]
     assert res["summary"]["crash"] == 1
+    # where the draw was, in foosworld's code: not the signal handler that stopped it
+    assert re.search(r"it was at: \w+/\w+\.py:\d+ in [\w<>]+$", d["message"]), d["message"]
+    assert "_on_limit" not in d["message"]
 
 
 @pytest.mark.slow

@@ -530,6 +530,20 @@ def _on_limit(signum: int, frame: Any) -> None:
     raise CpuLimitExceeded("CPU limit")
 
 
+def _where_interrupted(exc: BaseException) -> str:
+    """The innermost foosworld frame the CPU limit interrupted, as ``module.py:line in function``.
+
+    The signal handler's own frame is the last of the traceback; the code that ran out of
+    time is below it (a library frame such as NumPy's is passed over for the caller in foosworld).
+    """
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if f.name != "_on_limit"]
+    ours = [f for f in frames if f"{os.sep}foosworld{os.sep}" in f.filename] or frames
+    if not ours:
+        return "(no frame recorded)"
+    f = ours[-1]
+    return f"{Path(f.filename).parent.name}/{Path(f.filename).name}:{f.lineno} in {f.name}"
+
+
 def _watch_cpu(limit_s: float) -> None:
     import signal
     import threading
@@ -559,11 +573,11 @@ def _child(world: dict[str, Any], conn: Any, cpu_limit_s: float) -> None:
 
     try:
         out = run_draw(world)
-    except CpuLimitExceeded:
+    except CpuLimitExceeded as exc:
         out = {
             "status": "crash",
             "message": f"the draw used more than {cpu_limit_s:.0f} s of CPU time (rendering aside); "
-            "it was at: " + traceback.format_exc().strip().splitlines()[-3].strip(),
+            "it was at: " + _where_interrupted(exc),
             "traceback": traceback.format_exc(),
         }
     except (CalibrationError, TableLayoutError) as exc:  # the method's own "cannot, because": a message
