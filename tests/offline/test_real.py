@@ -66,6 +66,40 @@ def test_close_view_rods_teams_and_keys(close_view: dict) -> None:  # type: igno
 
 
 @needs_real
+def test_close_view_segment_model_or_the_true_reason(close_view: dict) -> None:  # type: ignore[type-arg]
+    """Teams come from the rods-first reading (no colour-by-motion search), and the segment's
+    ratios, d_l and pose are given with their std where its rods reached their walls, else
+    not estimated with the rod that did not."""
+    res = close_view
+    seg = res["segments"][0]
+    assert "models" in res["timing_s"] and "teams" not in res["timing_s"]
+    assert "moves as 11" not in json.dumps(seg)
+    assert set(seg["walls"]) == {"defence", "midfield", "attack"}
+    if seg["d_l"] is not None:
+        assert seg["d_l_std"] is not None and seg["rvec_std"] is not None
+    else:
+        assert "never reached" in seg["not_estimated"]["d_l"] or "solver" in seg["not_estimated"]["d_l"]
+        assert seg["rvec"] is None
+    for key in seg["ratios"] or {}:
+        assert seg["ratios_std"][key] is not None, key
+    for role, wall in seg["walls"].items():
+        if not (wall["reached_L"] and wall["reached_R"]):
+            key = {"defence": "d", "midfield": "m", "attack": "a"}[role]
+            assert f"the {role} rod never reached" in seg["not_estimated"][f"s_{key}"]
+
+
+@needs_real
+def test_close_view_annotated_video_has_a_top_view(close_view: dict) -> None:  # type: ignore[type-arg]
+    cap = cv2.VideoCapture(close_view["_annotated"])
+    ok, frame = cap.read()
+    assert ok
+    h, w = frame.shape[:2]
+    inset = frame[: h // 2, int(0.6 * w) :].astype(int)
+    # the inset is tinted field green over the picture: green dominates there
+    assert np.median(inset[..., 1] - inset[..., 2]) > 15
+
+
+@needs_real
 def test_close_view_ball_near_its_labels(close_view: dict) -> None:  # type: ignore[type-arg]
     """The hand-made labels are the truth: the ball within 10 px of them in most frames."""
     labels = json.loads(CLOSE_VIEW.with_suffix(".labels.json").read_text())["frames"]

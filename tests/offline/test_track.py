@@ -113,3 +113,15 @@ def test_the_side_given_decides_which_team_is_ours(clip: SimpleNamespace, tracke
     assert teams.controlled_side == "top"
     assert abs(float(hue_difference(_hue(teams.controlled.hex), _hue(clip.info["colors"]["opponent"])))) < 8
     assert float(teams.controlled.x_direction_px @ _attack_direction_px(clip)) < -0.95
+
+
+def test_segments_show_the_model_and_where_it_came_from(clip: SimpleNamespace, tracked: TrackResult) -> None:
+    """The simulator's rods-first reading does not verify the field here, so the model of the
+    colour-by-motion pass (the fallback) is what the segment shows, and says so."""
+    seg = tracked.to_json()["segments"][0]
+    truth = TopologyRatios(**clip.info["ratios"])
+    assert seg["ratios"] is not None and "colour-by-motion" in seg["model_source"]
+    if "d_l" not in tracked.not_estimated:
+        assert seg["d_l"] == pytest.approx(truth.d_l, rel=0.02)
+    else:
+        assert seg["d_l"] is None

@@ -69,14 +69,16 @@ def run(args: argparse.Namespace) -> int:
     writer = None
     on_frame = None
     if args.out is not None:
-        from foosworld.offline.annotate import annotate_frame
+        from foosworld.offline.annotate import Annotator
         from foosworld.viz import VideoWriter
+
+        annotate = Annotator(scale=args.out_scale)
 
         def on_frame(image: np.ndarray, ft: FrameTrack, world: WorldModel | None) -> None:
             nonlocal writer
             if writer is None:
                 writer = VideoWriter(args.out, fps=fps)
-            writer.write(annotate_frame(image, ft, world, scale=args.out_scale))
+            writer.write(annotate(image, ft, world))
 
     fps = args.fps or _file_fps(args.video)
     settings = TrackSettings(
@@ -94,6 +96,11 @@ def run(args: argparse.Namespace) -> int:
         return 0
     seen = sum(f["ball_xy_dw"] is not None for f in out["frames"])
     r = out["ratios"]
+    if r is None:  # no one model for the video: what each stable segment gave
+        _print_segments(result.video, out)
+        if args.out is not None and writer is not None:
+            print(f"  annotated video: {writer.path}")
+        return 0
     focal = f"{out['focal_px']:.0f} px" if out["focal_px"] else "not estimated"
     strokes = f"k {r['s_k']:.3f} d {r['s_d']:.3f} m {r['s_m']:.3f} a {r['s_a']:.3f}"
     print(f"""
@@ -110,6 +117,32 @@ opponent {out["opponent_color"] or "not found"}
     if args.out is not None and writer is not None:
         print(f"  annotated video: {writer.path}")
     return 0
+
+
+def _print_segments(video: str, out: dict) -> None:  # type: ignore[type-arg]
+    """Per segment: frames, whether the field is in view, λ, the model or why not."""
+    n_ball = sum(f["ball_px"] is not None for f in out["frames"])
+    print(f"\n{video}: {len(out['frames'])} frames, ball seen in {n_ball}; {len(out['segments'])} segment(s)")
+    for seg in out["segments"]:
+        a, b = seg["frames"]
+        head = f"  segment {seg['index']} (frames {a}-{b - 1}): "
+        if not seg["in_view"]:
+            print(head + f"field not wholly in view ({seg['reason']})")
+            continue
+        lam = f"lambda {seg['lambda']:.3g}" + (f" ± {seg['lambda_std']:.2g}" if seg["lambda_std"] else "")
+        teams = ", ".join(seg["team_colors"] or [])
+        d_l = (
+            f"d_l/d_w {seg['d_l']:.3f} ± {seg['d_l_std'] or float('nan'):.3f}"
+            if seg["d_l"] is not None
+            else ""
+        )
+        ratios = ", ".join(f"{k} {v:.3f}" for k, v in (seg["ratios"] or {}).items())
+        print(head + f"teams {teams}; {lam}; {d_l or 'd_l not estimated'}; {ratios or 'no ratios'}")
+        for key in ("d_l", "pose"):
+            if key in seg["not_estimated"]:
+                print(f"    {key} not estimated: {seg['not_estimated'][key]}")
+    for note in out["notes"]:
+        print(f"  note: {note}")
 
 
 def _file_fps(path: Path) -> float:

@@ -38,6 +38,13 @@ from foosworld.camera import distort_px, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Frame
 from foosworld.offline.scene import Scene, analyse_scene
+from foosworld.offline.segmodel import (
+    SegmentModel,
+    SegmentView,
+    controlled_in_y_order,
+    segment_model,
+    segment_view,
+)
 from foosworld.offline.teams import Team, Teams, find_teams
 from foosworld.offline.video import VideoError, VideoFrames
 from foosworld.offline.walls import RodExtremes, WallCheck, check_walls, rod_extremes, usable_sightings
@@ -113,6 +120,7 @@ class FrameTrack:
     teams_found: int = 0
     in_view: bool = False
     segment: int = 0
+    view: SegmentView | None = None  # the segment's rods, field and top view, for drawing
 
 
 @dataclass(frozen=True)
@@ -136,6 +144,7 @@ class TrackResult:
     timing_s: dict[str, float]
     scene: Scene | None = None
     model_reason: str | None = None
+    segment_models: dict[int, SegmentModel] = field(default_factory=dict)
 
     @property
     def rods_found(self) -> int:
@@ -243,14 +252,20 @@ def _segments_json(res: TrackResult) -> list[dict[str, Any]]:
             "team_colors": list(s.team_hex) if s.team_hex else None,
             "self_check": s.self_check(),
         }
-        if res.world is not None and single and s.in_view:
+        model = res.segment_models.get(s.index)
+        if model is not None:
+            entry.update(model.to_json())
+            if model.ratios is None:
+                entry["not_estimated"].setdefault("ratios", "no rod reached both its walls in this segment")
+        elif res.world is not None and single:
             r = res.world.ratios.as_dict()
             entry.update(
                 ratios=r,
-                d_l=r.get("d_l"),
+                d_l=None if "d_l" in res.not_estimated else r.get("d_l"),
                 rvec=res.world.camera.rvec.tolist(),
                 tvec=res.world.camera.tvec.tolist(),
-                not_estimated={k: n for k, n in zip(res.not_estimated, res.not_estimated, strict=True)},
+                model_source="the colour-by-motion pass (the rods-first reading did not verify this segment)",
+                not_estimated=dict.fromkeys(res.not_estimated, "see notes"),
             )
         else:
             why = (
@@ -519,6 +534,21 @@ def track_video(
     if not any(s.rods_found == 8 for s in scene.segments) and not any(s.in_view for s in scene.segments):
         best = max(s.rods_found for s in scene.segments)
         say(f"scene: no football table found ({best} of 8 rods at most)")
+    verified = [s for s in scene.segments if s.in_view and s.teams is not None]
+    if verified and cfg.team_colour is None:
+        # the rods-first reading found both teams by the layout: the colour-by-motion search
+        # (which people's motion and resting rods defeat) is not needed
+        say(f"teams: both found by the layout on the rods in {len(verified)} segment(s); per-segment models")
+        t1 = time.perf_counter()
+        models = {
+            s.index: segment_model(scene, s, cfg.layout, cfg.wall_tolerance, cfg.focal_px) for s in verified
+        }
+        timing["models"] = time.perf_counter() - t1
+        for m in models.values():
+            done = [k for k in ("d_l", "pose") if k not in m.not_estimated]
+            say(f"model: segment {m.index}: {', '.join(done) or 'no d_l or pose'} estimated")
+        reason = "per-segment models from the rods-first reading: see segments"
+        return _track_without_model(video, cfg, scene, timing, t0, reason, on_frame, models)
     if len(scene.segments) > 1:
         # one model from the walls needs one camera: per-segment models are not built yet
         reason = (
@@ -547,39 +577,62 @@ def _track_without_model(
     t0: float,
     reason: str,
     on_frame: Callable[[np.ndarray, FrameTrack, WorldModel | None], None] | None,
+    models: dict[int, SegmentModel] | None = None,
 ) -> TrackResult:
-    """What the rods-first reading gives when the walls gave no model: rods, teams, view."""
+    """What the rods-first reading gives: rods, teams, view, ball; per segment a model where
+    its rods reached their walls (:mod:`.segmodel`), else none."""
     n = cfg.layout.n_controlled_men
+    models = models or {}
+    views = {s.index: segment_view(scene, s) for s in scene.segments}
     frames = []
     for fs in scene.frames:
         men = fs.men_px
+        model = models.get(fs.segment)
+        world = model.world if model is not None else None
+        ours = men[0] if men is not None else np.full((n, 2), np.nan)
+        alphas: dict[str, float | None] = {r.role: None for r in cfg.layout.controlled}
+        ball_xy = None
+        if world is not None and model is not None and men is not None:
+            ours = controlled_in_y_order(ours, model, cfg.layout)
+            alphas = _alphas(world, ours)
+            if fs.ball_px is not None:
+                ball_xy = world.ball_xy(np.asarray(fs.ball_px, float)[None])[0]
         frames.append(
             FrameTrack(
                 fs.index,
                 video.timestamp_s(fs.index),
-                men[0] if men is not None else np.full((n, 2), np.nan),
+                ours,
                 men[1] if men is not None else None,
                 False,
                 fs.rods_found,
                 None,
                 fs.ball_px,
-                None,
-                {r.role: None for r in cfg.layout.controlled},
+                ball_xy,
+                alphas,
                 fs.teams_found,
                 fs.in_view,
                 fs.segment,
+                views.get(fs.segment),
             )
         )
     if on_frame is not None:
         for i, img in video:
-            on_frame(img, frames[i], None)
+            m = models.get(frames[i].segment)
+            on_frame(img, frames[i], m.world if m is not None else None)
     segs = [s for s in scene.segments if s.in_view] or list(scene.segments)
     main = max(segs, key=lambda s: s.stop - s.start)
-    notes = [
-        "encoders: a video has no motors, so rod positions are given as α estimated from the image",
-        f"no model from the rods' wall positions ({reason}): ratios, d_l, f and pose not estimated, "
-        "so no ball position in table coordinates",
-    ]
+    notes = ["encoders: a video has no motors, so rod positions are given as α estimated from the image"]
+    if models:
+        notes.append(
+            "teams from the rods-first reading (both layouts on the rods); ratios, d_l and pose per "
+            "segment where its rods reached their walls (see segments), ball positions in table "
+            "coordinates only where d_l and the pose are estimated"
+        )
+    else:
+        notes.append(
+            f"no model from the rods' wall positions ({reason}): ratios, d_l, f and pose not estimated, "
+            "so no ball position in table coordinates"
+        )
     notes += [f"segment {s.index} (frames {s.start}–{s.stop - 1}): {s.reason}" for s in scene.segments]
     if not any(s.in_view for s in scene.segments):
         best = max(s.rods_found for s in scene.segments)
@@ -603,6 +656,7 @@ def _track_without_model(
         {k: round(v, 3) for k, v in timing.items()},
         scene,
         reason,
+        models,
     )
 
 
