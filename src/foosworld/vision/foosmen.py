@@ -382,7 +382,10 @@ class _Searcher:
         n = spec.n_men
         hyps: list[_Hyp] = []
         best_collinear = 0
-        for idx in self.subsets(n, frozenset()) if n >= 3 else []:
+        subs = self.subsets(n, frozenset()) if n >= 3 else []
+        collinear, spaced = self._prefilter(subs, n)
+        for k in np.flatnonzero(collinear & spaced):
+            idx = subs[k]
             P = self.p[list(idx)]
             line, c, d, rms, ext = _fit_line(P)
             lt = self.line_tol(ext)
@@ -402,6 +405,8 @@ class _Searcher:
             n0 = np.array([-d0[1], d0[0]])
             hyps.append(_Hyp({spec.index: rod}, frozenset(idx_s), v_h, score, c, d0, n0))
         if not hyps:
+            if any(self._tight(subs[k]) for k in np.flatnonzero(collinear)):
+                best_collinear = n  # collinear, though not equally spaced
             found = max([len(s) for s in self._line_sets if self._tight(s)] + [min(self.n, 2)])
             if best_collinear >= n or found >= n:
                 msg = (
@@ -424,6 +429,44 @@ class _Searcher:
             if len(kept) >= self.tol.beam:
                 break
         return kept
+
+    def _prefilter(self, subs: list[tuple[int, ...]], n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Which subsets may pass the first rod's line and cross-ratio tests: (K,) bool twice.
+
+        The same two tests as :meth:`first_rod`, on every subset at once: the total-least-squares
+        line from the 2×2 scatter matrix in closed form, and the largest cross-ratio error
+        (eq. 1) over the 4-point sets of the points sorted along it. Both are conservative by
+        a relative 1e-6, so only subsets the exact tests would reject anyway are dropped, and
+        the search gives the same hypotheses, only faster: a 5-man rod among 14 collinear
+        candidates is 2002 subsets per candidate line.
+        """
+        K = len(subs)
+        if K == 0:
+            return np.zeros(0, bool), np.zeros(0, bool)
+        P = self.p[np.asarray(subs, dtype=np.intp)]  # (K, n, 2)
+        Q = P - P.mean(axis=1, keepdims=True)
+        sxx = np.einsum("ki,ki->k", Q[..., 0], Q[..., 0])
+        syy = np.einsum("ki,ki->k", Q[..., 1], Q[..., 1])
+        sxy = np.einsum("ki,ki->k", Q[..., 0], Q[..., 1])
+        root = np.hypot(sxx - syy, 2 * sxy)
+        lam_min = np.maximum(0.5 * (sxx + syy - root), 0.0)
+        theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # the major axis: the line's direction
+        t = np.sort(Q[..., 0] * np.cos(theta)[:, None] + Q[..., 1] * np.sin(theta)[:, None], axis=1)
+        rms = np.sqrt(lam_min / n)
+        ext = t[:, -1] - t[:, 0]
+        lt = np.maximum(self.tol.line_min_px / self.scale, self.tol.line_rel * ext)
+        slack = 1e-6
+        collinear = rms <= lt * (1 + slack) + 1e-12 * (1.0 + ext)
+        if n < 4:
+            return collinear, np.ones(K, bool)
+        worst = np.zeros(K)
+        for a, b, c, d in itertools.combinations(range(n), 4):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                cr = (t[:, a] - t[:, c]) * (t[:, b] - t[:, d]) / ((t[:, b] - t[:, c]) * (t[:, a] - t[:, d]))
+                err = np.abs(np.log(cr / ((a - c) * (b - d) / ((b - c) * (a - d)))))
+            worst = np.maximum(worst, np.where(np.isfinite(cr) & (cr > 0), err, np.inf))
+        spaced = ~(worst > self.tol.cross_ratio_log * (1 + slack) + 1e-9)
+        return collinear, spaced
 
     def _tight(self, s: tuple[int, ...]) -> bool:
         _, _, _, rms, ext = _fit_line(self.p[list(s)])
