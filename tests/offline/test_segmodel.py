@@ -25,17 +25,18 @@ EUTAFT = load_profile("eutaft")
 ROLES = ("keeper", "defence", "midfield", "attack")
 
 
-def _scene(world: WorldModel, low: dict[str, float], reverse: bool = False, n: int = 16) -> Scene:
+def _scene(world: WorldModel, low: dict[str, float], reverse: bool = False, n: int = 20) -> Scene:
     """One in-view segment of ``n`` frames; each rod sweeps from ``low[role]`` (default 0) to 1."""
     rng = np.random.default_rng(1)
     frames = []
     for i in range(n):
         phase = {r: (i / (n - 1) + k * 0.25) % 1.0 for k, r in enumerate(ROLES)}
         alphas = {r: low.get(r, 0.0) + (1 - low.get(r, 0.0)) * abs(2 * phase[r] - 1) for r in ROLES}
-        if i < len(ROLES):  # make sure every rod is seen at both ends of its sweep
-            alphas[ROLES[i]] = low.get(ROLES[i], 0.0)
-        elif i < 2 * len(ROLES):
-            alphas[ROLES[i - len(ROLES)]] = 1.0
+        # every rod rests at both ends of its sweep for two frames (a lone extreme is not trusted)
+        if i < 2 * len(ROLES):
+            alphas[ROLES[i // 2]] = low.get(ROLES[i // 2], 0.0)
+        elif i < 4 * len(ROLES):
+            alphas[ROLES[i // 2 - len(ROLES)]] = 1.0
         px = world.predict_foosmen_px(alphas) + rng.normal(0.0, 0.05, (11, 2))
         opp = _opponent_px(world, {r: 1.0 - a for r, a in alphas.items()})
         if reverse:  # the reading's own order along the rod line
@@ -108,6 +109,21 @@ def test_a_rod_short_of_its_wall_leaves_d_l_not_estimated(world: WorldModel) -> 
     assert "defence rod never reached its left wall" in m.not_estimated["s_d"]
     assert m.ratios is not None and "s_m" in m.ratios and "s_d" not in m.ratios
     assert m.ratios["s_m"] == pytest.approx(EUTAFT.ratios.s_m, abs=0.01)
+
+
+def test_a_lone_extreme_does_not_stand_for_a_wall(world: WorldModel) -> None:
+    """One misread frame far beyond the defence rod's real extreme is not taken as its wall."""
+    scene = _scene(world, {"defence": 0.3})
+    frames = list(scene.frames)
+    px, opp = frames[10].men_px  # type: ignore[misc]
+    sl = controlled_slices(DEFAULT_LAYOUT)["defence"]
+    far = px.copy()
+    far[sl] = world.predict_foosmen_px(dict.fromkeys(ROLES, 0.0))[sl]  # as if at α = 0, once
+    frames[10] = FrameScene(10, 0, 8, 2, True, (far, opp), (4, 4))
+    m = segment_model(
+        Scene(tuple(frames), scene.segments, scene.image_size_px, scene.scale), scene.segments[0]
+    )
+    assert "defence rod never reached its left wall" in m.not_estimated["d_l"]
 
 
 def test_top_view_of_a_model_puts_the_men_on_their_rods(world: WorldModel) -> None:

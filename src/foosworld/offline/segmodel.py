@@ -27,7 +27,14 @@ from foosworld.camera import distort_px, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.offline.scene import TRACK_STATIONS_PER_PX, Scene, SegmentScene
 from foosworld.offline.walls import RodExtremes, WallCheck, check_walls, rod_extremes, usable_sightings
-from foosworld.topology import DEFAULT_LAYOUT, ROLE_KEYS, Layout, TableLayoutError, controlled_slices
+from foosworld.topology import (
+    DEFAULT_LAYOUT,
+    ROLE_KEYS,
+    Layout,
+    TableLayoutError,
+    TopologyRatios,
+    controlled_slices,
+)
 from foosworld.world import WorldModel
 
 MONTE_CARLO_DRAWS = 24
@@ -35,6 +42,10 @@ MONTE_CARLO_DRAWS = 24
 
 POSE_DRAWS = 6
 """Perturbed re-solves for the pose's std (each runs eq. 7–9's own Monte Carlo: ~1 s)."""
+
+CONFIRM_SPACINGS = 0.1
+"""A rod's extreme stands for its wall only if another sighting lies within this share of
+its men's spacing (a rod at its wall stays there for a moment; a misread frame does not)."""
 
 MIN_NOISE_PX = 0.5
 """Least pixel noise assumed for a man's position read along a rod line."""
@@ -106,6 +117,35 @@ def _in_y_order(men: np.ndarray, layout: Layout, flip: bool) -> np.ndarray:
     return out
 
 
+def _confirmed(und: np.ndarray, usable: np.ndarray, y_dir: np.ndarray, layout: Layout) -> np.ndarray:
+    """``usable`` (F, 11) without a rod's lone extremes: a reading of a rod further out than
+    every other by more than :data:`CONFIRM_SPACINGS` of its men's spacing (a blurred or
+    misread frame) does not stand for its wall until another frame confirms it."""
+    out = usable.copy()
+    spacings = []
+    for rod in layout.controlled:
+        p = und[:, controlled_slices(layout)[rod.role]]
+        if rod.n_men >= 2:
+            spacings.append(float(np.nanmedian(np.linalg.norm(np.diff(p, axis=1), axis=-1))))
+    spacing = float(np.nanmedian(spacings)) if spacings else np.nan
+    if not np.isfinite(spacing):
+        return out
+    for rod in layout.controlled:
+        sl = controlled_slices(layout)[rod.role]
+        rows = np.flatnonzero(np.all(out[:, sl], axis=1))
+        if len(rows) < 4:
+            continue
+        t = (und[rows][:, sl] @ y_dir).mean(axis=1)
+        order = np.argsort(t)
+        for ends in (order, order[::-1]):
+            for k in range(max(1, len(rows) // 10)):  # at most a tenth of the sightings
+                a, b = ends[k], ends[k + 1]
+                if abs(t[a] - t[b]) <= CONFIRM_SPACINGS * spacing:
+                    break
+                out[rows[a], sl] = False
+    return out
+
+
 def _noise_px(und: np.ndarray, layout: Layout, step_px: float) -> float:
     """Pixel noise of a man's position: across the rod, his scatter about his rod's mean line
     in each frame; along it, the reading's station step (uniform: step/√12)."""
@@ -166,13 +206,17 @@ def segment_model(
     y_dir = y_dir / np.linalg.norm(y_dir)
     ydirs: dict[str, np.ndarray] = {role: y_dir for role in sl}
     ones = np.ones(und[0].shape[:2])
-    ext = rod_extremes(und[0], usable_sightings(und[0], ones, layout), ydirs, layout)
+    ext = rod_extremes(
+        und[0], _confirmed(und[0], usable_sightings(und[0], ones, layout), y_dir, layout), ydirs, layout
+    )
     missing = [r.role for r in layout.controlled if r.role not in ext]
     if missing:
         return _all_missing(
             seg.index, f"the {', '.join(missing)} rod(s) were never read whole in this segment"
         )
-    opp = rod_extremes(und[1], usable_sightings(und[1], ones, layout), ydirs, layout)
+    opp = rod_extremes(
+        und[1], _confirmed(und[1], usable_sightings(und[1], ones, layout), y_dir, layout), ydirs, layout
+    )
     multi = [r for r in layout.controlled if r.n_men >= 2]
     more_L = np.array([opp[r.role].uv_L_px[0] for r in multi if r.role in opp]).reshape(-1, 2)
     more_R = np.array([opp[r.role].uv_R_px[-1] for r in multi if r.role in opp]).reshape(-1, 2)
@@ -227,7 +271,18 @@ def _solve_all(
     try:
         sol = run(seen_px)
     except (CalibrationError, TableLayoutError, np.linalg.LinAlgError) as exc:
-        return _all_missing(index, f"the solver found no model from the wall positions ({exc})")
+        why = f"the solver found no model from the wall positions ({exc})"
+        if short:  # the true cause first
+            walls_why = ", ".join(
+                f"the {r} rod never reached its {' and '.join(w)} wall" for r, w in short.items()
+            )
+            why = f"{walls_why} in this segment; and {why}"
+        not_est.update(d_l=why, focal_px=why, pose=why, s_k=why, delta_k=why)
+        for key in TopologyRatios.KEYS:
+            not_est.setdefault(key, why)
+        return SegmentModel(
+            index, walls=wall_json, not_estimated=not_est, noise_px=round(noise, 3), y_flipped=flip
+        )
     rng = np.random.default_rng(seed)
     und_wall = undistort_px(seen_px, lam, pp)
     fits = []  # the cross-ratios (eq. 10–14) the solver uses, over perturbed wall sightings
@@ -305,9 +360,21 @@ def _model(
         "noise on the wall sightings; f and d_l by eq. 7–9's own Monte Carlo",
         "keeper: its stroke centred by invariant 6 (no wall line checks its stoppers)",
     ]
-    if short:
+    broken = []
+    for role, key in ROLE_KEYS.items():
+        s_i, d_i = ratios[f"s_{key}"], ratios[f"delta_{key}"]
+        if role != "keeper" and f"s_{key}" not in not_est and s_i <= d_i:
+            # invariant 5: a stroke no longer than the spacing is what a rod read one man off
+            # at a wall, or stopped short of it, looks like
+            broken.append(role)
+            not_est[f"s_{key}"] = not_est[f"delta_{key}"] = (
+                f"the {role} rod's stroke ({s_i:.3f}) came out no longer than its spacing ({d_i:.3f}), "
+                "which invariant 5 rules out: it was misread at a wall or stopped short of one"
+            )
+    if short or broken:
         why = ", ".join(
-            f"the {role} rod never reached its {' and '.join(s)} wall" for role, s in short.items()
+            [f"the {role} rod never reached its {' and '.join(s)} wall" for role, s in short.items()]
+            + [f"the {role} rod broke invariant 5 (stroke not longer than spacing)" for role in broken]
         )
         why = f"{why} in this segment (the L/R rectangle of eq. 7–9, 16 needs every rod at both walls)"
         not_est.update(d_l=why, focal_px=why, pose=why)
@@ -331,18 +398,6 @@ def _model(
             vals = [(f.strokes if k.startswith("s_") else f.spacings)[role] for f in fits]
         if len(vals) >= 3:
             std[k] = round(float(np.std(vals, ddof=1)), 5)
-    for role, key in ROLE_KEYS.items():
-        if (
-            role != "keeper"
-            and f"s_{key}" in keys
-            and f"delta_{key}" in keys
-            and ratios[f"s_{key}"] <= ratios[f"delta_{key}"]
-        ):
-            notes.append(
-                f"the {role} rod's stroke ({ratios[f's_{key}']:.3f}) is not longer than its spacing "
-                f"({ratios[f'delta_{key}']:.3f}): invariant 5 does not hold, so either this table has "
-                "dead spots or the rod stopped short of a wall by less than the wall check can see"
-            )
     out_ratios = {k: round(float(ratios[k]), 5) for k in keys}
     kw: dict[str, object] = {}
     if "d_l" not in not_est:
