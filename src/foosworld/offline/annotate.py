@@ -51,7 +51,10 @@ def _tick(ft: FrameTrack) -> Tick:
 
 
 def _text(out: np.ndarray, text: str, org: tuple[int, int], unit: int, size: float = 0.6) -> None:
-    cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, size * unit, (0, 0, 0), 3 * unit, cv2.LINE_AA)
+    # a dark outline from shifted copies: a thicker stroke also widens every glyph's advance
+    for dx, dy in ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, 1)):
+        at = (org[0] + dx * unit, org[1] + dy * unit)
+        cv2.putText(out, text, at, cv2.FONT_HERSHEY_SIMPLEX, size * unit, (0, 0, 0), unit, cv2.LINE_AA)
     cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, size * unit, (255, 255, 255), unit, cv2.LINE_AA)
 
 
