@@ -503,7 +503,15 @@ class _Searcher:
             width_local = self.tol.width_over_first_extent * (len(P0) - 1) * spacing0 * rho
         out: list[_Hyp] = []
         near = 0
-        for idx in self.subsets(n, hyp.used):
+        subs = self.subsets(n, hyp.used)
+        if pred is None:
+            lo, hi = self.tol.rod_step_over_spacing
+            unit = abs(dx) * spacing0 if np.isfinite(spacing0) else np.nan
+            window = (lo * unit, hi * unit, 0.0)  # |q| within [lo, hi] rod steps
+        else:
+            window = (0.0, off_tol * step, q_pred)  # |q − q_pred| within off_tol steps
+        for k in np.flatnonzero(self._may_extend(subs, hyp, window)):
+            idx = subs[k]
             P = self.p[list(idx)]
             line, rms, dv = _through_v(P, hyp.v_h)
             ang = np.degrees(np.arccos(min(1.0, abs(float(dv @ d0)))))
@@ -565,6 +573,42 @@ class _Searcher:
             )
         out.sort(key=lambda h: h.score)
         return out[: self.tol.beam]
+
+    def _may_extend(
+        self, subs: list[tuple[int, ...]], hyp: _Hyp, window: tuple[float, float, float]
+    ) -> np.ndarray:
+        """Which subsets may pass :meth:`extend`'s first tests: (K,) bool.
+
+        On every subset at once: the line through V_Y and the subset's centroid must lie
+        within ``max_rod_angle_deg`` of the first rod, and cut the transversal at an offset q
+        with ``lo ≤ |q − q0| ≤ hi`` (``window = (lo, hi, q0)``; NaN bounds test nothing).
+        Conservative by a relative 1e-6, and undecided (kept) where the line nearly parallels
+        the transversal, so the exact tests that follow decide exactly as before.
+        """
+        K = len(subs)
+        if K == 0:
+            return np.zeros(0, bool)
+        c = self.p[np.asarray(subs, dtype=np.intp)].mean(axis=1)  # (K, 2)
+        v = hyp.v_h
+        dv = v[:2][None, :] - v[2] * c
+        norm = np.hypot(dv[:, 0], dv[:, 1])
+        ok = norm > 0
+        dv = np.where(ok[:, None], dv / np.where(ok, norm, 1.0)[:, None], [1.0, 0.0])
+        cos_ang = np.abs(dv @ hyp.d0)
+        keep = cos_ang >= np.cos(np.radians(self.tol.max_rod_angle_deg)) * (1 - 1e-6)
+        along = dv @ hyp.d0
+        steady = np.abs(along) > 1e-6
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = ((hyp.o - c) @ hyp.d0) / along
+        q = ((c + s[:, None] * dv) - hyp.o) @ hyp.n0
+        lo, hi, q0 = window
+        off = np.abs(q - q0)
+        inside = np.ones(K, bool)
+        if np.isfinite(lo):
+            inside &= off >= lo * (1 - 1e-6) - 1e-9
+        if np.isfinite(hi):
+            inside &= off <= hi * (1 + 1e-6) + 1e-9
+        return keep & (inside | ~steady | ~np.isfinite(q))
 
     def _part_of_longer_rod(self, idx: tuple[int, ...], line: np.ndarray, lt: float, hyp: _Hyp) -> bool:
         """Do free candidates on this line extend ``idx`` to a longer equally spaced rod?"""
