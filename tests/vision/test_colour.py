@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from foosworld.vision.colour import ColourModel, hue_difference
+from foosworld.vision.colour import ColourModel, hex_to_bgr, hue_difference
 
 
 def _hsv_image(h: float, s: float, v: float, shape: tuple[int, int] = (4, 4)) -> np.ndarray:
@@ -121,3 +121,11 @@ def test_interval_ending_just_below_180_does_not_accept_every_hue(centre: float)
     m = ColourModel(centre, 179.5 - centre, (100.0, 255.0), (100.0, 255.0))
     got = np.flatnonzero(m.mask_hsv(ALL_HUES_HSV)[0])
     assert got.min() >= 170 and got.max() == 179
+
+
+def test_hex_colours_read_in_opencv_channel_order_and_bad_ones_say_what_is_wanted():
+    assert hex_to_bgr("#ff8000") == (0, 128, 255)
+    assert hex_to_bgr(" #0A0b0C ") == (12, 11, 10)
+    for bad in ("ff8000", "#ff80", "red"):
+        with pytest.raises(ValueError, match="#rrggbb"):
+            hex_to_bgr(bad)

@@ -35,6 +35,7 @@ from foosworld.topology import (
     TopologyRatios,
     controlled_slices,
 )
+from foosworld.vision.colour import hex_to_bgr
 from foosworld.world import WorldModel
 
 MONTE_CARLO_DRAWS = 24
@@ -463,10 +464,6 @@ def _turn(a: np.ndarray, b: np.ndarray) -> float:
     return float(a[0] * b[1] - a[1] * b[0])
 
 
-def _hex_bgr(h: str) -> tuple[int, int, int]:
-    return int(h[5:7], 16), int(h[3:5], 16), int(h[1:3], 16)
-
-
 def segment_view(scene: Scene, seg: SegmentScene, end_spacings: float = 0.6) -> SegmentView | None:
     """The drawing geometry of an in-view segment, or None (no rods or field found).
 
@@ -497,7 +494,7 @@ def segment_view(scene: Scene, seg: SegmentScene, end_spacings: float = 0.6) -> 
         a, b = (np.cross(ln, w) for w in walls)
         a, b = a[:2] / a[2], b[:2] / b[2]
         rods.append(distort_px(a + t * (b - a), seg.lam, pp))
-    bgr = (_hex_bgr(seg.team_hex[0]), _hex_bgr(seg.team_hex[1]))
+    bgr = (hex_to_bgr(seg.team_hex[0]), hex_to_bgr(seg.team_hex[1]))
     return SegmentView(
         np.stack(rods), np.asarray(seg.field_px, float), np.asarray(to_top, float), bgr, seg.lam, pp
     )

@@ -48,6 +48,15 @@ def circular_mean_hue(h: np.ndarray, weights: np.ndarray | None = None) -> float
     return float((np.arctan2(s, c) * HUE_PERIOD / (2 * np.pi)) % HUE_PERIOD)
 
 
+def hex_to_bgr(color: str) -> tuple[int, int, int]:
+    """``'#rrggbb'`` → (b, g, r) in 0–255, OpenCV's channel order; a ValueError otherwise."""
+    c = color.strip()
+    if len(c) != 7 or c[0] != "#":
+        raise ValueError(f"colour must look like '#rrggbb', got {color!r}")
+    r, g, b = (int(c[i : i + 2], 16) for i in (1, 3, 5))
+    return b, g, r
+
+
 @dataclass(frozen=True)
 class ColourModel:
     """A colour as an HSV box with a circular hue interval (OpenCV 8-bit units, METHOD §5).
@@ -157,10 +166,7 @@ class ColourModel:
         Generous by design: saturation down to half the colour's, value down to a
         third of it (shadow), any brightness above.
         """
-        c = color.strip()
-        if len(c) != 7 or c[0] != "#":
-            raise ValueError(f"colour must look like '#rrggbb', got {color!r}")
-        r, g, b = (int(c[i : i + 2], 16) for i in (1, 3, 5))
+        b, g, r = hex_to_bgr(color)
         h, s, v = cv2.cvtColor(np.array([[[b, g, r]]], np.uint8), cv2.COLOR_BGR2HSV)[0, 0].astype(float)
         if s < ACHROMATIC_SAT:
             return cls(

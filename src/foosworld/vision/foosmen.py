@@ -594,9 +594,8 @@ class _Searcher:
         norm = np.hypot(dv[:, 0], dv[:, 1])
         ok = norm > 0
         dv = np.where(ok[:, None], dv / np.where(ok, norm, 1.0)[:, None], [1.0, 0.0])
-        cos_ang = np.abs(dv @ hyp.d0)
-        keep = cos_ang >= np.cos(np.radians(self.tol.max_rod_angle_deg)) * (1 - 1e-6)
-        along = dv @ hyp.d0
+        along = dv @ hyp.d0  # the cosine of the angle to the first rod, signed
+        keep = np.abs(along) >= np.cos(np.radians(self.tol.max_rod_angle_deg)) * (1 - 1e-6)
         steady = np.abs(along) > 1e-6
         with np.errstate(divide="ignore", invalid="ignore"):
             s = ((hyp.o - c) @ hyp.d0) / along
