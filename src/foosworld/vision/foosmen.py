@@ -510,7 +510,7 @@ class _Searcher:
             window = (lo * unit, hi * unit, 0.0)  # |q| within [lo, hi] rod steps
         else:
             window = (0.0, off_tol * step, q_pred)  # |q − q_pred| within off_tol steps
-        for k in np.flatnonzero(self._may_extend(subs, hyp, window)):
+        for k in np.flatnonzero(self._may_extend(subs, hyp, window, spacing0)):
             idx = subs[k]
             P = self.p[list(idx)]
             line, rms, dv = _through_v(P, hyp.v_h)
@@ -575,20 +575,27 @@ class _Searcher:
         return out[: self.tol.beam]
 
     def _may_extend(
-        self, subs: list[tuple[int, ...]], hyp: _Hyp, window: tuple[float, float, float]
+        self,
+        subs: list[tuple[int, ...]],
+        hyp: _Hyp,
+        window: tuple[float, float, float],
+        spacing0: float = np.nan,
     ) -> np.ndarray:
         """Which subsets may pass :meth:`extend`'s first tests: (K,) bool.
 
         On every subset at once: the line through V_Y and the subset's centroid must lie
         within ``max_rod_angle_deg`` of the first rod, and cut the transversal at an offset q
-        with ``lo ≤ |q − q0| ≤ hi`` (``window = (lo, hi, q0)``; NaN bounds test nothing).
+        with ``lo ≤ |q − q0| ≤ hi`` (``window = (lo, hi, q0)``; NaN bounds test nothing);
+        for two men or more, the men's RMS distance from that line must be within the line
+        tolerance of their extent (at least ``spacing0``, the first rod's spacing).
         Conservative by a relative 1e-6, and undecided (kept) where the line nearly parallels
         the transversal, so the exact tests that follow decide exactly as before.
         """
         K = len(subs)
         if K == 0:
             return np.zeros(0, bool)
-        c = self.p[np.asarray(subs, dtype=np.intp)].mean(axis=1)  # (K, 2)
+        P = self.p[np.asarray(subs, dtype=np.intp)]  # (K, n, 2)
+        c = P.mean(axis=1)  # (K, 2)
         v = hyp.v_h
         dv = v[:2][None, :] - v[2] * c
         norm = np.hypot(dv[:, 0], dv[:, 1])
@@ -607,7 +614,16 @@ class _Searcher:
             inside &= off >= lo * (1 - 1e-6) - 1e-9
         if np.isfinite(hi):
             inside &= off <= hi * (1 + 1e-6) + 1e-9
-        return keep & (inside | ~steady | ~np.isfinite(q))
+        out = keep & (inside | ~steady | ~np.isfinite(q))
+        if P.shape[1] >= 2:
+            Q = P - c[:, None, :]
+            dist = Q[..., 0] * -dv[:, 1, None] + Q[..., 1] * dv[:, 0, None]
+            t = Q[..., 0] * dv[:, 0, None] + Q[..., 1] * dv[:, 1, None]
+            rms = np.sqrt(np.mean(dist**2, axis=1))
+            ext = np.maximum(t.max(axis=1) - t.min(axis=1), spacing0 if np.isfinite(spacing0) else 0.0)
+            lt = np.maximum(self.tol.line_min_px / self.scale, self.tol.line_rel * ext)
+            out &= rms <= lt * (1 + 1e-6) + 1e-12
+        return out
 
     def _part_of_longer_rod(self, idx: tuple[int, ...], line: np.ndarray, lt: float, hyp: _Hyp) -> bool:
         """Do free candidates on this line extend ``idx`` to a longer equally spaced rod?"""
