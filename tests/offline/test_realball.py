@@ -202,3 +202,37 @@ def test_a_lit_cap_starts_a_track_only_when_the_next_frame_continues_it() -> Non
     assert np.allclose(confirmed[4], cap[0].uv_px)
     assert got[4] is not None and got[5] is not None
     assert got[9] is None and got[10] is None and all(c is None for c in confirmed[9:])
+
+
+def test_a_ball_passing_in_front_of_a_resting_man_is_found() -> None:
+    """Where the still background shows a man, a ball covering him is no man moving away.
+
+    A lying man rests between two rods in every frame; the ball rolls over him. What moved
+    there matches none of the background frames (each shows the man), so it is the ball.
+    """
+    path: list[tuple[float, float] | None] = [(260.0 + 40 * k, 90.0) for k in range(12)]
+    frames = _table(len(path), [None] * len(path), seed=4)
+    for k, img in enumerate(frames):
+        cv2.rectangle(img, (488, 80), (512, 100), (20, 20, 20), -1)  # the lying man
+        uv = path[k]
+        assert uv is not None
+        cv2.circle(img, (round(uv[0]), round(uv[1])), 12, (235, 240, 240), -1)
+    finder = _finder(frames)
+    on_man = [k for k, uv in enumerate(path) if uv is not None and abs(uv[0] - 500) < 6]
+    assert on_man
+    for k in on_man:
+        cands = finder.candidates(finder.small(frames[k]))
+        assert any(np.hypot(*(c.uv_px - path[k])) < 4 for c in cands), k
+
+
+def test_a_man_moving_off_a_marking_is_no_ball() -> None:
+    """A man resting on a white spot in most frames, then gone: the spot uncovered is no ball."""
+    frames = _table(12, [None] * 12, seed=5, spot_uv=(500, 90))
+    for img in frames[:8]:
+        cv2.rectangle(img, (486, 76), (514, 104), (20, 20, 20), -1)  # the man over the spot
+    finder = _finder(frames)
+    for img in frames[8:]:
+        cands = finder.candidates(finder.small(img))
+        assert all(np.hypot(*(c.uv_px - (500, 90))) > 12 for c in cands)
+    track = BallTrack()
+    assert all(track.update(finder, img, 0) is None for img in frames)

@@ -18,8 +18,10 @@ cost per frame does not depend on the camera's resolution:
 * it moves: only what differs from the segment's still background (the median of frames
   spread over it), and not as a shadow does, counts, so field lines, the centre spot,
   light reflections and resting rods never become the ball; a blob where the background
-  shows a foosman or the ball's colour is that man (or a ball that rested there) moving
-  away, not the ball arriving;
+  shows a foosman or the ball's colour, and that looks as one of the background frames
+  shows that place, is that man (or a ball that rested there) moving away and uncovering
+  what is beneath, not the ball arriving (a ball passing in front of a resting man looks
+  as none of them);
 * the rods' steel is no evidence (it is as bright as a white ball): a band about each rod
   line, a rod's diameter wide (16 mm over the ball's 35 mm), is left out;
 * a ball is compact: 0.2–2× the area of its disc (partly hidden under a rod or a
@@ -80,7 +82,8 @@ about half as many false ones again."""
 
 GHOST_SHARE = 0.5
 """A blob with more than this share of its pixels on a foosman (or on the ball's colour) in the
-background is that man (or a ball that rested there) moving away, not the ball arriving."""
+background, uncovering there what one of the background frames shows, is that man (or a ball
+that rested there) moving away, not the ball arriving."""
 
 ACQUIRE_SCORE = 0.3
 """Shape score (fill × size fit) a blob needs to start a track."""
@@ -214,7 +217,8 @@ class SegmentBall:
         uv = np.column_stack([xs.ravel(), ys.ravel()]) / self.f + np.array(self.box[:2], float)
         self.radius_small = (scale.radius_px(uv) * self.f).reshape(self.size[1], self.size[0])
         self.inside = inside > 0
-        self.background = np.median(np.stack([self.small(f) for f in frames]), axis=0).astype(np.uint8)
+        self._stack = np.stack([self.small(f) for f in frames])
+        self.background = np.median(self._stack, axis=0).astype(np.uint8)
         self._background_f = self.background.astype(np.float32) + 1.0
         self._background_norm = np.sqrt((self._background_f**2).sum(axis=2))
         every_other = np.zeros_like(self.inside)
@@ -313,6 +317,7 @@ class SegmentBall:
         d = cv2.absdiff(small, self.background)
         diff = np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
         noise = _median_u8(diff.ravel()[self._noise_at]) + 1.0
+        self._moved_over = MOVED_OVER_NOISE * noise
         win = window or (slice(None), slice(None))
         moved = (diff[win] > MOVED_OVER_NOISE * noise) & self.inside[win]
         if where is not None:
@@ -328,6 +333,28 @@ class SegmentBall:
             shadow = (ratio < 1.0) & (ratio > SHADOW_RATIO_MIN) & (cos > np.cos(np.deg2rad(SHADOW_HUE_DEG)))
             moved[ys[shadow], xs[shadow]] = False
         return moved
+
+    def _uncovered_share(self, small: np.ndarray, blob: np.ndarray, origin: tuple[int, int]) -> float:
+        """Share of a moved blob that is what moved away uncovering what another frame shows there.
+
+        ``blob``: (h, w) bool in a window of the small copy starting at ``origin`` (row,
+        column). A pixel counts when the still background shows a foosman or the ball's
+        colour there *and* this frame's pixel matches one of the background frames (within
+        the moved threshold; this frame itself left out): a man or a resting ball gone from
+        a place that the other frames show bare (a marking of the ball's colour, the field). A ball passing in
+        front of a resting man, or over a marking of its own colour, matches none of them.
+        """
+        ys, xs = np.nonzero(blob)
+        ys, xs = ys + origin[0], xs + origin[1]
+        # this very frame, when it is one of the background frames, is no other frame
+        at = self._noise_at[:: max(1, len(self._noise_at) // 256)]
+        flat = self._stack.reshape(len(self._stack), -1, 3)
+        other = ~np.all(flat[:, at] == small.reshape(-1, 3)[at], axis=(1, 2))
+        if not other.any():
+            return 0.0
+        cur = small[ys, xs].astype(np.int16)
+        d = np.abs(self._stack[other][:, ys, xs].astype(np.int16) - cur[None]).max(axis=2).min(axis=0)
+        return float(((d <= self._moved_over) & (self._behind[ys, xs] > 0)).sum()) / max(len(ys), 1)
 
     def _to_small(self, uv_px: np.ndarray) -> np.ndarray:
         return (np.asarray(uv_px, float) - np.array(self.box[:2], float)) * self.f
@@ -393,7 +420,8 @@ class SegmentBall:
         if moving and keep.any():
             # what moved away: a foosman, or the ball itself (resting in most background frames)
             behind = np.bincount(lbl.ravel(), weights=self._behind[win].ravel(), minlength=n)[1:]
-            keep &= behind / area <= GHOST_SHARE
+            for j in np.flatnonzero(keep & (behind / area > GHOST_SHARE)):
+                keep[j] = self._uncovered_share(small, lbl == j + 1, (y0, x0)) <= GHOST_SHARE
         # anything from the lit cap to the whole disc is the ball's size; beyond, blur or another thing
         over = np.log(np.maximum(area / area0, SEEN_SHARE[1]) / SEEN_SHARE[1])
         under = np.log(SEEN_SHARE[0] / np.minimum(area / area0, SEEN_SHARE[0]))
