@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from foosworld.calibration.sightings import fit_sightings
+from foosworld.calibration.sightings import fit_sightings, off_track
 from foosworld.errors import CalibrationError
 from foosworld.topology import DEFAULT_LAYOUT, TopologyRatios, controlled_slices, men_y
 
@@ -76,3 +76,35 @@ def test_a_rod_never_found_says_which_rod(seen_once):
         uv[2, defence.start] = _views()[2, defence.start]
     with pytest.raises(CalibrationError, match="defence rod was never seen with two of its foosmen"):
         fit_sightings(ALPHAS, uv, np.zeros((len(ALPHAS), 11), bool))
+
+
+def test_a_misidentified_sighting_is_off_its_track():
+    # At α = 1 the keeper and both defenders were taken from other team-coloured blobs (a
+    # bumper, a handle): each lands well off where its other six sightings put it.
+    uv = _views()
+    noisy = uv + np.random.default_rng(0).normal(0.0, 0.3, uv.shape)
+    assert not off_track(ALPHAS, noisy, np.zeros((len(ALPHAS), 11), bool)).any()
+    wrong = noisy.copy()
+    i_R = int(np.flatnonzero(ALPHAS == 1.0)[0])
+    wrong[i_R, 0] += (130.0, 0.0)
+    wrong[i_R, 1] = noisy[i_R, 2]  # the other defender taken for the first
+    wrong[i_R, 2] += (0.0, -60.0)
+    flagged = off_track(ALPHAS, wrong, np.zeros((len(ALPHAS), 11), bool))
+    expect = np.zeros_like(flagged)
+    expect[i_R, :3] = True
+    assert np.array_equal(flagged, expect)
+    # left out, the ratios are exact again; kept, the defence's are not
+    hidden = np.zeros((len(ALPHAS), 11), bool)
+    fit = fit_sightings(ALPHAS, wrong, hidden | flagged)
+    for rod in DEFAULT_LAYOUT.controlled:
+        assert fit.strokes[rod.role] == pytest.approx(TRUE.stroke(rod.role), abs=3e-3), rod.role
+    bad = fit_sightings(ALPHAS, wrong, hidden)
+    assert abs(bad.strokes["defence"] - TRUE.s_d) > 0.01
+
+
+def test_a_foosman_seen_at_too_few_positions_is_not_judged():
+    uv = _views()
+    skip = np.zeros((len(ALPHAS), 11), bool)
+    skip[3:, 0] = True  # the keeper seen at three positions only
+    uv[0, 0] += 200.0
+    assert not off_track(ALPHAS, uv, skip)[:, 0].any()

@@ -20,6 +20,7 @@ the rods is used, and a sighting whose blob has shrunk is left out:
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import cv2
@@ -156,6 +157,86 @@ def fit_sightings(
             pts += [(rod.index, yj) for yj in y]
         virt.append(cv2.perspectiveTransform(np.asarray(pts, float)[None], H)[0])
     return SightingsFit(strokes, spacings, H, virt[0], virt[1], spans, rms, int(inl.sum()))
+
+
+def off_track(
+    alphas: np.ndarray,
+    uv_px: np.ndarray,
+    skip: np.ndarray,
+    layout: Layout = DEFAULT_LAYOUT,
+    tol_of_spacing: float = 0.2,
+    min_tol_px: float = 4.0,
+) -> np.ndarray:
+    """Sightings off their foosman's track: (M, 11) bool, True where a sighting is not where
+    the same foosman's other sightings put it.
+
+    A rod is rigid and slides along its axis, and α is linear in the slide (METHOD §3, eq. 2),
+    so each foosman's undistorted image moves along one line as a 1-D projective function of
+    α: ``(u, v) = (a α + b) / (c α + 1)`` (5 parameters). A sighting far from the function
+    that the foosman's other sightings agree on is a misidentification (another blob of the
+    team colour taken for it at that position: a bumper, a handle, a hand), which would bias
+    the cross-ratios, the keeper's stroke, f and the pose. Tested per foosman seen at four
+    positions at least (``skip`` False), by the most agreeing triple of positions; the
+    tolerance is ``tol_of_spacing`` of the median image spacing of neighbouring men (at
+    least ``min_tol_px``): a wrong blob is usually a spacing or more away, the track's own
+    error (residual distortion, blob noise) far less.
+    """
+    alphas = np.asarray(alphas, float)
+    uv = np.asarray(uv_px, float)
+    skip = np.asarray(skip, bool) | ~np.all(np.isfinite(uv), axis=-1)
+    out = np.zeros(skip.shape, bool)
+    gaps = []
+    for rod in layout.controlled:
+        if rod.n_men < 2:
+            continue
+        pts = uv[:, controlled_slices(layout)[rod.role]]
+        ok = ~skip[:, controlled_slices(layout)[rod.role]]
+        d = np.linalg.norm(np.diff(pts, axis=1), axis=-1)[ok[:, 1:] & ok[:, :-1]]
+        gaps.extend(d.tolist())
+    if not gaps:
+        return out
+    tol = max(min_tol_px, tol_of_spacing * float(np.median(gaps)))
+    for k in range(uv.shape[1]):
+        rows = np.flatnonzero(~skip[:, k])
+        if len(rows) < 4 or len(np.unique(alphas[rows])) < 4:
+            continue
+        a, p = alphas[rows], uv[rows, k]
+        best, best_err = None, np.inf
+        for tri in itertools.combinations(range(len(rows)), 3):
+            if len(np.unique(a[list(tri)])) < 3:
+                continue
+            res = _track_residuals(a, p, list(tri))
+            inl = res <= tol
+            err = float(np.sum(np.minimum(res, tol)))
+            if best is None or inl.sum() > best.sum() or (inl.sum() == best.sum() and err < best_err):
+                best, best_err = inl, err
+        if best is None or best.sum() < max(3, (len(rows) + 1) // 2):
+            continue  # no majority agrees on a track: leave the sightings to the later tests
+        res = _track_residuals(a, p, list(np.flatnonzero(best)))
+        out[rows[res > tol], k] = True
+    return out
+
+
+def _track_residuals(alphas: np.ndarray, uv: np.ndarray, fit_rows: list[int]) -> np.ndarray:
+    """Pixel distances of every sighting from the 1-D projective track α ↦ (u, v) fitted to
+    ``fit_rows`` by linear least squares (``a α + b − c α u = u`` and the same in v)."""
+    c0 = uv[fit_rows].mean(axis=0)
+    sc = float(np.max(np.ptp(uv[fit_rows], axis=0))) or 1.0
+    q = (uv - c0) / sc
+    a = alphas[fit_rows]
+    qa = q[fit_rows]
+    z = np.zeros_like(a)
+    o = np.ones_like(a)
+    A = np.vstack(
+        [np.column_stack([a, o, z, z, -a * qa[:, 0]]), np.column_stack([z, z, a, o, -a * qa[:, 1]])]
+    )
+    b = np.concatenate([qa[:, 0], qa[:, 1]])
+    (a1, b1, a2, b2, c), *_ = np.linalg.lstsq(A, b, rcond=None)
+    den = c * alphas + 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pred = np.column_stack([(a1 * alphas + b1) / den, (a2 * alphas + b2) / den])
+    res = np.linalg.norm(pred - q, axis=1) * sc
+    return np.where(np.isfinite(res), res, np.inf)
 
 
 def _cross_ratio_rhos(

@@ -31,7 +31,7 @@ from foosworld.calibration.field import SpotDepth, find_centre_spot, with_blob_d
 from foosworld.calibration.focal import FocalEstimate, estimate_focal
 from foosworld.calibration.pose import PoseEstimate, intrinsic_matrix, solve_pose
 from foosworld.calibration.refine import MenObservations, RefineResult, RefineSettings, refine
-from foosworld.calibration.sightings import SightingsFit, centred_keeper, fit_sightings
+from foosworld.calibration.sightings import SightingsFit, centred_keeper, fit_sightings, off_track
 from foosworld.camera import Camera, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.topology import DEFAULT_LAYOUT, Layout, TopologyRatios
@@ -166,6 +166,16 @@ def ball_radius_guess(width: FoosmanWidth | None, ratios: TopologyRatios) -> flo
     return float(np.clip(0.5 * width.width_px / px_per_dw, 0.005, 0.9 * ratios.d_h))
 
 
+def _man_name(layout: Layout, row: int) -> str:
+    """``"defence man 2"`` for row ``row`` of the controlled foosmen (METHOD §3 order, 1-based)."""
+    start = 0
+    for rod in layout.controlled:
+        if row < start + rod.n_men:
+            return rod.role if rod.n_men == 1 else f"{rod.role} man {row - start + 1}"
+        start += rod.n_men
+    raise IndexError(row)
+
+
 def keeper_row(layout: Layout) -> int | None:
     """Row of the (single-man) keeper among the controlled foosmen, if the layout has one."""
     row = 0
@@ -202,6 +212,14 @@ def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
     if hidden.any():
         notes.append(
             f"{int(hidden.sum())} partly hidden foosman sightings (at a wall, behind a rod) left out"
+        )
+    stray = off_track(alphas, uv_und, hidden | off_axis, layout)
+    if stray.any():
+        hidden = hidden | stray
+        rows = sorted({_man_name(layout, int(j)) for j in np.flatnonzero(stray.any(axis=0))})
+        notes.append(
+            f"{int(stray.sum())} foosman sightings off their foosman's track left out ({', '.join(rows)}): "
+            "another blob of the team colour was taken for it there (a bumper, a handle, a hand?)"
         )
 
     # ratios from cross-ratios over every position (eq. 10–14, Beyond) -------------------
