@@ -83,3 +83,30 @@ def test_only_a_hand_moving_is_not_a_team() -> None:
     ]
     with pytest.raises(CalibrationError, match="no colour moved as 11 blobs"):
         identify_team_by_motion(frames)
+
+
+def test_the_field_uncovered_by_resting_men_is_not_the_team() -> None:
+    # The men rest at one place for most of the frames (so the still background holds them
+    # there), then stand elsewhere: each leaves a field-coloured patch where it rested, so
+    # the field moves as eleven blobs in every such frame, and the team only in one (a man
+    # is hidden in the others). The field covers most of the picture: it is no team.
+    import cv2
+
+    field_bgr, team_bgr = (170, 90, 30), (30, 60, 120)  # blue field, brown men
+    rng = np.random.default_rng(0)
+    frames = []
+    for i in range(12):
+        img = np.full((360, 540, 3), field_bgr, np.uint8)
+        for k in range(11):
+            x = 30 + 45 * k + (0 if i < 7 else 20)
+            y = 80 + 15 * (k % 3) + (0 if i < 7 else 150)
+            if i < 8 or k != 4:
+                img[y : y + 14, x : x + 10] = team_bgr
+        noise = rng.normal(0.0, 3.0, img.shape)
+        frames.append(np.clip(img + noise, 0, 255).astype(np.uint8))
+    mi = identify_team_by_motion(frames, need_candidates=False)
+    brown = cv2.cvtColor(np.uint8([[team_bgr]]), cv2.COLOR_BGR2HSV).reshape(1, 3).astype(float)
+    assert mi.colour.contains_hsv(brown).all()
+    # without the rule the field wins: it moved as eleven blobs more often
+    field = identify_team_by_motion(frames, need_candidates=False, max_background_fraction=1.0)
+    assert not field.colour.contains_hsv(brown).any()

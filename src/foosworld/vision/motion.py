@@ -78,6 +78,7 @@ def identify_team_by_motion(
     max_clusters: int = 6,
     seed: int = 0,
     need_candidates: bool = True,
+    max_background_fraction: float = 0.5,
 ) -> MotionIdentification:
     """Learn the team colour from frames of the encoder-calibration sweep (METHOD §5).
 
@@ -90,6 +91,9 @@ def identify_team_by_motion(
     seed : seeds OpenCV's k-means, so the same frames give the same model.
     need_candidates : raise when no frame shows all the team's blobs whole; with False
         the colour is returned all the same, with empty ``blobs`` (``frame_index`` −1).
+    max_background_fraction : a colour covering more of the still background than this is
+        the field or the room, not a team: eleven foosmen never fill half the picture. Each
+        foosman that moves uncovers a patch of it, so it moves as eleven blobs too.
 
     Raises
     ------
@@ -137,7 +141,10 @@ def identify_team_by_motion(
     best: tuple[float, float, int] | None = None
     best_i = -1
     best_counts = np.zeros(len(full), int)
+    bg_hsv = cv2.cvtColor(bg, cv2.COLOR_BGR2HSV)
     for mi, model in enumerate(models):
+        if np.count_nonzero(model.mask_hsv(bg_hsv)) > max_background_fraction * bg_hsv[..., 0].size:
+            continue  # the field or the room: a moving man uncovers it as a blob of its own
         counts = np.array(
             [len(_moving_blobs(model, h, m, min_area)) for h, m in zip(hsv, moving, strict=True)]
         )
