@@ -11,6 +11,7 @@ import numpy as np
 from foosworld.offline.realball import (
     BALL_OVER_FIELD_WIDTH,
     BallCandidate,
+    BallColour,
     BallTrack,
     FieldScale,
     SegmentBall,
@@ -236,3 +237,48 @@ def test_a_man_moving_off_a_marking_is_no_ball() -> None:
         assert all(np.hypot(*(c.uv_px - (500, 90))) > 12 for c in cands)
     track = BallTrack()
     assert all(track.update(finder, img, 0) is None for img in frames)
+
+
+def test_a_ball_over_a_marking_of_its_colour_is_found_whole() -> None:
+    """A cream ball crossing a white line: darker than the line with its hue, as a shadow is.
+
+    The part over the line completes the ball's blob (what truly moved is the rest of
+    it), so the centre is the ball's, not that of the half beside the line.
+    """
+    path: list[tuple[float, float] | None] = [(300.0 + 25 * k, 90.0) for k in range(14)]
+    frames = _table(len(path), [None] * len(path), seed=6)
+    for k, img in enumerate(frames):
+        cv2.rectangle(img, (496, 66), (503, 114), (250, 250, 250), -1)  # a white marking across
+        uv = path[k]
+        assert uv is not None
+        cv2.circle(img, (round(uv[0]), round(uv[1])), 12, (200, 225, 235), -1)
+    finder = _finder(frames)
+    cream = bgr_to_lab(np.array([[200, 225, 235]], np.uint8))[0]
+    finder.use_colour(BallColour(cream, np.eye(3) / 6.0**2))
+    assert finder.background_ball[
+        tuple(finder._to_small(np.array([[500.0, 90.0]]))[0, ::-1].round().astype(int))
+    ]
+    on_line = [k for k, uv in enumerate(path) if uv is not None and abs(uv[0] - 500) < 4]
+    assert on_line
+    for k in on_line:
+        cands = finder.candidates(finder.small(frames[k]))
+        assert any(np.hypot(*(c.uv_px - path[k])) < 4 for c in cands), (k, [c.uv_px for c in cands])
+    # the marking alone, and a still frame, hold no ball
+    still = _table(10, [None] * 10, seed=7)
+    for img in still:
+        cv2.rectangle(img, (496, 66), (503, 114), (250, 250, 250), -1)
+    quiet = _finder(still)
+    quiet.use_colour(BallColour(cream, np.eye(3) / 6.0**2))
+    assert all(not quiet.candidates(quiet.small(img)) for img in still)
+
+
+def test_a_lit_cap_that_stays_put_is_never_reported() -> None:
+    """A bright speck at one place frame after frame (a glint on a resting man) starts no track."""
+    glint = BallCandidate(np.array([300.0, 120.0]), score=0.6, whole=0.2)
+    finder = _Blobs({k: [glint] for k in range(2, 9)})
+    track = BallTrack()
+    got, confirmed = [], []
+    for k in range(10):
+        got.append(track.update(finder, k, 0))  # type: ignore[arg-type]
+        confirmed.append(track.confirmed)
+    assert all(g is None for g in got) and all(c is None for c in confirmed)

@@ -25,11 +25,15 @@ cost per frame does not depend on the camera's resolution:
 * the rods' steel is no evidence (it is as bright as a white ball): a band about each rod
   line, a rod's diameter wide (16 mm over the ball's 35 mm), is left out;
 * a ball is compact: 0.2–2× the area of its disc (partly hidden under a rod or a
-  foosman, or blurred), neither a line nor a sliver.
+  foosman, or blurred), neither a line nor a sliver;
+* a ball over a marking of its own colour (a white line under a grey-white ball) is
+  darker than the marking with its hue, as a shadow would be: such pixels complete a
+  blob that truly moved, not one of their own.
 
 Then a simple tracker with gating: near the last position a candidate continues the
 track, or a still ball of its colour is kept there (a resting ball is part of no
-background difference); elsewhere only a convincing blob starts a track.
+background difference); elsewhere only a convincing blob starts a track, and a lit cap
+alone only on trial, confirmed when the next frame finds it moved.
 """
 
 from __future__ import annotations
@@ -85,11 +89,20 @@ GHOST_SHARE = 0.5
 background, uncovering there what one of the background frames shows, is that man (or a ball
 that rested there) moving away, not the ball arriving."""
 
+SEED_SHARE = 0.5
+"""Share of a blob that must have truly moved: the rest may only look as a shadow on a marking of
+the ball's colour (a grey ball over a white line is darker than the line, with its hue)."""
+
 ACQUIRE_SCORE = 0.3
 """Shape score (fill × size fit) a blob needs to start a track."""
 
 GATE_RADII = 4.0
 """A candidate continues the track within this many ball radii (times the frames since seen)."""
+
+CONFIRM_MOVE_RADII = 0.5
+"""A start on trial (a lit cap only) is confirmed by a next sighting this many ball radii away or
+more: a bright speck that stays put is a glint on a resting foosman or a piece of a marking, while
+a ball showing only its cap is on its way (a resting ball shows its whole disc and starts at once)."""
 
 KEEP_FRAMES = 3
 """Frames without a ball after which the track is forgotten."""
@@ -255,7 +268,7 @@ class SegmentBall:
         for img in frames:
             small = self.small(img)
             other = lut_lookup(self.other_lut, small) & self._moved(small)
-            for cand in self.candidates(small):
+            for cand in self.candidates(small, markings=False):
                 if cand.score < ACQUIRE_SCORE:
                     continue
                 p = self._to_small(cand.uv_px[None])[0]
@@ -302,7 +315,11 @@ class SegmentBall:
         self.colour = colour
 
     def _moved(
-        self, small: np.ndarray, window: tuple[slice, slice] | None = None, where: np.ndarray | None = None
+        self,
+        small: np.ndarray,
+        window: tuple[slice, slice] | None = None,
+        where: np.ndarray | None = None,
+        on_marking: np.ndarray | None = None,
     ) -> np.ndarray:
         """(h, w) bool: differs from the still background, and not as a shadow on it.
 
@@ -313,6 +330,8 @@ class SegmentBall:
         compression) times :data:`MOVED_OVER_NOISE`. A shadow darkens what is behind it and
         keeps its hue: a pixel darker than the background with (nearly) its colour
         direction in BGR is a shadow (of a hand, a foosman or the ball), not a new object.
+        ``on_marking`` (bool, the window's shape): set where such a darker pixel lies on a
+        marking of the ball's colour (a grey ball over a white line looks as its shadow).
         """
         d = cv2.absdiff(small, self.background)
         diff = np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
@@ -332,6 +351,9 @@ class SegmentBall:
             cos = np.einsum("ij,ij->i", cur, bg) / (n_cur * n_bg)
             shadow = (ratio < 1.0) & (ratio > SHADOW_RATIO_MIN) & (cos > np.cos(np.deg2rad(SHADOW_HUE_DEG)))
             moved[ys[shadow], xs[shadow]] = False
+            if on_marking is not None:
+                on = shadow & self.background_ball[win][ys, xs]
+                on_marking[ys[on], xs[on]] = True
         return moved
 
     def _uncovered_share(self, small: np.ndarray, blob: np.ndarray, origin: tuple[int, int]) -> float:
@@ -377,6 +399,7 @@ class SegmentBall:
         near_uv: tuple[np.ndarray, float] | None = None,
         tracked: bool = False,
         blurred: bool = False,
+        markings: bool = True,
     ) -> list[BallCandidate]:
         """Ball-like blobs in a small copy (:meth:`small`); ``moving=False``: still ones too.
 
@@ -386,6 +409,9 @@ class SegmentBall:
         diameters about it (a blob reaching that far is no ball), at the cost of that window.
         ``tracked``: where the ball was just seen, less of it may show (:data:`TRACKED_AREA_MIN`);
         ``blurred``: within a track's gate, a ball blurred by its speed (:data:`TRACKED_MAX_ASPECT`).
+        ``markings``: where the still background shows the ball's colour (a line, a spot), a
+        pixel of it now darker with the same hue may be the ball over it (it looks as a
+        shadow there) and completes a blob that truly moved (:data:`SEED_SHARE`).
         """
         x0, y0, x1, y1 = 0, 0, self.size[0], self.size[1]
         if near_uv is not None:
@@ -397,8 +423,11 @@ class SegmentBall:
                 return []
         win = (slice(y0, y1), slice(x0, x1))
         ok = lut_lookup(self.distinct_lut, small[win]) & self.search[win]
+        seed = None
         if moving:
-            ok = self._moved(small, win, where=ok)
+            shade = np.zeros_like(ok)
+            seed = self._moved(small, win, where=ok, on_marking=shade if markings else None)
+            ok = seed | shade
         else:
             # a still thing of the ball's colour that the still background shows too is a
             # marking (a spot, a line), not a ball that came to rest there
@@ -408,6 +437,9 @@ class SegmentBall:
         if n <= 1:
             return []
         area = stats[1:, cv2.CC_STAT_AREA].astype(float)
+        if seed is not None:  # what truly moved, and what only looks as a shadow on a marking
+            moved_n = np.bincount(lbl.ravel(), weights=seed.ravel().astype(float), minlength=n)[1:]
+            shade_n = np.bincount(lbl.ravel(), weights=(ok & ~seed).ravel().astype(float), minlength=n)[1:]
         w, h = stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT]
         c = cents[1:] + np.array([x0, y0], float)
         ij = np.clip(c.round().astype(int), 0, [self.size[0] - 1, self.size[1] - 1])
@@ -417,6 +449,9 @@ class SegmentBall:
         aspect = TRACKED_MAX_ASPECT if blurred else MAX_ASPECT
         keep = (area >= lo * area0) & (area <= AREA_RANGE[1] * area0)
         keep &= (fill >= MIN_FILL) & (np.maximum(w, h) <= aspect * np.maximum(1, np.minimum(w, h)))
+        if seed is not None and markings:
+            # a marking's pixels only complete a ball that moved: without them, it is one still
+            keep &= (moved_n >= SEED_SHARE * (moved_n + shade_n)) & (area - shade_n >= lo * area0)
         if moving and keep.any():
             # what moved away: a foosman, or the ball itself (resting in most background frames)
             behind = np.bincount(lbl.ravel(), weights=self._behind[win].ravel(), minlength=n)[1:]
@@ -489,7 +524,10 @@ class BallTrack:
                 if still:
                     uv = min(still, key=lambda c: float(np.hypot(*(c.uv_px - last)))).uv_px
             if was_trial and uv is not None:
-                self.confirmed = last
+                if np.hypot(*(uv - last)) < CONFIRM_MOVE_RADII * r:
+                    uv = None  # a lit cap that stays put may be a glint: the ball is confirmed moving
+                else:
+                    self.confirmed = last
         trial = False
         if uv is None:
             cands = finder.candidates(small)
