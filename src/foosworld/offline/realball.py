@@ -438,8 +438,8 @@ class SegmentBall:
             return []
         area = stats[1:, cv2.CC_STAT_AREA].astype(float)
         if seed is not None:  # what truly moved, and what only looks as a shadow on a marking
-            moved_n = np.bincount(lbl.ravel(), weights=seed.ravel().astype(float), minlength=n)[1:]
-            shade_n = np.bincount(lbl.ravel(), weights=(ok & ~seed).ravel().astype(float), minlength=n)[1:]
+            moved_n = np.bincount(lbl[seed], minlength=n)[1:].astype(float)
+            shade_n = np.bincount(lbl[ok & ~seed], minlength=n)[1:].astype(float)
         w, h = stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT]
         c = cents[1:] + np.array([x0, y0], float)
         ij = np.clip(c.round().astype(int), 0, [self.size[0] - 1, self.size[1] - 1])
