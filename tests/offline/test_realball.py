@@ -282,3 +282,17 @@ def test_a_lit_cap_that_stays_put_is_never_reported() -> None:
         got.append(track.update(finder, k, 0))  # type: ignore[arg-type]
         confirmed.append(track.confirmed)
     assert all(g is None for g in got) and all(c is None for c in confirmed)
+
+
+def test_a_lit_cap_is_confirmed_by_the_whole_ball_where_it_was() -> None:
+    """A ball first showing its lit cap, then its whole disc at the same place (rolling slowly)."""
+    cap = BallCandidate(np.array([300.0, 120.0]), score=0.6, whole=0.2)
+    whole = BallCandidate(np.array([302.0, 121.0]), score=0.8, whole=0.6)
+    finder = _Blobs({3: [cap], 4: [whole], 5: [whole]})
+    track = BallTrack()
+    got, confirmed = [], []
+    for k in range(7):
+        got.append(track.update(finder, k, 0))  # type: ignore[arg-type]
+        confirmed.append(track.confirmed)
+    assert got[3] is None and confirmed[4] is not None and np.allclose(confirmed[4], cap.uv_px)
+    assert got[4] is not None and got[5] is not None

@@ -33,7 +33,7 @@ cost per frame does not depend on the camera's resolution:
 Then a simple tracker with gating: near the last position a candidate continues the
 track, or a still ball of its colour is kept there (a resting ball is part of no
 background difference); elsewhere only a convincing blob starts a track, and a lit cap
-alone only on trial, confirmed when the next frame finds it moved.
+alone only on trial, confirmed when the next frame finds it moved or whole.
 """
 
 from __future__ import annotations
@@ -101,8 +101,9 @@ GATE_RADII = 4.0
 
 CONFIRM_MOVE_RADII = 0.5
 """A start on trial (a lit cap only) is confirmed by a next sighting this many ball radii away or
-more: a bright speck that stays put is a glint on a resting foosman or a piece of a marking, while
-a ball showing only its cap is on its way (a resting ball shows its whole disc and starts at once)."""
+more, or by the whole ball where it was: a bright speck that stays put is a glint on a resting
+foosman or a piece of a marking, while a ball showing only its cap is on its way or shows itself
+whole next (a resting ball that shows its whole disc starts a track at once)."""
 
 KEEP_FRAMES = 3
 """Frames without a ball after which the track is forgotten."""
@@ -513,8 +514,10 @@ class BallTrack:
                 for c in finder.candidates(small, near_uv=(last, gate), blurred=True)
                 if np.hypot(*(c.uv_px - last)) <= gate
             ]
+            best: BallCandidate | None = None
             if near:
-                uv = max(near, key=lambda c: c.score).uv_px
+                best = max(near, key=lambda c: c.score)
+                uv = best.uv_px
             elif not was_trial:  # a resting ball: of its colour, where it was
                 still = [
                     c
@@ -524,7 +527,8 @@ class BallTrack:
                 if still:
                     uv = min(still, key=lambda c: float(np.hypot(*(c.uv_px - last)))).uv_px
             if was_trial and uv is not None:
-                if np.hypot(*(uv - last)) < CONFIRM_MOVE_RADII * r:
+                whole = best is not None and best.whole >= ACQUIRE_SCORE
+                if np.hypot(*(uv - last)) < CONFIRM_MOVE_RADII * r and not whole:
                     uv = None  # a lit cap that stays put may be a glint: the ball is confirmed moving
                 else:
                     self.confirmed = last
