@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from foosworld.calibration.sightings import fit_sightings, off_track
+from foosworld.calibration.sightings import fit_sightings, off_track, track_at
 from foosworld.errors import CalibrationError
 from foosworld.topology import DEFAULT_LAYOUT, TopologyRatios, controlled_slices, men_y
 
@@ -108,3 +108,18 @@ def test_a_foosman_seen_at_too_few_positions_is_not_judged():
     skip[3:, 0] = True  # the keeper seen at three positions only
     uv[0, 0] += 200.0
     assert not off_track(ALPHAS, uv, skip)[:, 0].any()
+
+
+def test_a_foosmans_track_extrapolates_to_the_walls():
+    # identified only in the middle of the stroke (α 0.35-0.65), as when the men near the
+    # walls merge with them: the projective track finds the walls' positions, a line does not
+    uv = _views()
+    mid = np.isin(ALPHAS, [0.35, 0.5, 0.65])
+    walls = np.array([0.0, 1.0])
+    for m in range(11):
+        pred = track_at(ALPHAS[mid], uv[mid, m], walls)
+        true = uv[np.isin(ALPHAS, walls), m][np.argsort(ALPHAS[np.isin(ALPHAS, walls)])]
+        assert np.abs(pred - true).max() < 1e-6
+    a, b = uv[ALPHAS == 0.35][0], uv[ALPHAS == 0.65][0]
+    linear = a + (1.0 - 0.35) / 0.3 * (b - a)  # what the prediction was: off by perspective
+    assert np.linalg.norm(linear - uv[ALPHAS == 1.0][0], axis=1).max() > 0.5

@@ -53,12 +53,13 @@ def _searcher(uv: np.ndarray) -> foosmen._Searcher:
 
 
 @pytest.mark.parametrize(("pose", "seed"), [("top", 0), ("oblique_corner", 1), ("top_roll90", 2)])
-def test_prefilters_keep_the_same_hypotheses(pose: str, seed: int) -> None:
+def test_prefilters_keep_the_same_hypotheses(pose: str, seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
     uv = _candidates(pose, seed)
-    fast = _searcher(uv)
+    a = _search(_searcher(uv))
     plain = _searcher(uv)
     plain._prefilter = lambda subs, n: (np.ones(len(subs), bool), np.ones(len(subs), bool))  # type: ignore[method-assign]
     plain._may_extend = lambda subs, hyp, window, spacing0=np.nan: np.ones(len(subs), bool)  # type: ignore[method-assign]
-    a, b = _search(fast), _search(plain)
+    monkeypatch.setattr(foosmen, "_equal_spacing_errors", lambda T, v: np.zeros(len(T)))
+    b = _search(plain)
     assert len(a) == len(DEFAULT_LAYOUT.controlled)  # every rod was reached
     assert a == b

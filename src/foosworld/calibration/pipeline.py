@@ -30,6 +30,7 @@ from foosworld.calibration.field import SpotDepth
 from foosworld.calibration.focal import FocalEstimate
 from foosworld.calibration.pose import PoseEstimate
 from foosworld.calibration.refine import RefineResult
+from foosworld.calibration.sightings import track_at
 from foosworld.calibration.solve import FoosmanWidth, Observations, Sightings, Solution, SolveSettings, solve
 from foosworld.camera import undistort_px
 from foosworld.errors import CalibrationError
@@ -348,21 +349,45 @@ def _find_foosmen(
     n = layout.n_controlled_men
     uv = np.full((len(alphas), n, 2), np.nan)
     area = np.full((len(alphas), n), np.nan)
-    known_a = np.array(ok)
-    known_uv = np.stack([idents[a].uv_px for a in ok])
+    known = {a: idents[a].uv_px for a in ok}
     for i, a in enumerate(alphas):
         if a in idents:
             uv[i] = idents[a].uv_px
             area[i] = areas[a][idents[a].candidate_index]
-            continue
-        # predict every foosman by interpolating (or extrapolating) its track in α
-        j = int(np.clip(np.searchsorted(known_a, a), 1, len(known_a) - 1))
-        w = (a - known_a[j - 1]) / (known_a[j] - known_a[j - 1])
-        pred = (1 - w) * known_uv[j - 1] + w * known_uv[j]
+    # The others, nearest to an identified position first, each then known for the next:
+    # every foosman predicted along its track in α and looked for by colour there.
+    todo = [a for a in alphas if a not in idents]
+    while todo:
+        a = min(todo, key=lambda b: min(abs(b - k) for k in known))
+        todo.remove(a)
+        pred = _predict_men(known, ok, a)
         tracker = FoosmenTracker(colour, pred)
         res = tracker.update(Frame(images[a][0], 0.0, (0, 0, *images[a][0].shape[1::-1])), pred)
+        i = alphas.index(a)
         uv[i], area[i] = res.uv_px, res.area_px
+        known[a] = res.uv_px
     return uv, area, idents
+
+
+def _predict_men(known: dict[float, np.ndarray], identified: list[float], a: float) -> np.ndarray:
+    """(11, 2) pixels of the foosmen at rod position ``a`` from their pixels at the ``known``
+    positions (α → (11, 2), NaN where not found): along each foosman's 1-D projective track
+    in α where it was seen at three positions or more (:func:`~foosworld.calibration.sightings.track_at`:
+    right also beyond the known positions, where a line is not); else linearly between the
+    two ``identified`` positions (sorted) nearest ``a``."""
+    ia = np.array(identified)
+    j = int(np.clip(np.searchsorted(ia, a), 1, len(ia) - 1))
+    w = (a - ia[j - 1]) / (ia[j] - ia[j - 1])
+    pred = (1 - w) * known[identified[j - 1]] + w * known[identified[j]]
+    ka = np.array(sorted(known))
+    kuv = np.stack([known[k] for k in ka])  # (K, 11, 2)
+    for m in range(kuv.shape[1]):
+        seen = np.all(np.isfinite(kuv[:, m]), axis=1)
+        if len(np.unique(ka[seen])) >= 3:
+            p = track_at(ka[seen], kuv[seen, m], np.array([a]))[0]
+            if np.all(np.isfinite(p)):
+                pred[m] = p
+    return pred
 
 
 def _touching_scenery(

@@ -220,11 +220,20 @@ def off_track(
 def _track_residuals(alphas: np.ndarray, uv: np.ndarray, fit_rows: list[int]) -> np.ndarray:
     """Pixel distances of every sighting from the 1-D projective track α ↦ (u, v) fitted to
     ``fit_rows`` by linear least squares (``a α + b − c α u = u`` and the same in v)."""
-    c0 = uv[fit_rows].mean(axis=0)
-    sc = float(np.max(np.ptp(uv[fit_rows], axis=0))) or 1.0
-    q = (uv - c0) / sc
-    a = alphas[fit_rows]
-    qa = q[fit_rows]
+    res = np.linalg.norm(track_at(alphas[fit_rows], uv[fit_rows], alphas) - uv, axis=1)
+    return np.where(np.isfinite(res), res, np.inf)
+
+
+def track_at(alphas: np.ndarray, uv: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Where one foosman is at the rod positions ``at`` (K,), from its pixels ``uv`` (M, 2)
+    at ``alphas`` (M,): the 1-D projective track α ↦ (u, v) of :func:`off_track` fitted by
+    linear least squares (``a α + b − c α u = u``, the same in v); M ≥ 3 distinct α. NaN
+    where the track is undefined."""
+    alphas, uv, at = np.asarray(alphas, float), np.asarray(uv, float), np.asarray(at, float)
+    c0 = uv.mean(axis=0)
+    sc = float(np.max(np.ptp(uv, axis=0))) or 1.0
+    qa = (uv - c0) / sc
+    a = alphas
     z = np.zeros_like(a)
     o = np.ones_like(a)
     A = np.vstack(
@@ -232,11 +241,10 @@ def _track_residuals(alphas: np.ndarray, uv: np.ndarray, fit_rows: list[int]) ->
     )
     b = np.concatenate([qa[:, 0], qa[:, 1]])
     (a1, b1, a2, b2, c), *_ = np.linalg.lstsq(A, b, rcond=None)
-    den = c * alphas + 1.0
+    den = c * at + 1.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        pred = np.column_stack([(a1 * alphas + b1) / den, (a2 * alphas + b2) / den])
-    res = np.linalg.norm(pred - q, axis=1) * sc
-    return np.where(np.isfinite(res), res, np.inf)
+        pred = np.column_stack([(a1 * at + b1) / den, (a2 * at + b2) / den]) * sc + c0
+    return np.where(np.isfinite(pred), pred, np.nan)
 
 
 def _cross_ratio_rhos(

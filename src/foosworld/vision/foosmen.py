@@ -230,6 +230,36 @@ def _equal_spacing_error(t_sorted: np.ndarray, v1d: np.ndarray | None) -> float:
     return worst
 
 
+def _equal_spacing_errors(T: np.ndarray, v1d: np.ndarray | None) -> np.ndarray:
+    """:func:`_equal_spacing_error` of K point sets at once: ``T`` (K, L) sorted positions on
+    one line, ``v1d`` (2,) the homogeneous 1-D V on it (index ∞) or None; (K,) worst error."""
+    K, L = T.shape
+    t = [T[:, k] for k in range(L)]
+    w = [np.ones(K)] * L
+    idx = [(float(k), 1.0) for k in range(L)]
+    if v1d is not None:
+        t.append(np.full(K, float(v1d[0])))
+        w.append(np.full(K, float(v1d[1])))
+        idx.append((1.0, 0.0))
+    worst = np.zeros(K)
+    if len(t) < 4:
+        return np.full(K, np.nan)
+
+    def det(i: int, j: int) -> np.ndarray:
+        return t[i] * w[j] - w[i] * t[j]
+
+    for a, b, c, d in itertools.combinations(range(len(t)), 4):
+        ia, ib, ic, i_d = idx[a], idx[b], idx[c], idx[d]
+        ce = ((ia[0] * ic[1] - ia[1] * ic[0]) * (ib[0] * i_d[1] - ib[1] * i_d[0])) / (
+            (ib[0] * ic[1] - ib[1] * ic[0]) * (ia[0] * i_d[1] - ia[1] * i_d[0])
+        )
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cr = det(a, c) * det(b, d) / (det(b, c) * det(a, d))
+            err = np.abs(np.log(cr / ce))
+        worst = np.maximum(worst, np.where(np.isfinite(cr) & (cr > 0), err, np.inf))
+    return worst
+
+
 def _fit_line(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """Total least squares: (line_h (3,), centroid (2,), direction (2,), rms, extent)."""
     c = P.mean(axis=0)
@@ -632,8 +662,16 @@ class _Searcher:
         if not extra:
             return False
         d = _line_direction(line)
+        c0 = self.p[list(idx)].mean(axis=0)
+        t_all = (self.p - c0) @ d
+        v0 = _v_on_line(hyp.v_h, c0, d)
         for m in range(1, min(len(extra), 3) + 1):
-            for add in itertools.combinations(extra, m):
+            adds = list(itertools.combinations(extra, m))
+            # every extension at once, on one origin (cross-ratios do not depend on it), as a
+            # conservative prefilter: only those that may pass are tested exactly below
+            T = np.sort(t_all[np.column_stack([np.tile(idx, (len(adds), 1)), np.array(adds)])], axis=1)
+            loose = _equal_spacing_errors(T, v0) <= 0.5 * self.tol.cross_ratio_log * (1 + 1e-6) + 1e-9
+            for add in (adds[k] for k in np.flatnonzero(loose)):
                 Q = self.p[list(idx) + list(add)]
                 c = Q.mean(axis=0)
                 t = np.sort((Q - c) @ d)
