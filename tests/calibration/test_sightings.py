@@ -62,8 +62,9 @@ def test_a_rod_hidden_but_for_one_man_says_which_rod():
     hidden = np.zeros((len(ALPHAS), 11), bool)
     att = controlled_slices(DEFAULT_LAYOUT)["attack"]
     hidden[:, att.start + 1 : att.stop] = True  # only one attack man ever seen
-    with pytest.raises(CalibrationError, match="attack rod was never seen with two of its foosmen"):
+    with pytest.raises(CalibrationError, match="attack rod was never seen with two of its foosmen") as err:
         fit_sightings(ALPHAS, _views(), hidden)
+    assert "seen so at α = none of 7 positions; 7 of its 21 sightings whole" in str(err.value)
 
 
 @pytest.mark.parametrize("seen_once", [False, True])

@@ -102,10 +102,14 @@ def fit_sightings(
                 usable = inner
         rhos, weights, span = _cross_ratio_rhos(alphas, uv[:, sl[rod.role]], seen, usable)
         if not rhos:
+            where = ", ".join(f"{alphas[m]:g}" for m in sorted(usable, key=lambda m: alphas[m])) or "none"
             raise CalibrationError(
                 f"the {rod.role} rod was never seen with two of its foosmen at two positions at least "
-                f"{MIN_ALPHA_SPAN:g} apart in α: something hides its foosmen (a hand, the walls in a "
-                "very low view); clear the table or raise the camera"
+                f"{MIN_ALPHA_SPAN:g} apart in α (seen so at α = {where} of {len(alphas)} positions; "
+                f"{int(seen.sum())} of its {seen.size} sightings whole): something hides its foosmen "
+                "(a hand, the walls in a very low view), or they are hard to tell from what is around "
+                "them (a team colour close to the walls' or the field's, dim light); clear the table, "
+                "raise the camera or light the table"
             )
         rho = float(np.average(rhos, weights=weights))
         strokes[rod.role], spacings[rod.role] = stroke_spacing_from_rho(rho, rod.n_men)
