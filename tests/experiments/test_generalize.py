@@ -134,6 +134,8 @@ def test_tiny_grid_gives_the_schema_and_the_same_result_for_the_same_seed(tmp_pa
                 "d_l_rel",
                 "alignment_cm",
                 "edges_rms_px",
+                "ball_not_found",
+                "ball_error_dw_max",
             ):
                 assert key in d["error"]
     assert (first / "report.md").read_text().startswith("# Calibration on randomized")

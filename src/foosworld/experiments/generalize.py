@@ -483,6 +483,14 @@ def run_draw(world: dict[str, Any]) -> dict[str, Any]:
         align = static_ball_alignment(session=Session(sim, result, loop))
         err["alignment_cm"] = float(align["max_cm"])
         err["alignment_mean_cm"] = float(align["mean_cm"])
+        # why a rod missed: the ball not seen, or seen elsewhere (its estimate against truth)
+        found = [p for p in align["positions"] if p["ball_xy_est_dw"] is not None]
+        err["ball_not_found"] = len(align["positions"]) - len(found)
+        err["ball_error_dw_max"] = (
+            max(float(np.hypot(*np.subtract(p["ball_xy_est_dw"], p["ball_xy_true_dw"]))) for p in found)
+            if found
+            else None
+        )
     finally:
         render_cpu = sim.render_cpu_s
         sim.close()
