@@ -84,7 +84,7 @@ def test_keeper_and_defence_cover_different_parts_of_the_goal(y):
 
     ball = np.array([1.75 * RATIOS.d_r, y])
     goal = goal_mouth_dw(WORLD)
-    cmds = respond(WORLD, ball, MID)
+    cmds = respond(WORLD, ball, MID, cover_held=False)  # METHOD §6's line-up, then cover
     sh = _shadows(cmds, ball)
     naive = _shadows(respond(WORLD, ball, MID, cover=False), ball)
 
@@ -104,3 +104,58 @@ def test_a_shot_is_met_where_it_crosses_each_rod():
         y = intercept_y(ball, v, x, 1.0)
         ys = men_y(cmds[role].alpha, RATIOS.stroke(role), RATIOS.spacing(role), n)
         assert np.min(np.abs(ys - y)) < 1e-9
+
+
+def test_guard_blocks_a_shot_and_a_ball_behind_the_axis_instead_of_kicking():
+    """A kick swings the feet up: against a shot, or a ball already past the axis, they must hang."""
+    x_def = RATIOS.d_r
+    ws = WORLD.workspaces_by_role["defence"][0]
+    in_reach = np.array([0.5 * (x_def + ws.x_front), 0.3])  # in front of the axis, within reach
+    shot = np.array([-3.0, 0.0])  # d_w/s, at our goal
+    assert respond(WORLD, in_reach, MID)["defence"].action == "kick"  # a still ball is played
+    assert respond(WORLD, in_reach, MID, shot)["defence"].action == "block"
+    assert respond(WORLD, in_reach, MID, shot, guard=False)["defence"].action == "kick"  # METHOD §6
+    behind = np.array([0.5 * (x_def + ws.x_back), 0.3])  # past the axis, still within reach
+    assert respond(WORLD, behind, MID)["defence"].action == "block"
+    assert respond(WORLD, behind, MID, guard=False)["defence"].action == "kick"
+
+
+def test_who_holds_the_ball():
+    from foosworld.control.response import held_by_opponent
+
+    assert held_by_opponent(WORLD, 1.75 * RATIOS.d_r)  # at the opponent's attack (rod 2)
+    assert not held_by_opponent(WORLD, 1.3 * RATIOS.d_r)  # nearer our defence (rod 1)
+    assert not held_by_opponent(WORLD, -0.1)  # behind our keeper: no rod of ours in front of it
+
+
+@pytest.mark.parametrize("y", [0.2, 0.35, 0.5, 0.75, 0.9])
+def test_a_held_ball_is_covered_by_every_rod_in_front_of_it(y):
+    """At the opponent's attack the defence need not stand on the ball's line: with the keeper
+    it hides (nearly) the whole mouth, where the line-up leaves much of it open off-centre."""
+    from foosworld.control.cover import covered
+    from foosworld.control.response import goal_mouth_dw
+
+    ball = np.array([1.75 * RATIOS.d_r, y])
+    goal = goal_mouth_dw(WORLD)
+
+    def hidden(cmds):
+        sh = _shadows(cmds, ball)
+        return covered(goal, sh["keeper"] + sh["defence"]) / (goal[1] - goal[0])
+
+    held = hidden(respond(WORLD, ball, MID))
+    lined_up = hidden(respond(WORLD, ball, MID, cover_held=False))
+    assert held > 0.99 and held >= lined_up
+    if abs(y - 0.5) > 0.2:
+        assert lined_up < 0.8  # off-centre the line-up wastes the defence's shadow outside the goal
+
+
+def test_cover_flush_with_a_post_leaves_one_open_part():
+    from foosworld.control.cover import cover_y, open_gaps, shadow_on_goal
+
+    ball, goal, hw = np.array([0.4, 0.5]), (0.34, 0.66), 0.047
+    for end, open_end in (("low", 1), ("high", 0)):
+        y = cover_y(ball, RATIOS.d_r, -0.1, goal, hw, [], end)
+        gaps = open_gaps(goal, [shadow_on_goal(ball, RATIOS.d_r, y, -0.1, hw)])
+        assert len(gaps) == 1 and gaps[0][open_end] == pytest.approx(goal[open_end])
+    y = cover_y(ball, RATIOS.d_r, -0.1, goal, hw, [])  # the middle: two open parts
+    assert len(open_gaps(goal, [shadow_on_goal(ball, RATIOS.d_r, y, -0.1, hw)])) == 2

@@ -113,7 +113,7 @@ def test_unreadable_frames_are_skipped_and_the_loop_keeps_its_rate(caplog):
         assert s.misalignment_dw(role) < ALIGNED_DW, role
 
 
-def test_a_lost_ball_holds_the_rods_and_is_found_again_where_it_is_put_down():
+def test_a_lost_ball_holds_the_rods_hanging_and_is_found_again_where_it_is_put_down():
     s = Session()
     s.run(0.5)
     s.table.ball_xy_dw = None  # picked up
@@ -123,8 +123,14 @@ def test_a_lost_ball_holds_the_rods_and_is_found_again_where_it_is_put_down():
     assert states[:n_occluded] == [BallState.OCCLUDED] * n_occluded
     assert set(states[n_occluded:]) == {BallState.LOST}
     lost_at = ticks[n_occluded].time_s
-    assert all(tk.ball_xy_dw is None and not tk.commands for tk in ticks[n_occluded:])
-    assert not [c for c in s.rods.commands if c[0] >= lost_at and c[1] == "move_to"]  # nothing moves
+    assert all(tk.ball_xy_dw is None for tk in ticks[n_occluded:])
+    # no ball at all: the men hang where they stand (a hidden ball is most often under a
+    # rod, and hanging feet stop it), once; the slides get no command: nothing moves
+    holds = [c for tk in ticks[n_occluded:] for c in tk.commands.values()]
+    assert holds and all(c.action == "hold" and c.angle_rad == 0.0 for c in holds)
+    assert not any(tk.commands for tk in ticks[n_occluded + 1 :])
+    after = [c for c in s.rods.commands if c[0] >= lost_at]
+    assert after and all(c[1] == "set_angle" and c[3] == 0.0 for c in after)
     new_xy = (0.5 * s.table.ratios.d_l, 0.75)
     s.table.ball_xy_dw = new_xy  # put down elsewhere
     ticks = s.run(1.5)

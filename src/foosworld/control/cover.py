@@ -36,6 +36,11 @@ def man_y_for_shadow(
     return yb + (centre_y_goal - yb) / k
 
 
+def covered(goal: tuple[float, float], shadows: Sequence[tuple[float, float]]) -> float:
+    """How much of the goal interval the shadows hide (d_w)."""
+    return (goal[1] - goal[0]) - sum(b - a for a, b in open_gaps(goal, shadows))
+
+
 def open_gaps(goal: tuple[float, float], shadows: Sequence[tuple[float, float]]) -> list[tuple[float, float]]:
     """Parts of the goal interval no shadow covers, widest first."""
     gaps = [goal]
@@ -60,11 +65,14 @@ def cover_y(
     goal: tuple[float, float],
     half_width: float,
     shadows: Sequence[tuple[float, float]],
+    end: str = "middle",
 ) -> float:
     """Y for a man at ``x_man`` that hides the widest open part of the goal (its middle if all is hidden).
 
     A gap wider than the shadow gets the shadow at its end next to an existing shadow
-    (no hole left between them); a narrower one is centred.
+    (no hole left between them); a narrower one is centred. A wider gap no shadow borders
+    gets it in its middle, or flush with its ``end`` ("low" or "high" Y): the first of
+    several rods covering the goal leaves one open part, not two, for the next.
     """
     gaps = open_gaps(goal, shadows)
     if not gaps:
@@ -78,6 +86,10 @@ def cover_y(
     elif any(abs(hi - a) < 1e-9 for _, hi in shadows):  # a shadow ends where the gap starts
         c = a + 0.5 * w
     elif any(abs(lo - b) < 1e-9 for lo, _ in shadows):
+        c = b - 0.5 * w
+    elif end == "low":
+        c = a + 0.5 * w
+    elif end == "high":
         c = b - 0.5 * w
     else:
         c = 0.5 * (a + b)

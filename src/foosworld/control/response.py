@@ -8,7 +8,10 @@ from behind passes; a ball in front within reach (X_wb ≤ X ≤ X_wf) is kicked
 
 Beyond the original: with a ball velocity the Y to align with is where the ball will
 cross the rod (reflected off the side walls), not where it is now — at 3 m/s a ball
-travels 3 cm between two 100 Hz frames.
+travels 3 cm between two 100 Hz frames. And a kick swings the feet forward and holds
+them up: against a shot coming at our goal, or a ball already behind the rod's axis,
+that opens the way the hanging feet would close, so with ``guard`` such a rod hangs its
+men (blocks) instead.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from foosworld.control.cover import cover_y, shadow_on_goal
+from foosworld.control.cover import cover_y, covered, shadow_on_goal
 from foosworld.topology import Workspace, men_y
 from foosworld.world import WorldModel
 
@@ -85,6 +88,8 @@ def respond(
     *,
     cover: bool = True,
     shot_speed_dw_s: float = 0.5,
+    guard: bool = True,
+    cover_held: bool = True,
 ) -> dict[str, RodCommand]:
     """Commands for every controlled rod given the ball's table position (d_w).
 
@@ -96,6 +101,10 @@ def respond(
       line (METHOD §6), and with ``cover`` each further rod covers the widest part of the
       goal mouth the rods before it leave open (:mod:`foosworld.control.cover`): keeper and
       defence do not stand on the same line;
+    * with ``cover_held``, a ball the opponent holds (nearer one of its rods than ours,
+      :func:`held_by_opponent`: a shot is coming, not ours to play) is covered by every
+      rod in front of it, the first one included: standing on the ball's line wastes the
+      widest shadow on a part of the field outside the goal when the ball is off-centre;
     * rods with the ball behind them follow its Y and turn their men up.
 
     Parameters
@@ -107,21 +116,68 @@ def respond(
     horizon_s : how far ahead an intercept is trusted.
     cover : cover the goal with the rods behind the one playing the ball.
     shot_speed_dw_s : slower balls are played where they are, not intercepted.
+    guard : a rod facing a shot, or with the ball behind its axis, blocks instead of
+        kicking (METHOD §6 kicks whatever is within reach).
+    cover_held : cover the goal with every rod in front of a ball the opponent holds.
+    """
+    x_ball = float(ball_xy[0])
+    shooting = ball_v is not None and float(ball_v[0]) < -shot_speed_dw_s
+    if cover and cover_held and not shooting and held_by_opponent(world, x_ball):
+        # Nobody of ours can play it: every rod between it and our goal covers. Of the two
+        # ways the first can leave one open part (flush with either post), the one hiding
+        # more of the goal, then the one moving the rods less.
+        plans = [
+            _respond_once(world, ball_xy, alphas_now, ball_v, horizon_s, True, guard, False, end)
+            for end in ("low", "high")
+        ]
+        best = max(plans, key=lambda p: (round(p[1], 4), -p[2]))[0]
+    else:
+        best = _respond_once(world, ball_xy, alphas_now, ball_v, horizon_s, cover, guard, shooting, "middle")[
+            0
+        ]
+    return {rod.role: best[rod.role] for rod in world.layout.controlled}
+
+
+def held_by_opponent(world: WorldModel, x_ball: float) -> bool:
+    """Is the ball nearer (along X) to one of the opponent's rods than to our nearest rod in front of it?"""
+    r = world.ratios
+    ours = [x_ball - rod.index * r.d_r for rod in world.layout.controlled if rod.index * r.d_r < x_ball]
+    theirs = [abs(x_ball - rod.index * r.d_r) for rod in world.layout.opponent]
+    return bool(ours and theirs) and min(theirs) < min(ours)
+
+
+def _respond_once(
+    world: WorldModel,
+    ball_xy: np.ndarray,
+    alphas_now: Mapping[str, float],
+    ball_v: np.ndarray | None,
+    horizon_s: float,
+    cover: bool,
+    guard: bool,
+    shooting: bool,
+    end: str,
+) -> tuple[dict[str, RodCommand], float, float]:
+    """One pass over the rods (see :func:`respond`): commands, goal hidden (d_w), slide travel (d_w).
+
+    ``end`` other than "middle": the ball is the opponent's, so the first rod in front of it
+    covers too (flush with that end of the goal) instead of standing on its line.
     """
     out: dict[str, RodCommand] = {}
     x_ball = float(ball_xy[0])
     r = world.ratios
-    shooting = ball_v is not None and float(ball_v[0]) < -shot_speed_dw_s
     goal = goal_mouth_dw(world)
     x_goal = -0.5 * r.d_r  # the end wall, half a rod spacing behind the keeper
     half_width = 2.0 * world.ball_radius_dw  # half a foosman (invariant 8) plus the ball's radius
     shadows: list[tuple[float, float]] = []
     rods = sorted(world.layout.controlled, key=lambda rod: -rod.index)  # from the far end towards our goal
-    owner_seen = False
+    owner_seen = end != "middle"
+    first_cover = True
+    travel = 0.0
     for rod in rods:
         x_rod = rod.index * r.d_r
         s, dlt = r.stroke(rod.role), r.spacing(rod.role)
-        now_y = men_y(float(alphas_now.get(rod.role, 0.5)), s, dlt, rod.n_men)
+        a_now = float(alphas_now.get(rod.role, 0.5))
+        now_y = men_y(a_now, s, dlt, rod.n_men)
         in_front = x_rod < x_ball
         if shooting and in_front:
             y = intercept_y(ball_xy, ball_v, x_rod, horizon_s)
@@ -129,22 +185,35 @@ def respond(
             owner_seen = True
             y = intercept_y(ball_xy, ball_v, x_rod, horizon_s)
         elif in_front and cover:
-            y = cover_y(ball_xy, x_rod, x_goal, goal, half_width, shadows)
+            y = cover_y(ball_xy, x_rod, x_goal, goal, half_width, shadows, end if first_cover else "middle")
+            first_cover = False
         else:
             y = float(ball_xy[1]) if not in_front else intercept_y(ball_xy, ball_v, x_rod, horizon_s)
-        cmd = command_for_y(world, rod.role, y, now_y, x_ball)
+        cmd = command_for_y(world, rod.role, y, now_y, x_ball, guard=guard, incoming=shooting)
         if in_front:
             for y_man in men_y(cmd.alpha, s, dlt, rod.n_men):
                 shadows.append(shadow_on_goal(ball_xy, x_rod, float(y_man), x_goal, half_width))
+            travel += abs(cmd.alpha - a_now) * s
         out[rod.role] = cmd
-    return {rod.role: out[rod.role] for rod in world.layout.controlled}
+    return out, covered(goal, shadows), travel
 
 
-def command_for_y(world: WorldModel, role: str, y: float, now_y: np.ndarray, x_ball: float) -> RodCommand:
+def command_for_y(
+    world: WorldModel,
+    role: str,
+    y: float,
+    now_y: np.ndarray,
+    x_ball: float,
+    *,
+    guard: bool = False,
+    incoming: bool = False,
+) -> RodCommand:
     """The command putting a foosman of rod ``role`` at ``y`` (d_w), the nearest that can; angle by ball X.
 
     ``now_y`` (n,) are the rod's foosmen's Y now. A ball behind the rod turns its men up,
-    within its reach (eq. 25) kicks, in front of it hangs them to block.
+    within its reach (eq. 25) kicks, in front of it hangs them to block. With ``guard``
+    a ball within reach is kicked only if it is in front of the rod's axis and not a shot
+    coming at our goal (``incoming``); else the men hang and block it.
     """
     ws_rod = world.workspaces_by_role[role]
     holding = [w for w in ws_rod if w.holds_y(y)]
@@ -155,7 +224,7 @@ def command_for_y(world: WorldModel, role: str, y: float, now_y: np.ndarray, x_b
     alpha = _alpha_for(chosen, y, world)
     if x_ball < chosen.x_back:
         angle, action = ANGLE_UP_RAD, "up"
-    elif x_ball <= chosen.x_front:
+    elif x_ball <= chosen.x_front and not (guard and (incoming or x_ball < chosen.x)):
         angle, action = ANGLE_KICK_RAD, "kick"
     else:
         angle, action = ANGLE_BLOCK_RAD, "block"

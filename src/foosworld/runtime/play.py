@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from foosworld.control.kalman import BallKalman
-from foosworld.control.response import RodCommand, respond
+from foosworld.control.response import ANGLE_BLOCK_RAD, RodCommand, respond
 from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
 from foosworld.runtime.tick import Tick
@@ -53,6 +53,11 @@ class PlaySettings:
     exposure_s: float = 0.0  # the simulator's frames are instantaneous
     command_latency_s: float = 0.0  # bus and driver delay until a rod starts to move (sim: 0)
     cover: bool = True  # rods behind the one playing the ball cover the open part of the goal
+    guard: bool = True  # facing a shot, or with the ball behind its axis, a rod blocks instead of kicking
+    cover_held: bool = True  # a ball the opponent holds: every rod in front of it covers the goal
+    # with no ball at all (lost: not even coasting) every rod hangs its men where it stands:
+    # a hidden ball is most often under a rod, and hanging feet stop it (raised ones let it by)
+    hang_when_lost: bool = True
     angle_settle_s: float = 0.1  # a rod's angle is trusted this long after it was commanded
 
     @property
@@ -145,13 +150,30 @@ class PlayLoop:
             self.latency_n += 1
             ahead = self.kalman.predict(t_act) if self.kalman.alive else None
             xy_act, v_act = ahead if ahead is not None else (xy, v)
-            commands = respond(world, xy_act, alphas, v_act, cfg.horizon_s, cover=cfg.cover)
+            commands = respond(
+                world,
+                xy_act,
+                alphas,
+                v_act,
+                cfg.horizon_s,
+                cover=cfg.cover,
+                guard=cfg.guard,
+                cover_held=cfg.cover_held,
+            )
             for role, cmd in commands.items():
                 self.rods.move_to(role, self.encoders.counts(role, cmd.alpha))
                 self.rods.set_angle(role, cmd.angle_rad)
                 if self._angles.get(role, 0.0) != cmd.angle_rad:
                     self._angle_changed_s[role] = t0
                 self._angles[role] = cmd.angle_rad
+        elif cfg.hang_when_lost and obs.state == BallState.LOST and not obs.skipped:
+            # the slides keep their targets; only rods whose men are not hanging are told
+            for role, a in alphas.items():
+                if self._angles.get(role, ANGLE_BLOCK_RAD) != ANGLE_BLOCK_RAD:
+                    commands[role] = RodCommand(role, a, ANGLE_BLOCK_RAD, None, "hold")
+                    self.rods.set_angle(role, ANGLE_BLOCK_RAD)
+                    self._angle_changed_s[role] = t0
+                    self._angles[role] = ANGLE_BLOCK_RAD
         if self.updater is not None:
             now = self.clock.now()
             if now >= self._next_update_s:

@@ -252,7 +252,10 @@ class Opponent:
         alphas = self.sim.alphas("opponent")
         if not self.lvl.predicts:
             v = np.zeros(2)
-        cmds = respond(self._world, xy, alphas, v, horizon_s=0.6, cover=self.lvl.covers)
+        # METHOD §6 as it was measured for the levels: no guarded kicks, no cover of a held ball
+        cmds = respond(
+            self._world, xy, alphas, v, horizon_s=0.6, cover=self.lvl.covers, guard=False, cover_held=False
+        )
         if self.attacks and scripted is None:
             scripted = self._maybe_shoot(cmds)
         for role, cmd in cmds.items():
