@@ -17,13 +17,13 @@ men (blocks) instead.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from foosworld.control.cover import cover_y, covered, shadow_on_goal
-from foosworld.topology import Workspace, men_y
+from foosworld.topology import RodSpec, Workspace, men_y
 from foosworld.world import WorldModel
 
 ANGLE_UP_RAD = -math.pi / 2  # feet lifted backwards (towards our goal), out of the ball's way
@@ -122,19 +122,26 @@ def respond(
     """
     x_ball = float(ball_xy[0])
     shooting = ball_v is not None and float(ball_v[0]) < -shot_speed_dw_s
+    rods = sorted(world.layout.controlled, key=lambda rod: -rod.index)  # from the far end towards our goal
     if cover and cover_held and not shooting and held_by_opponent(world, x_ball):
         # Nobody of ours can play it: every rod between it and our goal covers. Of the two
         # ways the first can leave one open part (flush with either post), the one hiding
-        # more of the goal, then the one moving the rods less.
+        # more of the goal, then the one moving the rods less. (The rods behind the ball
+        # do the same either way: they are decided once.)
+        d_r = world.ratios.d_r
+        front = [rod for rod in rods if rod.index * d_r < x_ball]
+        behind = [rod for rod in rods if rod.index * d_r >= x_ball]
         plans = [
-            _respond_once(world, ball_xy, alphas_now, ball_v, horizon_s, True, guard, False, end)
+            _respond_once(world, front, ball_xy, alphas_now, ball_v, horizon_s, True, guard, False, end)
             for end in ("low", "high")
         ]
-        best = max(plans, key=lambda p: (round(p[1], 4), -p[2]))[0]
+        best = dict(max(plans, key=lambda p: (round(p[1], 4), -p[2]))[0])
+        args = (ball_xy, alphas_now, ball_v, horizon_s, True, guard, False, "middle")
+        best.update(_respond_once(world, behind, *args)[0])
     else:
-        best = _respond_once(world, ball_xy, alphas_now, ball_v, horizon_s, cover, guard, shooting, "middle")[
-            0
-        ]
+        best = _respond_once(
+            world, rods, ball_xy, alphas_now, ball_v, horizon_s, cover, guard, shooting, "middle"
+        )[0]
     return {rod.role: best[rod.role] for rod in world.layout.controlled}
 
 
@@ -148,6 +155,7 @@ def held_by_opponent(world: WorldModel, x_ball: float) -> bool:
 
 def _respond_once(
     world: WorldModel,
+    rods: Sequence[RodSpec],
     ball_xy: np.ndarray,
     alphas_now: Mapping[str, float],
     ball_v: np.ndarray | None,
@@ -157,19 +165,22 @@ def _respond_once(
     shooting: bool,
     end: str,
 ) -> tuple[dict[str, RodCommand], float, float]:
-    """One pass over the rods (see :func:`respond`): commands, goal hidden (d_w), slide travel (d_w).
+    """One pass over ``rods``, far end first (see :func:`respond`).
+
+    Returns the commands, how much of the goal the rods in front of the ball hide and how
+    far their slides travel (d_w).
 
     ``end`` other than "middle": the ball is the opponent's, so the first rod in front of it
     covers too (flush with that end of the goal) instead of standing on its line.
     """
     out: dict[str, RodCommand] = {}
-    x_ball = float(ball_xy[0])
+    x_ball, y_ball = float(ball_xy[0]), float(ball_xy[1])
+    ball = (x_ball, y_ball)  # plain floats: the geometry below is scalar
     r = world.ratios
     goal = goal_mouth_dw(world)
     x_goal = -0.5 * r.d_r  # the end wall, half a rod spacing behind the keeper
     half_width = 2.0 * world.ball_radius_dw  # half a foosman (invariant 8) plus the ball's radius
     shadows: list[tuple[float, float]] = []
-    rods = sorted(world.layout.controlled, key=lambda rod: -rod.index)  # from the far end towards our goal
     owner_seen = end != "middle"
     first_cover = True
     travel = 0.0
@@ -185,14 +196,15 @@ def _respond_once(
             owner_seen = True
             y = intercept_y(ball_xy, ball_v, x_rod, horizon_s)
         elif in_front and cover:
-            y = cover_y(ball_xy, x_rod, x_goal, goal, half_width, shadows, end if first_cover else "middle")
+            y = cover_y(ball, x_rod, x_goal, goal, half_width, shadows, end if first_cover else "middle")
             first_cover = False
         else:
-            y = float(ball_xy[1]) if not in_front else intercept_y(ball_xy, ball_v, x_rod, horizon_s)
+            y = y_ball if not in_front else intercept_y(ball_xy, ball_v, x_rod, horizon_s)
         cmd = command_for_y(world, rod.role, y, now_y, x_ball, guard=guard, incoming=shooting)
         if in_front:
-            for y_man in men_y(cmd.alpha, s, dlt, rod.n_men):
-                shadows.append(shadow_on_goal(ball_xy, x_rod, float(y_man), x_goal, half_width))
+            y0 = cmd.alpha * s + (dlt if rod.n_men == 1 else 0.0)  # men_y, in plain floats
+            for j in range(rod.n_men):
+                shadows.append(shadow_on_goal(ball, x_rod, y0 + j * dlt, x_goal, half_width))
             travel += abs(cmd.alpha - a_now) * s
         out[rod.role] = cmd
     return out, covered(goal, shadows), travel
