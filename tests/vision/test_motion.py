@@ -110,3 +110,39 @@ def test_the_field_uncovered_by_resting_men_is_not_the_team() -> None:
     # without the rule the field wins: it moved as eleven blobs more often
     field = identify_team_by_motion(frames, need_candidates=False, max_background_fraction=1.0)
     assert not field.colour.contains_hsv(brown).any()
+
+
+def test_when_no_colour_moves_as_the_team_the_layout_decides() -> None:
+    # A man is hidden in every sweep frame (the team moves as ten blobs), but the still frame
+    # shows all eleven: the colours that moved are tested against the layout there.
+    import cv2
+
+    from foosworld.topology import TableLayoutError
+    from foosworld.vision.blobs import detect_colour_blobs
+
+    cam = _small_camera("top")
+    start = {"keeper": 0.3, "defence": 0.7, "midfield": 0.5, "attack": 0.2}
+    frames = []
+    for i in range(10):
+        t = i / 9
+        alphas = {r: max(0.0, a - 3 * t) if t < 0.5 else min(1.0, 2.5 * (t - 0.5)) for r, a in start.items()}
+        s = render_scene(
+            cam, "red", np.random.default_rng(3), alphas=alphas, hide=(6,), noise_rng=np.random.default_rng(i)
+        )
+        frames.append(s.image)
+    still = render_scene(cam, "red", np.random.default_rng(3), alphas=dict.fromkeys(start, 0.5)).image
+    with pytest.raises(CalibrationError, match="no colour moved as 11 blobs"):
+        identify_team_by_motion(frames, need_candidates=False)
+
+    def holds_layout(model) -> bool:  # type: ignore[no-untyped-def]
+        try:
+            identify_foosmen(detect_colour_blobs(still, model).uv_px, undistort=cam.undistort)
+        except TableLayoutError:
+            return False
+        return True
+
+    mi = identify_team_by_motion(frames, need_candidates=False, layout_test=holds_layout)
+    red = cv2.cvtColor(np.uint8([[COLOURS_BGR["red"]]]), cv2.COLOR_BGR2HSV).reshape(1, 3).astype(float)
+    assert mi.colour.contains_hsv(red).all()
+    with pytest.raises(CalibrationError, match="colours that moved holds the layout either"):
+        identify_team_by_motion(frames, need_candidates=False, layout_test=lambda m: False)

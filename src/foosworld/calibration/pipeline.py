@@ -146,12 +146,31 @@ class _Stopwatch:
         self.total += time.perf_counter() - self._t0
 
 
-def _team_colour(background: np.ndarray, sweep: Sequence[np.ndarray], layout: Layout) -> ColourModel:
-    """The team colour: the one colour that moved as 11 blobs during the sweep (METHOD §5)."""
+def _team_colour(
+    background: np.ndarray, sweep: Sequence[np.ndarray], layout: Layout, still: np.ndarray | None = None
+) -> ColourModel:
+    """The team colour: the one colour that moved as 11 blobs during the sweep (METHOD §5);
+    failing that, the first colour that moved whose blobs in the ``still`` frame hold the
+    layout (identification by invariants, before the lens is known)."""
     from foosworld.vision.motion import identify_team_by_motion
 
+    def holds_layout(model: ColourModel) -> bool:
+        if still is None:
+            return False
+        blobs = detect_colour_blobs(still, model)
+        if len(blobs) < layout.n_controlled_men:
+            return False
+        try:
+            identify_foosmen(blobs.uv_px, layout=layout)
+        except TableLayoutError:
+            return False
+        return True
+
     return identify_team_by_motion(
-        [background, *sweep], expected_count=layout.n_controlled_men, need_candidates=False
+        [background, *sweep],
+        expected_count=layout.n_controlled_men,
+        need_candidates=False,
+        layout_test=holds_layout,
     ).colour
 
 
@@ -206,7 +225,8 @@ def observe(captures: Captures, settings: CalibrationSettings, progress: Progres
     if cfg.team_colour is not None:
         colour = ColourModel.from_hex(cfg.team_colour)
     else:
-        colour = _team_colour(captures.background, sweep_frames, layout)
+        mid = captures.still.get(0.5) or next(iter(captures.still.values()))
+        colour = _team_colour(captures.background, sweep_frames, layout, mid[0])
     # Team-coloured things that never moved (a wooden wall the colour of the team)
     # are not foosmen: blank them out before looking for foosmen by colour.
     static = static_colour_mask(

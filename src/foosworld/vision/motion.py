@@ -14,7 +14,7 @@ enters them).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -79,6 +79,7 @@ def identify_team_by_motion(
     seed: int = 0,
     need_candidates: bool = True,
     max_background_fraction: float = 0.5,
+    layout_test: Callable[[ColourModel], bool] | None = None,
 ) -> MotionIdentification:
     """Learn the team colour from frames of the encoder-calibration sweep (METHOD §5).
 
@@ -94,6 +95,9 @@ def identify_team_by_motion(
     max_background_fraction : a colour covering more of the still background than this is
         the field or the room, not a team: eleven foosmen never fill half the picture. Each
         foosman that moves uncovers a patch of it, so it moves as eleven blobs too.
+    layout_test : when no colour moved as ``expected_count`` blobs, the colours that moved
+        are tried in turn with it (e.g. "its blobs in a still frame hold the layout"), and
+        the first that passes is returned (with empty ``blobs``).
 
     Raises
     ------
@@ -141,6 +145,7 @@ def identify_team_by_motion(
     best: tuple[float, float, int] | None = None
     best_i = -1
     best_counts = np.zeros(len(full), int)
+    ranked: list[tuple[tuple[float, float, int], int, np.ndarray]] = []
     bg_hsv = cv2.cvtColor(bg, cv2.COLOR_BGR2HSV)
     for mi, model in enumerate(models):
         if np.count_nonzero(model.mask_hsv(bg_hsv)) > max_background_fraction * bg_hsv[..., 0].size:
@@ -151,13 +156,24 @@ def identify_team_by_motion(
         hit = float(np.mean(counts == expected_count))
         miss = float(np.mean(np.abs(counts - expected_count)))
         key = (hit, -miss, -mi)
+        ranked.append((key, mi, counts))
         if best is None or key > best:
             best, best_i, best_counts = key, mi, counts
     if best is None or best[0] == 0.0:
+        # No colour moved as the team's blobs (hands and arms moving too, men merging with
+        # their shadows): test the colours that moved against the layout itself (METHOD §5).
+        tested = 0
+        for _key, mi, counts in sorted(ranked, key=lambda r: r[0], reverse=True):
+            if layout_test is None:
+                break
+            tested += 1
+            if layout_test(models[mi]):
+                return MotionIdentification(models[mi], Blobs.empty(), -1, counts, fraction)
         found = "" if best is None else f" (closest: {sorted(set(best_counts.tolist()))} blobs per frame)"
+        also = f"; none of the {tested} colours that moved holds the layout either" if tested else ""
         raise CalibrationError(
-            f"things moved during identification, but no colour moved as {expected_count} blobs{found}: "
-            "is every controlled rod moving and every foosman in view?"
+            f"things moved during identification, but no colour moved as {expected_count} blobs"
+            f"{found}{also}: is every controlled rod moving and every foosman in view?"
         )
     model = models[best_i]
 
