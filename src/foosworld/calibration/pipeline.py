@@ -157,11 +157,8 @@ def _team_colour(
     def holds_layout(model: ColourModel) -> bool:
         if still is None:
             return False
-        blobs = detect_colour_blobs(still, model)
-        if len(blobs) < layout.n_controlled_men:
-            return False
         try:
-            identify_foosmen(blobs.uv_px, layout=layout)
+            _identify(still, model, lambda uv: uv, layout, "the still frame")
         except TableLayoutError:
             return False
         return True

@@ -190,11 +190,12 @@ def off_track(
     skip = np.asarray(skip, bool) | ~np.all(np.isfinite(uv), axis=-1)
     out = np.zeros(skip.shape, bool)
     gaps = []
+    sl = controlled_slices(layout)
     for rod in layout.controlled:
         if rod.n_men < 2:
             continue
-        pts = uv[:, controlled_slices(layout)[rod.role]]
-        ok = ~skip[:, controlled_slices(layout)[rod.role]]
+        pts = uv[:, sl[rod.role]]
+        ok = ~skip[:, sl[rod.role]]
         d = np.linalg.norm(np.diff(pts, axis=1), axis=-1)[ok[:, 1:] & ok[:, :-1]]
         gaps.extend(d.tolist())
     if not gaps:
