@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 
 import numpy as np
 import pytest
@@ -323,3 +324,28 @@ def test_camera_bump_takes_effect_on_the_next_frame():
         assert np.linalg.norm(np.array(before) - uv) > 5
     finally:
         t.close()
+
+
+def test_render_cpu_counts_frames_and_labels_and_a_render_in_progress(tables, monkeypatch):
+    """generalize's CPU limit leaves the camera's frames out: a limit checked during a long
+    render (a 1440p frame with exposure blur) must not charge it to the calibration."""
+    t = tables[2]
+    before = t.render_cpu_s
+    t.render(noise=False)
+    t.labels()
+    after_two = t.render_cpu_s
+    assert after_two > before
+    view = t._ensure_view()
+    seen_inside = []
+
+    def slow_render(*args, **kwargs):
+        end = time.process_time() + 0.3
+        while time.process_time() < end:
+            pass
+        seen_inside.append(t.render_cpu_s)
+        return np.zeros((2, 2, 3), np.uint8), (0, 0, 2, 2)
+
+    monkeypatch.setattr(view, "render", slow_render)
+    t.render()
+    assert seen_inside[0] - after_two >= 0.29  # the render in progress already counts
+    assert t.render_cpu_s - after_two >= 0.3

@@ -17,7 +17,8 @@ offset and scale are drawn from the seed and are not visible through :class:`Sim
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from typing import Any
 
 import mujoco
@@ -145,7 +146,8 @@ class SimTable:
         self.rng = np.random.default_rng(seed)
         self.noise_sigma = float(noise_sigma)
         self.effects = effects or CameraEffects()
-        self.render_cpu_s = 0.0  # CPU time spent rendering frames (this process; GL threads included)
+        self._render_cpu_done_s = 0.0  # CPU time of finished renders (this process; GL threads included)
+        self._render_t0: float | None = None  # process time the render in progress began at
         cam = camera if camera is not None else reference_pose(1, self.profile)
         self._camera = cam
         canvas = CameraRenderer._build_maps(cam).window_px
@@ -451,18 +453,33 @@ class SimTable:
         self, roi_px: tuple[int, int, int, int] | None = None, noise: bool = True
     ) -> tuple[np.ndarray, tuple[int, int, int, int]]:
         """BGR image of the frame (or an ROI, clipped) now, and its ``(x0, y0, w, h)``."""
-        t0 = time.process_time()
-        view = self._ensure_view()
-        mujoco.mj_kinematics(self.model, self.data)
-        out = view.render(self.data, roi_px, labels=False, noise=noise)
-        self.render_cpu_s += time.process_time() - t0
-        return out
+        with self._rendering():
+            view = self._ensure_view()
+            mujoco.mj_kinematics(self.model, self.data)
+            return view.render(self.data, roi_px, labels=False, noise=noise)
 
     def labels(self, roi_px: tuple[int, int, int, int] | None = None) -> np.ndarray:
         """Per-pixel labels (h, w) uint8 of the distorted frame (see :mod:`foosworld.sim.scene`)."""
-        view = self._ensure_view()
-        mujoco.mj_kinematics(self.model, self.data)
-        return view.render(self.data, roi_px, labels=True)[0]
+        with self._rendering():
+            view = self._ensure_view()
+            mujoco.mj_kinematics(self.model, self.data)
+            return view.render(self.data, roi_px, labels=True)[0]
+
+    @contextmanager
+    def _rendering(self) -> Iterator[None]:
+        t0 = self._render_t0 = time.process_time()
+        try:
+            yield
+        finally:
+            self._render_t0 = None
+            self._render_cpu_done_s += time.process_time() - t0
+
+    @property
+    def render_cpu_s(self) -> float:
+        """CPU seconds spent rendering (frames and truth labels) so far, a render in progress included:
+        what a camera's frames cost, not the code that looks at them."""
+        t0 = self._render_t0
+        return self._render_cpu_done_s + (time.process_time() - t0 if t0 is not None else 0.0)
 
     def label_centroids_px(self) -> np.ndarray:
         """Centroid (u, v) px of every label in the current frame, (n_labels, 2); NaN where unseen."""
