@@ -156,23 +156,26 @@ def _vanishing_family(lines: np.ndarray, weight: np.ndarray, tol_rad: float) -> 
     order = np.argsort(-weight)[: min(n, 30)]
     mids = np.array([ln[3:5] for ln in lines])
     dirs = np.array([[ln[1], -ln[0]] for ln in lines])
-    best, best_score, best_in = np.array([0.0, 0.0, 0.0]), -1.0, np.zeros(n, bool)
-    for i, j in combinations(order, 2):
-        v = np.cross(lines[i][:3], lines[j][:3])
-        if not np.any(v):
-            continue
-        v = v / np.linalg.norm(v)
-        # direction from each line's middle towards v (handles v at infinity: v[2] = 0)
-        to_v = v[:2][None, :] - mids * v[2]
-        nv = np.linalg.norm(to_v, axis=1)
-        ok = nv > 1e-12
-        cosang = np.zeros(n)
-        cosang[ok] = np.abs(np.sum(to_v[ok] * dirs[ok], axis=1)) / nv[ok]
-        inl = cosang > np.cos(tol_rad)
-        score = float(np.sum(weight[inl]))
-        if score > best_score:
-            best, best_score, best_in = v, score, inl
-    return best, best_in
+    pairs = np.array(list(combinations(order, 2)), int).reshape(-1, 2)
+    best, best_in = np.array([0.0, 0.0, 0.0]), np.zeros(n, bool)
+    if not len(pairs):
+        return best, best_in
+    homog = np.array([ln[:3] for ln in lines])
+    v = np.cross(homog[pairs[:, 0]], homog[pairs[:, 1]])  # (P, 3) every pair's crossing
+    norm = np.linalg.norm(v, axis=1)
+    valid = norm > 0
+    v = np.where(valid[:, None], v / np.where(valid, norm, 1.0)[:, None], 0.0)
+    # direction from each line's middle towards v (handles v at infinity: v[2] = 0)
+    to_v = v[:, None, :2] - mids[None, :, :] * v[:, None, 2:3]  # (P, n, 2)
+    nv = np.linalg.norm(to_v, axis=2)
+    ok = nv > 1e-12
+    cosang = np.where(ok, np.abs(np.sum(to_v * dirs[None], axis=2)) / np.where(ok, nv, 1.0), 0.0)
+    inl = (cosang > np.cos(tol_rad)) & valid[:, None]
+    score = np.where(valid, inl.astype(float) @ weight, -1.0)
+    k = int(np.argmax(score))  # the first of equal scores, as the pair-by-pair scan kept
+    if score[k] < 0:
+        return best, best_in
+    return v[k], inl[k]
 
 
 def select_equally_spaced(
