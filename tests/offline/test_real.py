@@ -150,6 +150,7 @@ def test_not_a_table_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str])
 
 
 def test_truncated_file_is_a_clear_message(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """An .mp4 cut short (its index lost) is refused with what happened and what to try."""
     path = tmp_path / "cut.mp4"
     w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 10, (160, 120))
     for i in range(20):
@@ -159,7 +160,43 @@ def test_truncated_file_is_a_clear_message(tmp_path: Path, capsys: pytest.Captur
     path.write_bytes(data[: len(data) // 3])
     code = main(["track", str(path)])
     err = capsys.readouterr().err
-    assert code in (0, 2)
+    assert code == 2
     assert "Traceback" not in err
-    if code == 2:
-        assert "video" in err or "frame" in err
+    assert "truncated" in err and "could not decode" in err
+
+
+def test_a_file_that_ends_early_is_analysed_and_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A file that decodes up to a cut (an .avi cut short) is analysed as far as it goes, with a note."""
+    path = tmp_path / "cut.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 120))
+    for i in range(40):
+        img = np.full((120, 160, 3), 5 * i, np.uint8)
+        cv2.putText(img, str(i), (20, 60), cv2.FONT_HERSHEY_SIMPLEX, 1, (0, 0, 255), 2)
+        w.write(img)
+    w.release()
+    cap = cv2.VideoCapture(str(path))
+    declared = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    cap.release()
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    assert main(["track", str(path), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    n = len(res["frames"])
+    assert 3 <= n < declared == 40
+    assert any(f"ends early: {n} of the 40 frames" in note for note in res["notes"])
+    assert not any(f["in_view"] for f in res["frames"])
+
+
+def test_a_whole_file_has_no_ends_early_note(tmp_path: Path) -> None:
+    from foosworld.offline.video import VideoFrames
+
+    path = tmp_path / "whole.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 120))
+    for i in range(12):
+        w.write(np.full((120, 160, 3), 20 * i, np.uint8))
+    w.release()
+    video = VideoFrames(path)
+    assert len(video) == 12
+    assert video.ends_early is None

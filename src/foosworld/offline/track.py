@@ -528,6 +528,22 @@ def track_video(
         raise VideoError(f"{video.name} has {n_frames} frame(s); a few seconds of play are needed")
     W, H = video.image_size_px
     say(f"{video.name}: {n_frames} frames of {W}×{H} px at {video.fps:g} fps")
+    if video.ends_early is not None:
+        say(video.ends_early)
+    res = _track(video, cfg, say, on_frame, timing, t0, n_frames)
+    return res if video.ends_early is None else replace(res, notes=(video.ends_early, *res.notes))
+
+
+def _track(
+    video: VideoFrames,
+    cfg: TrackSettings,
+    say: Progress,
+    on_frame: Callable[[np.ndarray, FrameTrack, WorldModel | None], None] | None,
+    timing: dict[str, float],
+    t0: float,
+    n_frames: int,
+) -> TrackResult:
+    """:func:`track_video` once the video is open: scene, then the models it allows."""
     say("scene: camera motion → stable segments; rods as 8 equally spaced lines; field; teams by the layout")
     scene = analyse_scene(video, n_frames, say, find_ball=cfg.find_ball)
     timing["scene"] = time.perf_counter() - t0

@@ -32,6 +32,7 @@ class VideoFrames:
     def __init__(self, source: str | Path | Sequence[np.ndarray], fps: float | None = None) -> None:
         self._path: Path | None = None
         self._frames: Sequence[np.ndarray] | None = None
+        self._declared: int | None = None
         if isinstance(source, str | Path):
             path = Path(source)
             if not path.is_file():
@@ -39,11 +40,15 @@ class VideoFrames:
             cap = cv2.VideoCapture(str(path))
             ok, first = cap.read() if cap.isOpened() else (False, None)
             file_fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0) if cap.isOpened() else 0.0
+            declared = float(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0.0) if cap.isOpened() else 0.0
             cap.release()
             if not ok or first is None:
                 raise VideoError(
-                    f"could not decode {path}: is it a video file OpenCV can read (try .mp4 or .avi)?"
+                    f"could not decode {path} ({path.stat().st_size} bytes): it is not a video OpenCV "
+                    "can read, or it is damaged or truncated (an .mp4 cut short loses the index at its "
+                    "end); try the complete file, or .mp4 / .avi"
                 )
+            self._declared = int(declared) if 0 < declared < 1e9 else None
             self._path = path
             self.name = str(path)
             self.image_size_px = (int(first.shape[1]), int(first.shape[0]))
@@ -84,6 +89,20 @@ class VideoFrames:
         finally:
             cap.release()
         self._n = i
+
+    @property
+    def ends_early(self) -> str | None:
+        """After a full pass: what was lost when fewer frames decoded than the file announces.
+
+        A file cut short (an interrupted copy or download) decodes up to the cut; the rest of
+        the analysis runs on what was read, and says so.
+        """
+        if self._path is None or self._declared is None or self._n is None or self._n >= self._declared:
+            return None
+        return (
+            f"{self.name} ends early: {self._n} of the {self._declared} frames its header announces "
+            "could be decoded (truncated or damaged file); analysed the frames that were read"
+        )
 
     def __len__(self) -> int:
         if self._n is None:
