@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from vision_synth import EUTAFT, camera_pose
 
-from foosworld.topology import DEFAULT_LAYOUT, rod_men_xy
+from foosworld.topology import DEFAULT_LAYOUT, TableLayoutError, rod_men_xy
 from foosworld.vision import foosmen
 
 
@@ -63,3 +63,21 @@ def test_prefilters_keep_the_same_hypotheses(pose: str, seed: int, monkeypatch: 
     b = _search(plain)
     assert len(a) == len(DEFAULT_LAYOUT.controlled)  # every rod was reached
     assert a == b
+
+
+def test_hundreds_of_candidates_are_refused_before_any_search_with_what_to_do(monkeypatch):
+    """A colour that also matches a textured field gives hundreds of blobs: the search would
+    grow with their cube; it is refused before it starts, saying why and what to change."""
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("the search started")
+
+    monkeypatch.setattr(foosmen, "_Searcher", no_search)
+    uv = np.random.default_rng(3).uniform(0, 1000, (300, 2))
+    with pytest.raises(
+        TableLayoutError, match="300 candidate blobs .* more than 77 for 11 foosmen.*--team-color"
+    ):
+        foosmen.identify_foosmen(uv)
+    ok = foosmen.identify_foosmen  # 77 candidates are still searched (and this random set fails there)
+    with pytest.raises(AssertionError, match="the search started"):
+        ok(uv[:77])

@@ -71,6 +71,12 @@ class IdentifyTolerances:
     """Largest image angle between two rod lines."""
     beam: int = 6
     """Hypotheses kept per step."""
+    max_candidates_per_man: float = 7.0
+    """More candidates than this many per controlled foosman (77 for the 11 of the standard
+    layout) are refused rather than searched: a team's colour shows its 11 men, perhaps the
+    other team's 11 and a few hands and fittings; hundreds of blobs are a colour that also
+    matches the field's or a wall's texture, and the search (whose collinear sets grow with the
+    cube of the candidates) would not end in bounded time."""
     width_over_first_extent: float = 1.33
     """Rough d_w over the image extent of the first rod's men (5 midfielders span about
     3/4 of the width on common tables); scales the centring prior below."""
@@ -755,6 +761,13 @@ def identify_foosmen(
         raise TableLayoutError(
             f"found only {len(uv)} team-colour candidates, {n_need} foosmen expected; "
             "is the team colour right and are all foosmen in view?"
+        )
+    n_max = int(tol.max_candidates_per_man * n_need)
+    if len(uv) > n_max:
+        raise TableLayoutError(
+            f"{len(uv)} candidate blobs of the team colour, more than {n_max} for {n_need} foosmen: "
+            "the colour also matches something large and textured (the field, a wall, clothes?); "
+            "give the team colour (--team-color #RRGGBB), or light the table more evenly"
         )
     und = np.asarray(undistort(uv), float) if undistort is not None else uv.copy()
     w = np.ones(len(uv)) if weights is None else np.clip(np.asarray(weights, float), 0.0, 1.0)
