@@ -249,6 +249,9 @@ class SegmentBall:
         self.other_lut = bgr_lut(lambda lab: ~np.isin(nearest_cluster(lab, c), list(men) + list(field)))
         self._centres, self._men, self._field = c, list(men), list(field)
         self.colour: BallColour | None = None
+        self._diff_of: np.ndarray | None = None  # the small copy whose difference is kept
+        self._diff = np.zeros(self.size[::-1], np.uint8)
+        self._moved_over = 0.0
         man_lut = bgr_lut(lambda lab: np.isin(nearest_cluster(lab, c), list(men)))
         self._man_lut = man_lut
         self.background_man = lut_lookup(man_lut, self.background)
@@ -334,12 +337,14 @@ class SegmentBall:
         ``on_marking`` (bool, the window's shape): set where such a darker pixel lies on a
         marking of the ball's colour (a grey ball over a white line looks as its shadow).
         """
-        d = cv2.absdiff(small, self.background)
-        diff = np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
-        noise = _median_u8(diff.ravel()[self._noise_at]) + 1.0
-        self._moved_over = MOVED_OVER_NOISE * noise
+        if self._diff_of is not small:  # once per frame: its gate, field and still searches share it
+            d = cv2.absdiff(small, self.background)
+            diff = np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
+            noise = _median_u8(diff.ravel()[self._noise_at]) + 1.0
+            self._diff_of, self._diff, self._moved_over = small, diff, MOVED_OVER_NOISE * noise
+        diff = self._diff
         win = window or (slice(None), slice(None))
-        moved = (diff[win] > MOVED_OVER_NOISE * noise) & self.inside[win]
+        moved = (diff[win] > self._moved_over) & self.inside[win]
         if where is not None:
             moved &= where
         ys, xs = np.nonzero(moved)
