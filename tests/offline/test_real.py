@@ -123,7 +123,14 @@ def test_zoom_in_frames_are_not_in_view() -> None:
     scene = analyse_scene(video, len(video))
     first = scene.frames[:5]
     assert not any(f.in_view for f in first)
-    assert all(f.men_px is None and f.teams_found == 0 for f in first)
+    # wherever the field is not wholly in the picture, nothing is identified: no men, no
+    # team, no ball, and its segment says why
+    out = [f for f in scene.frames if not f.in_view]
+    assert out
+    assert all(f.men_px is None and f.teams_found == 0 and f.ball_px is None for f in out)
+    for s in {f.segment for f in out}:
+        seg = scene.segments[s]
+        assert not seg.in_view and seg.reason
     later = scene.frames[40:]
     assert np.mean([f.in_view and f.rods_found == 8 for f in later]) >= 0.9
 

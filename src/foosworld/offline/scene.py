@@ -340,6 +340,8 @@ def analyse_scene(
             reason = r.reason
             if r.rods is not None and (best is None or r.rods.fit_rms < best[1].fit_rms):
                 best = (r, r.rods)
+        if best is not None:  # the rods used, not the last frame searched ("7 of 8 rods found")
+            reason = best[0].reason
         rods = span = teams = field_px = None
         man_width = float("nan")
         men_clusters: tuple[int, ...] = ()
