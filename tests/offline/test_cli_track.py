@@ -63,3 +63,20 @@ def test_wrong_colour_and_side_are_refused(clip: SimpleNamespace) -> None:
 def test_static_video_says_nothing_moves(clip: SimpleNamespace) -> None:
     with pytest.raises(TableLayoutError, match="no colour in the video moves"):
         find_teams([clip.frames[0]] * 6)
+
+
+def test_an_out_that_cannot_be_a_video_is_refused_at_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--out a folder, or a name without a video suffix: a clear message before any analysis."""
+    video = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 120))
+    for i in range(5):
+        w.write(np.full((120, 160, 3), 20 * i, np.uint8))
+    w.release()
+    assert main(["track", str(video), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "is a folder" in err and "annotated.mp4" in err and "Traceback" not in err
+    assert main(["track", str(video), "--out", str(tmp_path / "annotated")]) == 2
+    assert "give a video file name ending in .mp4" in capsys.readouterr().err
+    assert not (tmp_path / "annotated").exists()

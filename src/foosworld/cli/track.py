@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -64,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--focal-px must be positive")
     if not args.out_scale > 0:
         raise ValueError("--out-scale must be positive")
+    if args.out is not None:
+        _check_out(Path(args.out))
     say = stamped(stream=sys.stderr)
 
     writer = None
@@ -78,7 +81,10 @@ def run(args: argparse.Namespace) -> int:
             nonlocal writer
             if writer is None:
                 writer = VideoWriter(args.out, fps=fps)
-            writer.write(annotate(image, ft, world))
+            try:
+                writer.write(annotate(image, ft, world))
+            except (OSError, RuntimeError) as exc:  # a full disk, a path ffmpeg refuses
+                raise ValueError(f"could not write the annotated video to {args.out}: {exc}") from exc
 
     fps = args.fps or _file_fps(args.video)
     settings = TrackSettings(
@@ -117,6 +123,26 @@ opponent {out["opponent_color"] or "not found"}
     if args.out is not None and writer is not None:
         print(f"  annotated video: {writer.path}")
     return 0
+
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".m4v")
+
+
+def _check_out(out: Path) -> None:
+    """Refuse an ``--out`` that cannot be a video file before the analysis starts."""
+    if out.is_dir():
+        raise ValueError(
+            f"--out {out} is a folder: give the annotated video's file name, "
+            f"e.g. --out {out / 'annotated.mp4'}"
+        )
+    if out.suffix.lower() not in VIDEO_SUFFIXES:
+        raise ValueError(
+            f"--out {out}: give a video file name ending in {', '.join(VIDEO_SUFFIXES)} "
+            f"(e.g. {out.with_suffix('.mp4')})"
+        )
+    folder = next((p for p in out.parents if p.exists()), Path("."))
+    if not folder.is_dir() or not os.access(folder, os.W_OK):
+        raise ValueError(f"--out {out}: cannot write in {folder}")
 
 
 def _print_segments(video: str, out: dict) -> None:  # type: ignore[type-arg]
