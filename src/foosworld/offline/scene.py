@@ -279,10 +279,10 @@ def analyse_scene(
     store: list[bytes] = []
     scale = 1.0
     for _, img in frames:
-        g = motion_grey(img)
         size = (img.shape[1], img.shape[0])
         scale = working_scale(size)
         small = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else img
+        g = motion_grey(small)  # from the working copy: a tenth of the cost of the full frame's
         store.append(cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 92])[1].tobytes())
         motion.append(frame_motion(prev, g) if prev is not None else FrameMotion(0.0, True))
         prev = g
