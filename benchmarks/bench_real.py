@@ -9,7 +9,8 @@ Per clip (``*.mp4`` with ``*.labels.json`` beside it, as in ``../shared/real``):
 * seconds of initialisation (reading, camera motion, rods, λ, teams per segment, and each
   segment's sampling grid, colour tables and ball background and colour: everything
   before the per-frame pass) and ms per frame of tracking (the per-frame pass: men read
-  along the rod lines, the ball; decoding excluded), wall clock and CPU.
+  along the rod lines, the ball; decoding excluded), wall clock and CPU, over the frames
+  tracked (those with the field in view: the others cost nothing).
 
 Usage: ``python benchmarks/bench_real.py [DIR]`` (default ``../shared/real`` relative to
 the repository root). When DIR is missing it says so and exits 0. Numbers only; tests
@@ -74,6 +75,7 @@ def bench_clip(video: Path) -> dict[str, Any]:
     out["init_ms_per_frame"] = round(1000 * init_s / max(n, 1), 1)
     out["tracking_ms_per_frame"] = round(float(scene_t.get("frames_per_frame_ms", float("nan"))), 1)
     out["tracking_cpu_ms_per_frame"] = round(float(scene_t.get("frames_cpu_per_frame_ms", float("nan"))), 1)
+    out["frames_tracked"] = int(scene_t.get("frames_tracked", 0))
     out["total_s"] = t.get("total")
     return out
 
@@ -101,7 +103,8 @@ def main(argv: list[str]) -> int:
         print(
             f"{r['clip']}: both teams + 8 rods {r['both_teams_and_8_rods']}/{n}, in view {r['in_view']}/{n}; "
             f"{ball}; init {r['init_s']} s ({r['init_ms_per_frame']} ms/frame), "
-            f"tracking {r['tracking_ms_per_frame']} ms/frame ({r['tracking_cpu_ms_per_frame']} CPU)",
+            f"tracking {r['tracking_ms_per_frame']} ms/frame ({r['tracking_cpu_ms_per_frame']} CPU) "
+            f"over the {r['frames_tracked']} frames tracked",
             flush=True,
         )
     print(json.dumps(rows))

@@ -501,8 +501,10 @@ def analyse_scene(
     timing["ball"] = ball_s
     timing["frames_init"] = init_s  # the segments' sampling grids, colour tables, ball backgrounds
     # decoding the kept copy excluded: a live camera hands over decoded frames
-    timing["frames_per_frame_ms"] = 1000 * (track_s + ball_s) / max(1, n_frames)
-    timing["frames_cpu_per_frame_ms"] = 1000 * cpu_s / max(1, n_frames)  # less sensitive to a loaded machine
+    # per frame tracked: a frame whose field is not in view costs nothing and is no frame tracked
+    timing["frames_tracked"] = float(len(read))
+    timing["frames_per_frame_ms"] = 1000 * (track_s + ball_s) / max(1, len(read))
+    timing["frames_cpu_per_frame_ms"] = 1000 * cpu_s / max(1, len(read))  # less sensitive to a loaded machine
     return Scene(tuple(out), tuple(seg_out), size, scale, timing)
 
 
