@@ -215,7 +215,9 @@ def _read_men(
                     # off the rod's axis: the steel in front of a man is not his colour
                     across = labels[i, max(a, 0) : b]
                     men_labels[t].append(np.delete(across, across.shape[1] // 2, axis=1).ravel())
-            st = np.clip(np.round([c for c, _ in men]).astype(int), 0, bands.uv_px.shape[1] - 1)
+            last_st = bands.uv_px.shape[1] - 1
+            # round half to even, as np.round; plain ints: np.clip costs more than the rest on 1-5 men
+            st = [min(max(round(c), 0), last_st) for c, _ in men]
             rods.append(bands.uv_px[i, st])
         out.append(rods)
         held.append(own / int(np.sum(pat > 0)))
