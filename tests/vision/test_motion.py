@@ -146,3 +146,40 @@ def test_when_no_colour_moves_as_the_team_the_layout_decides() -> None:
     assert mi.colour.contains_hsv(red).all()
     with pytest.raises(CalibrationError, match="colours that moved holds the layout either"):
         identify_team_by_motion(frames, need_candidates=False, layout_test=lambda m: False)
+
+
+def test_a_sleeve_moving_as_eleven_pieces_is_not_the_team_when_it_does_not_hold_the_layout() -> None:
+    # The team moves as eleven blobs in two frames only (a man hidden in the others); a sleeve
+    # breaks into eleven moving pieces in four. Motion alone picks the sleeve; the layout
+    # test (here: the stand-in "is the team's colour") vetoes it and the team is taken.
+    import cv2
+
+    field_bgr, team_bgr, sleeve_bgr = (40, 120, 40), (20, 200, 230), (210, 170, 110)
+    rng = np.random.default_rng(1)
+    frames = []
+    for i in range(12):
+        img = np.full((360, 540, 3), field_bgr, np.uint8)
+        for k in range(11):
+            x, y = 30 + 45 * k, 60 + 15 * (k % 3) + 8 * i
+            if i in (3, 9) or k != 4:
+                img[y : y + 14, x : x + 10] = team_bgr
+        if 4 <= i < 8:
+            for k in range(11):
+                x, y = 20 + 47 * k + 6 * i, 280 + 4 * (k % 2)
+                img[y : y + 9, x : x + 12] = sleeve_bgr
+        frames.append(np.clip(img + rng.normal(0.0, 3.0, img.shape), 0, 255).astype(np.uint8))
+    hsv = {
+        n: cv2.cvtColor(np.uint8([[c]]), cv2.COLOR_BGR2HSV).reshape(1, 3).astype(float)
+        for n, c in (("team", team_bgr), ("sleeve", sleeve_bgr))
+    }
+    by_motion = identify_team_by_motion(frames, need_candidates=False)
+    assert by_motion.colour.contains_hsv(hsv["sleeve"]).all()
+    tested: list[bool] = []
+
+    def is_team(model) -> bool:  # type: ignore[no-untyped-def]
+        tested.append(bool(model.contains_hsv(hsv["team"]).all()))
+        return tested[-1]
+
+    mi = identify_team_by_motion(frames, need_candidates=False, layout_test=is_team)
+    assert mi.colour.contains_hsv(hsv["team"]).all() and not mi.colour.contains_hsv(hsv["sleeve"]).any()
+    assert tested[0] is False  # the sleeve was tested first, and refused

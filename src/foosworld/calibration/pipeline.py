@@ -147,21 +147,22 @@ class _Stopwatch:
 
 
 def _team_colour(
-    background: np.ndarray, sweep: Sequence[np.ndarray], layout: Layout, still: np.ndarray | None = None
+    background: np.ndarray, sweep: Sequence[np.ndarray], layout: Layout, stills: Sequence[np.ndarray] = ()
 ) -> ColourModel:
-    """The team colour: the one colour that moved as 11 blobs during the sweep (METHOD §5);
-    failing that, the first colour that moved whose blobs in the ``still`` frame hold the
-    layout (identification by invariants, before the lens is known)."""
+    """The team colour: the colour that moved as 11 blobs during the sweep and whose blobs
+    hold the layout in one of the ``stills`` (METHOD §5); failing that, the first colour that
+    moved and holds it (identification by invariants, before the lens is known). A hand or an
+    arm hides a foosman at some rod positions, not at all of them."""
     from foosworld.vision.motion import identify_team_by_motion
 
     def holds_layout(model: ColourModel) -> bool:
-        if still is None:
-            return False
-        try:
-            _identify(still, model, lambda uv: uv, layout, "the still frame")
-        except TableLayoutError:
-            return False
-        return True
+        for still in stills:
+            try:
+                _identify(still, model, lambda uv: uv, layout, "the still frame")
+            except TableLayoutError:
+                continue
+            return True
+        return False
 
     return identify_team_by_motion(
         [background, *sweep],
@@ -222,8 +223,10 @@ def observe(captures: Captures, settings: CalibrationSettings, progress: Progres
     if cfg.team_colour is not None:
         colour = ColourModel.from_hex(cfg.team_colour)
     else:
-        mid = captures.still.get(0.5) or next(iter(captures.still.values()))
-        colour = _team_colour(captures.background, sweep_frames, layout, mid[0])
+        # the three positions nearest the middle, the middle first: away from the walls
+        by_centre = sorted(captures.still, key=lambda a: abs(a - 0.5))[:3]
+        stills = [captures.still[a][0] for a in by_centre]
+        colour = _team_colour(captures.background, sweep_frames, layout, stills)
     # Team-coloured things that never moved (a wooden wall the colour of the team)
     # are not foosmen: blank them out before looking for foosmen by colour.
     static = static_colour_mask(

@@ -95,9 +95,10 @@ def identify_team_by_motion(
     max_background_fraction : a colour covering more of the still background than this is
         the field or the room, not a team: eleven foosmen never fill half the picture. Each
         foosman that moves uncovers a patch of it, so it moves as eleven blobs too.
-    layout_test : when no colour moved as ``expected_count`` blobs, the colours that moved
-        are tried in turn with it (e.g. "its blobs in a still frame hold the layout"), and
-        the first that passes is returned (with empty ``blobs``).
+    layout_test : e.g. "its blobs in a still frame hold the layout". The colour that moved
+        as ``expected_count`` blobs must pass it; when it fails, or no colour moved so, the
+        colours that moved are tried in turn, and the first that passes is returned (with
+        empty ``blobs``); when none passes, the motion's colour stands.
 
     Raises
     ------
@@ -190,6 +191,14 @@ def identify_team_by_motion(
             sel = (model.mask_hsv(hsv[i]) > 0) & (moving[i] > 0)
         team_px.append(hsv[i][sel])
     colour = ColourModel.from_pixels(np.concatenate(team_px), space="hsv")
+    if layout_test is not None and not layout_test(colour):
+        # Moving as eleven blobs is not enough: sleeves, hands and arms at the handles move
+        # the most and can break into eleven pieces in a frame. The team is the colour whose
+        # blobs also hold the layout; try the others that moved, best first (METHOD §5).
+        for _key, mi, counts in sorted(ranked, key=lambda r: r[0], reverse=True):
+            if mi != best_i and layout_test(models[mi]):
+                return MotionIdentification(models[mi], Blobs.empty(), -1, counts, fraction)
+        # none holds it (a lens too strong for a straight-line test, a man hidden): keep it
     # Candidates: whole team-colour blobs of one frame (at full resolution) that overlap the
     # moving pixels; whole, because a blob cut by the motion mask has a biased centroid.
     ref, blobs = -1, Blobs.empty()
