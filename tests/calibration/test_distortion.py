@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from foosworld.calibration.distortion import (
+    ArcLambda,
     arc_lambda,
     combine_arcs,
     estimate_distortion,
@@ -78,3 +79,22 @@ def test_same_seed_same_estimate(scene):
     a = estimate_distortion(scene.image(-153e-9, rng=np.random.default_rng(11)))
     b = estimate_distortion(scene.image(-153e-9, rng=np.random.default_rng(11)))
     assert a.lam == b.lam and a.n_arcs == b.n_arcs
+
+
+def _arcs_at_radii(lam_of_r, rng, n=40, lam_sem=2e-9):
+    r = rng.uniform(150.0, 800.0, n)
+    return [
+        ArcLambda(float(lam_of_r(ri) + rng.normal(0, lam_sem)), lam_sem, 200, 5000.0, 0.3, 0, float(ri))
+        for ri in r
+    ]
+
+
+def test_a_division_lens_has_no_misfit_and_a_lens_with_higher_terms_has_one():
+    """One λ fits a division lens's edges wherever they lie; a lens whose arcs' λ trends with
+    their distance from the centre (Brown–Conrady k2, a fisheye) is flagged, in pixels."""
+    rng = np.random.default_rng(4)
+    division = combine_arcs(_arcs_at_radii(lambda r: -150e-9, rng))
+    assert division.misfit_px == 0.0
+    trend = combine_arcs(_arcs_at_radii(lambda r: -150e-9 - 1e-13 * r**2, rng))
+    # λ spans 1e-13·(800² − 150²) ≈ 6e-8 over the arcs: at r = 800 px that is about 30 px
+    assert 10.0 < trend.misfit_px < 60.0

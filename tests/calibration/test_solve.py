@@ -7,6 +7,7 @@ observable, and say what is not (METHOD §6–7).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -108,3 +109,22 @@ def test_ball_radius_from_the_foosmen_width(scene: SimpleNamespace) -> None:
     # midfielders 100 px apart and 30 px wide: the ball is half a foosman's width
     assert ball_radius_guess(FoosmanWidth(30.0, 100.0), r) == pytest.approx(0.5 * 30.0 * r.delta_m / 100.0)
     assert ball_radius_guess(None, r) == 0.02
+
+
+def test_a_lens_the_division_model_does_not_fit_gives_no_confident_focal_length(
+    scene: SimpleNamespace,
+) -> None:
+    """f's error bars are for pixel noise in a division-model image: with edges left far from
+    straight (the arcs' λ trending with their radius), f is a guess, said so, and still used."""
+    obs = _observations(scene, "oblique_a")
+    fits = solve(obs)
+    assert fits.focal.focal_observable
+    bent = Observations(obs.sightings, replace(obs.lens, misfit_px=8.0), SIZE)
+    sol = solve(bent)
+    assert not sol.focal.focal_observable and "focal_px" in sol.not_estimated
+    assert (
+        "does not follow the one-parameter division model" in sol.focal.reason and "8 px" in sol.focal.reason
+    )
+    assert sol.world.camera.focal_px == pytest.approx(
+        fits.world.camera.focal_px
+    )  # the estimate, for the pose

@@ -37,6 +37,7 @@ class ArcLambda:
     radius_px: float  # inf for a straight fit
     rms_px: float
     frame_index: int
+    centre_dist_px: float = math.nan  # mean distance of the arc's points from the principal point
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,10 @@ class DistortionEstimate:
 
     ``lam`` (px⁻², barrel < 0); ``lam_std``: weighted spread of the per-arc λ's (what one
     arc would scatter by); ``lam_sem``: standard error of ``lam``; ``n_arcs``: arcs used
-    after rejection; ``arcs``: those arcs.
+    after rejection; ``arcs``: those arcs. ``misfit_px``: how far the one-parameter division
+    model leaves an edge from straight where the arcs are, when the arcs' λ changes
+    significantly with their distance from the principal point (a Brown–Conrady lens with
+    higher terms, a fisheye); 0 when it does not.
     """
 
     lam: float
@@ -54,6 +58,7 @@ class DistortionEstimate:
     n_arcs: int
     n_rejected: int
     arcs: tuple[ArcLambda, ...]
+    misfit_px: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -189,7 +194,7 @@ def _thin_staircases(on: np.ndarray) -> np.ndarray:
 
 def _fit_arcs(
     pts: np.ndarray, settings: ArcSettings, depth: int = 0, staircases: bool = False
-) -> list[CircleFit]:
+) -> list[tuple[CircleFit, np.ndarray]]:
     """Circle fits of a chain, cut in two where one circle does not fit.
 
     Plain chains are halved along their length; chains that may run round a corner
@@ -204,7 +209,7 @@ def _fit_arcs(
     except (ValueError, np.linalg.LinAlgError):
         return []
     if fit.rms_px <= settings.max_rms_px:
-        return [fit]
+        return [(fit, pts)]
     if depth >= settings.max_split_depth:
         return []
     first, second = _split_at_corner(pts) if staircases else _halves(pts)
@@ -318,8 +323,43 @@ def combine_arcs(arcs: Sequence[ArcLambda], *, n_sigma: float = 3.0, min_arcs: i
     sem = float(1.0 / math.sqrt(np.sum(w)))
     used = tuple(a for a, k in zip(arcs, keep, strict=True) if k)
     return DistortionEstimate(
-        lam=mean, lam_std=spread, lam_sem=sem, n_arcs=len(used), n_rejected=len(arcs) - len(used), arcs=used
+        lam=mean,
+        lam_std=spread,
+        lam_sem=sem,
+        n_arcs=len(used),
+        n_rejected=len(arcs) - len(used),
+        arcs=used,
+        misfit_px=_division_misfit_px(used, w, mean),
     )
+
+
+def _division_misfit_px(arcs: Sequence[ArcLambda], w: np.ndarray, lam: float, n_sigma: float = 3.0) -> float:
+    """Pixels by which one λ mis-maps the arcs' radii, if their λ's trend with the radius.
+
+    The one-parameter division model (eq. 4–5) gives every straight edge the same λ wherever
+    it lies. A lens with higher terms does not: an arc's λ then changes with its distance r
+    from the principal point. The weighted slope of λ against r² (weights ``w``, the
+    combination's) is taken as a model error when it is more than ``n_sigma`` standard errors
+    from 0; the undistorted radius is then off by ``|Δλ(r)| r³ / (1 + λ r²)²`` (the derivative
+    of eq. 5), the largest at the nearest and the farthest arc.
+    """
+    r = np.array([a.centre_dist_px for a in arcs])
+    lam_i = np.array([a.lam for a in arcs])
+    ok = np.isfinite(r)
+    if ok.sum() < 6:
+        return 0.0
+    r, lam_i, w = r[ok], lam_i[ok], w[ok]
+    mean_r2 = float(np.sum(w * r**2) / np.sum(w))
+    x = r**2 - mean_r2
+    sxx = float(np.sum(w * x * x))
+    if sxx <= 0:
+        return 0.0
+    slope = float(np.sum(w * x * (lam_i - np.sum(w * lam_i) / np.sum(w))) / sxx)
+    if abs(slope) <= n_sigma / math.sqrt(sxx):
+        return 0.0
+    ends = np.array([r.min(), r.max()])
+    d_lam = slope * (ends**2 - mean_r2)
+    return float(np.max(np.abs(d_lam) * ends**3 / (1 + lam * ends**2) ** 2))
 
 
 def frame_arcs(
@@ -348,13 +388,16 @@ def frame_arcs(
     def arcs(staircases: bool) -> list[ArcLambda]:
         out = []
         for chain in edge_chains(image, settings, staircases):
-            for fit in _fit_arcs(chain, settings, staircases=staircases):
+            for fit, pts in _fit_arcs(chain, settings, staircases=staircases):
                 if fit.radius_px < min_radius_frac * max(w, h):
                     continue
                 lam, lam_std = arc_lambda(fit, p0)
                 if not np.isfinite(lam) or abs(lam) * r_max2 > max_abs_lam_r2:
                     continue
-                out.append(ArcLambda(lam, lam_std, fit.n_points, fit.radius_px, fit.rms_px, frame_index))
+                dist = float(np.mean(np.linalg.norm(pts - p0, axis=1)))
+                out.append(
+                    ArcLambda(lam, lam_std, fit.n_points, fit.radius_px, fit.rms_px, frame_index, dist)
+                )
         return out
 
     plain = arcs(False)

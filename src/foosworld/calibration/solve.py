@@ -37,6 +37,10 @@ from foosworld.errors import CalibrationError
 from foosworld.topology import DEFAULT_LAYOUT, Layout, TopologyRatios
 from foosworld.world import BLOB_DEPTH_OF_D_R, EncoderCalibration, WorldModel, default_blob_depth
 
+LENS_MISFIT_MAX_PX = 1.0
+"""Edges left this far from straight by the one-parameter division model (the arcs' λ trending
+with their radius) make f's pixel-noise error bars untrustworthy: f is then a guess."""
+
 DEFAULT_BALL_RADIUS_DW = 0.02
 """The ball radius assumed when the foosmen's width cannot be measured (about 1.4 cm on a
 70 cm wide table); the ball's own first identification replaces it."""
@@ -233,6 +237,18 @@ def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
     noise_px = cfg.noise_px if cfg.noise_px is not None else max(0.05, float(fit.rms_px))
     known = obs.known_focal_px
     focal = estimate_focal(uv_L, uv_R, tuple(pp), layout=layout, noise_px=noise_px, known_focal_px=known)
+    misfit = obs.lens.misfit_px if obs.lens is not None else 0.0
+    if misfit > LENS_MISFIT_MAX_PX and focal.focal_observable and known is None:
+        # f's error bars describe pixel noise in a division-model image; with edges this far
+        # from straight they are not trustworthy: never report such an f as observable
+        focal = replace(
+            focal,
+            focal_observable=False,
+            reason=f"the lens does not follow the one-parameter division model (eq. 4–5): the edge arcs' "
+            f"λ changes with their distance from the image centre, and one λ leaves edges up to "
+            f"{misfit:.0f} px from straight (a strong wide-angle or fisheye lens), so f = "
+            f"{focal.f_px:.0f} px is only a guess",
+        )
     f_px, focal_used = focal_to_use(focal, known, W, H)
     if focal_used.startswith("unobservable"):
         if not focal.d_l_observable and np.isfinite(focal.f_px):
