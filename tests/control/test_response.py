@@ -123,9 +123,16 @@ def test_guard_blocks_a_shot_and_a_ball_behind_the_axis_instead_of_kicking():
 def test_who_holds_the_ball():
     from foosworld.control.response import held_by_opponent
 
-    assert held_by_opponent(WORLD, 1.75 * RATIOS.d_r)  # at the opponent's attack (rod 2)
-    assert not held_by_opponent(WORLD, 1.3 * RATIOS.d_r)  # nearer our defence (rod 1)
+    d_r = RATIOS.d_r
+    assert held_by_opponent(WORLD, 1.75 * d_r)  # at the feet of the opponent's attack (rod 2)
+    assert held_by_opponent(WORLD, 2.1 * d_r)  # just behind its axis, still within its reach
+    assert held_by_opponent(WORLD, 3.75 * d_r)  # at its midfield's feet (rod 4)
+    assert not held_by_opponent(WORLD, 1.3 * d_r)  # nearer our defence (rod 1)
     assert not held_by_opponent(WORLD, -0.1)  # behind our keeper: no rod of ours in front of it
+    # METHOD §8's still balls (Table VI), half a rod spacing (the midfield's 0.65) in front of
+    # our rods, are nearer the opponent's rods than ours but out of its men's reach: ours to play
+    for x_dw in (0.5 * d_r, 1.5 * d_r, 3.65 * d_r, 5.5 * d_r):
+        assert not held_by_opponent(WORLD, x_dw)
 
 
 @pytest.mark.parametrize("y", [0.2, 0.35, 0.5, 0.75, 0.9])

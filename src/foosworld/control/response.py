@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from foosworld.control.cover import cover_y, covered, shadow_on_goal
-from foosworld.topology import RodSpec, Workspace, men_y
+from foosworld.topology import RodSpec, Workspace, men_y, reach_offsets
 from foosworld.world import WorldModel
 
 ANGLE_UP_RAD = -math.pi / 2  # feet lifted backwards (towards our goal), out of the ball's way
@@ -101,7 +101,7 @@ def respond(
       line (METHOD §6), and with ``cover`` each further rod covers the widest part of the
       goal mouth the rods before it leave open (:mod:`foosworld.control.cover`): keeper and
       defence do not stand on the same line;
-    * with ``cover_held``, a ball the opponent holds (nearer one of its rods than ours,
+    * with ``cover_held``, a ball the opponent holds (within its men's reach,
       :func:`held_by_opponent`: a shot is coming, not ours to play) is covered by every
       rod in front of it, the first one included: standing on the ball's line wastes the
       widest shadow on a part of the field outside the goal when the ball is off-centre;
@@ -146,11 +146,18 @@ def respond(
 
 
 def held_by_opponent(world: WorldModel, x_ball: float) -> bool:
-    """Is the ball nearer (along X) to one of the opponent's rods than to our nearest rod in front of it?"""
+    """Is the ball within reach (along X) of an opponent rod, with a rod of ours in front of it?
+
+    The opponent's men face our goal (−X): a foot reaches ``d_f1`` in front of its rod's axis
+    and ``d_f2`` behind it (eq. 25, mirrored). Opposing feet at neighbouring rods almost
+    touch (invariant 7), so no ball is in both teams' reach; a still ball half a rod spacing
+    in front of one of our rods (METHOD §8, Table VI) is in neither.
+    """
     r = world.ratios
-    ours = [x_ball - rod.index * r.d_r for rod in world.layout.controlled if rod.index * r.d_r < x_ball]
-    theirs = [abs(x_ball - rod.index * r.d_r) for rod in world.layout.opponent]
-    return bool(ours and theirs) and min(theirs) < min(ours)
+    if not any(rod.index * r.d_r < x_ball for rod in world.layout.controlled):
+        return False
+    d_f1, d_f2 = reach_offsets(r, world.ball_radius_dw)
+    return any(-d_f1 <= x_ball - rod.index * r.d_r <= d_f2 for rod in world.layout.opponent)
 
 
 def _respond_once(

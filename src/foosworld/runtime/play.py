@@ -54,12 +54,12 @@ class PlaySettings:
     command_latency_s: float = 0.0  # bus and driver delay until a rod starts to move (sim: 0)
     cover: bool = True  # rods behind the one playing the ball cover the open part of the goal
     guard: bool = True  # facing a shot, or with the ball behind its axis, a rod blocks instead of kicking
-    # A ball the opponent holds (nearer one of its rods than ours): every rod in front of it
-    # covers the goal. Off by default: "nearer" also takes in a still ball half a rod
-    # spacing in front of ours, which METHOD §8's alignment (Table VI) wants played, and that
-    # rule moved every reference pose's worst aligned position from under 1 cm to 3.8-4.9 cm.
-    # The shots of docs/results/play.md were measured with it on.
-    cover_held: bool = False
+    # A ball the opponent holds (within its men's reach, control.response.held_by_opponent):
+    # every rod in front of it covers the goal. The rule "nearer one of its rods than ours"
+    # took in METHOD §8's still balls (Table VI) too, half a rod spacing in front of ours, and
+    # moved every reference pose's worst aligned position from under 1 cm to 3.8-4.9 cm;
+    # those balls are out of the opponent's reach.
+    cover_held: bool = True
     # with no ball at all (lost: not even coasting) every rod hangs its men where it stands:
     # a hidden ball is most often under a rod, and hanging feet stop it (raised ones let it by)
     hang_when_lost: bool = True
