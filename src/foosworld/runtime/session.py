@@ -36,6 +36,22 @@ from foosworld.world import WorldModel
 # changed by more than this many grey levels (sensor noise is a few levels).
 SPOT_CHANGED_GREY, SPOT_CHANGED_FRACTION = 40, 0.04
 
+# The fastest ball the tracker's ROI must keep up with, in ball diameters per second: a
+# 30 mm ball (the simulated EUTAFT's) at 10 m/s, the fastest shots of issue 13 (a 35 mm
+# ball: 12 m/s; real shots reach 10-15 m/s). The tracker's default, 180 (5.4 m/s for that
+# ball), caps its velocity estimate there, so its ROI falls behind a faster ball by the
+# difference every frame, and the ROI of a ball it missed grows slower than the ball runs.
+MAX_BALL_SPEED_DIAMETERS_S = 340.0
+
+
+def play_tracker_config() -> BallTrackerConfig:
+    """The ball tracker's settings in play (:func:`start_play`).
+
+    Within one ROI the ball's expected size still varies a little: a "whole" ball is one
+    above 65 % of the expected area.
+    """
+    return BallTrackerConfig(full_area_ratio=0.65, max_speed_diameters_s=MAX_BALL_SPEED_DIAMETERS_S)
+
 
 def ball_radius_px_at(ref: ModelRef) -> Callable[[np.ndarray], float]:
     """The ball's expected image radius at a pixel (2,), from whichever model is current."""
@@ -126,14 +142,13 @@ def start_play(
     ident, world = find_ball(image, calib)  # CalibrationError with what was seen, if no ball
     ref = ModelRef(world)
     # The tracker expects the ball's size where each ROI is, from the current model (in an
-    # oblique view the ball images ~2x bigger near the camera); within one ROI the size
-    # still varies a little: a "whole" ball is one above 65 % of the expected area.
+    # oblique view the ball images ~2x bigger near the camera).
     tracker = BallTracker.from_identification(
         ident,
         world.field_corners_px(margin_dw=0.02),
         frames.image_size_px,
         timestamp_s=frame.timestamp_s,
-        config=BallTrackerConfig(full_area_ratio=0.65),
+        config=play_tracker_config(),
         radius_at=ball_radius_px_at(ref),
     )
     detect = foosmen_detector(calib.team_colour, calib)
