@@ -9,6 +9,10 @@
 * ``identification_ms``: first-time identification by shape (k-means, Canny, …).
 * accuracy on the same path: ``tracking_error_px`` when fully visible.
 
+The tracker runs with the play loop's settings (``runtime.session.play_tracker_config``:
+the ROI allows the fastest ball of play); ``--max-speed-diameters-s`` overrides its speed
+limit (the tracker's own default is 180).
+
 Usage: ``python benchmarks/bench_ball.py [--size 1080x1440] [--frames 200]``.
 Numbers only; tests never assert times (STYLE §12).
 """
@@ -21,12 +25,14 @@ import os
 import platform
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from foosworld.interfaces import Frame
+from foosworld.runtime.session import play_tracker_config
 from foosworld.vision.ball.identify import identify_ball
 from foosworld.vision.ball.measure import full_frame_search
 from foosworld.vision.ball.tracker import BallTracker
@@ -48,6 +54,7 @@ def main() -> None:
     ap.add_argument("--color", default="#ff7f00")
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--rate-hz", type=float, default=100.0)
+    ap.add_argument("--max-speed-diameters-s", type=float, default=None, help="default: the play loop's")
     args = ap.parse_args()
     w, h = (int(v) for v in args.size.lower().split("x"))
     cv2.setNumThreads(1)
@@ -74,7 +81,10 @@ def main() -> None:
         identify_ball(images[k * 7], poly, 1.1 * r.ball_radius_px(path[k * 7]))
         idents.append(time.perf_counter() - t0)
 
-    tracker = BallTracker.from_identification(ident, poly, (w, h), timestamp_s=0.0)
+    config = play_tracker_config()
+    if args.max_speed_diameters_s is not None:
+        config = replace(config, max_speed_diameters_s=args.max_speed_diameters_s)
+    tracker = BallTracker.from_identification(ident, poly, (w, h), timestamp_s=0.0, config=config)
     cost, err, roi_area, states, cost_whole = [], [], [], [], []
     for i in range(1, n):
         x0, y0, rw, rh = tracker.next_roi()
@@ -111,6 +121,7 @@ def main() -> None:
         "ball_color": args.color,
         "ball_radius_px": round(ident.radius_px, 2),
         "rate_hz": args.rate_hz,
+        "max_speed_diameters_s": config.max_speed_diameters_s,
         "roi_tracking_ms": roi_ms,
         "roi_tracking_whole_ball_ms": _stats_ms(cost_whole),
         "roi_mean_side_px": round(float(np.sqrt(np.mean(roi_area))), 1),
