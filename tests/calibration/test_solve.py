@@ -128,3 +128,26 @@ def test_a_lens_the_division_model_does_not_fit_gives_no_confident_focal_length(
     assert sol.world.camera.focal_px == pytest.approx(
         fits.world.camera.focal_px
     )  # the estimate, for the pose
+
+
+def test_a_rod_seen_only_near_the_middle_uses_the_shorter_move_and_says_so(scene: SimpleNamespace) -> None:
+    obs = _observations(scene, "oblique_a")
+    s = obs.sightings
+    hidden = s.partly_hidden.copy()
+    far = ~np.isin(s.alphas, (0.35, 0.65))
+    hidden[far, 1:3] = True  # the two defenders hidden (a hand at their handle) but near the middle
+    sol = solve(Observations(Sightings(s.alphas, s.uv_px, hidden, s.off_axis), obs.lens, SIZE))
+    err = _ratio_errors(scene, sol.world)
+    assert max(abs(err[k]) for k in ("s_d", "delta_d")) < 1e-6, err
+    assert any("defence rod's cross-ratios come from positions only 0.30 apart" in n for n in sol.notes)
+
+
+def test_blobs_that_are_not_all_foosmen_are_refused_not_fitted(scene: SimpleNamespace) -> None:
+    """Each rod's blobs collinear and equally spaced, but the attack's taken from the wrong
+    place (another team's rod): no one table explains them all, and it says so."""
+    obs = _observations(scene, "oblique_a")
+    uv = obs.sightings.uv_px.copy()
+    step = np.linalg.norm(uv[:, 9] - uv[:, 8], axis=-1).mean()
+    uv[:, 8:11] += (2.0 * step, 0.0)
+    with pytest.raises(CalibrationError, match="the foosmen found do not fit one table"):
+        solve(Observations(Sightings.all_seen(obs.sightings.alphas, uv), obs.lens, SIZE))

@@ -31,7 +31,8 @@ from foosworld.errors import CalibrationError
 from foosworld.geometry import line_fit, signed_cross_ratio
 from foosworld.topology import DEFAULT_LAYOUT, ROLE_KEYS, Layout, TopologyRatios, controlled_slices, men_y
 
-MIN_ALPHA_SPAN = 0.5  # cross-ratios over a shorter move are too noisy to trust
+MIN_ALPHA_SPAN = 0.5  # cross-ratios over a shorter move are noisier: used only when no longer one is seen
+SHORT_ALPHA_SPAN = 0.25  # the shortest move a rod's cross-ratios are taken over at all
 
 
 @dataclass(frozen=True)
@@ -101,11 +102,15 @@ def fit_sightings(
             if len(inner) >= 2 and alphas[inner[-1]] - alphas[inner[0]] >= MIN_ALPHA_SPAN:
                 usable = inner
         rhos, weights, span = _cross_ratio_rhos(alphas, uv[:, sl[rod.role]], seen, usable)
+        if not rhos:  # a hand or the walls hid the rod's men at the far positions: nearer ones
+            rhos, weights, span = _cross_ratio_rhos(
+                alphas, uv[:, sl[rod.role]], seen, usable, SHORT_ALPHA_SPAN
+            )
         if not rhos:
             where = ", ".join(f"{alphas[m]:g}" for m in sorted(usable, key=lambda m: alphas[m])) or "none"
             raise CalibrationError(
                 f"the {rod.role} rod was never seen with two of its foosmen at two positions at least "
-                f"{MIN_ALPHA_SPAN:g} apart in α (seen so at α = {where} of {len(alphas)} positions; "
+                f"{SHORT_ALPHA_SPAN:g} apart in α (seen so at α = {where} of {len(alphas)} positions; "
                 f"{int(seen.sum())} of its {seen.size} sightings whole): something hides its foosmen "
                 "(a hand, the walls in a very low view), or they are hard to tell from what is around "
                 "them (a team colour close to the walls' or the field's, dim light); clear the table, "
@@ -253,7 +258,11 @@ def track_at(alphas: np.ndarray, uv: np.ndarray, at: np.ndarray) -> np.ndarray:
 
 
 def _cross_ratio_rhos(
-    alphas: np.ndarray, uv_px: np.ndarray, seen: np.ndarray, usable: list[int]
+    alphas: np.ndarray,
+    uv_px: np.ndarray,
+    seen: np.ndarray,
+    usable: list[int],
+    min_span: float = MIN_ALPHA_SPAN,
 ) -> tuple[list[float], list[float], float]:
     """``δ/s`` of one rod from every pair of positions and pair of men seen at both.
 
@@ -273,7 +282,7 @@ def _cross_ratio_rhos(
     for ia, a in enumerate(usable):
         for b in usable[ia + 1 :]:
             span = abs(alphas[b] - alphas[a])
-            if span < MIN_ALPHA_SPAN:
+            if span < min_span:
                 continue
             lo, hi = (a, b) if alphas[a] < alphas[b] else (b, a)
             both = np.nonzero(seen[lo] & seen[hi])[0]

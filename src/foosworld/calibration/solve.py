@@ -31,10 +31,16 @@ from foosworld.calibration.field import SpotDepth, find_centre_spot, with_blob_d
 from foosworld.calibration.focal import FocalEstimate, estimate_focal
 from foosworld.calibration.pose import PoseEstimate, intrinsic_matrix, solve_pose
 from foosworld.calibration.refine import MenObservations, RefineResult, RefineSettings, refine
-from foosworld.calibration.sightings import SightingsFit, centred_keeper, fit_sightings, off_track
+from foosworld.calibration.sightings import (
+    MIN_ALPHA_SPAN,
+    SightingsFit,
+    centred_keeper,
+    fit_sightings,
+    off_track,
+)
 from foosworld.camera import Camera, undistort_px
 from foosworld.errors import CalibrationError
-from foosworld.topology import DEFAULT_LAYOUT, Layout, TopologyRatios
+from foosworld.topology import DEFAULT_LAYOUT, Layout, TopologyRatios, controlled_slices
 from foosworld.world import BLOB_DEPTH_OF_D_R, EncoderCalibration, WorldModel, default_blob_depth
 
 LENS_MISFIT_MAX_PX = 1.0
@@ -190,6 +196,30 @@ def keeper_row(layout: Layout) -> int | None:
     return None
 
 
+MAX_RMS_OF_SPACING = 0.25
+"""A pose that misses the foosmen by more than this share of the midfield men's image spacing
+(on average) does not describe one table: the blobs taken for foosmen were not all foosmen."""
+
+
+def _check_fit(rms_px: float, fit: SightingsFit, layout: Layout) -> None:
+    """Refuse a model whose reprojection shows the identification was wrong (METHOD §2: a table
+    that breaks an invariant gets a clear error, never a silently wrong model)."""
+    sl = controlled_slices(layout)
+    gaps = []
+    for rod in layout.controlled:
+        if rod.n_men > 1:
+            for uv in (fit.uv_L_px, fit.uv_R_px):
+                gaps.append(np.linalg.norm(np.diff(uv[sl[rod.role]], axis=0), axis=1))
+    spacing = float(np.median(np.concatenate(gaps))) if gaps else np.inf
+    if rms_px > MAX_RMS_OF_SPACING * spacing:
+        raise CalibrationError(
+            f"the foosmen found do not fit one table: the pose misses them by {rms_px:.0f} px on average, "
+            f"{rms_px / spacing:.0%} of the men's spacing in the image ({spacing:.0f} px); the blobs taken "
+            "for foosmen were not all foosmen (the other team's colour close to ours, or the ball's?): "
+            "give the team colour (--team-color #RRGGBB), or light the table so the two teams look different"
+        )
+
+
 def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
     """The world model from observations (METHOD §7, part 1, steps 3–7).
 
@@ -228,6 +258,16 @@ def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
 
     # ratios from cross-ratios over every position (eq. 10–14, Beyond) -------------------
     fit = fit_sightings(alphas, uv_und, hidden | off_axis, layout)
+    short = {
+        r.role: fit.spans[r.role]
+        for r in layout.controlled
+        if r.n_men > 1 and fit.spans[r.role] < MIN_ALPHA_SPAN
+    }
+    for role, span in short.items():
+        notes.append(
+            f"the {role} rod's cross-ratios come from positions only {span:.2f} apart in α (its men were "
+            "hidden further out): its stroke and spacing are less certain"
+        )
 
     # f and d_l (eq. 7–9, 15–16) on the virtual L/R images --------------------------------
     # Real L/R sightings where fully visible; the homography's prediction where hidden.
@@ -305,6 +345,7 @@ def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
         else:
             notes.append("no blob depth centres the keeper's stroke (invariant 6); check the keeper")
     pose = solve_pose(xyz[seen], uv[seen], K)
+    _check_fit(pose.rms_px, fit, layout)
     camera, refined = cam0.with_pose(pose.rvec, pose.tvec), None
     if cfg.refine:
         men = MenObservations(
