@@ -43,9 +43,11 @@ from foosworld.errors import CalibrationError
 from foosworld.topology import DEFAULT_LAYOUT, Layout, TopologyRatios, controlled_slices
 from foosworld.world import BLOB_DEPTH_OF_D_R, EncoderCalibration, WorldModel, default_blob_depth
 
-LENS_MISFIT_MAX_PX = 1.0
+LENS_MISFIT_MAX_PX = 5.0
 """Edges left this far from straight by the one-parameter division model (the arcs' λ trending
-with their radius) make f's pixel-noise error bars untrustworthy: f is then a guess."""
+with their radius) make f's pixel-noise error bars untrustworthy: f is then a guess. Above what
+the estimate gives for exact division lenses (0–2 px on the simulator's tables: edge blur and
+localisation make a small trend of their own); a Brown–Conrady k1 = −0.2 lens gives 58 px."""
 
 DEFAULT_BALL_RADIUS_DW = 0.02
 """The ball radius assumed when the foosmen's width cannot be measured (about 1.4 cm on a
