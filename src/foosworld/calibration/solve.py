@@ -199,8 +199,9 @@ def keeper_row(layout: Layout) -> int | None:
 
 
 MAX_RMS_OF_SPACING = 0.25
-"""A pose that misses the foosmen by more than this share of the midfield men's image spacing
-(on average) does not describe one table: the blobs taken for foosmen were not all foosmen."""
+"""A pose that misses the foosmen by more than this share of their image spacing (RMS against
+the median gap between neighbours on a rod, in the L and R images) does not describe one table:
+the blobs taken for foosmen were not all foosmen."""
 
 
 def _check_fit(rms_px: float, fit: SightingsFit, layout: Layout) -> None:
@@ -260,16 +261,13 @@ def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
 
     # ratios from cross-ratios over every position (eq. 10–14, Beyond) -------------------
     fit = fit_sightings(alphas, uv_und, hidden | off_axis, layout)
-    short = {
-        r.role: fit.spans[r.role]
-        for r in layout.controlled
-        if r.n_men > 1 and fit.spans[r.role] < MIN_ALPHA_SPAN
-    }
-    for role, span in short.items():
-        notes.append(
-            f"the {role} rod's cross-ratios come from positions only {span:.2f} apart in α (its men were "
-            "hidden further out): its stroke and spacing are less certain"
-        )
+    for rod in layout.controlled:
+        span = fit.spans[rod.role]
+        if rod.n_men > 1 and span < MIN_ALPHA_SPAN:
+            notes.append(
+                f"the {rod.role} rod's cross-ratios come from positions only {span:.2f} apart in α (its men "
+                "were hidden further out): its stroke and spacing are less certain"
+            )
 
     # f and d_l (eq. 7–9, 15–16) on the virtual L/R images --------------------------------
     # Real L/R sightings where fully visible; the homography's prediction where hidden.
