@@ -115,6 +115,30 @@ def test_circle_fit_handles_a_straight_line_and_noise():
     assert fit_circle(arc).radius_px == pytest.approx(2000, rel=2e-3)
 
 
+def test_circle_fit_jacobians_are_the_derivatives_of_what_they_differentiate() -> None:
+    """The LM's analytic Jacobian (distance w.r.t. (A, θ, C)) and the one that carries its
+    covariance to pixel coefficients, against central differences."""
+    from foosworld.geometry import _CircleResidual, _to_px_with_jacobian
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        p = np.array([rng.normal(0, 0.3), rng.uniform(-3, 3), rng.normal(0, 0.5)])
+        y = rng.normal(size=(40, 2))
+        mean, scale = rng.normal(0, 500, 2), float(rng.uniform(5, 300))
+        numeric_d, numeric_px = np.empty((40, 3)), np.empty((4, 3))
+        for i in range(3):
+            h = np.zeros(3)
+            h[i] = 1e-6
+            numeric_d[:, i] = (_CircleResidual(y).resid(p + h) - _CircleResidual(y).resid(p - h)) / 2e-6
+            hi, lo = _to_px_with_jacobian(p + h, mean, scale)[0], _to_px_with_jacobian(p - h, mean, scale)[0]
+            numeric_px[:, i] = (hi - lo) / 2e-6
+        assert np.allclose(_CircleResidual(y).jac(p), numeric_d, rtol=1e-5, atol=1e-7)
+        coeffs, G = _to_px_with_jacobian(p, mean, scale)
+        assert np.abs(G - numeric_px).max() <= 1e-6 * np.abs(G).max()  # its entries span 7 decades
+        A, bu, bv, C = coeffs
+        assert bu * bu + bv * bv - 4 * A * C == pytest.approx(1.0)
+
+
 def _rect_image(eye, f=1152.0, w=0.47, h=1.0):
     rvec, tvec = look_at(np.array(eye), np.array([0.8, 0.5, 0]), np.array([-1.0, 0, 0]))
     cam = Camera(f, (540.0, 720.0), 0.0, rvec, tvec)

@@ -22,8 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
-from scipy.optimize import least_squares
+from scipy.optimize import leastsq
 
 # --------------------------------------------------------------------------------------
 # Cross-ratio and collinearity
@@ -182,37 +181,36 @@ def _unit_discriminant(coeffs: np.ndarray) -> np.ndarray:
     return -out if out[3] < 0 else out
 
 
+def _taubin_normalised(y: np.ndarray) -> np.ndarray:
+    """Taubin's fit of centred points ``y`` (N, 2) scaled to unit mean ``|y|²`` → (4,).
+
+    On such points the Taubin normalisation (the mean squared gradient of the algebraic
+    distance is one) reads ``4A² + |B|² = 1`` and the best ``C`` is ``−A``; what is left is the
+    smallest eigenvector of a symmetric 3×3 matrix. The result has ``|B|² − 4AC = 1``.
+    """
+    z = np.sum(y * y, axis=1)
+    Z = np.column_stack([z - z.mean(), y])
+    M = Z.T @ Z / len(y)
+    D = np.array([2.0 * math.sqrt(z.mean()), 1.0, 1.0])  # N' = D², D = diag(2 sqrt(z̄), 1, 1)
+    w, u = np.linalg.eigh(M / np.outer(D, D))
+    if not np.all(np.isfinite(w)):
+        raise ValueError("Taubin fit found no admissible circle")
+    A, bu, bv = u[:, 0] / D
+    return _unit_discriminant(np.array([A, bu, bv, -A * z.mean()]))
+
+
 def fit_circle_taubin(pts_px: np.ndarray) -> np.ndarray:
     """Taubin's algebraic circle fit of points (N, 2), N ≥ 3 → coeffs (A, B_u, B_v, C) (4,).
 
     Minimises ``Σ (A z + B·x + C)²`` subject to the Taubin normalisation (the mean squared
-    gradient of the algebraic distance equals one); solved as a generalised eigenproblem on
-    centred, scaled data. Normalised to ``|B|² − 4AC = 1``.
+    gradient of the algebraic distance equals one), on centred, scaled data
+    (:func:`_taubin_normalised`). Normalised to ``|B|² − 4AC = 1``.
     """
     pts = np.asarray(pts_px, dtype=float).reshape(-1, 2)
     if len(pts) < 3:
         raise ValueError(f"a circle fit needs ≥ 3 points, got {len(pts)}")
     y, mean, scale = _normalise(pts)
-    z = np.sum(y * y, axis=1)
-    Z = np.column_stack([z, y[:, 0], y[:, 1], np.ones(len(y))])
-    M = Z.T @ Z / len(y)
-    mu, mv = y.mean(axis=0)  # ≈ 0 after centring, kept for exactness
-    N = np.array(
-        [
-            [4 * z.mean(), 2 * mu, 2 * mv, 0.0],
-            [2 * mu, 1.0, 0.0, 0.0],
-            [2 * mv, 0.0, 1.0, 0.0],
-            [0.0, 0.0, 0.0, 0.0],
-        ]
-    )
-    w, v = scipy.linalg.eig(M, N)
-    w = np.real(w)
-    ok = np.isfinite(w) & (w > -1e-12)
-    if not np.any(ok):
-        raise ValueError("Taubin fit found no admissible circle")
-    k = np.flatnonzero(ok)[np.argmin(w[ok])]
-    coeffs = np.real(v[:, k])
-    return _unit_discriminant(_denormalise(coeffs, mean, scale))
+    return _unit_discriminant(_denormalise(_taubin_normalised(y), mean, scale))
 
 
 def fit_circle_kasa(pts_px: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -235,22 +233,99 @@ def fit_circle_kasa(pts_px: np.ndarray) -> tuple[np.ndarray, float, float]:
     return c + m, r, rms
 
 
-def _geometric_distance(coeffs: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Signed distance (N,) of points from ``A|x|² + B·x + C = 0`` with ``|B|² − 4AC = 1``.
-
-    ``d = 2P / (1 + sqrt(1 + 4AP))``, ``P = A|x|² + B·x + C``: exact for a circle and
-    continuous through the line limit ``A → 0`` (then ``d = P``).
-    """
-    A, bu, bv, C = coeffs
-    P = A * np.sum(pts * pts, axis=1) + bu * pts[:, 0] + bv * pts[:, 1] + C
-    return 2 * P / (1 + np.sqrt(np.maximum(1 + 4 * A * P, 1e-12)))
-
-
 def _coeffs_from_params(p: np.ndarray) -> np.ndarray:
     # p = (A, θ, C): B = sqrt(1 + 4AC)·(cos θ, sin θ) satisfies |B|² − 4AC = 1.
     A, theta, C = p
     b = math.sqrt(max(1 + 4 * A * C, 1e-300))
     return np.array([A, b * math.cos(theta), b * math.sin(theta), C])
+
+
+class _CircleResidual:
+    """Signed distances of points (N, 2) from the circle of ``p = (A, θ, C)``, and their
+    Jacobian (N, 3), for :func:`fit_circle`'s LM.
+
+    The curve is ``A|x|² + B·x + C = 0`` with ``B = b (cos θ, sin θ)``, ``b = sqrt(1 + 4AC)``
+    (so ``|B|² − 4AC = 1``); the distance ``d = 2P / (1 + Q)``, ``P = A|x|² + B·x + C``,
+    ``Q = sqrt(1 + 4AP)``, is exact for a circle and continuous through the line limit
+    ``A → 0`` (then ``d = P``). Its derivative: ``∂d = g ∂P + h ∂A`` with
+    ``g = 2/(1 + Q) − 4AP/((1 + Q)² Q)`` (through P) and ``h = −4P²/((1 + Q)² Q)`` (A's own
+    place in Q). MINPACK asks for both at each point: P and Q are kept for the second call.
+    """
+
+    def __init__(self, pts: np.ndarray) -> None:
+        self.u = np.ascontiguousarray(pts[:, 0])
+        self.v = np.ascontiguousarray(pts[:, 1])
+        self.r2 = self.u * self.u + self.v * self.v
+        self._key: tuple[float, float, float] | None = None
+        self._parts: tuple[float, float, float, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _at(self, p: np.ndarray) -> tuple[float, float, float, np.ndarray, np.ndarray, np.ndarray]:
+        key = (float(p[0]), float(p[1]), float(p[2]))
+        if key != self._key or self._parts is None:
+            A, theta, C = key
+            b = math.sqrt(max(1 + 4 * A * C, 1e-300))
+            ct, st = math.cos(theta), math.sin(theta)
+            along = ct * self.u + st * self.v
+            P = A * self.r2 + b * along + C
+            Q = np.sqrt(np.maximum(1 + 4 * A * P, 1e-12))
+            self._key, self._parts = key, (b, ct, st, along, P, Q)
+        return self._parts
+
+    def resid(self, p: np.ndarray) -> np.ndarray:
+        _, _, _, _, P, Q = self._at(p)
+        return 2 * P / (1 + Q)
+
+    def jac(self, p: np.ndarray) -> np.ndarray:
+        A, _, C = p
+        b, ct, st, along, P, Q = self._at(p)
+        q1 = 1 + Q
+        g = 2 / q1 - 4 * A * P / (q1 * q1 * Q)
+        h = -4 * P * P / (q1 * q1 * Q)
+        J = np.empty((len(P), 3))
+        J[:, 0] = g * (self.r2 + (2 * C / b) * along) + h
+        J[:, 1] = g * b * (ct * self.v - st * self.u)
+        J[:, 2] = g * ((2 * A / b) * along + 1)
+        return J
+
+
+def _to_px_with_jacobian(p: np.ndarray, mean: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coefficients (4,) of the normalised-frame parameters ``p = (A, θ, C)``, with
+    their Jacobian (4, 3).
+
+    ``c(p) = (A, b cos θ, b sin θ, C)``, ``b = sqrt(1 + 4AC)``, is mapped linearly to pixels
+    (:func:`_denormalise`: a matrix L) and scaled to unit discriminant ``D = |B|² − 4AC``:
+    ``u = ±Lc / sqrt(D(Lc))``.
+    """
+    A, theta, C = p
+    b = math.sqrt(max(1 + 4 * A * C, 1e-300))
+    ct, st = math.cos(theta), math.sin(theta)
+    dc = np.array(
+        [
+            [1.0, 0.0, 0.0],
+            [2 * C / b * ct, -b * st, 2 * A / b * ct],
+            [2 * C / b * st, b * ct, 2 * A / b * st],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+    m0, m1 = mean
+    s2 = scale * scale
+    L = np.array(
+        [
+            [1 / s2, 0.0, 0.0, 0.0],
+            [-2 * m0 / s2, 1 / scale, 0.0, 0.0],
+            [-2 * m1 / s2, 0.0, 1 / scale, 0.0],
+            [(m0 * m0 + m1 * m1) / s2, -m0 / scale, -m1 / scale, 1.0],
+        ]
+    )  # _denormalise as a matrix
+    c = L @ _coeffs_from_params(p)
+    a_, bu, bv, c_ = c
+    disc = bu * bu + bv * bv - 4 * a_ * c_
+    if disc <= 0:
+        raise ValueError("degenerate conic: |B|² − 4AC ≤ 0 (not a real circle)")
+    grad = np.array([-4 * c_, 2 * bu, 2 * bv, -4 * a_])
+    du = (np.eye(4) - np.outer(c, grad) / (2 * disc)) / math.sqrt(disc)
+    sign = -1.0 if c_ < 0 else 1.0
+    return sign * c / math.sqrt(disc), sign * du @ L @ dc
 
 
 def fit_circle(pts_px: np.ndarray, init: np.ndarray | None = None) -> CircleFit:
@@ -260,41 +335,35 @@ def fit_circle(pts_px: np.ndarray, init: np.ndarray | None = None) -> CircleFit:
     stay well conditioned. Returns a :class:`CircleFit` in pixel coordinates.
     """
     pts = np.asarray(pts_px, dtype=float).reshape(-1, 2)
-    c0 = fit_circle_taubin(pts) if init is None else _unit_discriminant(np.asarray(init, float))
+    if len(pts) < 3:
+        raise ValueError(f"a circle fit needs ≥ 3 points, got {len(pts)}")
     y, mean, scale = _normalise(pts)
-    # The same curve in the normalised frame: x = mean + scale·y.
-    cn = shift_coeffs(c0, mean)
-    cn = _unit_discriminant(np.array([cn[0] * scale**2, cn[1] * scale, cn[2] * scale, cn[3]]))
+    if init is None:
+        cn = _taubin_normalised(y)
+    else:
+        # The same curve in the normalised frame: x = mean + scale·y.
+        cn = shift_coeffs(_unit_discriminant(np.asarray(init, float)), mean)
+        cn = _unit_discriminant(np.array([cn[0] * scale**2, cn[1] * scale, cn[2] * scale, cn[3]]))
     p0 = np.array([cn[0], math.atan2(cn[2], cn[1]), cn[3]])
 
-    def resid(p: np.ndarray) -> np.ndarray:
-        return _geometric_distance(_coeffs_from_params(p), y)
-
-    sol = least_squares(resid, p0, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    cn = _coeffs_from_params(sol.x)
+    r = _CircleResidual(y)
+    # MINPACK's LM with the analytic Jacobian, scaled by its columns (least_squares' 'lm')
+    x = leastsq(r.resid, p0, Dfun=r.jac, xtol=1e-12, ftol=1e-12, gtol=1e-12, maxfev=300)[0]
+    fun = r.resid(x)
     dof = max(len(y) - 3, 1)
-    sigma2 = float(np.sum(sol.fun**2) / dof)
-    # Covariance of the normalised-frame parameters → of pixel coefficients (numerically).
-    J = sol.jac
+    sigma2 = float(np.sum(fun**2) / dof)
+    # Covariance of the normalised-frame parameters → of pixel coefficients.
+    J = r.jac(x)
     try:
         # Per unit residual variance in *pixels*: residuals live in the scaled frame.
         cov_p = np.linalg.inv(J.T @ J) / scale**2
     except np.linalg.LinAlgError:
         cov_p = np.full((3, 3), np.inf)
 
-    def to_px(p: np.ndarray) -> np.ndarray:
-        return _unit_discriminant(_denormalise(_coeffs_from_params(p), mean, scale))
-
-    coeffs = to_px(sol.x)
-    G = np.empty((4, 3))
-    for i in range(3):
-        h = 1e-7 * max(1.0, abs(sol.x[i]))
-        dp = np.zeros(3)
-        dp[i] = h
-        G[:, i] = (to_px(sol.x + dp) - to_px(sol.x - dp)) / (2 * h)
+    coeffs, G = _to_px_with_jacobian(x, mean, scale)
     with np.errstate(invalid="ignore", over="ignore"):
         cov_unit = G @ cov_p @ G.T
-    rms_px = float(np.sqrt(np.mean(sol.fun**2)) * scale)
+    rms_px = float(np.sqrt(np.mean(fun**2)) * scale)
     return CircleFit(
         coeffs=coeffs, rms_px=rms_px, n_points=len(pts), cov_unit=cov_unit, sigma_px=math.sqrt(sigma2) * scale
     )
@@ -336,10 +405,19 @@ def rectangle_vectors(m_px: np.ndarray, principal_point_px: np.ndarray) -> tuple
     m = np.asarray(m_px, dtype=float).reshape(4, 2) - np.asarray(principal_point_px, float)
     m = np.column_stack([m, np.ones(4)])
     m1, m2, m3, m4 = m
-    c14 = np.cross(m1, m4)
-    n_w = (c14 @ m3) / (np.cross(m2, m4) @ m3) * m2 - m1
-    n_h = (c14 @ m2) / (np.cross(m3, m4) @ m2) * m3 - m1
+    # (a × b)·c is the determinant of the homogeneous points (with w = 1): in closed form,
+    # as np.cross costs ~50 µs a call and the focal search calls this thousands of times
+    n_w = _triple(m1, m4, m3) / _triple(m2, m4, m3) * m2 - m1
+    n_h = _triple(m1, m4, m2) / _triple(m3, m4, m2) * m3 - m1
     return n_w, n_h
+
+
+def _triple(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
+    """``(a × b)·c`` of three homogeneous image points (3,) whose third coordinate is 1."""
+    ax, ay, _ = a
+    bx, by, _ = b
+    cx, cy, _ = c
+    return float((ay - by) * cx + (bx - ax) * cy + (ax * by - ay * bx))
 
 
 def rectangle_focal(m_px: np.ndarray, principal_point_px: np.ndarray) -> RectangleFocal:

@@ -183,3 +183,16 @@ def test_a_sleeve_moving_as_eleven_pieces_is_not_the_team_when_it_does_not_hold_
     mi = identify_team_by_motion(frames, need_candidates=False, layout_test=is_team)
     assert mi.colour.contains_hsv(hsv["team"]).all() and not mi.colour.contains_hsv(hsv["sleeve"]).any()
     assert tested[0] is False  # the sleeve was tested first, and refused
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 24, 25])
+def test_median_background_is_the_per_pixel_median(n: int) -> None:
+    import cv2
+
+    from foosworld.vision.motion import channel_max, median_background
+
+    rng = np.random.default_rng(n)
+    images = [rng.integers(0, 256, (37, 53, 3), dtype=np.uint8) for _ in range(n)]
+    assert np.array_equal(median_background(images), np.median(np.stack(images), axis=0).astype(np.uint8))
+    d = cv2.absdiff(images[0], images[-1])
+    assert np.array_equal(channel_max(d), d.max(axis=2))

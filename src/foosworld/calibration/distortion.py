@@ -106,6 +106,11 @@ def edge_chains(
     (:func:`_thin_staircases`), and measure a chain by its extent rather than its pixel
     count (√2 times fewer pixels on a diagonal than along an axis for the same length).
     """
+    return _chains(edge_map(image, settings), settings, staircases)
+
+
+def edge_map(image: np.ndarray, settings: ArcSettings = ArcSettings()) -> np.ndarray:
+    """Canny's edges (H, W) uint8 {0, 1} of an image, cleared around its Harris corners."""
     gray = _gray(image)
     if settings.blur_sigma_px > 0:
         gray = cv2.GaussianBlur(gray, (0, 0), settings.blur_sigma_px)
@@ -118,8 +123,12 @@ def edge_chains(
         k = 2 * settings.corner_clearance_px + 1
         near_corner = cv2.dilate(strong, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
         edges[near_corner > 0] = 0
+    return (edges > 0).astype(np.uint8)
 
-    on = (edges > 0).astype(np.uint8)
+
+def _chains(edges: np.ndarray, settings: ArcSettings, staircases: bool) -> list[np.ndarray]:
+    """The chains of :func:`edge_chains` from an :func:`edge_map` (left unchanged)."""
+    on = edges.copy()
     if staircases:
         on = _thin_staircases(on)
     neighbours = cv2.filter2D(on, cv2.CV_16S, np.ones((3, 3), np.int16), borderType=cv2.BORDER_CONSTANT)
@@ -385,9 +394,11 @@ def frame_arcs(
     p0 = np.array([w / 2.0, h / 2.0]) if principal_point_px is None else np.asarray(principal_point_px)
     r_max2 = (w / 2.0) ** 2 + (h / 2.0) ** 2
 
+    edges = edge_map(image, settings)
+
     def arcs(staircases: bool) -> list[ArcLambda]:
         out = []
-        for chain in edge_chains(image, settings, staircases):
+        for chain in _chains(edges, settings, staircases):
             for fit, pts in _fit_arcs(chain, settings, staircases=staircases):
                 if fit.radius_px < min_radius_frac * max(w, h):
                     continue

@@ -57,14 +57,45 @@ def median_background(images: Sequence[np.ndarray], max_frames: int = 25) -> np.
     """Per-pixel median (h, w, 3) uint8 of up to ``max_frames`` evenly chosen images."""
     sel = np.linspace(0, len(images) - 1, min(len(images), max_frames)).round().astype(int)
     stack = np.stack([images[i] for i in np.unique(sel)])
-    return np.median(stack, axis=0).astype(np.uint8)
+    n = len(stack)
+    if n % 2:
+        return _kth_smallest_u8(stack, n // 2)
+    # as np.median, then truncated to uint8: the mean of the two middle values, rounded down
+    low, high = _kth_smallest_u8(stack, n // 2 - 1), _kth_smallest_u8(stack, n // 2)
+    return ((low.astype(np.uint16) + high) // 2).astype(np.uint8)
+
+
+def _kth_smallest_u8(stack: np.ndarray, k: int) -> np.ndarray:
+    """Per-pixel k-th smallest (0-based) of a uint8 stack (n, ...) → (...) uint8.
+
+    Bit by bit from the top: the answer is at least ``cand`` when at most k values lie below
+    it. Eight passes of counting, some 4× faster than sorting along the stack.
+    """
+    lo = np.zeros(stack.shape[1:], np.uint8)
+    for bit in range(7, -1, -1):
+        cand = lo | np.uint8(1 << bit)
+        below = np.zeros(stack.shape[1:], np.uint8)
+        for image in stack:
+            below += image < cand
+        lo = np.where(below <= k, cand, lo)
+    return lo
+
+
+def channel_max(image: np.ndarray) -> np.ndarray:
+    """Largest channel (h, w) of an image (h, w, c): ``image.max(axis=2)``, ~20× faster."""
+    if image.ndim == 2:
+        return image
+    out = image[..., 0]
+    for c in range(1, image.shape[2]):
+        out = cv2.max(out, image[..., c])
+    return np.asarray(out)
 
 
 def moving_mask(
     image: np.ndarray, background: np.ndarray, threshold: int = 30, open_px: int = 3
 ) -> np.ndarray:
     """Pixels (h, w) uint8 ∈ {0, 255} differing from the background by more than ``threshold``."""
-    diff = cv2.absdiff(image, background).max(axis=2)
+    diff = channel_max(cv2.absdiff(image, background))
     return clean_mask(((diff > threshold) * 255).astype(np.uint8), open_px, 0)
 
 
@@ -90,8 +121,9 @@ def identify_team_by_motion(
     work_width_px : images are reduced to this width for background and clustering.
     diff_threshold : colour difference (0–255) that counts as motion.
     seed : seeds OpenCV's k-means, so the same frames give the same model.
-    need_candidates : raise when no frame shows all the team's blobs whole; with False
-        the colour is returned all the same, with empty ``blobs`` (``frame_index`` −1).
+    need_candidates : look for the candidates (full-resolution blobs of one frame) and raise
+        when no frame shows all the team's blobs whole; with False only the colour is
+        learned (empty ``blobs``, ``frame_index`` −1).
     max_background_fraction : a colour covering more of the still background than this is
         the field or the room, not a team: eleven foosmen never fill half the picture. Each
         foosman that moves uncovers a patch of it, so it moves as eleven blobs too.
@@ -199,6 +231,8 @@ def identify_team_by_motion(
             if mi != best_i and layout_test(models[mi]):
                 return MotionIdentification(models[mi], Blobs.empty(), -1, counts, fraction)
         # none holds it (a lens too strong for a straight-line test, a man hidden): keep it
+    if not need_candidates:
+        return MotionIdentification(colour, Blobs.empty(), -1, best_counts, fraction)
     # Candidates: whole team-colour blobs of one frame (at full resolution) that overlap the
     # moving pixels; whole, because a blob cut by the motion mask has a biased centroid.
     ref, blobs = -1, Blobs.empty()
