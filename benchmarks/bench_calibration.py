@@ -105,14 +105,20 @@ def main() -> int:
                 f"{r['table']:>6} pose {r['pose']} seed {r['seed']}: f {est['focal_px']:7.1f} "
                 f"({e['focal_rel']:+.2%}{'' if est['focal_observable'] else ' unobservable'}) "
                 f"λ {e['lambda_rel']:+.2%} ratios {e['ratios_max_abs']:.4f} d_l {e['d_l_rel']:+.2%} "
-                f"reproj {e['reprojection_px']:.2f}px compute {r['timing_s']['compute']:.2f}s  {verdict(r)}",
+                f"reproj {e['reprojection_px']:.2f}px compute {r['timing_s']['compute']:.2f}s "
+                f"({r['timing_s'].get('compute_cpu', float('nan')):.2f}s CPU)  {verdict(r)}",
                 flush=True,
             )
     ok = sum(verdict(r) == "ok" for r in results)
     print(f"\n{ok}/{len(results)} runs within the bounds {BOUNDS} (poses 1 and 3 may report f unobservable)")
     computes = [r["timing_s"]["compute"] for r in results if "timing_s" in r]
+    cpus = [r["timing_s"]["compute_cpu"] for r in results if "compute_cpu" in r.get("timing_s", {})]
     if computes:
-        print(f"calibration compute: mean {sum(computes) / len(computes):.2f} s, max {max(computes):.2f} s")
+        mean = sum(computes) / len(computes)
+        print(f"calibration compute: mean {mean:.2f} s, max {max(computes):.2f} s (wall)")
+    if cpus:
+        mean = sum(cpus) / len(cpus)
+        print(f"calibration compute CPU: mean {mean:.2f} s, max {max(cpus):.2f} s (all threads)")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0

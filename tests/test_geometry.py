@@ -139,6 +139,31 @@ def test_circle_fit_jacobians_are_the_derivatives_of_what_they_differentiate() -
         assert bu * bu + bv * bv - 4 * A * C == pytest.approx(1.0)
 
 
+def test_fit_circles_is_fit_circle_for_many_arcs_at_once() -> None:
+    from foosworld.geometry import fit_circles
+
+    rng = np.random.default_rng(7)
+    chains = []
+    for _ in range(30):
+        c, r = rng.normal(0, 3000, 2), float(rng.uniform(50, 1e5))
+        t = rng.uniform(0, 6) + np.linspace(
+            0, rng.uniform(0.01, 2) * min(1.0, 400 / r), int(rng.integers(3, 400))
+        )
+        chains.append(c + r * np.column_stack([np.cos(t), np.sin(t)]) + rng.normal(0, 0.4, (len(t), 2)))
+    chains += [np.zeros((2, 2)), np.ones((5, 2)), np.column_stack([np.arange(50.0), 3 * np.arange(50.0)])]
+    many = fit_circles(chains)
+    for pts, fit in zip(chains, many, strict=True):
+        try:
+            one = fit_circle(pts)
+        except ValueError:
+            assert fit is None
+            continue
+        assert fit is not None
+        assert fit.rms_px == pytest.approx(one.rms_px, rel=1e-6, abs=1e-9)
+        assert np.allclose(fit.coeffs, one.coeffs, rtol=1e-5, atol=1e-9 * np.abs(one.coeffs).max())
+        assert np.allclose(fit.cov_unit, one.cov_unit, rtol=1e-4, atol=1e-6 * np.abs(one.cov_unit).max())
+
+
 def _rect_image(eye, f=1152.0, w=0.47, h=1.0):
     rvec, tvec = look_at(np.array(eye), np.array([0.8, 0.5, 0]), np.array([-1.0, 0, 0]))
     cam = Camera(f, (540.0, 720.0), 0.0, rvec, tvec)

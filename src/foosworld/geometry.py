@@ -19,6 +19,7 @@ Contents
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -349,24 +350,171 @@ def fit_circle(pts_px: np.ndarray, init: np.ndarray | None = None) -> CircleFit:
     r = _CircleResidual(y)
     # MINPACK's LM with the analytic Jacobian, scaled by its columns (least_squares' 'lm')
     x = leastsq(r.resid, p0, Dfun=r.jac, xtol=1e-12, ftol=1e-12, gtol=1e-12, maxfev=300)[0]
-    fun = r.resid(x)
-    dof = max(len(y) - 3, 1)
-    sigma2 = float(np.sum(fun**2) / dof)
     # Covariance of the normalised-frame parameters → of pixel coefficients.
-    J = r.jac(x)
+    return _circle_fit_in_px(x, r.resid(x), r.jac(x), mean, scale)
+
+
+def _circle_fit_in_px(
+    x: np.ndarray, fun: np.ndarray, J: np.ndarray, mean: np.ndarray, scale: float
+) -> CircleFit:
+    """The :class:`CircleFit` of an arc solved in its normalised frame: parameters x (3,),
+    residuals (N,) and Jacobian (N, 3) there."""
+    dof = max(len(fun) - 3, 1)
+    sigma2 = float(np.sum(fun**2) / dof)
     try:
         # Per unit residual variance in *pixels*: residuals live in the scaled frame.
         cov_p = np.linalg.inv(J.T @ J) / scale**2
     except np.linalg.LinAlgError:
         cov_p = np.full((3, 3), np.inf)
-
     coeffs, G = _to_px_with_jacobian(x, mean, scale)
     with np.errstate(invalid="ignore", over="ignore"):
         cov_unit = G @ cov_p @ G.T
     rms_px = float(np.sqrt(np.mean(fun**2)) * scale)
     return CircleFit(
-        coeffs=coeffs, rms_px=rms_px, n_points=len(pts), cov_unit=cov_unit, sigma_px=math.sqrt(sigma2) * scale
+        coeffs=coeffs, rms_px=rms_px, n_points=len(fun), cov_unit=cov_unit, sigma_px=math.sqrt(sigma2) * scale
     )
+
+
+def fit_circles(chains: Sequence[np.ndarray], max_iter: int = 100) -> list[CircleFit | None]:
+    """:func:`fit_circle` of many point sets (each (N_i, 2) px) at once; None where one fails.
+
+    The same geometric fit — each arc in its own centred and scaled frame, Taubin's start,
+    Levenberg–Marquardt on the distances of :class:`_CircleResidual`, the covariance carried
+    to pixel coefficients — with every step done for all arcs together in array operations
+    over their points: an arc costs what its points cost, not a Python call's overhead. An
+    arc stops when a step no longer lowers its cost by more than 1e-15 of it (where
+    MINPACK's ftol of 1e-12 stops too); one still moving after ``max_iter`` iterations is
+    fitted by :func:`fit_circle`.
+    """
+    out: list[CircleFit | None] = [None] * len(chains)
+    pts_of = [np.asarray(c, dtype=float).reshape(-1, 2) for c in chains]
+    which = np.array([k for k, q in enumerate(pts_of) if len(q) >= 3], int)
+    if len(which) == 0:
+        return out
+    n = np.array([len(pts_of[k]) for k in which])
+    K = len(which)
+    idx = np.repeat(np.arange(K), n)
+    X = np.concatenate([pts_of[k] for k in which])
+
+    def per_arc(values: np.ndarray, sel: np.ndarray = idx, size: int = K) -> np.ndarray:
+        return np.bincount(sel, values, size)
+
+    # the normalised frames (_normalise) and Taubin's start (_taubin_normalised), all arcs at once
+    mean = np.stack([per_arc(X[:, 0]), per_arc(X[:, 1])], axis=1) / n[:, None]
+    Xc = X - mean[idx]
+    scale = np.sqrt(per_arc(np.sum(Xc * Xc, axis=1)) / n)
+    ok = scale > 0
+    Y = Xc / np.where(ok, scale, 1.0)[idx, None]
+    u, v = Y[:, 0], Y[:, 1]
+    r2 = u * u + v * v
+    zbar = per_arc(r2) / n
+    Z = np.stack([r2 - zbar[idx], u, v], axis=1)
+    M = np.empty((K, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            M[:, i, j] = M[:, j, i] = per_arc(Z[:, i] * Z[:, j]) / n
+    ok &= np.all(np.isfinite(M), axis=(1, 2)) & (zbar > 0)
+    D = np.stack([2 * np.sqrt(np.where(ok, zbar, 0.25)), np.ones(K), np.ones(K)], axis=1)
+    M[~ok] = np.eye(3)  # all points in one place: no circle (skipped below)
+    w, vec = np.linalg.eigh(M / (D[:, :, None] * D[:, None, :]))
+    A, bu, bv = (vec[:, :, 0] / D).T
+    C = -A * zbar
+    disc = bu * bu + bv * bv - 4 * A * C
+    ok &= np.isfinite(w).all(axis=1) & (disc > 0)
+    root = np.sqrt(np.where(ok, disc, 1.0)) * np.where(C < 0, -1.0, 1.0)
+    A, bu, bv, C = A / root, bu / root, bv / root, C / root
+    p = np.stack([A, np.arctan2(bv, bu), C], axis=1)
+
+    def parts(p: np.ndarray, sel: np.ndarray, pick: np.ndarray) -> tuple[np.ndarray, ...]:
+        # arc parameters p (K, 3); the points pick (M,), which belong to arcs sel (M,)
+        A, theta, C = p[:, 0], p[:, 1], p[:, 2]
+        b = np.sqrt(np.maximum(1 + 4 * A * C, 1e-300))
+        ct, st = np.cos(theta), np.sin(theta)
+        along = ct[sel] * u[pick] + st[sel] * v[pick]
+        P = A[sel] * r2[pick] + b[sel] * along + C[sel]
+        Q = np.sqrt(np.maximum(1 + 4 * A[sel] * P, 1e-12))
+        return b, ct, st, along, P, Q
+
+    def jacobian(p: np.ndarray, sel: np.ndarray, pick: np.ndarray) -> np.ndarray:
+        b, ct, st, along, P, Q = parts(p, sel, pick)
+        As, Cs, bs = p[sel, 0], p[sel, 2], b[sel]
+        q1 = 1 + Q
+        g = 2 / q1 - 4 * As * P / (q1 * q1 * Q)
+        J = np.empty((len(P), 3))
+        J[:, 0] = g * (r2[pick] + (2 * Cs / bs) * along) - 4 * P * P / (q1 * q1 * Q)
+        J[:, 1] = g * bs * (ct[sel] * v[pick] - st[sel] * u[pick])
+        J[:, 2] = g * ((2 * As / bs) * along + 1)
+        return J
+
+    def dist(p: np.ndarray, sel: np.ndarray, pick: np.ndarray) -> np.ndarray:
+        *_, P, Q = parts(p, sel, pick)
+        return 2 * P / (1 + Q)
+
+    # LM over the arcs still moving; the points of the others drop out of the arrays
+    active = ok.copy()
+    mu = np.full(K, 1e-3)
+    pick = np.flatnonzero(active[idx])
+    d = np.zeros(len(idx))
+    d[pick] = dist(p, idx[pick], pick)
+    cost = per_arc(d * d)
+    for _ in range(max_iter):
+        if not active.any():
+            break
+        pick = np.flatnonzero(active[idx])
+        sel = idx[pick]
+        J = jacobian(p, sel, pick)
+        JtJ = np.zeros((K, 3, 3))
+        for i in range(3):
+            for j in range(i, 3):
+                JtJ[:, i, j] = JtJ[:, j, i] = per_arc(J[:, i] * J[:, j], sel)
+        grad = np.stack([per_arc(J[:, i] * d[pick], sel) for i in range(3)], axis=1)
+        diag = np.einsum("kii->ki", JtJ)
+        lhs = JtJ + mu[:, None, None] * (diag[:, :, None] * np.eye(3))
+        lhs[~active] = np.eye(3)
+        step = np.zeros((K, 3))
+        solvable = active & (np.abs(np.linalg.det(lhs)) > 1e-300)
+        step[solvable] = -np.linalg.solve(lhs[solvable], grad[solvable][:, :, None])[:, :, 0]
+        trial = p + step
+        d_trial = dist(trial, sel, pick)
+        new_cost = per_arc(d_trial * d_trial, sel)
+        better = solvable & np.isfinite(new_cost) & (new_cost < cost)
+        settled = active & ~(cost - np.where(better, new_cost, cost) > 1e-15 * cost)
+        p[better] = trial[better]
+        keep = better[sel]
+        d[pick[keep]] = d_trial[keep]
+        cost = np.where(better, new_cost, cost)
+        mu = np.where(better, np.maximum(mu * 0.1, 1e-12), np.where(active, mu * 10.0, mu))
+        active &= ~(settled | (mu > 1e12) | ~solvable)
+
+    # covariances and pixel coefficients (_circle_fit_in_px), all arcs at once
+    J = jacobian(p, idx, np.arange(len(idx)))
+    JtJ = np.empty((K, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            JtJ[:, i, j] = JtJ[:, j, i] = per_arc(J[:, i] * J[:, j])
+    invertible = np.abs(np.linalg.det(JtJ)) > 0
+    cov_p = np.full((K, 3, 3), np.inf)
+    cov_p[invertible] = np.linalg.inv(JtJ[invertible]) / scale[invertible, None, None] ** 2
+    sse = per_arc(d * d)
+    sigma = np.sqrt(sse / np.maximum(n - 3, 1)) * scale
+    rms = np.sqrt(sse / n) * scale
+    for a, k in enumerate(which):
+        if not ok[a]:
+            continue
+        if active[a]:  # still moving: MINPACK's own iteration
+            try:
+                out[k] = fit_circle(pts_of[k])
+            except (ValueError, np.linalg.LinAlgError):
+                pass
+            continue
+        try:
+            coeffs, G = _to_px_with_jacobian(p[a], mean[a], float(scale[a]))
+        except ValueError:
+            continue
+        with np.errstate(invalid="ignore", over="ignore"):
+            cov_unit = G @ cov_p[a] @ G.T
+        out[k] = CircleFit(coeffs, float(rms[a]), int(n[a]), cov_unit, float(sigma[a]))
+    return out
 
 
 # --------------------------------------------------------------------------------------

@@ -42,3 +42,24 @@ def test_a_foosman_cut_by_its_rod_stays_one_blob() -> None:
     red = ColourModel.from_hex("#c81e1e").mask(img)[:, :110]
     ys, xs = np.nonzero(red)
     np.testing.assert_allclose(b.uv_px[np.argmin(b.uv_px[:, 0])], (xs.mean(), ys.mean()), atol=0.2)
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"open_px": 0, "close_px": 3}, {"merge_gap_px": 7.3}])
+def test_blobs_in_a_corner_of_the_image_are_found_as_in_the_whole_image(kwargs: dict) -> None:
+    # find_blobs works on the bounding box of the mask's pixels; two lone pixels in opposite
+    # corners (removed by the opening) make it work on the whole image instead
+    rng = np.random.default_rng(5)
+    mask = np.zeros((480, 640), np.uint8)
+    for _ in range(25):
+        x, y = rng.integers(301, 420), rng.integers(37, 150)
+        axes = (int(rng.integers(2, 9)), int(rng.integers(2, 9)))
+        cv2.ellipse(mask, (int(x), int(y)), axes, 0, 0, 360, 255, -1)
+    hsv = rng.integers(0, 180, (480, 640, 3), dtype=np.uint8)
+    whole = mask.copy()
+    whole[0, 0] = whole[-1, -1] = 255
+    opened = {"open_px": 3, **kwargs}
+    a = find_blobs(mask, hsv=hsv, **opened)
+    b = find_blobs(whole, hsv=hsv, **opened)
+    assert len(a) > 5 and len(a) == len(b)
+    assert np.array_equal(a.area_px, b.area_px) and np.array_equal(a.bbox_px, b.bbox_px)
+    assert np.allclose(a.uv_px, b.uv_px, atol=1e-9) and np.allclose(a.mean_hsv, b.mean_hsv, atol=1e-9)

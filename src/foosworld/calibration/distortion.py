@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from foosworld.errors import CalibrationError
-from foosworld.geometry import CircleFit, fit_circle, line_coordinates
+from foosworld.geometry import CircleFit, fit_circles, line_coordinates
 
 
 @dataclass(frozen=True)
@@ -202,29 +202,40 @@ def _thin_staircases(on: np.ndarray) -> np.ndarray:
 
 
 def _fit_arcs(
-    pts: np.ndarray, settings: ArcSettings, depth: int = 0, staircases: bool = False
+    chains: Sequence[np.ndarray], settings: ArcSettings, staircases: bool = False
 ) -> list[tuple[CircleFit, np.ndarray]]:
-    """Circle fits of a chain, cut in two where one circle does not fit.
+    """Circle fits of chains, each cut in two where one circle does not fit it.
 
     Plain chains are halved along their length; chains that may run round a corner
     (``staircases``: they were not cut at staircase steps) are cut at the corner
-    (:func:`_split_at_corner`).
+    (:func:`_split_at_corner`), up to ``max_split_depth`` times. The pieces of one level are
+    fitted together (:func:`fit_circles`); the arcs come out chain by chain, each chain's
+    pieces in their order along it.
     """
-    size = float(np.hypot(*np.ptp(pts, axis=0))) if staircases and len(pts) else float(len(pts))
-    if len(pts) < 3 or size < settings.min_points:
-        return []
-    try:
-        fit = fit_circle(pts)
-    except (ValueError, np.linalg.LinAlgError):
-        return []
-    if fit.rms_px <= settings.max_rms_px:
-        return [(fit, pts)]
-    if depth >= settings.max_split_depth:
-        return []
-    first, second = _split_at_corner(pts) if staircases else _halves(pts)
-    return _fit_arcs(first, settings, depth + 1, staircases) + _fit_arcs(
-        second, settings, depth + 1, staircases
-    )
+
+    def big_enough(pts: np.ndarray) -> bool:
+        size = float(np.hypot(*np.ptp(pts, axis=0))) if staircases and len(pts) else float(len(pts))
+        return len(pts) >= 3 and size >= settings.min_points
+
+    found: list[tuple[tuple[int, ...], CircleFit, np.ndarray]] = []
+    level: list[tuple[tuple[int, ...], np.ndarray]] = [
+        ((k,), c) for k, c in enumerate(chains) if big_enough(c)
+    ]
+    depth = 0
+    while level:
+        fits = fit_circles([pts for _, pts in level])
+        split: list[tuple[tuple[int, ...], np.ndarray]] = []
+        for (key, pts), fit in zip(level, fits, strict=True):
+            if fit is None:
+                continue
+            if fit.rms_px <= settings.max_rms_px:
+                found.append((key, fit, pts))
+            elif depth < settings.max_split_depth:
+                first, second = _split_at_corner(pts) if staircases else _halves(pts)
+                split += [((*key, i), half) for i, half in enumerate((first, second)) if big_enough(half)]
+        level, depth = split, depth + 1
+    found.sort(key=lambda f: f[0])
+    return [(fit, pts) for _, fit, pts in found]
 
 
 def _halves(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -398,17 +409,14 @@ def frame_arcs(
 
     def arcs(staircases: bool) -> list[ArcLambda]:
         out = []
-        for chain in _chains(edges, settings, staircases):
-            for fit, pts in _fit_arcs(chain, settings, staircases=staircases):
-                if fit.radius_px < min_radius_frac * max(w, h):
-                    continue
-                lam, lam_std = arc_lambda(fit, p0)
-                if not np.isfinite(lam) or abs(lam) * r_max2 > max_abs_lam_r2:
-                    continue
-                dist = float(np.mean(np.linalg.norm(pts - p0, axis=1)))
-                out.append(
-                    ArcLambda(lam, lam_std, fit.n_points, fit.radius_px, fit.rms_px, frame_index, dist)
-                )
+        for fit, pts in _fit_arcs(_chains(edges, settings, staircases), settings, staircases):
+            if fit.radius_px < min_radius_frac * max(w, h):
+                continue
+            lam, lam_std = arc_lambda(fit, p0)
+            if not np.isfinite(lam) or abs(lam) * r_max2 > max_abs_lam_r2:
+                continue
+            dist = float(np.mean(np.linalg.norm(pts - p0, axis=1)))
+            out.append(ArcLambda(lam, lam_std, fit.n_points, fit.radius_px, fit.rms_px, frame_index, dist))
         return out
 
     plain = arcs(False)

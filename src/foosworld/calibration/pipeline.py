@@ -103,6 +103,7 @@ class CalibrationResult:
     centre_spot_px: tuple[float, float, float] | None = None  # (u, v, radius) as seen, if found
     centre_spot_patch: np.ndarray | None = None  # the image around it (BGR), at the same time
     not_estimated: tuple[str, ...] = ()  # what the views could not give ("focal_px", "d_l")
+    compute_cpu_s: float = 0.0  # CPU seconds of the same computation (all threads): fair on a busy machine
 
     @property
     def focal_observable(self) -> bool:
@@ -133,17 +134,19 @@ def _finite(x: float) -> float | None:
 
 
 class _Stopwatch:
-    """Adds up our own compute time, leaving out waits for rods and frames."""
+    """Adds up our own compute time (wall and CPU), leaving out waits for rods and frames."""
 
     def __init__(self) -> None:
         self.total = 0.0
+        self.cpu = 0.0
 
     def __enter__(self) -> _Stopwatch:
-        self._t0 = time.perf_counter()
+        self._t0, self._c0 = time.perf_counter(), time.process_time()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.total += time.perf_counter() - self._t0
+        self.cpu += time.process_time() - self._c0
 
 
 def _team_colour(
@@ -198,7 +201,7 @@ def calibrate(
         say("ratios (eq. 10–14), focal length and table length (eq. 7–9, 16), pose by SQPnP")
         sol = solve(seen.observations, SolveSettings(noise_px=cfg.noise_px, refine=cfg.refine))
     say(f"done: reprojection {sol.rms_px:.2f} px over {sol.n_used} foosman sightings")
-    return result_of(sol, seen, captures, watch.total, time.perf_counter() - t_start)
+    return result_of(sol, seen, captures, watch.total, time.perf_counter() - t_start, watch.cpu)
 
 
 @dataclass(frozen=True)
@@ -270,7 +273,12 @@ def observe(captures: Captures, settings: CalibrationSettings, progress: Progres
 
 
 def result_of(
-    sol: Solution, seen: Seen, captures: Captures, compute_s: float, total_s: float
+    sol: Solution,
+    seen: Seen,
+    captures: Captures,
+    compute_s: float,
+    total_s: float,
+    compute_cpu_s: float = 0.0,
 ) -> CalibrationResult:
     """The calibration's result from the solver's solution and what it was given."""
     assert sol.lens is not None  # calibration always solves the lens (or raises)
@@ -295,6 +303,7 @@ def result_of(
         spot,
         patch,
         sol.not_estimated,
+        compute_cpu_s,
     )
 
 

@@ -226,7 +226,11 @@ def _run_real(args: argparse.Namespace) -> int:
         {
             "source": str(args.recording or args.camera),
             "estimate": result.estimate_dict(),
-            "timing_s": {"total": result.total_s, "compute": result.compute_s},
+            "timing_s": {
+                "total": result.total_s,
+                "compute": result.compute_s,
+                "compute_cpu": result.compute_cpu_s,
+            },
             "notes": list(result.notes),
         }
     )

@@ -92,7 +92,11 @@ def run(
         "estimate": result.estimate_dict(),
         "truth": truth_dict(profile, cam),
         "error": compare(result, profile, cam),
-        "timing_s": {"total": result.total_s, "compute": result.compute_s},
+        "timing_s": {
+            "total": result.total_s,
+            "compute": result.compute_s,
+            "compute_cpu": result.compute_cpu_s,
+        },
         "notes": list(result.notes),
     }
     return json_safe(out)

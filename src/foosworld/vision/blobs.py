@@ -81,6 +81,31 @@ def find_blobs(
         foosman (oblique views) cuts its blob in two; foosmen of one team are several
         body widths apart (spacing δ, rod step d_r), so whole foosmen stay apart.
     """
+    # Only the bounding box of the mask's pixels (with a margin wider than every kernel
+    # below) is worked on: the same blobs, in a fraction of the time when they are few.
+    x0, y0, bw, bh = cv2.boundingRect(np.ascontiguousarray(mask))
+    if bw == 0 or bh == 0:
+        return Blobs.empty()
+    pad = max(open_px, close_px, int(np.ceil(merge_gap_px)) | 1) + 2
+    H, W = mask.shape[:2]
+    # even offsets: OpenCV labels components by 2×2 blocks, so the blobs keep their order
+    x0, y0, x1, y1 = (
+        max(0, x0 - pad) & ~1,
+        max(0, y0 - pad) & ~1,
+        min(W, x0 + bw + pad),
+        min(H, y0 + bh + pad),
+    )
+    if (x1 - x0) * (y1 - y0) < 0.8 * W * H:
+        blobs = find_blobs(
+            mask[y0:y1, x0:x1],
+            None if image_bgr is None else image_bgr[y0:y1, x0:x1],
+            open_px=open_px,
+            close_px=close_px,
+            min_area_px=min_area_px,
+            hsv=None if hsv is None else hsv[y0:y1, x0:x1],
+            merge_gap_px=merge_gap_px,
+        )
+        return Blobs(blobs.uv_px + [x0, y0], blobs.area_px, blobs.bbox_px + [x0, y0, 0, 0], blobs.mean_hsv)
     m = clean_mask(mask, open_px, close_px)
     if merge_gap_px >= 1.0:
         k = int(np.ceil(merge_gap_px)) | 1
