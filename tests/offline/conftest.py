@@ -9,6 +9,8 @@ from __future__ import annotations
 from pathlib import Path
 from types import SimpleNamespace
 
+import cv2
+import numpy as np
 import pytest
 
 pytest.importorskip("mujoco")
@@ -28,3 +30,24 @@ def tracked(clip: SimpleNamespace):  # type: ignore[no-untyped-def]
     from foosworld.offline.track import TrackSettings, track_video
 
     return track_video(Path(clip.path), TrackSettings(controlled_side="bottom"))
+
+
+def grey_ramp_video(
+    path: Path, n_frames: int, step: int = 20, fourcc: str = "MJPG", numbered: bool = False
+) -> Path:
+    """A small video (160 × 120 px, 10 fps) of plain grey frames ``step × i`` bright; ``numbered``:
+    each frame shows its index (so consecutive frames differ for a codec that skips repeats)."""
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 10, (160, 120))
+    for i in range(n_frames):
+        img = np.full((120, 160, 3), step * i, np.uint8)
+        if numbered:
+            cv2.putText(img, str(i), (20, 60), cv2.FONT_HERSHEY_SIMPLEX, 1, (0, 0, 255), 2)
+        w.write(img)
+    w.release()
+    return path
+
+
+@pytest.fixture
+def grey_video():  # type: ignore[no-untyped-def]
+    """:func:`grey_ramp_video`, for the tests that need a throwaway video file."""
+    return grey_ramp_video

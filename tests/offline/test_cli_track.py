@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -66,14 +67,11 @@ def test_static_video_says_nothing_moves(clip: SimpleNamespace) -> None:
 
 
 def test_an_out_that_cannot_be_a_video_is_refused_at_once(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], grey_video: Callable[..., Path]
 ) -> None:
     """--out a folder, or a name without a video suffix: a clear message before any analysis."""
     video = tmp_path / "v.avi"
-    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 120))
-    for i in range(5):
-        w.write(np.full((120, 160, 3), 20 * i, np.uint8))
-    w.release()
+    grey_video(video, 5)
     assert main(["track", str(video), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "is a folder" in err and "annotated.mp4" in err and "Traceback" not in err

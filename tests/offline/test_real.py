@@ -7,6 +7,7 @@ the tests that need them skip with the reason when the folder is absent.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -156,13 +157,12 @@ def test_not_a_table_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert any("table" in n for n in res["notes"])
 
 
-def test_truncated_file_is_a_clear_message(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_truncated_file_is_a_clear_message(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], grey_video: Callable[..., Path]
+) -> None:
     """An .mp4 cut short (its index lost) is refused with what happened and what to try."""
     path = tmp_path / "cut.mp4"
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 10, (160, 120))
-    for i in range(20):
-        w.write(np.full((120, 160, 3), 10 * i, np.uint8))
-    w.release()
+    grey_video(path, 20, step=10, fourcc="mp4v")
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 3])
     code = main(["track", str(path)])
@@ -173,16 +173,11 @@ def test_truncated_file_is_a_clear_message(tmp_path: Path, capsys: pytest.Captur
 
 
 def test_a_file_that_ends_early_is_analysed_and_says_so(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], grey_video: Callable[..., Path]
 ) -> None:
     """A file that decodes up to a cut (an .avi cut short) is analysed as far as it goes, with a note."""
     path = tmp_path / "cut.avi"
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 120))
-    for i in range(40):
-        img = np.full((120, 160, 3), 5 * i, np.uint8)
-        cv2.putText(img, str(i), (20, 60), cv2.FONT_HERSHEY_SIMPLEX, 1, (0, 0, 255), 2)
-        w.write(img)
-    w.release()
+    grey_video(path, 40, step=5, numbered=True)
     cap = cv2.VideoCapture(str(path))
     declared = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
     cap.release()
@@ -196,14 +191,11 @@ def test_a_file_that_ends_early_is_analysed_and_says_so(
     assert not any(f["in_view"] for f in res["frames"])
 
 
-def test_a_whole_file_has_no_ends_early_note(tmp_path: Path) -> None:
+def test_a_whole_file_has_no_ends_early_note(tmp_path: Path, grey_video: Callable[..., Path]) -> None:
     from foosworld.offline.video import VideoFrames
 
     path = tmp_path / "whole.avi"
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 120))
-    for i in range(12):
-        w.write(np.full((120, 160, 3), 20 * i, np.uint8))
-    w.release()
+    grey_video(path, 12)
     video = VideoFrames(path)
     assert len(video) == 12
     assert video.ends_early is None
