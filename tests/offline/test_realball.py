@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from foosworld.offline.realball import (
+    ACQUIRE_SCORE,
     BALL_OVER_FIELD_WIDTH,
     BallCandidate,
     BallColour,
@@ -16,10 +17,13 @@ from foosworld.offline.realball import (
     FieldScale,
     SegmentBall,
 )
+from foosworld.offline.scene import MEN_CLUSTER_SHARE, _men_clusters
 from foosworld.vision.rodlines import RodLines
 from foosworld.vision.rodteams import (
     MAN_WIDTH_SPACINGS,
     FieldSpan,
+    TeamColours,
+    band_grid,
     bgr_lut,
     bgr_to_lab,
     colour_runs,
@@ -188,6 +192,9 @@ class _Blobs:
     def candidates(self, small: int, moving: bool = True, **kw: object) -> list[BallCandidate]:
         return self.per_frame.get(small, []) if moving else []
 
+    def looks_like_ball(self, cand: BallCandidate) -> bool:
+        return True
+
 
 def test_a_lit_cap_starts_a_track_only_when_the_next_frame_continues_it() -> None:
     """A ball showing only its lit cap is reported once confirmed; a lone flash of that size never."""
@@ -296,3 +303,74 @@ def test_a_lit_cap_is_confirmed_by_the_whole_ball_where_it_was() -> None:
         confirmed.append(track.confirmed)
     assert got[3] is None and confirmed[4] is not None and np.allclose(confirmed[4], cap.uv_px)
     assert got[4] is not None and got[5] is not None
+
+
+def test_every_rods_station_step_is_its_own() -> None:
+    """Rods seen shorter (farther) get as many stations, closer together: each reports its own step."""
+    lines = np.array([[0.0, 1.0, -(60.0 + 60 * i)] for i in range(8)])
+    half = np.array([280.0 - 10 * i for i in range(8)])  # near rods longer, as in an oblique view
+    extent = np.array([[[480.0 - h, 60 + 60 * i], [480.0 + h, 60 + 60 * i]] for i, h in enumerate(half)])
+    rods = RodLines(lines, np.array([1.0, 0, 0]), 2 * half, extent, 0.0, np.zeros(8))
+    grid = band_grid(rods, None, 0.5)
+    n = grid.uv_px.shape[1]
+    assert n == int(2 * half.max() / 2.0)
+    gaps = np.linalg.norm(np.diff(grid.uv_px, axis=1), axis=2)  # (8, n - 1)
+    assert np.allclose(gaps, grid.step_px[:, None])
+    assert np.allclose(grid.step_px, 2 * half / (n - 1))
+    # a span of stations in px along each rod: the rod's own length, not the longest rod's
+    assert np.allclose((n - 1) * grid.step_px, 2 * half)
+
+
+def _coloured_finder(ball_bgr: tuple[int, int, int]) -> SegmentBall:
+    """A finder whose scene holds a white cluster of the rods' steel and has learned ``ball_bgr``."""
+    frames = _table(6, [None] * 6, seed=8)
+    lines = np.array([[0.0, 1.0, -(60.0 + 60 * i)] for i in range(8)])
+    extent = np.array([[[200.0, 60 + 60 * i], [760.0, 60 + 60 * i]] for i in range(8)])
+    rods = RodLines(lines, np.array([1.0, 0, 0]), np.full(8, 560.0), extent, 0.0, np.zeros(8))
+    scale = FieldScale(
+        extent.mean(axis=1), np.full(8, 24.0 / BALL_OVER_FIELD_WIDTH), 0.0, np.array([480.0, 270.0])
+    )
+    corners = np.array([[200.0, 30.0], [760.0, 30.0], [760.0, 510.0], [200.0, 510.0]])
+    field_bgr, black, steel = (70, 120, 40), (20, 20, 20), (245, 245, 245)
+    centres = bgr_to_lab(np.array([field_bgr, black, steel], np.uint8))
+    finder = SegmentBall(frames, corners, scale, rods, centres, men=(1,), field=(0,), steel=(2,))
+    finder.use_colour(BallColour(bgr_to_lab(np.array([ball_bgr], np.uint8))[0], np.eye(3) / 12.0**2))
+    return finder
+
+
+def test_a_blob_of_the_lights_colour_starts_no_track_of_a_coloured_ball() -> None:
+    """A cream ball: a grey-white blob (steel, a marking, a lit man) has the light's hue, not the ball's."""
+    finder = _coloured_finder((170, 215, 235))  # cream (BGR)
+    lab = bgr_to_lab(np.array([[200, 200, 200], [235, 235, 235], [160, 205, 225]], np.uint8))
+    grey, white, cream = (BallCandidate(np.zeros(2), 0.8, 0.8, x) for x in lab)
+    assert not finder.looks_like_ball(grey) and not finder.looks_like_ball(white)
+    assert finder.looks_like_ball(cream)
+    # a white ball is the light's colour: the test says nothing then
+    plain = _coloured_finder((240, 240, 240))
+    assert plain.looks_like_ball(grey) and plain.looks_like_ball(white)
+
+
+def test_a_whole_ball_elsewhere_takes_over_from_a_speck_held_by_the_track() -> None:
+    """The track slid onto a speck (a cap's size, staying put); the whole ball seen far off is the ball."""
+    ball = [BallCandidate(np.array([100.0 + 30 * k, 50.0]), score=0.8, whole=0.7) for k in range(8)]
+    speck = BallCandidate(np.array([150.0, 58.0]), score=0.5, whole=0.2)
+    frames = {0: [ball[0]], 1: [ball[1]], 2: [speck], 3: [speck], 4: [speck, ball[6]], 5: [speck, ball[7]]}
+    finder = _Blobs(frames)
+    track = BallTrack()
+    got = [track.update(finder, k, 0) for k in range(6)]  # type: ignore[arg-type]
+    assert got[2] is not None and np.allclose(got[2], speck.uv_px)  # the gate holds the speck at first
+    assert np.allclose(got[4], ball[6].uv_px) and np.allclose(got[5], ball[7].uv_px)
+    assert ball[6].whole >= ACQUIRE_SCORE > speck.whole
+
+
+def test_a_teams_highlight_is_no_body_colour_for_the_ball() -> None:
+    """A cluster the layout gave a team but holding few of its men's pixels (a lit head) is left out."""
+    centres = np.zeros((5, 3))
+    teams = TeamColours(centres, np.zeros((1,), int), (1,), (2, 3), 1.0, (0,), (0,))
+    top = [np.array([1] * 80 + [0] * 20)]
+    share_3 = MEN_CLUSTER_SHARE / 2
+    n3 = int(100 * share_3)
+    bottom = [np.array([2] * (100 - n3) + [3] * n3)]
+    assert _men_clusters(teams, (top, bottom)) == (1, 2)
+    # a team whose men were never read keeps the clusters the layout gave it
+    assert _men_clusters(teams, (top, [])) == (1, 2, 3)

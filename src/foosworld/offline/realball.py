@@ -126,6 +126,10 @@ SHADOW_RATIO_MIN = 0.2
 SHADOW_HUE_DEG = 6.0
 """Largest change of the BGR colour direction under a shadow (degrees)."""
 
+NEUTRAL_DELTA_E = 2.0 * COLOUR_FLOOR
+"""A chroma (a*, b*) further than this from the light's (the steel's) is a colour of its own, not
+white or grey: twice the JPEG and sensor noise (:data:`COLOUR_FLOOR`)."""
+
 BACKGROUND_FRAMES = 9
 """Frames of a segment whose median is its still background (the ball moves, markings do not)."""
 
@@ -145,11 +149,13 @@ class BallColour:
 
 @dataclass(frozen=True)
 class BallCandidate:
-    """A ball-like blob: centre (2,) in working px (distorted) and its shape score (0–1)."""
+    """A ball-like blob: centre (2,) in working px (distorted), its shape scores (0–1) and
+    ``lab``: the median Lab colour (3,) of its pixels."""
 
     uv_px: np.ndarray
     score: float
     whole: float = 0.0
+    lab: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -191,7 +197,8 @@ class SegmentBall:
     scale : where the ball is expected (:class:`FieldScale`).
     rods : the rod lines (working px, undistorted).
     centres : (K, 3) the segment's Lab colour clusters; ``men``: the clusters over the
-        foosmen (both teams, in light and shade); ``field``: those of the field.
+        foosmen (both teams, in light and shade); ``field``: those of the field;
+        ``steel``: those of the rods' steel (the light's own colour).
     """
 
     def __init__(
@@ -203,6 +210,7 @@ class SegmentBall:
         centres: np.ndarray,
         men: tuple[int, ...],
         field: tuple[int, ...],
+        steel: tuple[int, ...] = (),
     ) -> None:
         H, W = frames[0].shape[:2]
         x0, y0 = np.floor(field_px.min(axis=0)).astype(int)
@@ -249,6 +257,7 @@ class SegmentBall:
         self.other_lut = bgr_lut(lambda lab: ~np.isin(nearest_cluster(lab, c), list(men) + list(field)))
         self._centres, self._men, self._field = c, list(men), list(field)
         self.colour: BallColour | None = None
+        self._light_ab = None if not steel else np.asarray(centres, np.float32)[list(steel)].mean(axis=0)[1:]
         self._diff_of: np.ndarray | None = None  # the small copy whose difference is kept
         self._diff = np.zeros(self.size[::-1], np.uint8)
         self._moved_over = 0.0
@@ -317,6 +326,28 @@ class SegmentBall:
         self.background_ball = lut_lookup(self.distinct_lut, self.background)
         self._behind = (self.background_man | self.background_ball).astype(float)
         self.colour = colour
+
+    def looks_like_ball(self, cand: BallCandidate) -> bool:
+        """Whether a blob's median colour has the ball's hue rather than the light's (a track
+        starts only on such a blob).
+
+        The rods' steel reflects the light's own colour (the brightest cluster on the rods'
+        axis, :attr:`TeamColours.background`), and so do the white markings, glints and a
+        glossy foosman's lit head or back. A pixel is the ball's when it is within
+        :data:`COLOUR_SIGMAS` of the ball's colour, which is learned over light and shade and
+        so reaches out to those greys and whites; seen whole, a ball of a colour (its
+        chroma further than :data:`NEUTRAL_DELTA_E` from the light's) shows its own hue, so a
+        blob whose chroma (a*, b*) is nearer to the light's than to the ball's is a piece
+        of steel, marking or man lit up or uncovered. A white ball (the light's colour)
+        leaves this test void; before the ball's colour is known it is void too.
+        """
+        if self.colour is None or cand.lab is None or self._light_ab is None:
+            return True
+        ball_ab = self.colour.mean_lab[1:]
+        if np.linalg.norm(ball_ab - self._light_ab) <= NEUTRAL_DELTA_E:
+            return True
+        ab = cand.lab[1:]
+        return bool(np.linalg.norm(ab - ball_ab) < np.linalg.norm(ab - self._light_ab))
 
     def _moved(
         self,
@@ -469,8 +500,14 @@ class SegmentBall:
         size_fit = 1.0 - (over + under) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
         whole_fit = 1.0 - np.abs(np.log(area / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
         uv = c / self.f + np.array(self.box[:2], float)
+        sub = small[win]
         return [
-            BallCandidate(uv[j], float(fill[j] * size_fit[j]), float(fill[j] * whole_fit[j]))
+            BallCandidate(
+                uv[j],
+                float(fill[j] * size_fit[j]),
+                float(fill[j] * whole_fit[j]),
+                np.median(bgr_to_lab(sub[lbl == j + 1]), axis=0),
+            )
             for j in np.flatnonzero(keep)
         ]
 
@@ -509,6 +546,7 @@ class BallTrack:
         was_trial = self.on_trial
         small = finder.small(image)
         uv: np.ndarray | None = None
+        best: BallCandidate | None = None
         if self.last_uv is not None and self.age <= KEEP_FRAMES:
             # the gate first (the whole field only when the ball is not there)
             last = self.last_uv
@@ -519,7 +557,6 @@ class BallTrack:
                 for c in finder.candidates(small, near_uv=(last, gate), blurred=True)
                 if np.hypot(*(c.uv_px - last)) <= gate
             ]
-            best: BallCandidate | None = None
             if near:
                 best = max(near, key=lambda c: c.score)
                 uv = best.uv_px
@@ -538,8 +575,23 @@ class BallTrack:
                 else:
                     self.confirmed = last
         trial = False
+        weak = uv is not None and (best is None or best.whole < ACQUIRE_SCORE)
+        if weak:
+            # one ball: a whole one elsewhere is it, rather than a cap or a still speck here
+            assert uv is not None
+            here = uv
+            far = [
+                c
+                for c in finder.candidates(small)
+                if c.whole >= ACQUIRE_SCORE
+                and finder.looks_like_ball(c)
+                and np.hypot(*(c.uv_px - here)) > GATE_RADII * float(finder.scale.radius_px(here)[0])
+            ]
+            if far:
+                uv = max(far, key=lambda c: c.whole).uv_px
+                self.confirmed = None
         if uv is None:
-            cands = finder.candidates(small)
+            cands = [c for c in finder.candidates(small) if finder.looks_like_ball(c)]
             strong = [c for c in cands if c.whole >= ACQUIRE_SCORE]
             if strong:
                 uv = max(strong, key=lambda c: c.whole).uv_px

@@ -234,14 +234,25 @@ def cluster_lut(centres: np.ndarray) -> np.ndarray:
 
 
 def _men_clusters(teams: TeamColours, on_men: tuple[list[np.ndarray], list[np.ndarray]]) -> tuple[int, ...]:
-    """Both teams' clusters: their own, and those (not the field's) common over their men."""
-    out = set(teams.top_keeper) | set(teams.bottom_keeper)
+    """Both teams' body colours: the clusters (not the field's) common over each team's men.
+
+    A cluster holding at least :data:`MEN_CLUSTER_SHARE` of the band pixels over a team's
+    men is what its men are made of (in light and shade). One of the team's own clusters
+    (found by the layout) that holds less is a highlight on some of them (a lit head, the
+    light's reflection on a glossy back), which a light ball's colour may be close to
+    (invariant 8 keeps the ball apart from the teams' colours, not from their highlights);
+    it is no body colour. A team whose men were never read keeps its own clusters.
+    """
+    out: set[int] = set()
     k = len(teams.centres)
-    for team_labels in on_men:
-        if team_labels:
-            x = np.concatenate(team_labels)
-            share = np.bincount(x, minlength=k) / len(x)
-            out |= {int(c) for c in np.flatnonzero(share >= MEN_CLUSTER_SHARE)} - set(teams.field)
+    for own, team_labels in zip((teams.top_keeper, teams.bottom_keeper), on_men, strict=True):
+        if not team_labels:
+            out |= set(own)
+            continue
+        x = np.concatenate(team_labels)
+        share = np.bincount(x, minlength=k) / len(x)
+        body = {int(c) for c in np.flatnonzero(share >= MEN_CLUSTER_SHARE)} - set(teams.field)
+        out |= body or set(own)
     return tuple(sorted(out))
 
 
@@ -443,10 +454,12 @@ def analyse_scene(
             grids[s.index] = band_grid(s.rods, dis2, TRACK_STATIONS_PER_PX)
             spans[s.index] = _coarser(s.span, TRACK_STATIONS_PER_PX)
             luts[s.index] = cluster_lut(s.teams.centres)
-            finder = _segment_ball(s, grids[s.index], spans[s.index], work, scale, pp) if find_ball else None
-            if finder is not None:  # one ball for the whole video: its colour carries over
-                if finder.colour is None and ball_colour is not None:
-                    finder.use_colour(ball_colour)
+            finder = (
+                _segment_ball(s, grids[s.index], spans[s.index], work, scale, pp, ball_colour)
+                if find_ball
+                else None
+            )
+            if finder is not None:
                 ball_colour = finder.colour or ball_colour
             finders[s.index] = finder
             init_s += time.perf_counter() - ti
@@ -544,8 +557,15 @@ def _segment_ball(
     work: Callable[[int], np.ndarray],
     scale: float,
     pp: np.ndarray,
+    colour: BallColour | None = None,
 ) -> SegmentBall | None:
-    """The ball search of an in-view segment (working px), or None without the field's outline."""
+    """The ball search of an in-view segment (working px), or None without the field's outline.
+
+    ``colour``: the ball's colour learned in an earlier segment. One ball plays through
+    the whole video: its colour is learned once, where it is first seen convincingly, and
+    carried to the later segments (a short segment after a cut shows the ball in a few
+    frames only, and their most convincing blobs may be another thing: a lit foosman).
+    """
     if s.field_px is None or s.teams is None or s.rods is None:
         return None
     hi = np.minimum(span.hi, grid.uv_px.shape[1])
@@ -563,7 +583,11 @@ def _segment_ball(
         s.teams.centres,
         s.men_clusters,
         s.teams.field,
+        tuple(sorted(set(s.teams.background) - set(s.teams.field))),
     )
+    if colour is not None:
+        finder.use_colour(colour)
+        return finder
     learn = np.unique(np.linspace(s.start, s.stop - 1, min(LEARN_BALL_FRAMES, s.stop - s.start)).round())
     finder.learn_colour([work(int(j)) for j in learn])
     return finder

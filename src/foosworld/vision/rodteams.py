@@ -42,7 +42,7 @@ class RodBands:
     ``lab``: (8, n, m, 3) float32 CIE Lab (L 0–100) of ``m`` samples across each of
     ``n`` stations along each rod; ``uv_px``: (8, n, 2) the stations (undistorted
     full-res px, on the rod lines); ``spacing_px``: (8,) local rod spacing at each rod's
-    middle; ``step_px``: (8,) distance between stations.
+    middle; ``step_px``: (8,) each rod's distance between its stations.
     """
 
     lab: np.ndarray
@@ -94,7 +94,13 @@ def band_grid(
     scale: float,
     offsets_spacings: np.ndarray | None = None,
 ) -> BandGrid:
-    """The sampling positions of :func:`sample_bands`."""
+    """The sampling positions of :func:`sample_bands`.
+
+    Every rod gets the same number of stations (that of the longest rod at ``1 / scale``
+    px apart) spread over its own visible extent, so a shorter rod's stations are closer:
+    ``step_px`` is each rod's own station distance (its length over the stations' gaps),
+    which turns a span in stations into pixels along that rod (a field's width, a man's).
+    """
     offs = (
         np.linspace(-BAND_HALF_SPACINGS, BAND_HALF_SPACINGS, 5)
         if offsets_spacings is None
@@ -106,16 +112,18 @@ def band_grid(
     n_r = rods.n_rods
     uv = np.zeros((n_r, n, 2))
     grid = np.zeros((n_r, n, len(offs), 2))
+    steps = np.zeros(n_r)
     for i in range(n_r):
         e0, d = _along(rods, i)
         length = float(np.linalg.norm(rods.extent_px[i][1] - rods.extent_px[i][0]))
         pts = e0[None] + np.linspace(0.0, length, n)[:, None] * d[None]
+        steps[i] = length / (n - 1)
         uv[i] = pts
         grid[i] = pts[:, None, :] + offs[None, :, None] * spacing[i] * rods.lines_h[i][None, None, :2]
     g = grid.reshape(-1, 2)
     if distort is not None:
         g = distort(g)
-    return BandGrid(g.astype(np.float32).reshape(n_r * n, len(offs), 2), uv, spacing, np.full(n_r, step))
+    return BandGrid(g.astype(np.float32).reshape(n_r * n, len(offs), 2), uv, spacing, steps)
 
 
 def sample_grid(image: np.ndarray, grid: BandGrid) -> RodBands:
