@@ -195,6 +195,9 @@ class _Blobs:
     def looks_like_ball(self, cand: BallCandidate) -> bool:
         return True
 
+    def radius_at(self, uv_px: np.ndarray) -> float:
+        return 10.0
+
 
 def test_a_lit_cap_starts_a_track_only_when_the_next_frame_continues_it() -> None:
     """A ball showing only its lit cap is reported once confirmed; a lone flash of that size never."""

@@ -150,7 +150,7 @@ class BallColour:
 @dataclass(frozen=True)
 class BallCandidate:
     """A ball-like blob: centre (2,) in working px (distorted), its shape scores (0–1) and
-    ``lab``: the median Lab colour (3,) of its pixels."""
+    ``lab``: the Lab colour (3,) of its pixels' mean."""
 
     uv_px: np.ndarray
     score: float
@@ -328,7 +328,7 @@ class SegmentBall:
         self.colour = colour
 
     def looks_like_ball(self, cand: BallCandidate) -> bool:
-        """Whether a blob's median colour has the ball's hue rather than the light's (a track
+        """Whether a blob's mean colour has the ball's hue rather than the light's (a track
         starts only on such a blob).
 
         The rods' steel reflects the light's own colour (the brightest cluster on the rods'
@@ -415,6 +415,13 @@ class SegmentBall:
         d = np.abs(self._stack[other][:, ys, xs].astype(np.int16) - cur[None]).max(axis=2).min(axis=0)
         return float(((d <= self._moved_over) & (self._behind[ys, xs] > 0)).sum()) / max(len(ys), 1)
 
+    def radius_at(self, uv_px: np.ndarray) -> float:
+        """The ball's expected radius (working px) at a pixel (2,): the small copy's table of
+        :meth:`FieldScale.radius_px` (a lookup, not a lens inversion per call)."""
+        p = self._to_small(np.asarray(uv_px, float)[None])[0].round().astype(int)
+        ix, iy = min(max(int(p[0]), 0), self.size[0] - 1), min(max(int(p[1]), 0), self.size[1] - 1)
+        return float(self.radius_small[iy, ix]) / self.f
+
     def _to_small(self, uv_px: np.ndarray) -> np.ndarray:
         return (np.asarray(uv_px, float) - np.array(self.box[:2], float)) * self.f
 
@@ -500,15 +507,17 @@ class SegmentBall:
         size_fit = 1.0 - (over + under) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
         whole_fit = 1.0 - np.abs(np.log(area / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
         uv = c / self.f + np.array(self.box[:2], float)
-        sub = small[win]
+        kept = np.flatnonzero(keep)
+        if not len(kept):
+            return []
+        # each blob's mean colour (sums per label over the blobs' pixels only)
+        ys, xs = np.nonzero(lbl)
+        at, px = lbl[ys, xs], small[win][ys, xs].astype(np.float64)
+        bgr = np.column_stack([np.bincount(at, weights=px[:, k], minlength=n)[1:] for k in range(3)])
+        lab = bgr_to_lab((bgr[kept] / area[kept, None]).round().clip(0, 255).astype(np.uint8))
         return [
-            BallCandidate(
-                uv[j],
-                float(fill[j] * size_fit[j]),
-                float(fill[j] * whole_fit[j]),
-                np.median(bgr_to_lab(sub[lbl == j + 1]), axis=0),
-            )
-            for j in np.flatnonzero(keep)
+            BallCandidate(uv[j], float(fill[j] * size_fit[j]), float(fill[j] * whole_fit[j]), lab[m])
+            for m, j in enumerate(kept)
         ]
 
 
@@ -550,7 +559,7 @@ class BallTrack:
         if self.last_uv is not None and self.age <= KEEP_FRAMES:
             # the gate first (the whole field only when the ball is not there)
             last = self.last_uv
-            r = float(finder.scale.radius_px(last)[0])
+            r = finder.radius_at(last)
             gate = GATE_RADII * r * (1 + self.age)
             near = [
                 c
@@ -579,13 +588,13 @@ class BallTrack:
         if weak:
             # one ball: a whole one elsewhere is it, rather than a cap or a still speck here
             assert uv is not None
-            here = uv
+            here, reach = uv, GATE_RADII * finder.radius_at(uv)
             far = [
                 c
                 for c in finder.candidates(small)
                 if c.whole >= ACQUIRE_SCORE
+                and np.hypot(*(c.uv_px - here)) > reach
                 and finder.looks_like_ball(c)
-                and np.hypot(*(c.uv_px - here)) > GATE_RADII * float(finder.scale.radius_px(here)[0])
             ]
             if far:
                 uv = max(far, key=lambda c: c.whole).uv_px
