@@ -192,9 +192,6 @@ class _Blobs:
     def candidates(self, small: int, moving: bool = True, **kw: object) -> list[BallCandidate]:
         return self.per_frame.get(small, []) if moving else []
 
-    def looks_like_ball(self, cand: BallCandidate) -> bool:
-        return True
-
     def radius_at(self, uv_px: np.ndarray) -> float:
         return 10.0
 
@@ -324,9 +321,9 @@ def test_every_rods_station_step_is_its_own() -> None:
     assert np.allclose((n - 1) * grid.step_px, 2 * half)
 
 
-def _coloured_finder(ball_bgr: tuple[int, int, int]) -> SegmentBall:
+def _coloured_finder(ball_bgr: tuple[int, int, int], frames: list[np.ndarray] | None = None) -> SegmentBall:
     """A finder whose scene holds a white cluster of the rods' steel and has learned ``ball_bgr``."""
-    frames = _table(6, [None] * 6, seed=8)
+    frames = _table(6, [None] * 6, seed=8) if frames is None else frames
     lines = np.array([[0.0, 1.0, -(60.0 + 60 * i)] for i in range(8)])
     extent = np.array([[[200.0, 60 + 60 * i], [760.0, 60 + 60 * i]] for i in range(8)])
     rods = RodLines(lines, np.array([1.0, 0, 0]), np.full(8, 560.0), extent, 0.0, np.zeros(8))
@@ -341,7 +338,7 @@ def _coloured_finder(ball_bgr: tuple[int, int, int]) -> SegmentBall:
     return finder
 
 
-def test_a_blob_of_the_lights_colour_starts_no_track_of_a_coloured_ball() -> None:
+def test_a_blob_of_the_lights_colour_is_no_candidate_for_a_coloured_ball() -> None:
     """A cream ball: a grey-white blob (steel, a marking, a lit man) has the light's hue, not the ball's."""
     finder = _coloured_finder((170, 215, 235))  # cream (BGR)
     lab = bgr_to_lab(np.array([[200, 200, 200], [235, 235, 235], [160, 205, 225]], np.uint8))
@@ -377,3 +374,20 @@ def test_a_teams_highlight_is_no_body_colour_for_the_ball() -> None:
     assert _men_clusters(teams, (top, bottom)) == (1, 2)
     # a team whose men were never read keeps the clusters the layout gave it
     assert _men_clusters(teams, (top, [])) == (1, 2, 3)
+
+
+def test_a_moving_white_blob_is_no_candidate_when_the_ball_is_cream() -> None:
+    """A white thing crossing the field (a glossy man's lit back) moves as a ball does; not its hue."""
+    path: list[tuple[float, float] | None] = [(230.0 + 32 * k, 90.0) for k in range(10)]
+    white = _table(len(path), path, seed=9)  # _table's ball is white
+    finder = _coloured_finder((170, 215, 235), white)
+    for k in range(2, 8):
+        assert not finder.candidates(finder.small(white[k])), k
+    cream = _table(len(path), [None] * len(path), seed=9)
+    for k, img in enumerate(cream):
+        uv = path[k]
+        assert uv is not None
+        cv2.circle(img, (round(uv[0]), round(uv[1])), 12, (170, 215, 235), -1)
+    finder = _coloured_finder((170, 215, 235), cream)
+    for k in range(2, 8):
+        assert any(np.hypot(*(c.uv_px - path[k])) < 4 for c in finder.candidates(finder.small(cream[k]))), k

@@ -328,8 +328,8 @@ class SegmentBall:
         self.colour = colour
 
     def looks_like_ball(self, cand: BallCandidate) -> bool:
-        """Whether a blob's mean colour has the ball's hue rather than the light's (a track
-        starts only on such a blob).
+        """Whether a blob's mean colour has the ball's hue rather than the light's (only such
+        blobs are candidates).
 
         The rods' steel reflects the light's own colour (the brightest cluster on the rods'
         axis, :attr:`TeamColours.background`), and so do the white markings, glints and a
@@ -456,6 +456,7 @@ class SegmentBall:
         ``markings``: where the still background shows the ball's colour (a line, a spot), a
         pixel of it now darker with the same hue may be the ball over it (it looks as a
         shadow there) and completes a blob that truly moved (:data:`SEED_SHARE`).
+        Only blobs of the ball's hue, not the light's, are candidates (:meth:`looks_like_ball`).
         """
         x0, y0, x1, y1 = 0, 0, self.size[0], self.size[1]
         if near_uv is not None:
@@ -515,10 +516,11 @@ class SegmentBall:
         at, px = lbl[ys, xs], small[win][ys, xs].astype(np.float64)
         bgr = np.column_stack([np.bincount(at, weights=px[:, k], minlength=n)[1:] for k in range(3)])
         lab = bgr_to_lab((bgr[kept] / area[kept, None]).round().clip(0, 255).astype(np.uint8))
-        return [
+        out = [
             BallCandidate(uv[j], float(fill[j] * size_fit[j]), float(fill[j] * whole_fit[j]), lab[m])
             for m, j in enumerate(kept)
         ]
+        return [c for c in out if self.looks_like_ball(c)]
 
 
 def _median_u8(x: np.ndarray) -> float:
@@ -592,15 +594,13 @@ class BallTrack:
             far = [
                 c
                 for c in finder.candidates(small)
-                if c.whole >= ACQUIRE_SCORE
-                and np.hypot(*(c.uv_px - here)) > reach
-                and finder.looks_like_ball(c)
+                if c.whole >= ACQUIRE_SCORE and np.hypot(*(c.uv_px - here)) > reach
             ]
             if far:
                 uv = max(far, key=lambda c: c.whole).uv_px
                 self.confirmed = None
         if uv is None:
-            cands = [c for c in finder.candidates(small) if finder.looks_like_ball(c)]
+            cands = finder.candidates(small)
             strong = [c for c in cands if c.whole >= ACQUIRE_SCORE]
             if strong:
                 uv = max(strong, key=lambda c: c.whole).uv_px
