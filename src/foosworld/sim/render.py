@@ -408,8 +408,11 @@ class CameraRenderer:
         """The window averaged over the exposure: sub-frames at the state integrated back in time."""
         model = self.r.model
         speed = float(np.max(np.abs(data.qvel), initial=0.0))
-        # sub-frames enough that a part moving at the top speed steps ≤ ~1 mm between them
-        n = int(min(MAX_SUBFRAMES, 1 + np.ceil(speed * self.effects.exposure_s / 1e-3)))
+        # sub-frames enough that a part moving at the top speed steps ≤ ~1 mm between them; what
+        # moves less than 0.1 mm in the exposure (a rod settled at a wall keeps ~1e-9 m/s) smears
+        # by under a fifth of a pixel at the grid's finest scale (~2 px/mm): one render
+        travel_m = speed * self.effects.exposure_s
+        n = 1 if travel_m < 1e-4 else int(min(MAX_SUBFRAMES, 1 + np.ceil(travel_m / 1e-3)))
         if n <= 1:
             return self.r.render_window(data, self._camera, win)
         qpos0 = data.qpos.copy()
