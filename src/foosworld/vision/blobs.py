@@ -83,9 +83,12 @@ def find_blobs(
     """
     # Only the bounding box of the mask's pixels (with a margin wider than every kernel
     # below) is worked on: the same blobs, in a fraction of the time when they are few.
-    x0, y0, bw, bh = cv2.boundingRect(np.ascontiguousarray(mask))
-    if bw == 0 or bh == 0:
-        return Blobs.empty()
+    if mask.dtype == np.uint8 and mask.ndim == 2:
+        x0, y0, bw, bh = cv2.boundingRect(np.ascontiguousarray(mask))
+        if bw == 0 or bh == 0:
+            return Blobs.empty()
+    else:  # cv2.boundingRect takes another array type for a point set: the whole image
+        x0, y0, bw, bh = 0, 0, mask.shape[1], mask.shape[0]
     pad = max(open_px, close_px, int(np.ceil(merge_gap_px)) | 1) + 2
     H, W = mask.shape[:2]
     # even offsets: OpenCV labels components by 2×2 blocks, so the blobs keep their order
