@@ -17,7 +17,7 @@ from foosworld.offline.realball import (
     FieldScale,
     SegmentBall,
 )
-from foosworld.offline.scene import MEN_CLUSTER_SHARE, _men_clusters
+from foosworld.offline.scene import MEN_CLUSTER_SHARE, SegmentScene, _men_clusters, _segment_ball
 from foosworld.vision.rodlines import RodLines
 from foosworld.vision.rodteams import (
     MAN_WIDTH_SPACINGS,
@@ -391,3 +391,43 @@ def test_a_moving_white_blob_is_no_candidate_when_the_ball_is_cream() -> None:
     finder = _coloured_finder((170, 215, 235), cream)
     for k in range(2, 8):
         assert any(np.hypot(*(c.uv_px - path[k])) < 4 for c in finder.candidates(finder.small(cream[k]))), k
+
+
+def test_a_segment_takes_the_balls_colour_learned_elsewhere() -> None:
+    """One ball plays through the video: a segment given its colour uses it and learns none of its own."""
+    path: list[tuple[float, float] | None] = [(230.0 + 32 * k, 90.0) for k in range(12)]
+    frames = _table(len(path), path, seed=10)
+    lines = np.array([[0.0, 1.0, -(60.0 + 60 * i)] for i in range(8)])
+    extent = np.array([[[200.0, 60 + 60 * i], [760.0, 60 + 60 * i]] for i in range(8)])
+    rods = RodLines(lines, np.array([1.0, 0, 0]), np.full(8, 560.0), extent, 0.0, np.zeros(8))
+    grid = band_grid(rods, None, 0.5)
+    n = grid.uv_px.shape[1]
+    span = FieldSpan(np.zeros(8, int), np.full(8, n), 2)
+    centres = bgr_to_lab(np.array([(70, 120, 40), (170, 170, 170), (20, 20, 20)], np.uint8))
+    teams = TeamColours(centres, np.zeros((1,), int), (2,), (2,), 1.0, (0, 1), (0,))
+    corners = np.array([[200.0, 30.0], [760.0, 30.0], [760.0, 510.0], [200.0, 510.0]])
+    seg = SegmentScene(
+        0,
+        0,
+        len(frames),
+        0.0,
+        None,
+        "",
+        rods,
+        8,
+        "",
+        span,
+        teams,
+        None,
+        (1.0, 1.0),
+        True,
+        corners,
+        16.0,
+        (2,),
+    )
+    given = BallColour(bgr_to_lab(np.array([[170, 215, 235]], np.uint8))[0], np.eye(3) / 12.0**2)
+    pp = np.array([480.0, 270.0])
+    taken = _segment_ball(seg, grid, span, lambda j: frames[j], 1.0, pp, given)
+    assert taken is not None and taken.colour is given
+    learned = _segment_ball(seg, grid, span, lambda j: frames[j], 1.0, pp)
+    assert learned is not None and learned.colour is not None and learned.colour is not given

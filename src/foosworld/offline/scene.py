@@ -439,29 +439,43 @@ def analyse_scene(
     luts: dict[int, np.ndarray] = {}
     spans: dict[int, FieldSpan] = {}
     track_s = cpu_s = 0.0
+
+    def prepare(s: SegmentScene) -> None:
+        """The segment's sampling grid, colour table and ball search, once (initialisation)."""
+        nonlocal ball_colour
+        assert s.rods is not None and s.teams is not None and s.span is not None
+        lam = s.lam / (scale * scale)
+
+        def dis2(uv: np.ndarray) -> np.ndarray:
+            return distort_px(uv, lam, pp)
+
+        grids[s.index] = band_grid(s.rods, dis2, TRACK_STATIONS_PER_PX)
+        spans[s.index] = _coarser(s.span, TRACK_STATIONS_PER_PX)
+        luts[s.index] = cluster_lut(s.teams.centres)
+        finder = (
+            _segment_ball(s, grids[s.index], spans[s.index], work, scale, pp, ball_colour)
+            if find_ball
+            else None
+        )
+        if finder is not None:
+            ball_colour = finder.colour or ball_colour
+        finders[s.index] = finder
+
+    tracked = [
+        s for s in seg_out if s.rods is not None and s.teams is not None and s.span is not None and s.in_view
+    ]
+    if tracked:  # the ball's colour from the longest segment first: the most frames show it there
+        ti = time.perf_counter()
+        prepare(max(tracked, key=lambda x: x.stop - x.start))
+        init_s += time.perf_counter() - ti
     for i in range(n_frames):
         s = seg_out[seg_of[i]]
         if s.rods is None or s.teams is None or s.span is None or not s.in_view:
             continue
-        lam = s.lam / (scale * scale)
-
-        def dis2(uv: np.ndarray, lam: float = lam) -> np.ndarray:
-            return distort_px(uv, lam, pp)
-
         image = work(i)
-        if s.index not in grids:  # the segment's geometry and colours, once (initialisation)
+        if s.index not in grids:
             ti = time.perf_counter()
-            grids[s.index] = band_grid(s.rods, dis2, TRACK_STATIONS_PER_PX)
-            spans[s.index] = _coarser(s.span, TRACK_STATIONS_PER_PX)
-            luts[s.index] = cluster_lut(s.teams.centres)
-            finder = (
-                _segment_ball(s, grids[s.index], spans[s.index], work, scale, pp, ball_colour)
-                if find_ball
-                else None
-            )
-            if finder is not None:
-                ball_colour = finder.colour or ball_colour
-            finders[s.index] = finder
+            prepare(s)
             init_s += time.perf_counter() - ti
         tf, cf = time.perf_counter(), time.process_time()
         grid = grids[s.index]
@@ -561,10 +575,10 @@ def _segment_ball(
 ) -> SegmentBall | None:
     """The ball search of an in-view segment (working px), or None without the field's outline.
 
-    ``colour``: the ball's colour learned in an earlier segment. One ball plays through
-    the whole video: its colour is learned once, where it is first seen convincingly, and
-    carried to the later segments (a short segment after a cut shows the ball in a few
-    frames only, and their most convincing blobs may be another thing: a lit foosman).
+    ``colour``: the ball's colour learned in another segment. One ball plays through the
+    whole video: its colour is learned once, in the longest segment (the most frames show
+    it there), and carried to the others (a short segment after a cut shows the ball in a
+    few frames only, and their most convincing blobs may be another thing: a lit foosman).
     """
     if s.field_px is None or s.teams is None or s.rods is None:
         return None
