@@ -195,6 +195,9 @@ class _Blobs:
     def radius_at(self, uv_px: np.ndarray) -> float:
         return 10.0
 
+    def centre(self, small: int, uv_px: np.ndarray) -> np.ndarray:
+        return uv_px
+
 
 def test_a_lit_cap_starts_a_track_only_when_the_next_frame_continues_it() -> None:
     """A ball showing only its lit cap is reported once confirmed; a lone flash of that size never."""
@@ -431,3 +434,35 @@ def test_a_segment_takes_the_balls_colour_learned_elsewhere() -> None:
     assert taken is not None and taken.colour is given
     learned = _segment_ball(seg, grid, span, lambda j: frames[j], 1.0, pp)
     assert learned is not None and learned.colour is not None and learned.colour is not given
+
+
+def test_a_ball_in_its_own_shade_is_placed_at_its_middle_not_its_lit_cap() -> None:
+    """The lower half of the ball is in its own shade, darker with the field's hue (as a shadow).
+
+    The blob of the ball's colour is its lit upper half, centred about 0.3 radius above the
+    ball's middle; the centre reported is the middle of what differs from the background within
+    a radius of it, which takes in the shaded half's upper part too.
+    """
+    path: list[tuple[float, float] | None] = [(230.0 + 32 * k, 90.0) for k in range(12)]
+    frames = _table(len(path), [None] * len(path), seed=11)
+    shade = tuple(int(0.55 * v) for v in (70, 120, 40))  # the field's colour, darker
+    for k, img in enumerate(frames):
+        uv = path[k]
+        assert uv is not None
+        c = (round(uv[0]), round(uv[1]))
+        cv2.circle(img, c, 12, (235, 240, 240), -1)
+        cv2.ellipse(img, c, (12, 12), 0, 0, 180, shade, -1)  # the lower half (image y down)
+    finder = _finder(frames)
+    track = BallTrack()
+    cap_err, got_err = [], []
+    for k, img in enumerate(frames):
+        got = track.update(finder, img, 0)
+        truth = np.asarray(path[k])
+        cap = [c for c in finder.candidates(finder.small(img)) if np.hypot(*(c.uv_px - truth)) < 12]
+        assert len(cap) == 1 and got is not None, k
+        cap_err.append(float(truth[1] - cap[0].uv_px[1]))  # toward the light: up in the image
+        got_err.append(float(truth[1] - got[1]))
+    # the cap lies 0.3 radius up; one step of the disc about it moves the centre toward the middle
+    assert min(cap_err) > 3.0
+    assert all(abs(g) < c for g, c in zip(got_err, cap_err, strict=True))
+    assert np.mean(cap_err) - np.mean(got_err) > 0.4

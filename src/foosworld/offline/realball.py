@@ -415,6 +415,34 @@ class SegmentBall:
         d = np.abs(self._stack[other][:, ys, xs].astype(np.int16) - cur[None]).max(axis=2).min(axis=0)
         return float(((d <= self._moved_over) & (self._behind[ys, xs] > 0)).sum()) / max(len(ys), 1)
 
+    def centre(self, small: np.ndarray, uv_px: np.ndarray) -> np.ndarray:
+        """The ball's centre (2,) working px, from a blob of its colour about ``uv_px`` (2,).
+
+        Lit from above, a ball shows its own colour on its lit cap; its shaded side is
+        darker and near the field's hue, so the colour test and the shadow test leave it
+        out, and the blob's centre lies toward the light (by about half a radius). The
+        whole ball differs from the still background, its shaded side too: the centre is
+        the middle of what differs from the background within one ball radius of the
+        cap's centre. One step, not a mean shift to convergence: a second step would
+        follow whatever else moved beside the ball (the man who just hit it).
+        """
+        p = self._to_small(np.asarray(uv_px, float)[None])[0]
+        r = self.radius_at(uv_px) * self.f
+        reach = int(np.ceil(r)) + 1
+        x0, y0 = max(0, int(p[0]) - reach), max(0, int(p[1]) - reach)
+        x1, y1 = min(self.size[0], int(p[0]) + reach + 1), min(self.size[1], int(p[1]) + reach + 1)
+        if x1 <= x0 or y1 <= y0:
+            return np.asarray(uv_px, float)
+        win = (slice(y0, y1), slice(x0, x1))
+        self._moved(small, win)  # the frame's difference to the background, once per frame
+        differs = (self._diff[win] > self._moved_over) & self.search[win]
+        ys, xs = np.nonzero(differs)
+        pts = np.column_stack([xs + x0, ys + y0]).astype(float)
+        inside = np.sum((pts - p) ** 2, axis=1) <= r * r
+        if not inside.any():
+            return np.asarray(uv_px, float)
+        return np.asarray(pts[inside].mean(axis=0) / self.f + np.array(self.box[:2], float))
+
     def radius_at(self, uv_px: np.ndarray) -> float:
         """The ball's expected radius (working px) at a pixel (2,): the small copy's table of
         :meth:`FieldScale.radius_px` (a lookup, not a lens inversion per call)."""
@@ -613,4 +641,6 @@ class BallTrack:
             self.last_uv, self.on_trial = (None, False) if was_trial else (self.last_uv, False)
         else:
             self.last_uv, self.age, self.on_trial = uv, 0, trial
-        return None if trial else uv
+        if trial or uv is None:
+            return None
+        return finder.centre(small, uv)
