@@ -70,3 +70,17 @@ def test_perpendicular_backprojection_paths_agree():
     np.testing.assert_allclose(cam.backproject_to_plane(uv, z), xy, atol=1e-6)
     with pytest.raises(ValueError, match="straight down"):
         ball_xy_perpendicular(uv, _oblique_camera(), z)
+
+
+@pytest.mark.parametrize("z", [0.0, 0.117])
+def test_one_pixel_backprojection_is_the_batched_one(z):
+    # the play loop's per-frame path (plain floats, Cramer's rule) against the batched solve
+    cam = _oblique_camera()
+    rng = np.random.default_rng(3)
+    uv = rng.uniform([0, 0], [1080, 1440], size=(50, 2))
+    batched = cam.backproject_to_plane(uv, z)
+    one = np.array([cam.backproject_point(float(u), float(v), z) for u, v in uv])
+    np.testing.assert_allclose(one, batched, rtol=1e-9, atol=1e-12)
+    xy = np.array([[0.3, 0.2], [1.4, 0.9]])
+    px = cam.project(np.column_stack([xy, np.full(2, z)]))
+    np.testing.assert_allclose([cam.backproject_point(*p, z) for p in px.tolist()], xy, atol=1e-6)

@@ -166,6 +166,41 @@ class Camera:
             B[flat, :2, 0] = self.ray(uv[flat] + 1.0)
         return np.linalg.solve(B, np.broadcast_to(rhs[:, None], (len(uv), 3, 1)))[:, 1:, 0]
 
+    @functools.cached_property
+    def _R_floats(self) -> tuple[float, ...]:
+        """R's nine entries, row by row, as plain floats (for :meth:`backproject_point`)."""
+        return tuple(float(x) for x in self.R.reshape(9))
+
+    def backproject_point(self, u_px: float, v_px: float, z_dw: float) -> tuple[float, float]:
+        """One pixel → table (X, Y) on the plane ``Z = z_dw`` (eq. 18–21), in plain floats.
+
+        :meth:`backproject_to_plane` for a single pixel, solved by Cramer's rule: with
+        ``a = (x', y', 1)`` and ``r_j`` the columns of R, ``det B = a · r3``,
+        ``X = −a · (rhs × r2) / det B`` and ``Y = −a · (r1 × rhs) / det B``. The play loop
+        needs one pixel per frame, where numpy's per-call overhead would cost ~20x the
+        arithmetic.
+        """
+        r11, r12, r13, r21, r22, r23, r31, r32, r33 = self._R_floats
+        tx, ty, tz = (float(x) for x in self.tvec)
+        cu, cv = self.principal_point_px
+        f = self.focal_px
+        # rhs = r3 Z + t
+        bx, by, bz = r13 * z_dw + tx, r23 * z_dw + ty, r33 * z_dw + tz
+        for nudge in (0.0, 1.0):
+            du, dv = u_px + nudge - cu, v_px + nudge - cv
+            k = 1.0 / ((1.0 + self.lam * (du * du + dv * dv)) * f)  # undistort (eq. 4-5), normalise (eq. 18)
+            x, y = du * k, dv * k
+            det = x * r13 + y * r23 + r33
+            if abs(det) > 1e-12:  # else the ray is parallel to the plane: nudge it by a pixel
+                break
+        # rhs × r2 and r1 × rhs
+        c1 = (by * r32 - bz * r22, bz * r12 - bx * r32, bx * r22 - by * r12)
+        c2 = (r21 * bz - r31 * by, r31 * bx - r11 * bz, r11 * by - r21 * bx)
+        return (
+            -(x * c1[0] + y * c1[1] + c1[2]) / det,
+            -(x * c2[0] + y * c2[1] + c2[2]) / det,
+        )
+
 
 def perpendicular_camera(
     theta_rad: float,

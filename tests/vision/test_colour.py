@@ -129,3 +129,20 @@ def test_hex_colours_read_in_opencv_channel_order_and_bad_ones_say_what_is_wante
     for bad in ("ff8000", "#ff80", "red"):
         with pytest.raises(ValueError, match="#rrggbb"):
             hex_to_bgr(bad)
+
+
+def test_image_mask_is_the_hsv_box_on_any_shape():
+    # ColourModel.mask (one row, array bounds) against the definition: cv2 HSV, then mask_hsv
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        c = ColourModel(
+            float(rng.uniform(0, 180)),
+            float(rng.uniform(3, 95)),
+            (float(rng.uniform(0, 120)), 255.0),
+            (float(rng.uniform(0, 100)), float(rng.uniform(150, 255))),
+        )
+        image = rng.integers(0, 256, (int(rng.integers(1, 40)), int(rng.integers(1, 40)), 3), np.uint8)
+        strided = image[::2, ::3]
+        for im in (image, strided):
+            expected = c.mask_hsv(cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_BGR2HSV))
+            np.testing.assert_array_equal(c.mask(im), expected)

@@ -19,6 +19,7 @@ command (0 on hardware, where the computation itself takes that time).
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -109,11 +110,12 @@ class PlayLoop:
                 kf.reset()
             est = kf.predict(t_meas)
             return (None, None) if est is None else est
-        xy = world.ball_xy(obs.uv_px[None])[0]
-        if not np.all(np.isfinite(xy)):
+        # eq. 18-21 for the one pixel (world.ball_xy, in plain floats)
+        x, y = world.camera.backproject_point(float(obs.uv_px[0]), float(obs.uv_px[1]), world.ball_z_dw)
+        if not (math.isfinite(x) and math.isfinite(y)):
             est = kf.predict(t_meas)
             return (None, None) if est is None else est
-        kf.update(xy, t_meas)
+        kf.update(np.array([x, y]), t_meas)
         est = kf.predict(t_meas)
         return (None, None) if est is None else est
 

@@ -7,6 +7,7 @@ tracker, the rod response and the world-model updater into a :class:`PlayLoop`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import cv2
@@ -53,10 +54,55 @@ def play_tracker_config() -> BallTrackerConfig:
     return BallTrackerConfig(full_area_ratio=0.65, max_speed_diameters_s=MAX_BALL_SPEED_DIAMETERS_S)
 
 
+class ExpectedBallRadius:
+    """The ball's expected image radius (px) at a pixel (2,), from whichever model is current.
+
+    :func:`~foosworld.vision.first_ball.ball_radius_px` sampled on a grid of ``cell_px``
+    over the image once per model, then interpolated bilinearly: the tracker asks for it at
+    every ROI, where the exact back-projection and three projections cost more than the
+    rest of the ball's tracking, and the radius changes only with perspective, smoothly
+    (bilinear error under 0.1 % on the reference poses: tests/runtime/test_session.py).
+    NaN off the table (where a corner of the pixel's cell is), as the exact function.
+    """
+
+    def __init__(self, ref: ModelRef, cell_px: int = 16) -> None:
+        self.ref = ref
+        self.cell_px = int(cell_px)
+        self._world: WorldModel | None = None
+        self._grid: list[list[float]] = []
+
+    def _build(self, world: WorldModel) -> None:
+        w, h = world.camera.image_size_px
+        c = self.cell_px
+        us, vs = np.arange(0, w + c, c, dtype=float), np.arange(0, h + c, c, dtype=float)
+        uv = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
+        xy = world.ball_xy(uv)
+        d = 0.01  # as px_per_dw: the image scale from steps of 0.01 d_w along X and Y
+        p0, px, py = (world.ball_px(xy + step) for step in ((0.0, 0.0), (d, 0.0), (0.0, d)))
+        scale = 0.5 * (np.linalg.norm(px - p0, axis=1) + np.linalg.norm(py - p0, axis=1)) / d
+        r = world.ball_radius_dw * scale
+        r[~np.all(np.isfinite(xy), axis=1)] = np.nan
+        self._grid = r.reshape(len(vs), len(us)).tolist()
+        self._world = world
+
+    def __call__(self, uv_px: np.ndarray) -> float:
+        world = self.ref.current
+        if world is not self._world:
+            self._build(world)
+        g = self._grid
+        fu, fv = float(uv_px[0]) / self.cell_px, float(uv_px[1]) / self.cell_px
+        i, j = math.floor(fv), math.floor(fu)
+        if not (0 <= i < len(g) - 1 and 0 <= j < len(g[0]) - 1):
+            return ball_radius_px(world, np.asarray(uv_px, float))  # off the image: exact
+        a, b = fu - j, fv - i
+        top = g[i][j] + a * (g[i][j + 1] - g[i][j])
+        bottom = g[i + 1][j] + a * (g[i + 1][j + 1] - g[i + 1][j])
+        return top + b * (bottom - top)
+
+
 def ball_radius_px_at(ref: ModelRef) -> Callable[[np.ndarray], float]:
     """The ball's expected image radius at a pixel (2,), from whichever model is current."""
-
-    return lambda uv: ball_radius_px(ref.current, uv)
+    return ExpectedBallRadius(ref)
 
 
 def find_ball(image: np.ndarray, calib: CalibrationResult) -> tuple[BallIdentification, WorldModel]:

@@ -220,13 +220,24 @@ class ColourModel:
             out = m if out is None else cv2.bitwise_or(out, m)
         return np.zeros(hsv.shape[:2], np.uint8) if out is None else out
 
+    @functools.cached_property
+    def _in_range_arrays(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+        """:attr:`_in_range_bounds` as uint8 arrays (3,): OpenCV's binding converts a tuple
+        bound to a Scalar at every call, which on a ball's window costs as much as the test."""
+        return tuple((np.array(lo, np.uint8), np.array(hi, np.uint8)) for lo, hi in self._in_range_bounds)
+
     def mask(self, image_bgr: np.ndarray) -> np.ndarray:
         """Mask (h, w) uint8 ∈ {0, 255} of the pixels of this colour in a BGR image (h, w, 3)."""
         h, w = image_bgr.shape[:2]
         # Converted as one long row: OpenCV (5.1) converts rows shorter than 64 px to HSV
         # pixel by pixel, ~3x slower than its vectorised path (a ball ROI's window is ~50 px).
+        # (A (3,) bound is never taken for an array of the row's size: the row is 1 × h·w.)
         row = np.ascontiguousarray(image_bgr).reshape(1, h * w, 3)
-        return self.mask_hsv(cv2.cvtColor(row, cv2.COLOR_BGR2HSV)).reshape(h, w)
+        hsv = cv2.cvtColor(row, cv2.COLOR_BGR2HSV)
+        bounds = self._in_range_arrays
+        if len(bounds) == 1:
+            return cv2.inRange(hsv, bounds[0][0], bounds[0][1]).reshape(h, w)
+        return self.mask_hsv(hsv).reshape(h, w)
 
     def contains_hsv(self, hsv: np.ndarray) -> np.ndarray:
         """Boolean membership of HSV values (..., 3) (float or uint8)."""

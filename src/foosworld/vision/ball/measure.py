@@ -59,7 +59,6 @@ def measure_ball(
     predicted_uv_px: np.ndarray | None = None,
     gate_px: float = math.inf,
     distractors_px: np.ndarray | None = None,
-    first_look_px: float | None = None,
 ) -> BallMeasurement | None:
     """The ball in an image (h, w, 3) BGR whose pixel (0, 0) is ``offset_px`` in the frame, or None.
 
@@ -74,33 +73,105 @@ def measure_ball(
         top speed): a blob this far from the prediction costs as much as one of e× the
         expected area.
     distractors_px : (M, 3) rows (u, v, r) of static ball-like blobs a scan must not acquire.
-    first_look_px : when tracking, first look only within this half-size (px) of
-        ``predicted_uv_px``: a whole ball there, clear of that window's border, is the
-        answer, and the rest of the image is not looked at. The usual frame then costs a
-        window of a few ball diameters, however far the ball *could* have gone (the
-        image's size); a ball not found whole there (a kick, a rod over it) is looked
-        for in the whole image.
+
+    An image much larger than the ball is looked at coarsely first: its colour mask on every
+    k-th pixel (:func:`coarse_step`) says where anything of the ball's colour is, and only
+    the regions around those places are measured at full resolution. A ball hidden in a
+    big ROI (a rod over it) then costs a mask of 1/k² of its pixels, not a full one.
     """
     blobs = _BlobPicker(radius_px, limits, scanning, predicted_uv_px, gate_px, distractors_px)
-    if first_look_px is not None and predicted_uv_px is not None and not scanning:
-        H, W = image_bgr.shape[:2]
-        cu, cv_ = float(predicted_uv_px[0] - offset_px[0]), float(predicted_uv_px[1] - offset_px[1])
-        x0, y0 = max(math.floor(cu - first_look_px), 0), max(math.floor(cv_ - first_look_px), 0)
-        x1, y1 = min(math.ceil(cu + first_look_px) + 1, W), min(math.ceil(cv_ + first_look_px) + 1, H)
-        if x1 > x0 and y1 > y0 and (x1 - x0 < W or y1 - y0 < H):
-            near = blobs.best(colour.mask(image_bgr[y0:y1, x0:x1]), offset_px + (x0, y0), whole_only=True)
-            if near is not None and not near.partial and near.area_ratio <= _MERGED_AREA_RATIO:
-                return near
+    k = coarse_step(image_bgr.shape, radius_px)
+    if k == 1:
+        return _measure_in(image_bgr, offset_px, colour, radius_px, blobs)
+    regions = _coloured_regions(image_bgr, colour, radius_px, k)
+    if regions is None:  # too much of the ball's colour to gain by regions
+        return _measure_in(image_bgr, offset_px, colour, radius_px, blobs)
+    best: tuple[float, BallMeasurement] | None = None
+    for x0, y0, x1, y1 in regions:
+        m = _measure_in(image_bgr[y0:y1, x0:x1], offset_px + (x0, y0), colour, radius_px, blobs)
+        if m is None:
+            continue
+        cost = abs(math.log(max(m.area_ratio, 1e-3)))
+        if not scanning and predicted_uv_px is not None:
+            cost += math.hypot(*(m.uv_px - predicted_uv_px)) / gate_px
+        if best is None or cost < best[0]:
+            best = (cost, m)
+    return None if best is None else best[1]
+
+
+COARSE_MIN_RADIUS_PX = 3.5
+"""The ball's radius at the coarse resolution: even a third of a ball is several coarse pixels."""
+
+_MAX_COARSE_REGIONS = 6
+_MAX_COARSE_AREA_FRACTION = 0.5
+
+
+def coarse_step(shape_hw: tuple[int, ...], radius_px: float) -> int:
+    """The decimation k of :func:`measure_ball`'s coarse look: 1 (none) for an image under 8 ball
+    diameters, else the largest k ≤ 4 leaving the ball :data:`COARSE_MIN_RADIUS_PX` coarse px."""
+    if min(shape_hw[0], shape_hw[1]) < 16 * radius_px:
+        return 1
+    return int(max(1, min(4, radius_px // COARSE_MIN_RADIUS_PX)))
+
+
+def _coloured_regions(
+    image_bgr: np.ndarray, colour: ColourModel, radius_px: float, k: int
+) -> list[tuple[int, int, int, int]] | None:
+    """Boxes (x0, y0, x1, y1) px around everything of the colour on every k-th pixel, or None.
+
+    Each box is a coarse blob's box grown by a ball's extent (2.6 r, the picker's, plus k),
+    so a piece of the ball anywhere in it brings the rest of its ball, and any blob in it is
+    clear of the box's inner edges; overlapping boxes are merged. None: more than a few
+    boxes, or boxes covering half the image (noise, a line of the ball's colour): the
+    whole image is then cheaper or safer at full resolution.
+    """
+    H, W = image_bgr.shape[:2]
+    coarse = colour.mask(image_bgr[::k, ::k])
+    n, _, stats, _ = cv2.connectedComponentsWithStats(coarse, connectivity=8, ltype=cv2.CV_16U)
+    if n - 1 > 4 * _MAX_COARSE_REGIONS:
+        return None
+    m = math.ceil(2.6 * radius_px) + 2 + k
+    boxes = [
+        [max(x * k - m, 0), max(y * k - m, 0), min((x + w) * k + m, W), min((y + h) * k + m, H)]
+        for x, y, w, h, _ in stats[1:].tolist()
+    ]
+    merged: list[list[int]] = []
+    while boxes:
+        a = boxes.pop()
+        grown = True
+        while grown:
+            grown = False
+            for b in boxes:
+                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                    a = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
+                    boxes.remove(b)
+                    grown = True
+                    break
+        merged.append(a)
+    area = sum((x1 - x0) * (y1 - y0) for x0, y0, x1, y1 in merged)
+    if len(merged) > _MAX_COARSE_REGIONS or area > _MAX_COARSE_AREA_FRACTION * H * W:
+        return None
+    return [(x0, y0, x1, y1) for x0, y0, x1, y1 in sorted(merged)]
+
+
+def _measure_in(
+    image_bgr: np.ndarray, offset_px: np.ndarray, colour: ColourModel, radius_px: float, blobs: _BlobPicker
+) -> BallMeasurement | None:
+    """:func:`measure_ball` at full resolution over all of ``image_bgr``."""
     mask = colour.mask(image_bgr)
     m = blobs.best(mask, offset_px)
-    if m is None or m.partial or m.area_ratio > _MERGED_AREA_RATIO:
+    lim = blobs.limits
+    could_be_whole = blobs.max_area >= max(lim.full_area_ratio, lim.min_area_ratio) * math.pi * radius_px**2
+    if (m is None or m.partial or m.area_ratio > _MERGED_AREA_RATIO) and could_be_whole:
         # The ball may have merged with a thin same-coloured line (a white ball on a
         # white marking): an opening with a disc smaller than the ball but wider than a
-        # line splits them. Only when needed, so the usual frame stays cheap.
+        # line splits them. Only when needed, so the usual frame stays cheap; and only when
+        # some blob is as big as a whole ball: an opening removes pixels and splits blobs,
+        # so it cannot make a whole ball of smaller ones.
         k = max(3, int(round(1.1 * radius_px)) | 1)
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
         sub, sub_off = mask, offset_px
-        centre = m.uv_px if m is not None else (None if scanning else predicted_uv_px)
+        centre = m.uv_px if m is not None else (None if blobs.scanning else blobs.predicted_uv_px)
         if centre is not None:
             # Only around the candidate: an opening costs ~k² per pixel.
             H, W = mask.shape
@@ -116,6 +187,82 @@ def measure_ball(
             if m is None or m.partial or abs(math.log(m2.area_ratio)) < abs(math.log(m.area_ratio)):
                 return m2
     return m
+
+
+def look_near(
+    image_bgr: np.ndarray,
+    offset_px: tuple[float, float],
+    colour: ColourModel,
+    radius_px: float,
+    limits: BlobLimits,
+    predicted_uv_px: tuple[float, float],
+    half_px: float,
+    *,
+    gate_px: float = math.inf,
+) -> BallMeasurement | None:
+    """The tracker's first look: a whole ball within ``half_px`` of the prediction, or None.
+
+    ``image_bgr`` (h, w, 3) is the ROI, whose pixel (0, 0) is ``offset_px`` in the frame;
+    ``predicted_uv_px`` is in frame px. Only the window of ``half_px`` around the
+    prediction is looked at: a whole ball there, clear of the window's border and not
+    merged with a line (:func:`measure_ball`'s answer for it), is the answer, and the
+    usual frame then costs a window of a few ball diameters, however far the ball *could*
+    have gone (the ROI's size). None (a kick, a rod over the ball, no ball) leaves the
+    ball to :func:`measure_ball` over the whole ROI.
+    """
+    H, W = image_bgr.shape[:2]
+    ou, ov = offset_px
+    cu, cv_ = predicted_uv_px[0] - ou, predicted_uv_px[1] - ov
+    x0, y0 = max(math.floor(cu - half_px), 0), max(math.floor(cv_ - half_px), 0)
+    x1, y1 = min(math.ceil(cu + half_px) + 1, W), min(math.ceil(cv_ + half_px) + 1, H)
+    if not (x1 > x0 and y1 > y0 and (x1 - x0 < W or y1 - y0 < H)):
+        return None  # the window is the whole image: nothing to gain
+    window = colour.mask(image_bgr[y0:y1, x0:x1])
+    n, _, stats, cents = cv2.connectedComponentsWithStats(window, connectivity=8, ltype=cv2.CV_16U)
+    if n == 2:  # the usual frame: one blob, in plain floats
+        return _whole_ball_alone(
+            stats[1].tolist(), cents[1].tolist(), window.shape, (ou + x0, ov + y0), radius_px, limits
+        )
+    if n == 1:
+        return None
+    picker = _BlobPicker(radius_px, limits, False, np.array(predicted_uv_px), gate_px, None)
+    near = picker.best(window, np.array([ou + x0, ov + y0]), whole_only=True)
+    return None if near is None or near.partial or near.area_ratio > _MERGED_AREA_RATIO else near
+
+
+def _whole_ball_alone(
+    stats: list[int],
+    centre: list[float],
+    shape_hw: tuple[int, ...],
+    offset_px: tuple[float, float],
+    radius_px: float,
+    limits: BlobLimits,
+) -> BallMeasurement | None:
+    """A window's only blob (its ``stats`` row and centroid, window px) as a whole ball, or None.
+
+    Accepts what :meth:`_BlobPicker.best` with ``whole_only`` accepts from a window holding
+    one blob and :func:`measure_ball` then keeps: clear of the window's border, the area of
+    a whole ball and at most :data:`_MERGED_AREA_RATIO` times it, compact. This is the usual
+    frame, so it is plain floats: on a window of a few ball diameters numpy's per-call
+    overhead costs more than the pixels.
+    """
+    x, y, w, h, area = stats
+    H, W = shape_hw[:2]
+    ar = area / (math.pi * radius_px * radius_px)
+    lo = max(limits.full_area_ratio, limits.min_area_ratio)
+    if (
+        not lo <= ar <= min(_MERGED_AREA_RATIO, limits.max_area_ratio)
+        or area < 3
+        or max(w, h) > 2.0 * radius_px * 1.3 + 2  # a (slightly elongated) ball's bounding box
+        or area < 0.4 * w * h
+        or x == 0
+        or y == 0
+        or x + w == W
+        or y + h == H
+    ):
+        return None
+    uv = np.array([centre[0] + offset_px[0], centre[1] + offset_px[1]])
+    return BallMeasurement(uv, math.sqrt(area / math.pi), ar, False)
 
 
 def full_frame_search(image_bgr: np.ndarray, colour: ColourModel, radius_px: float) -> np.ndarray | None:
@@ -138,6 +285,7 @@ class _BlobPicker:
     predicted_uv_px: np.ndarray | None
     gate_px: float
     distractors_px: np.ndarray | None
+    max_area: float = 0.0  # the largest blob's area (px) in the last mask looked at
 
     def best(
         self, mask: np.ndarray, offset_px: np.ndarray, whole_only: bool = False
@@ -159,6 +307,7 @@ class _BlobPicker:
         # 8-connected blobs an image can hold) fits, as in any ROI.
         ltype = cv2.CV_16U if ((H + 1) // 2) * ((W + 1) // 2) < 2**16 else cv2.CV_32S
         n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
+        self.max_area = float(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0.0
         if n <= 1:
             return None
         a_lo, a_hi = max(3.0, 0.03 * a_exp), c.max_area_ratio * a_exp  # pieces of a ball split by a rod count
@@ -250,7 +399,8 @@ def _partial_centre(
     edge, hence ``r − 0.5``.
     """
     x, y, w, h = box
-    sub = np.isin(labels[y : y + h, x : x + w], labs).astype(np.uint8)
+    box_labels = labels[y : y + h, x : x + w]
+    sub = (box_labels == labs[0] if len(labs) == 1 else np.isin(box_labels, labs)).astype(np.uint8)
     cs, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not cs:
         return None
@@ -289,21 +439,31 @@ def _fit_circle_known_radius(
     foosman, a rod), not the ball's outline: they get zero weight, re-decided on every
     Gauss–Newton iteration. Returns (centre, inlier mask (N,)).
     """
-    c = np.asarray(c0, dtype=float).copy()
+    px, py = pts[:, 0], pts[:, 1]
+    cx, cy = (float(v) for v in c0)
+    lo, hi = -max(0.15 * radius, 0.75), max(0.5 * radius, 1.5)
     inl = np.ones(len(pts), bool)
     for _ in range(iters):
-        d = pts - c
-        dist = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+        dx, dy = px - cx, py - cy
+        dist = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-9)
         res = dist - radius
-        inl = (res > -max(0.15 * radius, 0.75)) & (res < max(0.5 * radius, 1.5))
-        if inl.sum() < 5:
+        inl = (res > lo) & (res < hi)
+        if np.count_nonzero(inl) < 5:
             break
-        J = -d[inl] / dist[inl, None]
-        step, *_ = np.linalg.lstsq(J, -res[inl], rcond=None)
-        c += step
-        if float(np.hypot(*step)) < 1e-3:
+        # Gauss-Newton step: the 2x2 normal equations of J = -(unit vectors to the points),
+        # solved in closed form (what lstsq returns for this full-rank J, at a tenth of its cost)
+        d_in = dist[inl]
+        ux, uy, r_in = dx[inl] / d_in, dy[inl] / d_in, res[inl]
+        a, b, d = float(ux @ ux), float(ux @ uy), float(uy @ uy)
+        gx, gy = float(ux @ r_in), float(uy @ r_in)
+        det = a * d - b * b
+        if not det > 1e-12 * max(a * d, 1e-300):  # the points on one line through c: no 2-D step
             break
-    return c, inl
+        sx, sy = (d * gx - b * gy) / det, (a * gy - b * gx) / det
+        cx, cy = cx + sx, cy + sy
+        if math.hypot(sx, sy) < 1e-3:
+            break
+    return np.array([cx, cy]), inl
 
 
 def _angular_span_deg(pts: np.ndarray, c: np.ndarray) -> float:

@@ -24,7 +24,7 @@ import numpy as np
 
 from foosworld.interfaces import Frame, FrameError, FrameSource
 from foosworld.vision.ball.identify import BallIdentification
-from foosworld.vision.ball.measure import BallMeasurement, BlobLimits, measure_ball
+from foosworld.vision.ball.measure import BallMeasurement, BlobLimits, look_near, measure_ball
 from foosworld.vision.blobs import polygon_mask
 from foosworld.vision.colour import ColourModel
 
@@ -321,18 +321,22 @@ class BallTracker:
         c = self.config
         r = self.radius_px
         p = self._predicted()
-        meas = measure_ball(
-            sub,
-            np.array([ax0, ay0], float),
-            self.colour,
-            r,
-            c,
-            scanning=scanning,
-            predicted_uv_px=None if p is None else np.array(p),
-            gate_px=r + self.max_speed_px_s * self._period,
-            distractors_px=self.distractors_px,
-            first_look_px=None if c.first_look_factor is None else c.first_look_factor * r,
-        )
+        gate = r + self.max_speed_px_s * self._period
+        meas = None
+        if c.first_look_factor is not None and p is not None and not scanning:
+            meas = look_near(sub, (ax0, ay0), self.colour, r, c, p, c.first_look_factor * r, gate_px=gate)
+        if meas is None:
+            meas = measure_ball(
+                sub,
+                np.array([ax0, ay0], float),
+                self.colour,
+                r,
+                c,
+                scanning=scanning,
+                predicted_uv_px=None if p is None else np.array(p),
+                gate_px=gate,
+                distractors_px=self.distractors_px,
+            )
         if (
             meas is not None
             and meas.partial
