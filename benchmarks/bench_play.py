@@ -12,7 +12,10 @@
 * ``world_model_check_ms``: one world-model check (detect the 11 foosmen, compare, PnP).
 * ``ball_roi_track_ms``: the ball tracker's work per ROI frame.
 
-    python benchmarks/bench_play.py [--rate-hz 100] [--seconds 2]
+OpenCV runs in one thread (``--cv-threads``, as ``bench_ball.py``): on ROI-sized images
+its worker threads cost more to wake than they save, and on a shared machine they queue.
+
+    python benchmarks/bench_play.py [--rate-hz 100] [--seconds 2] [--cv-threads 1]
 """
 
 from __future__ import annotations
@@ -43,7 +46,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rate-hz", type=float, default=100.0)
     ap.add_argument("--seconds", type=float, default=2.0)
+    ap.add_argument("--cv-threads", type=int, default=1, help="cv2.setNumThreads (0: OpenCV's default)")
     args = ap.parse_args()
+    import cv2
+
+    if args.cv_threads > 0:
+        cv2.setNumThreads(args.cv_threads)
     os.environ.setdefault("MUJOCO_GL", "egl")
     import foosworld.runtime.play as play
     from foosworld.experiments.play_sim import new_session, new_sim
@@ -97,6 +105,7 @@ def main() -> None:
         json.dumps(
             {
                 "rate_hz": args.rate_hz,
+                "cv_threads": cv2.getNumThreads(),
                 "iterations": n,
                 "loop_iteration_ms": ms((s.loop.compute_s - c0) / n),
                 "loop_iteration_ms_median": ms(np.median(per_tick)),

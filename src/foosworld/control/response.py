@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from foosworld.control.cover import cover_y, covered, shadow_on_goal
-from foosworld.topology import RodSpec, Workspace, men_y, reach_offsets
+from foosworld.topology import RodSpec, Workspace, reach_offsets
 from foosworld.world import WorldModel
 
 ANGLE_UP_RAD = -math.pi / 2  # feet lifted backwards (towards our goal), out of the ball's way
@@ -195,7 +195,8 @@ def _respond_once(
         x_rod = rod.index * r.d_r
         s, dlt = r.stroke(rod.role), r.spacing(rod.role)
         a_now = float(alphas_now.get(rod.role, 0.5))
-        now_y = men_y(a_now, s, dlt, rod.n_men)
+        # men_y in plain floats (the same two roundings per man): numpy per element costs more here
+        now_y = [a_now * s + dlt] if rod.n_men == 1 else [a_now * s + j * dlt for j in range(rod.n_men)]
         in_front = x_rod < x_ball
         if shooting and in_front:
             y = intercept_y(ball_xy, ball_v, x_rod, horizon_s)
@@ -221,7 +222,7 @@ def command_for_y(
     world: WorldModel,
     role: str,
     y: float,
-    now_y: np.ndarray,
+    now_y: Sequence[float] | np.ndarray,
     x_ball: float,
     *,
     guard: bool = False,
