@@ -196,3 +196,48 @@ def test_median_background_is_the_per_pixel_median(n: int) -> None:
     assert np.array_equal(median_background(images), np.median(np.stack(images), axis=0).astype(np.uint8))
     d = cv2.absdiff(images[0], images[-1])
     assert np.array_equal(channel_max(d), d.max(axis=2))
+
+
+def test_a_team_coloured_bar_against_the_keeper_is_blanked_for_the_layout_test() -> None:
+    # A wall of the team's colour against the keeper merges with it in the still frame: its
+    # blobs do not hold the layout as they are, but do with the scenery that never moved
+    # (the bar, team-coloured in every sweep frame) blanked, as the foosmen are found later.
+    import cv2
+
+    from foosworld.calibration.pipeline import holds_layout
+    from foosworld.topology import DEFAULT_LAYOUT
+
+    rng = np.random.default_rng
+    cam = _small_camera("top")
+    start = {"keeper": 0.3, "defence": 0.7, "midfield": 0.5, "attack": 0.2}
+    scenes = []
+    for i in range(12):
+        t = i / 11
+        alphas = {r: max(0.0, a - 3 * t) if t < 0.5 else min(1.0, 2.5 * (t - 0.5)) for r, a in start.items()}
+        scenes.append(render_scene(cam, "red", rng(3), alphas=alphas, clutter=False, noise_rng=rng(i)))
+    still = render_scene(cam, "red", rng(3), alphas=dict.fromkeys(start, 0.5), clutter=False)
+    model = identify_team_by_motion([s.image for s in scenes], need_candidates=False).colour
+    assert holds_layout(model, DEFAULT_LAYOUT, [still.image])  # the plain table holds it
+
+    # the bar: along the keeper's track, overlapping the edge of its blob by 2 px
+    from foosworld.vision.blobs import detect_colour_blobs
+
+    blobs = detect_colour_blobs(still.image, model)
+    k = int(np.argmin(np.linalg.norm(blobs.uv_px - still.truth_uv_px[0], axis=1)))
+    track = scenes[-1].truth_uv_px[0] - scenes[4].truth_uv_px[0]  # α 1 minus α 0
+    along = track / np.linalg.norm(track)
+    across = np.array([-along[1], along[0]])
+    half = 0.5 * float(np.sqrt(blobs.area_px[k]))
+    centre = still.truth_uv_px[0] + across * (half + 1.0)
+    ends = [centre - along * 0.3 * np.linalg.norm(track), centre + along * 0.3 * np.linalg.norm(track)]
+    colour = tuple(int(c) for c in COLOURS_BGR["red"])
+
+    def with_bar(img: np.ndarray) -> np.ndarray:
+        out = img.copy()
+        cv2.line(out, tuple(np.round(ends[0]).astype(int)), tuple(np.round(ends[1]).astype(int)), colour, 6)
+        return out
+
+    sweep = [with_bar(s.image) for s in scenes]
+    barred = with_bar(still.image)
+    assert not holds_layout(model, DEFAULT_LAYOUT, [barred])
+    assert holds_layout(model, DEFAULT_LAYOUT, [barred], sweep)

@@ -40,7 +40,7 @@ from foosworld.topology import DEFAULT_LAYOUT, Layout, TableLayoutError
 from foosworld.vision.blobs import clean_mask, detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen, y_directions_from_sweep
-from foosworld.vision.scenery import blank, static_colour_mask
+from foosworld.vision.scenery import blank, static_colour_mask, static_mask_of_filtered
 from foosworld.vision.tracking import FoosmenTracker
 from foosworld.world import EncoderCalibration, WorldModel
 
@@ -150,16 +150,51 @@ class _Stopwatch:
 
 
 def _team_colour(
-    background: np.ndarray, sweep: Sequence[np.ndarray], layout: Layout, stills: Sequence[np.ndarray] = ()
+    background: np.ndarray,
+    sweep: Sequence[np.ndarray],
+    layout: Layout,
+    stills: Sequence[np.ndarray] = (),
+    spread: Sequence[np.ndarray] = (),
 ) -> ColourModel:
     """The team colour: the colour that moved as 11 blobs during the sweep and whose blobs
     hold the layout in one of the ``stills`` (METHOD §5); failing that, the first colour that
     moved and holds it (identification by invariants, before the lens is known). A hand or an
-    arm hides a foosman at some rod positions, not at all of them."""
+    arm hides a foosman at some rod positions, not at all of them.
+
+    A colour whose blobs do not hold the layout as they are is tried once more with its
+    scenery blanked (what shows the colour in nearly every one of the ``spread`` frames, the
+    sweep thinned over the strokes: :func:`static_colour_mask`), as the foosmen are looked for
+    afterwards: a yellow team's keeper beside a wooden wall merges with it otherwise."""
     from foosworld.vision.motion import identify_team_by_motion
 
-    def holds_layout(model: ColourModel) -> bool:
-        for still in stills:
+    filtered: list[np.ndarray] = []  # the spread frames median-filtered, once for all colours
+
+    def test(model: ColourModel) -> bool:
+        if not filtered:
+            filtered.extend(cv2.medianBlur(f, 5) for f in spread)
+        return holds_layout(model, layout, stills, filtered, prefiltered=True)
+
+    return identify_team_by_motion(
+        [background, *sweep],
+        expected_count=layout.n_controlled_men,
+        need_candidates=False,
+        layout_test=test,
+    ).colour
+
+
+def holds_layout(
+    model: ColourModel,
+    layout: Layout,
+    stills: Sequence[np.ndarray],
+    spread: Sequence[np.ndarray] = (),
+    prefiltered: bool = False,
+) -> bool:
+    """Do the blobs of ``model`` hold the layout in one of the ``stills`` (METHOD §5), as they
+    are or with the colour's scenery blanked (what shows it in nearly every ``spread`` frame;
+    ``prefiltered``: those frames are already median-filtered, see :func:`static_colour_mask`)?"""
+
+    def holds(images: Sequence[np.ndarray]) -> bool:
+        for still in images:
             try:
                 _identify(still, model, lambda uv: uv, layout, "the still frame")
             except TableLayoutError:
@@ -167,12 +202,12 @@ def _team_colour(
             return True
         return False
 
-    return identify_team_by_motion(
-        [background, *sweep],
-        expected_count=layout.n_controlled_men,
-        need_candidates=False,
-        layout_test=holds_layout,
-    ).colour
+    if holds(stills):
+        return True
+    if len(spread) < 3:
+        return False
+    static = static_mask_of_filtered(model, spread) if prefiltered else static_colour_mask(model, spread)
+    return bool(static.any()) and holds([blank(still, static) for still in stills])
 
 
 def calibrate(
@@ -223,18 +258,17 @@ def observe(captures: Captures, settings: CalibrationSettings, progress: Progres
     pp = np.array([W / 2.0, H / 2.0])  # METHOD §4: principal point at the image centre
     sweep_frames = list(captures.sweep_frames)
     say(f"identification: learning the team colour from {len(sweep_frames)} frames of motion")
+    spread = _spread_over_strokes(sweep_frames, captures.sweep_counts, captures.encoders)
     if cfg.team_colour is not None:
         colour = ColourModel.from_hex(cfg.team_colour)
     else:
         # the three positions nearest the middle, the middle first: away from the walls
         by_centre = sorted(captures.still, key=lambda a: abs(a - 0.5))[:3]
         stills = [captures.still[a][0] for a in by_centre]
-        colour = _team_colour(captures.background, sweep_frames, layout, stills)
+        colour = _team_colour(captures.background, sweep_frames, layout, stills, spread)
     # Team-coloured things that never moved (a wooden wall the colour of the team)
     # are not foosmen: blank them out before looking for foosmen by colour.
-    static = static_colour_mask(
-        colour, _spread_over_strokes(sweep_frames, captures.sweep_counts, captures.encoders)
-    )
+    static = static_colour_mask(colour, spread)
     raw = {a: fs[0] for a, fs in captures.still.items()}  # unblanked, for the lens: blanking adds edges
     images = {a: [blank(f, static) for f in fs] for a, fs in captures.still.items()}
     alphas = list(captures.still)

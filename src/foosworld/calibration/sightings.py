@@ -150,7 +150,14 @@ def fit_sightings(
         k = sl[rod.role].start
         seen = ~hidden[:, k]
         if len(np.unique(alphas[seen])) < 2:
-            raise CalibrationError(f"the {rod.role} was seen at fewer than two positions; is it hidden?")
+            found = int(np.isfinite(uv[:, k]).all(axis=1).sum())
+            raise CalibrationError(
+                f"the {rod.role} was seen whole at fewer than two positions (found at {found} of "
+                f"{len(alphas)}, but at the others partly hidden or touching scenery of the team's "
+                "colour): something hides it (a hand, a wall in a low view), or it lies against a "
+                "wall, bumper or handle of its own colour; clear the table, raise the camera or light "
+                "the table"
+            )
         y = cv2.perspectiveTransform(uv[seen, k][None], Hinv)[0][:, 1]
         A = np.column_stack([alphas[seen], np.ones(int(seen.sum()))])
         (s_k, d_k), *_ = np.linalg.lstsq(A, y, rcond=None)

@@ -26,11 +26,19 @@ def static_colour_mask(colour: ColourModel, frames: Sequence[np.ndarray], frac: 
     the sensor noise: the frames are median-filtered first, and the mask's holes closed,
     then grown by a few pixels for the blur.
     """
-    count = np.zeros(frames[0].shape[:2], np.uint16)
-    for img in frames:
-        count += colour.mask(cv2.medianBlur(img, 5)) > 0
+    return static_mask_of_filtered(colour, [cv2.medianBlur(img, 5) for img in frames], frac)
+
+
+def static_mask_of_filtered(
+    colour: ColourModel, filtered: Sequence[np.ndarray], frac: float = 0.9
+) -> np.ndarray:
+    """:func:`static_colour_mask` of frames already median-filtered (5 px): several colours'
+    masks from the same frames filter them once."""
+    count = np.zeros(filtered[0].shape[:2], np.uint16)
+    for img in filtered:
+        count += colour.mask(img) > 0
     square = np.ones((5, 5), np.uint8)
-    static = cv2.morphologyEx((count >= frac * len(frames)).astype(np.uint8), cv2.MORPH_CLOSE, square)
+    static = cv2.morphologyEx((count >= frac * len(filtered)).astype(np.uint8), cv2.MORPH_CLOSE, square)
     return cv2.dilate(static, square) > 0
 
 
