@@ -155,6 +155,7 @@ def _team_colour(
     layout: Layout,
     stills: Sequence[np.ndarray] = (),
     spread: Sequence[np.ndarray] = (),
+    undistort: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> ColourModel:
     """The team colour: the colour that moved as 11 blobs during the sweep and whose blobs
     hold the layout in one of the ``stills`` (METHOD §5); failing that, the first colour that
@@ -172,7 +173,7 @@ def _team_colour(
     def test(model: ColourModel) -> bool:
         if not filtered:
             filtered.extend(cv2.medianBlur(f, 5) for f in spread)
-        return holds_layout(model, layout, stills, filtered, prefiltered=True)
+        return holds_layout(model, layout, stills, filtered, prefiltered=True, undistort=undistort)
 
     return identify_team_by_motion(
         [background, *sweep],
@@ -188,6 +189,7 @@ def holds_layout(
     stills: Sequence[np.ndarray],
     spread: Sequence[np.ndarray] = (),
     prefiltered: bool = False,
+    undistort: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> bool:
     """Do the blobs of ``model`` hold the layout in one of the ``stills`` (METHOD §5), as they
     are or with the colour's scenery blanked (what shows it in nearly every ``spread`` frame;
@@ -196,7 +198,7 @@ def holds_layout(
     def holds(images: Sequence[np.ndarray]) -> bool:
         for still in images:
             try:
-                _identify(still, model, lambda uv: uv, layout, "the still frame")
+                _identify(still, model, undistort or (lambda uv: uv), layout, "the still frame")
             except TableLayoutError:
                 continue
             return True
@@ -257,6 +259,21 @@ def observe(captures: Captures, settings: CalibrationSettings, progress: Progres
     W, H = captures.image_size_px
     pp = np.array([W / 2.0, H / 2.0])  # METHOD §4: principal point at the image centre
     sweep_frames = list(captures.sweep_frames)
+    raw = {a: fs[0] for a, fs in captures.still.items()}  # unblanked, for the lens: blanking adds edges
+
+    # eq. 6 first: it needs no foosmen, and the team colour's layout test needs straight lines
+    # (a wide-angle lens bends a rod's men off their line by more than the test allows)
+    say("distortion: fitting circles to the curved images of straight edges (eq. 6)")
+    pick = np.linspace(0, len(sweep_frames) - 1, min(len(sweep_frames), cfg.distortion_frames))
+    lam_frames = [raw[0.0], raw[1.0]] + [sweep_frames[int(i)] for i in pick]
+    arcs: list[ArcLambda] = []
+    for i, img in enumerate(lam_frames):
+        arcs += frame_arcs(img, tuple(pp), frame_index=i)
+    lens = combine_arcs(arcs)
+
+    def undistort(uv: np.ndarray) -> np.ndarray:
+        return undistort_px(uv, lens.lam, pp)
+
     say(f"identification: learning the team colour from {len(sweep_frames)} frames of motion")
     spread = _spread_over_strokes(sweep_frames, captures.sweep_counts, captures.encoders)
     if cfg.team_colour is not None:
@@ -265,24 +282,12 @@ def observe(captures: Captures, settings: CalibrationSettings, progress: Progres
         # the three positions nearest the middle, the middle first: away from the walls
         by_centre = sorted(captures.still, key=lambda a: abs(a - 0.5))[:3]
         stills = [captures.still[a][0] for a in by_centre]
-        colour = _team_colour(captures.background, sweep_frames, layout, stills, spread)
+        colour = _team_colour(captures.background, sweep_frames, layout, stills, spread, undistort)
     # Team-coloured things that never moved (a wooden wall the colour of the team)
     # are not foosmen: blank them out before looking for foosmen by colour.
     static = static_colour_mask(colour, spread)
-    raw = {a: fs[0] for a, fs in captures.still.items()}  # unblanked, for the lens: blanking adds edges
     images = {a: [blank(f, static) for f in fs] for a, fs in captures.still.items()}
     alphas = list(captures.still)
-
-    say("distortion: fitting circles to the curved images of straight edges (eq. 6)")
-    pick = np.linspace(0, len(sweep_frames) - 1, min(len(sweep_frames), cfg.distortion_frames))
-    lam_frames = [raw[0.0], raw[1.0]] + [sweep_frames[int(i)] for i in pick]
-    arcs: list[ArcLambda] = []
-    for i, img in enumerate(lam_frames):
-        arcs += frame_arcs(img, tuple(pp), frame_index=i)
-    lens = combine_arcs(arcs)  # eq. 6 first: the identification needs straight lines
-
-    def undistort(uv: np.ndarray) -> np.ndarray:
-        return undistort_px(uv, lens.lam, pp)
 
     say("identification: matching foosmen to rods by collinearity and cross-ratios (METHOD §5)")
     uv_all, area_all, idents = _find_foosmen(images, colour, undistort, layout)
