@@ -18,14 +18,21 @@ def _small_camera(pose: str) -> Camera:
     return Camera(576.0, (270.0, 360.0), -153e-9 * 4, c.rvec, c.tvec, (540, 720))
 
 
+START = {"keeper": 0.3, "defence": 0.7, "midfield": 0.5, "attack": 0.2}  # the rods' α before a sweep
+
+
+def _sweep_alphas(start: dict[str, float], t: float) -> dict[str, float]:
+    """Every rod's α at time t ∈ [0, 1] of a sweep: to the left wall, rest, to the right one."""
+    return {r: max(0.0, a - 3 * t) if t < 0.5 else min(1.0, 2.5 * (t - 0.5)) for r, a in start.items()}
+
+
 def _sweep(cam: Camera, team: str, seed: int, n: int = 12, moving: bool = True):
     """Rods drive to the left wall, then to the right one; an arm moves over the far end."""
-    start = {"keeper": 0.3, "defence": 0.7, "midfield": 0.5, "attack": 0.2}
     noise = np.random.default_rng(seed + 1)
     frames, truths = [], []
     for i in range(n):
         t = i / (n - 1) if moving else 0.0
-        alphas = {r: max(0.0, a - 3 * t) if t < 0.5 else min(1.0, 2.5 * (t - 0.5)) for r, a in start.items()}
+        alphas = _sweep_alphas(START, t)
         s = render_scene(
             cam,
             team,
@@ -121,16 +128,15 @@ def test_when_no_colour_moves_as_the_team_the_layout_decides() -> None:
     from foosworld.vision.blobs import detect_colour_blobs
 
     cam = _small_camera("top")
-    start = {"keeper": 0.3, "defence": 0.7, "midfield": 0.5, "attack": 0.2}
     frames = []
     for i in range(10):
         t = i / 9
-        alphas = {r: max(0.0, a - 3 * t) if t < 0.5 else min(1.0, 2.5 * (t - 0.5)) for r, a in start.items()}
+        alphas = _sweep_alphas(START, t)
         s = render_scene(
             cam, "red", np.random.default_rng(3), alphas=alphas, hide=(6,), noise_rng=np.random.default_rng(i)
         )
         frames.append(s.image)
-    still = render_scene(cam, "red", np.random.default_rng(3), alphas=dict.fromkeys(start, 0.5)).image
+    still = render_scene(cam, "red", np.random.default_rng(3), alphas=dict.fromkeys(START, 0.5)).image
     with pytest.raises(CalibrationError, match="no colour moved as 11 blobs"):
         identify_team_by_motion(frames, need_candidates=False)
 
@@ -206,16 +212,16 @@ def test_a_team_coloured_bar_against_the_keeper_is_blanked_for_the_layout_test()
 
     from foosworld.calibration.pipeline import holds_layout
     from foosworld.topology import DEFAULT_LAYOUT
+    from foosworld.vision.scenery import median_filtered
 
     rng = np.random.default_rng
     cam = _small_camera("top")
-    start = {"keeper": 0.3, "defence": 0.7, "midfield": 0.5, "attack": 0.2}
     scenes = []
     for i in range(12):
         t = i / 11
-        alphas = {r: max(0.0, a - 3 * t) if t < 0.5 else min(1.0, 2.5 * (t - 0.5)) for r, a in start.items()}
+        alphas = _sweep_alphas(START, t)
         scenes.append(render_scene(cam, "red", rng(3), alphas=alphas, clutter=False, noise_rng=rng(i)))
-    still = render_scene(cam, "red", rng(3), alphas=dict.fromkeys(start, 0.5), clutter=False)
+    still = render_scene(cam, "red", rng(3), alphas=dict.fromkeys(START, 0.5), clutter=False)
     model = identify_team_by_motion([s.image for s in scenes], need_candidates=False).colour
     assert holds_layout(model, DEFAULT_LAYOUT, [still.image])  # the plain table holds it
 
@@ -240,4 +246,4 @@ def test_a_team_coloured_bar_against_the_keeper_is_blanked_for_the_layout_test()
     sweep = [with_bar(s.image) for s in scenes]
     barred = with_bar(still.image)
     assert not holds_layout(model, DEFAULT_LAYOUT, [barred])
-    assert holds_layout(model, DEFAULT_LAYOUT, [barred], sweep)
+    assert holds_layout(model, DEFAULT_LAYOUT, [barred], median_filtered(sweep))

@@ -40,7 +40,7 @@ from foosworld.topology import DEFAULT_LAYOUT, Layout, TableLayoutError
 from foosworld.vision.blobs import clean_mask, detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen, y_directions_from_sweep
-from foosworld.vision.scenery import blank, static_colour_mask, static_mask_of_filtered
+from foosworld.vision.scenery import blank, median_filtered, static_mask_of_filtered
 from foosworld.vision.tracking import FoosmenTracker
 from foosworld.world import EncoderCalibration, WorldModel
 
@@ -154,7 +154,7 @@ def _team_colour(
     sweep: Sequence[np.ndarray],
     layout: Layout,
     stills: Sequence[np.ndarray] = (),
-    spread: Sequence[np.ndarray] = (),
+    filtered: Sequence[np.ndarray] = (),
     undistort: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> ColourModel:
     """The team colour: the colour that moved as 11 blobs during the sweep and whose blobs
@@ -163,23 +163,17 @@ def _team_colour(
     arm hides a foosman at some rod positions, not at all of them.
 
     A colour whose blobs do not hold the layout as they are is tried once more with its
-    scenery blanked (what shows the colour in nearly every one of the ``spread`` frames, the
-    sweep thinned over the strokes: :func:`static_colour_mask`), as the foosmen are looked for
-    afterwards: a yellow team's keeper beside a wooden wall merges with it otherwise."""
+    scenery blanked (what shows the colour in nearly every one of the ``filtered`` frames: the
+    sweep thinned over the strokes and median-filtered, as
+    :func:`~foosworld.vision.scenery.static_colour_mask` reads them), as the foosmen are looked
+    for afterwards: a yellow team's keeper beside a wooden wall merges with it otherwise."""
     from foosworld.vision.motion import identify_team_by_motion
-
-    filtered: list[np.ndarray] = []  # the spread frames median-filtered, once for all colours
-
-    def test(model: ColourModel) -> bool:
-        if not filtered:
-            filtered.extend(cv2.medianBlur(f, 5) for f in spread)
-        return holds_layout(model, layout, stills, filtered, prefiltered=True, undistort=undistort)
 
     return identify_team_by_motion(
         [background, *sweep],
         expected_count=layout.n_controlled_men,
         need_candidates=False,
-        layout_test=test,
+        layout_test=lambda model: holds_layout(model, layout, stills, filtered, undistort),
     ).colour
 
 
@@ -187,13 +181,12 @@ def holds_layout(
     model: ColourModel,
     layout: Layout,
     stills: Sequence[np.ndarray],
-    spread: Sequence[np.ndarray] = (),
-    prefiltered: bool = False,
+    filtered: Sequence[np.ndarray] = (),
     undistort: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> bool:
     """Do the blobs of ``model`` hold the layout in one of the ``stills`` (METHOD §5), as they
-    are or with the colour's scenery blanked (what shows it in nearly every ``spread`` frame;
-    ``prefiltered``: those frames are already median-filtered, see :func:`static_colour_mask`)?"""
+    are or with the colour's scenery blanked (what shows it in nearly every one of the
+    ``filtered`` frames, :func:`~foosworld.vision.scenery.median_filtered` sweep frames)?"""
 
     def holds(images: Sequence[np.ndarray]) -> bool:
         for still in images:
@@ -206,9 +199,9 @@ def holds_layout(
 
     if holds(stills):
         return True
-    if len(spread) < 3:
+    if len(filtered) < 3:
         return False
-    static = static_mask_of_filtered(model, spread) if prefiltered else static_colour_mask(model, spread)
+    static = static_mask_of_filtered(model, filtered)
     return bool(static.any()) and holds([blank(still, static) for still in stills])
 
 
@@ -275,17 +268,19 @@ def observe(captures: Captures, settings: CalibrationSettings, progress: Progres
         return undistort_px(uv, lens.lam, pp)
 
     say(f"identification: learning the team colour from {len(sweep_frames)} frames of motion")
-    spread = _spread_over_strokes(sweep_frames, captures.sweep_counts, captures.encoders)
+    # the sweep thinned over the strokes and median-filtered, once: the team colour's layout
+    # test and the static mask below read the same frames
+    filtered = median_filtered(_spread_over_strokes(sweep_frames, captures.sweep_counts, captures.encoders))
     if cfg.team_colour is not None:
         colour = ColourModel.from_hex(cfg.team_colour)
     else:
         # the three positions nearest the middle, the middle first: away from the walls
         by_centre = sorted(captures.still, key=lambda a: abs(a - 0.5))[:3]
         stills = [captures.still[a][0] for a in by_centre]
-        colour = _team_colour(captures.background, sweep_frames, layout, stills, spread, undistort)
+        colour = _team_colour(captures.background, sweep_frames, layout, stills, filtered, undistort)
     # Team-coloured things that never moved (a wooden wall the colour of the team)
     # are not foosmen: blank them out before looking for foosmen by colour.
-    static = static_colour_mask(colour, spread)
+    static = static_mask_of_filtered(colour, filtered)
     images = {a: [blank(f, static) for f in fs] for a, fs in captures.still.items()}
     alphas = list(captures.still)
 

@@ -26,7 +26,12 @@ def static_colour_mask(colour: ColourModel, frames: Sequence[np.ndarray], frac: 
     the sensor noise: the frames are median-filtered first, and the mask's holes closed,
     then grown by a few pixels for the blur.
     """
-    return static_mask_of_filtered(colour, [cv2.medianBlur(img, 5) for img in frames], frac)
+    return static_mask_of_filtered(colour, median_filtered(frames), frac)
+
+
+def median_filtered(frames: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """The frames median-filtered (5 px) as :func:`static_colour_mask` reads them."""
+    return [cv2.medianBlur(img, 5) for img in frames]
 
 
 def static_mask_of_filtered(
