@@ -1,7 +1,9 @@
 """Rods first: segments, rods, field and both teams in every frame of a real video (issue #12).
 
 1. Camera motion between frames splits the video into stable segments
-   (:mod:`.shots`).
+   (:mod:`.shots`); a frame of a slow pan or zoom (followed from frame to frame,
+   :func:`.shots.drifting`) is a segment of its own, searched with its own rods and field
+   (the camera moved, the table did not), and read on a grid fine enough for its men.
 2. Per segment, λ from curved straight edges (eq. 6) on a downscaled copy, then the rods
    as 8 equally spaced lines through one vanishing point on undistorted segment ends
    (:mod:`foosworld.vision.rodlines`), then the field between the side walls and both
@@ -30,7 +32,7 @@ from foosworld.calibration.distortion import estimate_distortion
 from foosworld.camera import distort_px, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.offline.realball import BACKGROUND_FRAMES, BallColour, BallTrack, FieldScale, SegmentBall
-from foosworld.offline.shots import FrameMotion, frame_motion, motion_grey, segments_from_motion
+from foosworld.offline.shots import FrameMotion, drifting, frame_motion, motion_grey, segments_from_motion
 from foosworld.vision.rodlines import RodLines, find_rod_lines, working_scale
 from foosworld.vision.rodteams import (
     PATTERN_TOP_KEEPER,
@@ -68,6 +70,20 @@ MIN_STILL_FRAMES = 3
 TRACK_STATIONS_PER_PX = 0.5
 """Stations per working px along the rods when tracking: a man is still several stations wide
 (at least 6 % of a rod spacing, tens of working px), at half the cost per frame."""
+
+MIN_STATIONS_PER_MAN = 6.0
+"""Stations across a foosman's width, at least, when tracking: enough to tell a man's run from a
+gap between two when the field is small in the picture (a zoomed-out view)."""
+
+
+def track_stations_per_px(man_width_px: float) -> float:
+    """Stations per working px along the rods when tracking: :data:`TRACK_STATIONS_PER_PX`, or
+    more (up to one a px) where the men are narrow, so a man is :data:`MIN_STATIONS_PER_MAN`
+    stations wide (``man_width_px``: the segment's median, working px)."""
+    if not np.isfinite(man_width_px) or man_width_px <= 0:
+        return 1.0
+    return float(min(1.0, max(TRACK_STATIONS_PER_PX, MIN_STATIONS_PER_MAN / man_width_px)))
+
 
 LEARN_BALL_FRAMES = 15
 """Frames of a segment whose best ball blobs teach the ball's colour (:meth:`SegmentBall.learn_colour`)."""
@@ -301,6 +317,7 @@ def analyse_scene(
         prev = g
     n_frames = len(store)
     segs = segments_from_motion(motion)
+    drift = drifting(motion, MIN_STILL_FRAMES)
     timing["read_and_motion"] = time.perf_counter() - t0
     say(f"scene: {len(segs)} segment(s) by camera motion")
 
@@ -341,8 +358,9 @@ def analyse_scene(
         def dis(uv: np.ndarray, lam: float = lam) -> np.ndarray:
             return distort_px(uv, lam, pp)
 
-        moving = b - a < MIN_STILL_FRAMES
-        # a frame taken while the camera zooms or pans holds no calibration: not searched
+        # a frame taken while the camera cuts or zooms fast holds no calibration: not searched; a
+        # frame of a slow pan or zoom (followed frame to frame) is its own geometry, searched
+        moving = b - a < MIN_STILL_FRAMES and not drift[a]
         imgs = [] if moving else [kept[i] for i in sorted(want) if want[i] == si]
         best = None
         found = 0
@@ -449,8 +467,9 @@ def analyse_scene(
         def dis2(uv: np.ndarray) -> np.ndarray:
             return distort_px(uv, lam, pp)
 
-        grids[s.index] = band_grid(s.rods, dis2, TRACK_STATIONS_PER_PX)
-        spans[s.index] = _coarser(s.span, TRACK_STATIONS_PER_PX)
+        density = track_stations_per_px(s.man_width_px * scale)
+        grids[s.index] = band_grid(s.rods, dis2, density)
+        spans[s.index] = _coarser(s.span, density)
         luts[s.index] = cluster_lut(s.teams.centres)
         finder = (
             _segment_ball(s, grids[s.index], spans[s.index], work, scale, pp, ball_colour)

@@ -22,6 +22,10 @@ MOTION_SIZE_PX = 480
 STILL_SHIFT_FRAC = 1.5e-3
 """Largest image motion (of the long side) between frames of one segment: ~ the rod-line accuracy."""
 
+DRIFT_SHIFT_FRAC = 1e-2
+"""Largest image motion (of the long side) between frames of a slow camera motion (a pan or zoom that
+the corners are followed through): each such frame is its own geometry, re-fitted."""
+
 
 @dataclass(frozen=True)
 class FrameMotion:
@@ -82,3 +86,23 @@ def segments_from_motion(
             start = i
     segs.append((start, len(motion)))
     return segs
+
+
+def drifting(motion: list[FrameMotion], min_frames: int, drift_frac: float = DRIFT_SHIFT_FRAC) -> np.ndarray:
+    """(N,) bool: frames of a slow camera motion (a pan or zoom followed frame to frame).
+
+    A frame is drifting when it lies in a run of at least ``min_frames`` consecutive frames
+    each followed from the one before (no cut) by a motion of at most ``drift_frac`` of the
+    picture. Such a frame holds a calibration of its own (the camera moved, the table did
+    not): unlike a cut or a fast zoom, it is searched, with its own rods and field.
+    """
+    n = len(motion)
+    out = np.zeros(n, bool)
+    start = 0
+    for i in range(1, n + 1):
+        linked = i < n and motion[i].tracked and motion[i].shift_frac <= drift_frac
+        if not linked:
+            if i - start >= min_frames:
+                out[start:i] = True
+            start = i
+    return out
