@@ -404,3 +404,78 @@ def test_roi_is_small_and_contains_the_next_position():
     assert w * h < 100 * 100
     uv = tr.uv_px
     assert x <= uv[0] <= x + w and y <= uv[1] <= y + h
+
+
+def test_opening_only_where_it_can_leave_anything_equals_the_whole_opening(monkeypatch):
+    """A lost ball's scan opens its mask only around what survives a cheaper erosion; the
+    result is the whole image's opening, pixel for pixel."""
+    import cv2
+
+    from foosworld.vision.ball import measure
+
+    real = cv2.morphologyEx
+    calls: list[tuple[int, ...]] = []
+
+    def spy(img, *a, **kw):
+        calls.append(img.shape)
+        return real(img, *a, **kw)
+
+    monkeypatch.setattr(measure.cv2, "morphologyEx", spy)
+    rng = np.random.default_rng(3)
+    windows = 0
+    for trial in range(30):
+        r = float(rng.uniform(4, 14))
+        k = max(3, int(round(1.1 * r)) | 1)
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        mask = np.zeros((360, 640), np.uint8)
+        for _ in range(int(rng.integers(1, 8))):  # balls, some on a line or the border
+            c = rng.uniform([-10, -10], [650, 370])
+            cv2.circle(mask, (int(c[0]), int(c[1])), int(rng.uniform(0.4, 1.4) * r), 255, -1)
+        for _ in range(int(rng.integers(0, 5))):  # lines thinner than the ball, and specks
+            p, q = rng.uniform([0, 0], [640, 360], size=(2, 2)).astype(int)
+            cv2.line(mask, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), 255, int(rng.integers(1, 4)))
+        if trial % 5 == 0:
+            cv2.rectangle(mask, (0, 300), (640, 360), 255, -1)  # a big region along the border
+        mask[rng.random(mask.shape) < 0.002] = 255
+        calls.clear()
+        got = measure._open_blobs(mask, kernel)
+        np.testing.assert_array_equal(got, real(mask, cv2.MORPH_OPEN, kernel))
+        windows += (360, 640) not in calls
+    assert windows >= 15  # most masks were opened in windows, not whole
+
+
+def _hsv_image(field_hsv, ball_hsv, r=8.0, size=200):
+    import cv2
+
+    hsv = np.zeros((size, size, 3), np.uint8)
+    hsv[:] = field_hsv
+    cv2.circle(hsv, (size // 2, size // 2), int(r), tuple(int(c) for c in ball_hsv), -1)
+    shade = tuple(int(c) for c in (ball_hsv[0], ball_hsv[1], int(0.85 * ball_hsv[2])))
+    cv2.ellipse(hsv, (size // 2, size // 2), (int(r), int(r)), 0, 0, 180, shade, -1)  # its shaded half
+    img = cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
+    return np.clip(img.astype(float) + np.random.default_rng(0).normal(0, 2, img.shape), 0, 255).astype(
+        np.uint8
+    )
+
+
+def test_a_ball_of_the_fields_hue_is_told_from_it_by_brightness():
+    """Under a warm light a white ball and a grey field share a hue and a saturation: the
+    learned colour must not take in the field (it did: 97 % of a frame, radius 101 px)."""
+    from foosworld.vision.ball.identify import _refine
+
+    img = _hsv_image((15, 90, 120), (15, 85, 235))
+    uv, r, colour = _refine(img, np.array([100.0, 100.0]), 8.0)
+    field = colour.mask(img)[:, :40]
+    assert field.mean() / 255 < 0.01
+    assert r == pytest.approx(8.0, rel=0.15)
+    assert np.hypot(*(uv - 100.0)) < 1.0
+    assert colour.mask(img)[92:109, 92:109].mean() / 255 > 0.5  # its shaded half too
+
+
+def test_a_ball_apart_from_the_field_keeps_its_colour():
+    from foosworld.vision.ball.identify import _apart_from_field
+    from foosworld.vision.colour import ColourModel
+
+    img = _hsv_image((60, 150, 110), (15, 85, 235))  # the same ball on a green field
+    colour = ColourModel.from_ball_pixels(img[95:105, 95:105])
+    assert _apart_from_field(colour, img, np.array([100.0, 100.0]), 8.0) == colour

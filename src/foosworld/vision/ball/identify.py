@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import cv2
@@ -471,15 +471,59 @@ def _disc_pixels(img: np.ndarray, uv: np.ndarray, r: float) -> np.ndarray:
 def _refine(img: np.ndarray, uv0: np.ndarray, r0: float) -> tuple[np.ndarray, float, ColourModel]:
     """Full-resolution centre, radius and colour of the ball near (uv0, r0)."""
     uv, r = np.asarray(uv0, float), float(r0)
-    colour = ColourModel.from_ball_pixels(_disc_pixels(img, uv, 0.7 * r))
+    colour = _apart_from_field(ColourModel.from_ball_pixels(_disc_pixels(img, uv, 0.7 * r)), img, uv, r)
     for _ in range(3):
         m = _blob_at(img, colour, uv, r)
-        if m is None:
-            break
+        if m is None or not 0.5 * r0 <= m[1] <= 2.0 * r0:
+            break  # (a blob far off the candidate's size is not this ball: keep what was)
         uv, r = m
         # The whole disc but its anti-aliased rim: the shaded side belongs to the ball.
-        colour = ColourModel.from_ball_pixels(_disc_pixels(img, uv, max(0.9 * r - 0.7, 0.6 * r)))
+        colour = _apart_from_field(
+            ColourModel.from_ball_pixels(_disc_pixels(img, uv, max(0.9 * r - 0.7, 0.6 * r))), img, uv, r
+        )
     return uv, r, colour
+
+
+FIELD_VALUE_GAP = 30.0
+"""Median value difference (of 255) between ball and field below which brightness does not
+tell them apart either (about the spread of a lit ball's own values)."""
+
+
+def _apart_from_field(colour: ColourModel, img: np.ndarray, uv: np.ndarray, r: float) -> ColourModel:
+    """``colour`` narrowed in value where it would take in the field around the ball.
+
+    A ball's colour reaches down to its shaded side's value. Under a warm light a white
+    ball, a grey field and a beige floor can share one hue and a low saturation, and the
+    ball's colour then takes in the field itself: the tracker would see the ball
+    everywhere. The field is what most of a ring around the ball (1.6-2.8 r) shows, lines
+    and foosmen aside; when the colour takes in most of that ring, what still tells the
+    ball from the field is its brightness: the value bound on the field's side moves to
+    halfway between the field's median value and the ball's (a floor for a ball brighter
+    than the field, a ceiling for a darker one). A colour that leaves the field out is
+    returned as it is, and so is one whose ball is about as bright as the field.
+    """
+    H, W = img.shape[:2]
+    R = 2.8 * r
+    u0, v0 = int(max(0, np.floor(uv[0] - R))), int(max(0, np.floor(uv[1] - R)))
+    u1, v1 = int(min(W, np.ceil(uv[0] + R) + 1)), int(min(H, np.ceil(uv[1] + R) + 1))
+    if u1 <= u0 or v1 <= v0:
+        return colour
+    hsv = cv2.cvtColor(img[v0:v1, u0:u1], cv2.COLOR_BGR2HSV)
+    yy, xx = np.mgrid[v0:v1, u0:u1]
+    d2 = (xx - uv[0]) ** 2 + (yy - uv[1]) ** 2
+    ring = (d2 >= (1.6 * r) ** 2) & (d2 <= R * R)
+    disc = d2 <= (0.7 * r) ** 2
+    if ring.sum() < 20 or disc.sum() < 5 or np.mean(colour.mask_hsv(hsv)[ring] > 0) <= 0.5:
+        return colour
+    v_field = float(np.median(hsv[..., 2][ring]))
+    v_ball = float(np.median(hsv[..., 2][disc]))
+    mid = 0.5 * (v_field + v_ball)
+    lo, hi = colour.val_range
+    if v_ball - v_field >= FIELD_VALUE_GAP:
+        return replace(colour, val_range=(max(lo, mid), hi))
+    if v_field - v_ball >= FIELD_VALUE_GAP:
+        return replace(colour, val_range=(lo, min(hi, mid)))
+    return colour
 
 
 def _blob_at(

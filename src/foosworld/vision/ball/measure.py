@@ -181,12 +181,52 @@ def _measure_in(
             x1, y1 = min(cu + half + 1, W), min(cv_ + half + 1, H)
             if x1 > x0 and y1 > y0:
                 sub, sub_off = mask[y0:y1, x0:x1], offset_px + [x0, y0]
-        opened = cv2.morphologyEx(sub, cv2.MORPH_OPEN, kernel)
+        opened = (
+            cv2.morphologyEx(sub, cv2.MORPH_OPEN, kernel) if sub is not mask else _open_blobs(mask, kernel)
+        )
         m2 = blobs.best(opened, sub_off)
         if m2 is not None and not m2.partial:
             if m is None or m.partial or abs(math.log(m2.area_ratio)) < abs(math.log(m.area_ratio)):
                 return m2
     return m
+
+
+def _open_blobs(mask: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """``cv2.morphologyEx(mask, MORPH_OPEN, kernel)``, computed only where it can leave anything.
+
+    An opening keeps the discs (the kernel) that fit inside the mask: it is the union of
+    the discs centred on the mask's erosion by the disc. An erosion by the largest square
+    inside the disc is a superset of that erosion and costs a few separable passes; it
+    drops every line thinner than the square, which is most of what a scan's mask holds
+    (field markings, edges). Each of its blobs is then opened exactly in its bounding box
+    grown by twice the disc, and the result kept within one disc of the box, where the
+    window's opening equals the whole image's. A lost ball's scan over a whole 1080p frame
+    then opens a few windows instead of 2 Mpx (51 ms a frame in one random world's
+    still-ball alignment, a white ball on a grey field with white lines).
+    """
+    k = kernel.shape[0]
+    c = k // 2
+    h = c
+    while h > 0 and not kernel[c - h : c + h + 1, c - h : c + h + 1].all():
+        h -= 1
+    core = cv2.erode(mask, cv2.getStructuringElement(cv2.MORPH_RECT, (2 * h + 1, 2 * h + 1)))
+    n, _, stats, _ = cv2.connectedComponentsWithStats(core, connectivity=8, ltype=cv2.CV_32S)
+    H, W = mask.shape
+    grow, keep = k + c + 2, c + 1
+    boxes = [(int(x), int(y), int(x + w), int(y + hh)) for x, y, w, hh, _ in stats[1:].tolist()]
+    windows = [
+        (max(x0 - grow, 0), max(y0 - grow, 0), min(x1 + grow, W), min(y1 + grow, H))
+        for x0, y0, x1, y1 in boxes
+    ]
+    if sum((x1 - x0) * (y1 - y0) for x0, y0, x1, y1 in windows) > 0.5 * H * W:
+        return cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)  # no gain: open it all
+    out = np.zeros_like(mask)
+    for (bx0, by0, bx1, by1), (x0, y0, x1, y1) in zip(boxes, windows, strict=True):
+        part = cv2.morphologyEx(mask[y0:y1, x0:x1], cv2.MORPH_OPEN, kernel)
+        u0, v0 = max(bx0 - keep, 0), max(by0 - keep, 0)
+        u1, v1 = min(bx1 + keep, W), min(by1 + keep, H)
+        np.bitwise_or(out[v0:v1, u0:u1], part[v0 - y0 : v1 - y0, u0 - x0 : u1 - x0], out=out[v0:v1, u0:u1])
+    return out
 
 
 def look_near(
