@@ -7,7 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from foosworld.offline.scene import MIN_STILL_FRAMES, TRACK_STATIONS_PER_PX, track_stations_per_px
+from foosworld.offline.scene import (
+    LAYOUT_HELD_MIN,
+    MIN_STILL_FRAMES,
+    TRACK_STATIONS_PER_PX,
+    layout_verified,
+    track_stations_per_px,
+)
 from foosworld.offline.shots import (
     DRIFT_SHIFT_FRAC,
     STILL_SHIFT_FRAC,
@@ -50,6 +56,14 @@ def test_tracking_grid_resolves_narrow_men() -> None:
     assert narrow * 8.0 == pytest.approx(6.0)  # a man six stations wide
     assert track_stations_per_px(3.0) == 1.0
     assert track_stations_per_px(float("nan")) == 1.0
+
+
+def test_a_lone_frame_needs_both_teams_layouts_a_still_shot_one() -> None:
+    one = (1.0, 0.5)
+    assert layout_verified(one, MIN_STILL_FRAMES)
+    assert not layout_verified(one, 1)
+    assert layout_verified((LAYOUT_HELD_MIN, 1.0), 1)
+    assert not layout_verified((0.5, 0.5), MIN_STILL_FRAMES)
 
 
 @pytest.mark.skipif(not ZOOMS.exists(), reason=f"real footage not found at {REAL}")

@@ -166,6 +166,20 @@ class Scene:
     timing_s: dict[str, float] = field(default_factory=dict)
 
 
+def layout_verified(held: tuple[float, float], n_frames: int) -> bool:
+    """Whether the table is verified by the teams' layouts held on the rods (METHOD §2).
+
+    ``held``: per team, the share of its 4 rods whose men held the layout over the
+    ``n_frames`` frames searched. In a still shot one team's layout suffices (the other's
+    men may spin or hide for a while, and the frames agree on the rods); a lone frame of a
+    moving camera (fewer than :data:`MIN_STILL_FRAMES`) is weaker evidence, and must show
+    both teams' layouts.
+    """
+    if n_frames >= MIN_STILL_FRAMES:
+        return max(held) >= LAYOUT_HELD_MIN
+    return min(held) >= LAYOUT_HELD_MIN
+
+
 def _lab_to_hex(lab: np.ndarray) -> str:
     px = (
         np.array([[[lab[0] * 255 / 100, lab[1] + 128, lab[2] + 128]]], np.float32)
@@ -411,11 +425,13 @@ def analyse_scene(
                     _lab_to_hex(teams.centres[teams.top_keeper[0]]),
                     _lab_to_hex(teams.centres[teams.bottom_keeper[0]]),
                 )
-                # the field is in view when the table is verified: a team's layout held on the
-                # rods (the other's men may spin or hide for a while)
-                in_view = max(held) >= LAYOUT_HELD_MIN
+                in_view = layout_verified(held, len(imgs))
                 if not in_view:
-                    reason = "neither team's layout held on the rods"
+                    reason = (
+                        "neither team's layout held on the rods"
+                        if len(imgs) >= MIN_STILL_FRAMES
+                        else "both teams' layouts must hold on a lone frame of a moving camera"
+                    )
         s2 = scale * scale  # working → full-resolution px: λ r² is scale-free
         seg_out.append(
             SegmentScene(
