@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -132,6 +133,33 @@ def _markings(calib: CalibrationResult, image: np.ndarray) -> list[CircularMarki
     return out
 
 
+def _with_covered_spot(ident: BallIdentification, calib: CalibrationResult) -> BallIdentification:
+    """The identification with the centre spot among its distractors, if the ball covered it.
+
+    The identification lists the other ball-coloured, ball-sized round things on the field
+    as distractors a scan must not take for the ball. A ball found on the centre spot
+    (put there for a kick-off) hides the spot, so the spot is not among them; once the ball
+    has gone, a spot of the ball's colour is the one ball-like thing a scan would lock onto
+    for good. The spot as calibration saw it (its own size) is added when at least half
+    of its disc has the ball's colour. A scan then acquires a ball lying still on the spot
+    only once it has left it; a ball being tracked over the spot is not affected.
+    """
+    if calib.centre_spot_px is None or calib.centre_spot_patch is None:
+        return ident
+    u, v, r = calib.centre_spot_px
+    if math.hypot(ident.uv_px[0] - u, ident.uv_px[1] - v) > max(r, ident.radius_px):
+        return ident  # the spot was in view: the identification has judged it
+    patch = calib.centre_spot_patch
+    half = int(np.ceil(2.5 * r)) + 2  # as spot_patch cut it
+    cu, cv_ = round(u) - max(round(u) - half, 0), round(v) - max(round(v) - half, 0)
+    yy, xx = np.mgrid[: patch.shape[0], : patch.shape[1]]
+    disc = (xx - cu) ** 2 + (yy - cv_) ** 2 <= (0.8 * r) ** 2
+    if not disc.any() or float(np.mean(ident.colour.mask(patch)[disc] > 0)) < 0.5:
+        return ident
+    spot = np.array([[u, v, max(r, ident.radius_px)]])
+    return replace(ident, distractors_px=np.vstack([ident.distractors_px.reshape(-1, 3), spot]))
+
+
 def foosmen_detector(colour: ColourModel, calib: CalibrationResult) -> FoosmenDetector:
     """Detect the 11 controlled foosmen near where the model predicts them.
 
@@ -186,6 +214,7 @@ def start_play(
         image = image.copy()
         image[calib.static_mask] = 0
     ident, world = find_ball(image, calib)  # CalibrationError with what was seen, if no ball
+    ident = _with_covered_spot(ident, calib)
     ref = ModelRef(world)
     # The tracker expects the ball's size where each ROI is, from the current model (in an
     # oblique view the ball images ~2x bigger near the camera).
