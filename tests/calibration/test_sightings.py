@@ -124,3 +124,26 @@ def test_a_foosmans_track_extrapolates_to_the_walls():
     a, b = uv[ALPHAS == 0.35][0], uv[ALPHAS == 0.65][0]
     linear = a + (1.0 - 0.35) / 0.3 * (b - a)  # what the prediction was: off by perspective
     assert np.linalg.norm(linear - uv[ALPHAS == 1.0][0], axis=1).max() > 0.5
+
+
+def test_a_keeper_against_scenery_of_his_colour_everywhere_keeps_his_whole_sightings():
+    """A keeper touching blanked scenery at every α would leave no stroke: his sightings that
+    are as large as his largest are kept for him; a midfielder's are not (his team mates stand
+    in), nor a keeper's that lost pixels, nor any while two clear sightings exist."""
+    from foosworld.calibration.pipeline import _readmitted
+
+    M = 7
+    uv = np.ones((M, 11, 2))
+    area = np.full((M, 11), 100.0)
+    area[2, 0] = 70.0  # one keeper blob cut by the blanking
+    hidden = np.zeros((M, 11), bool)
+    touching = np.zeros((M, 11), bool)
+    touching[:, 0] = True  # the keeper, everywhere
+    touching[:, 5] = True  # a midfielder, everywhere
+    alone = np.zeros(11, bool)
+    alone[0] = True
+    got = _readmitted(touching, hidden, uv, area, alone)
+    assert got[:, 0].tolist() == [True, True, False, True, True, True, True]
+    assert not got[:, 1:].any()
+    touching[:2, 0] = False  # seen clear at two positions: nothing to readmit
+    assert not _readmitted(touching, hidden, uv, area, alone).any()

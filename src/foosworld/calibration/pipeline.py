@@ -290,7 +290,10 @@ def observe(captures: Captures, settings: CalibrationSettings, progress: Progres
     # Blobs against blanked scenery lose a different part at every α: out of the
     # cross-ratios, which need the same point of every foosman (eq. 10).
     touching = _touching_scenery(static, colour, [images[a][0] for a in alphas], uv_all)
-    sightings = Sightings(np.array(alphas), uv_all, _partly_hidden(area_all), touching)
+    hidden = _partly_hidden(area_all)
+    alone = np.concatenate([np.full(rod.n_men, rod.n_men == 1) for rod in layout.controlled])
+    readmitted = _readmitted(touching, hidden, uv_all, area_all, alone)
+    sightings = Sightings(np.array(alphas), uv_all, hidden, touching & ~readmitted, readmitted)
     ident = idents.get(0.5) or next(iter(idents.values()))
     width = foosman_width(ident, undistort, colour, images[0.5 if 0.5 in images else 0.0][0])
     obs = Observations(
@@ -497,6 +500,34 @@ def _component_at(labels: np.ndarray, uv: np.ndarray, radius_px: int) -> int:
         return 0
     i = int(np.argmin((xs + x0 - u) ** 2 + (ys + y0 - v) ** 2))
     return int(win[ys[i], xs[i]])
+
+
+def _readmitted(
+    touching: np.ndarray,
+    hidden: np.ndarray,
+    uv_px: np.ndarray,
+    area_px: np.ndarray,
+    alone: np.ndarray,
+    whole_frac: float = 0.9,
+) -> np.ndarray:
+    """Sightings against blanked scenery to keep after all, (M, 11) bool.
+
+    What the blanking takes from a foosman beside team-coloured scenery differs from one α
+    to the next, and so does his blob's area; such sightings are left out of the
+    cross-ratios. A foosman alone on his rod (``alone`` (11,): a one-man keeper) seen clear
+    of the scenery at fewer than two positions (against the wall of his colour behind him
+    in a low view, at every α) would leave his rod with no stroke: his touching sightings
+    whose blob is about as large as his largest anywhere (``whole_frac``) lost little to the
+    blanking, and are kept for him. Only then: a man of a longer rod has team mates to
+    stand in for him, and keeping such sightings there made a reference table's ratios
+    worse (EUTAFT pose 4: 0.0025 d_w against 0.0020).
+    """
+    seen = np.all(np.isfinite(uv_px), axis=-1) & ~hidden
+    few = ((seen & ~touching).sum(axis=0) < 2) & np.asarray(alone, bool)
+    largest = np.max(np.where(seen, area_px, -np.inf), axis=0, keepdims=True)
+    with np.errstate(invalid="ignore"):
+        whole = np.where(seen, area_px, 0.0) >= whole_frac * largest
+    return touching & seen & few[None, :] & whole
 
 
 def _partly_hidden(area_px: np.ndarray, keep_frac: float = 0.8) -> np.ndarray:

@@ -62,12 +62,15 @@ class Sightings:
     foosman was not found. ``partly_hidden`` (M, 11): blobs cut by a wall or a rod, left out
     everywhere. ``off_axis`` (M, 11): blobs whose centroid slid along the rod (cut by blanked
     scenery), left out of the cross-ratios and the keeper's stroke but kept for the pose.
+    ``readmitted`` (M, 11): blobs against blanked scenery kept all the same, because their
+    foosman was seen clear of it at fewer than two positions (None: none).
     """
 
     alphas: np.ndarray
     uv_px: np.ndarray
     partly_hidden: np.ndarray
     off_axis: np.ndarray
+    readmitted: np.ndarray | None = None
 
     @staticmethod
     def all_seen(alphas: Sequence[float], uv_px: np.ndarray) -> Sightings:
@@ -249,6 +252,14 @@ def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
     if hidden.any():
         notes.append(
             f"{int(hidden.sum())} partly hidden foosman sightings (at a wall, behind a rod) left out"
+        )
+    if s.readmitted is not None and s.readmitted.any():
+        rows = sorted({_man_name(layout, int(j)) for j in np.flatnonzero(s.readmitted.any(axis=0))})
+        notes.append(
+            f"{int(s.readmitted.sum())} sightings beside scenery of the team's colour kept "
+            f"({', '.join(rows)}): seen clear of it at fewer than two positions, and whole there "
+            "(their blob as large as anywhere); the ratios of their rods may be off by a few "
+            "thousandths of d_w"
         )
     stray = off_track(alphas, uv_und, hidden | off_axis, layout)
     if stray.any():
