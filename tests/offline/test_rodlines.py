@@ -64,3 +64,36 @@ def test_vanishing_family_finds_the_rods_and_matches_the_plain_scan() -> None:
 def test_vanishing_family_of_too_few_lines() -> None:
     v, inl = _vanishing_family(np.zeros((1, 7)), np.ones(1), np.deg2rad(1.0))
     assert not inl.any() and not np.any(v)
+
+
+def _projective(k: np.ndarray, p: float = 40.0, q: float = -150.0, r: float = 0.06) -> np.ndarray:
+    """Crossings of equally spaced lines 0..7 in a perspective view: t = (p k + q)/(r k + 1) (eq. 1)."""
+    return (p * k + q) / (r * k + 1.0)
+
+
+def test_a_ninth_line_one_spacing_beyond_gives_the_reading_shifted_by_one() -> None:
+    from foosworld.vision.rodlines import shifted_by_one
+
+    rods = _projective(np.arange(8.0))
+    edge = float(_projective(np.array(-1.0)))  # a table edge one spacing before rod 0
+    clutter = np.array([rods[2] + 0.45 * (rods[3] - rods[2]), rods[5] + 0.4 * (rods[6] - rods[5]), 900.0])
+    t = np.sort(np.concatenate([rods, [edge], clutter]))
+    at = {float(v): i for i, v in enumerate(t)}
+    true = np.array([at[float(v)] for v in rods])
+    as_found = np.concatenate([[at[edge]], true[:-1]])  # the edge taken for a rod, the far keeper left out
+    alts = shifted_by_one(t, as_found)
+    assert any(np.array_equal(a, true) for a in alts)
+    # and from the true rods, the edge's reading is the other window
+    assert any(np.array_equal(a, as_found) for a in shifted_by_one(t, true))
+
+
+def test_no_shifted_reading_without_a_line_where_the_spacing_continues() -> None:
+    from foosworld.vision.rodlines import shifted_by_one
+
+    rods = _projective(np.arange(8.0))
+    # lines beyond both ends, but 0.5 and 1.6 spacings out: no equally spaced 9th
+    before = float(rods[0] - 0.5 * (rods[1] - rods[0]))
+    after = float(rods[7] + 1.6 * (rods[7] - rods[6]))
+    t = np.sort(np.concatenate([rods, [before, after]]))
+    idx = np.array([int(np.flatnonzero(t == v)[0]) for v in rods])
+    assert shifted_by_one(t, idx) == []

@@ -24,6 +24,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from functools import partial
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -33,7 +35,7 @@ from foosworld.camera import distort_px, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.offline.realball import BACKGROUND_FRAMES, BallColour, BallTrack, FieldScale, SegmentBall
 from foosworld.offline.shots import FrameMotion, drifting, frame_motion, motion_grey, segments_from_motion
-from foosworld.vision.rodlines import RodLines, find_rod_lines, working_scale
+from foosworld.vision.rodlines import RodLines, RodSearch, find_rod_lines, working_scale
 from foosworld.vision.rodteams import (
     PATTERN_TOP_KEEPER,
     BandGrid,
@@ -43,6 +45,7 @@ from foosworld.vision.rodteams import (
     band_grid,
     bgr_lut,
     colour_runs,
+    extra_men,
     field_span,
     find_team_colours,
     men_on_rod,
@@ -214,6 +217,7 @@ def _read_men(
     labels: np.ndarray,
     widths: list[float] | None = None,
     men_labels: tuple[list[np.ndarray], list[np.ndarray]] | None = None,
+    extra: list[int] | None = None,
 ) -> tuple[list[list[np.ndarray | None]], list[float]]:
     """Per team, per rod: its men's stations (undistorted px (n, 2)) or None; and the share held.
 
@@ -237,6 +241,8 @@ def _read_men(
                 rods.append(None)
                 continue
             own += 1
+            if extra is not None:
+                extra.append(extra_men(runs[i], men, int(span.lo[i]), int(span.hi[i]), sp))
             if widths is not None:
                 widths += [length * float(bands.step_px[i]) for _, length in men]
             if men_labels is not None:
@@ -299,6 +305,124 @@ def _field_corners(rods: RodLines, span: FieldSpan, bands: RodBands) -> np.ndarr
             nrm = rods.lines_h[j][:2] * (np.sign(toward) if toward != 0 else out)
             pts.append(p + FIELD_END_SPACINGS * bands.spacing_px[i] * nrm)
     return np.array([pts[0], pts[1], pts[3], pts[2]])
+
+
+@dataclass(frozen=True)
+class _RodsJudged:
+    """One reading of a segment's rod lines and what the field and the teams made of it."""
+
+    rods: RodLines
+    span: FieldSpan
+    field_px: np.ndarray
+    reason: str | None = None
+    teams: TeamColours | None = None
+    held: tuple[float, float] = (0.0, 0.0)
+    in_view: bool = False
+    man_width: float = float("nan")
+    men_clusters: tuple[int, ...] = ()
+    hexes: tuple[str, str] | None = None
+    verified: bool = False
+    extra_men: int = 0
+
+
+def _judge_rods(
+    rods: RodLines,
+    search: RodSearch,
+    imgs: list[np.ndarray],
+    dis: Callable[[np.ndarray], np.ndarray],
+    size_px: tuple[int, int],
+    moving: bool,
+    prior: TeamColours | None,
+    judge_layout: bool = False,
+) -> _RodsJudged:
+    """The field, the teams and the layout held on ``rods`` in a segment's searched frames.
+
+    ``judge_layout``: search the teams also where the field's corners fall outside the picture
+    (to tell this reading of the lines from another: :func:`choose_reading`)."""
+    per = []
+    for img in imgs:
+        bands = sample_bands(img, rods, dis, 1.0)
+        per.append((bands, field_span(bands, search)))
+    span = per[0][1]
+    corners = dis(_field_corners(rods, span, per[0][0]))
+    w_s, h_s = size_px
+    inside = bool(np.all((corners >= 0) & (corners <= np.array([w_s - 1, h_s - 1]))))
+    outside = "the field's corners are outside the picture"
+    if not inside and not judge_layout:
+        return _RodsJudged(rods, span, corners, outside)
+    if span.walls_found < 2:
+        return _RodsJudged(rods, span, corners, "a side wall was not found" if inside else outside)
+    if moving:
+        return _RodsJudged(rods, span, corners, "the camera is moving (zoom, pan or cut): not identified")
+    # the teams are searched also where the corners fall outside: which reading of the lines
+    # carries the men is what tells the rods from a table edge (the corners only whether all
+    # of the field is in the picture)
+    teams = find_team_colours(per, prior=prior)
+    widths: list[float] = []
+    on_men: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
+    extra: list[int] = []
+    helds = [
+        _read_men(bb, sp, teams, nearest_cluster(bb.lab, teams.centres), widths, on_men, extra)[1]
+        for bb, sp in per
+    ]
+    held = (float(np.mean([h[0] for h in helds])), float(np.mean([h[1] for h in helds])))
+    hexes = (
+        _lab_to_hex(teams.centres[teams.top_keeper[0]]),
+        _lab_to_hex(teams.centres[teams.bottom_keeper[0]]),
+    )
+    verified = layout_verified(held, len(imgs))
+    if not inside:  # what the corners say is reported; the layout only judges the reading
+        return _RodsJudged(rods, span, corners, outside, verified=verified, extra_men=sum(extra))
+    in_view = verified
+    reason = None
+    if not in_view:
+        reason = (
+            "neither team's layout held on the rods"
+            if len(imgs) >= MIN_STILL_FRAMES
+            else "both teams' layouts must hold on a lone frame of a moving camera"
+        )
+    return _RodsJudged(
+        rods,
+        span,
+        corners,
+        reason,
+        teams,
+        held,
+        in_view,
+        float(np.median(widths)) if widths else float("nan"),
+        _men_clusters(teams, on_men),
+        hexes,
+        verified,
+        sum(extra),
+    )
+
+
+J = TypeVar("J", bound=_RodsJudged)
+
+
+def choose_reading(
+    judge: Callable[[RodLines], J], found: RodLines, shifted: tuple[RodLines, ...]
+) -> tuple[J, bool]:
+    """Which reading of the rod lines are the rods: the 8 lines as found, or shifted by one.
+
+    The lines as found (the most equally spaced lines, then the most length: eq. 1) are the
+    rods when the teams' layout verifies them (:func:`layout_verified`, whether or not the
+    field's corners are in the picture). Where it does not and a 9th line continues their
+    spacing (:func:`foosworld.vision.rodlines.shifted_by_one`), a table edge may have been
+    taken for a keeper rod: the reading shifted by one is the rods when the layout verifies
+    it and its rods carry no more men beyond their counts than the lines as found (a 3-man rod
+    read as the 2-man one beside it shows a third man in the row: invariants 2 and 4,
+    :func:`foosworld.vision.rodteams.extra_men`). Returns the judged reading and whether it
+    is a shifted one.
+    """
+    first = judge(found)
+    if first.verified:
+        return first, False
+    for hyp in shifted:
+        alt = judge(hyp)
+        if alt.verified and alt.extra_men <= first.extra_men:
+            return alt, True
+    return first, False
 
 
 def analyse_scene(
@@ -394,44 +518,38 @@ def analyse_scene(
         hexes = None
         in_view = False
         if best is not None:
-            rods = best[1]
-            per = []
-            for img in imgs:
-                bands = sample_bands(img, rods, dis, 1.0)
-                per.append((bands, field_span(bands, best[0])))
-            span = per[0][1]
-            corners = dis(_field_corners(rods, span, per[0][0]))
-            field_px = corners
-            inside = bool(np.all((corners >= 0) & (corners <= np.array([w_s - 1, h_s - 1]))))
-            if not inside:
-                reason = "the field's corners are outside the picture"
-            elif span.walls_found < 2:
-                reason = "a side wall was not found"
-            elif moving:
-                reason = "the camera is moving (zoom, pan or cut): not identified"
-            else:
-                prior = next((x.teams for x in reversed(seg_out) if x.teams is not None and x.in_view), None)
-                teams = find_team_colours(per, prior=prior)
-                widths: list[float] = []
-                on_men: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
-                helds = [
-                    _read_men(bb, sp, teams, nearest_cluster(bb.lab, teams.centres), widths, on_men)[1]
-                    for bb, sp in per
-                ]
-                man_width = float(np.median(widths)) if widths else float("nan")
-                men_clusters = _men_clusters(teams, on_men)
-                held = (float(np.mean([h[0] for h in helds])), float(np.mean([h[1] for h in helds])))
-                hexes = (
-                    _lab_to_hex(teams.centres[teams.top_keeper[0]]),
-                    _lab_to_hex(teams.centres[teams.bottom_keeper[0]]),
-                )
-                in_view = layout_verified(held, len(imgs))
-                if not in_view:
-                    reason = (
-                        "neither team's layout held on the rods"
-                        if len(imgs) >= MIN_STILL_FRAMES
-                        else "both teams' layouts must hold on a lone frame of a moving camera"
-                    )
+            # the teams of the last still shot: a lone frame of a moving camera is weaker evidence
+            # (layout_verified), and its colours, read on small men, are no prior for a shot
+            prior = next(
+                (
+                    x.teams
+                    for x in reversed(seg_out)
+                    if x.teams is not None and x.in_view and x.stop - x.start >= MIN_STILL_FRAMES
+                ),
+                None,
+            )
+            judge = partial(
+                _judge_rods,
+                search=best[0],
+                imgs=imgs,
+                dis=dis,
+                size_px=(w_s, h_s),
+                moving=moving,
+                prior=prior,
+                judge_layout=bool(best[0].alternatives),
+            )
+            jr, shifted = choose_reading(judge, best[1], best[0].alternatives)
+            rods, span, field_px, teams = jr.rods, jr.span, jr.field_px, jr.teams
+            man_width, men_clusters, held, hexes, in_view = (
+                jr.man_width,
+                jr.men_clusters,
+                jr.held,
+                jr.hexes,
+                jr.in_view,
+            )
+            reason = jr.reason or reason
+            if shifted:
+                reason += "; the lines shifted by one rod (a table edge beside a keeper rod carries no men)"
         s2 = scale * scale  # working → full-resolution px: λ r² is scale-free
         seg_out.append(
             SegmentScene(

@@ -12,7 +12,10 @@ Detection (on a copy downscaled to a fixed working size, so the cost does not gr
 the image): line segments (LSD) → undistorted endpoints (division model, eq. 5) →
 collinear segments merged into lines → the family through one vanishing point with the
 most length → 8 of them chosen by the 1D projective fit of ``0..7`` → each rod's
-straightness after undistortion as a self-check.
+straightness after undistortion as a self-check. Where a 9th line continues the 8 lines'
+spacing (a table's front or end edge about one spacing beyond a keeper rod fits eq. 1 as
+well as the keeper rod does), the reading shifted by one is returned too: which of the two
+is the rods is for the foosmen on them to say (:func:`foosworld.offline.scene.choose_reading`).
 """
 
 from __future__ import annotations
@@ -63,6 +66,9 @@ class RodSearch:
     other_lines_h: np.ndarray | None = None
     other_length_px: np.ndarray | None = None
     other_ends_px: np.ndarray | None = None
+    alternatives: tuple[RodLines, ...] = ()
+    """The other readings of the same equally spaced family: the 8 lines shifted by one rod
+    where a 9th line lies where the family's next one would (:func:`shifted_by_one`)."""
 
 
 def working_scale(image_size_px: tuple[int, int]) -> float:
@@ -233,6 +239,96 @@ def select_equally_spaced(
     return best
 
 
+def _projective_fit(t: np.ndarray) -> np.ndarray:
+    """(p, q, r) of the 1D homography ``t = (p k + q)/(r k + 1)`` fitted to t_k, k = 0..n−1 (eq. 1).
+
+    Linear least squares in p, q, r of ``p k + q − r k t = t``."""
+    k = np.arange(len(t), dtype=float)
+    A = np.stack([k, np.ones_like(k), -k * t], axis=1)
+    return np.asarray(np.linalg.lstsq(A, t, rcond=None)[0])
+
+
+def _projective_at(pqr: np.ndarray, k: np.ndarray | float) -> np.ndarray:
+    k = np.asarray(k, float)
+    return np.asarray((pqr[0] * k + pqr[1]) / (pqr[2] * k + 1.0))
+
+
+def _fit_rms(t: np.ndarray, idx: np.ndarray) -> float:
+    """RMS residual (in local spacings) of the 1D projective fit of 0..n−1 to t[idx]."""
+    ts = t[idx]
+    pqr = _projective_fit(ts)
+    pred = _projective_at(pqr, np.arange(len(ts)))
+    spacing = np.gradient(pred)
+    return float(np.sqrt(np.mean(((ts - pred) / np.where(spacing != 0, spacing, 1.0)) ** 2)))
+
+
+def _fit_max_err(ts: np.ndarray) -> float:
+    """Largest residual (in local spacings) of the 1D projective fit of 0..n−1 to ts (ascending)."""
+    pqr = _projective_fit(ts)
+    k = np.arange(len(ts), dtype=float)
+    if np.any(pqr[2] * k + 1.0 <= 0):  # a pole between the rods: no projective image of 0..n−1
+        return float("inf")
+    pred = _projective_at(pqr, k)
+    spacing = np.gradient(pred)
+    if np.any(spacing <= 0):
+        return float("inf")
+    return float(np.max(np.abs(ts - pred) / spacing))
+
+
+def shifted_by_one(
+    t: np.ndarray, idx: np.ndarray, tol_spacing: float = 0.12, n_next: int = 3
+) -> list[np.ndarray]:
+    """The rods' readings shifted by one: 8 lines that drop one end rod and take a 9th line beyond
+    the other, and are equally spaced too.
+
+    ``t``: the line crossings along the transversal, ascending; ``idx``: (n,) the chosen
+    rods' indices into t, ascending. A shifted window is a reading when the 1D homography
+    of 0..n−1 fitted to it (eq. 1) leaves every line within ``tol_spacing`` of its local
+    spacing (the selection's tolerance); of the ``n_next`` nearest lines beyond an end, the
+    best fitting one. A table's front or end edge seen about one spacing beyond a keeper rod
+    fits as well as the keeper rod itself, so the 8 rods may be either window: which is for
+    the foosmen on them to say (a table edge carries none). Returns 0, 1 or 2 index arrays.
+    """
+    n = len(idx)
+    if n < 3 or np.any(idx < 0):
+        return []
+    out = []
+    for side in (-1, 1):
+        beyond = np.flatnonzero(t < t[idx[0]]) if side < 0 else np.flatnonzero(t > t[idx[-1]])
+        beyond = beyond[np.argsort(np.abs(t[beyond] - t[idx[0] if side < 0 else idx[-1]]))][:n_next]
+        best: tuple[float, np.ndarray] | None = None
+        for j in beyond:
+            alt = np.concatenate([[j], idx[:-1]]) if side < 0 else np.concatenate([idx[1:], [j]])
+            err = _fit_max_err(t[alt])
+            if err < tol_spacing and (best is None or err < best[0]):
+                best = (err, alt.astype(int))
+        if best is not None:
+            out.append(best[1])
+    return out
+
+
+def _rod_lines(
+    pts: list[np.ndarray], wts: list[np.ndarray], support: list[float], vanishing: np.ndarray, rms: float
+) -> RodLines:
+    """:class:`RodLines` from each rod's segment endpoints (N_i, 2) and their weights."""
+    rod_lines, extent, straight = [], [], []
+    for P, w in zip(pts, wts, strict=True):
+        rod = _line_through(P, w)
+        rod = rod / np.linalg.norm(rod[:2])
+        rod_lines.append(rod)
+        d = np.array([rod[1], -rod[0]])
+        proj = P @ d
+        foot = P - (P @ rod[:2] + rod[2])[:, None] * rod[:2]
+        extent.append(np.array([foot[np.argmin(proj)], foot[np.argmax(proj)]]))
+        straight.append(float(np.sqrt(np.average((P @ rod[:2] + rod[2]) ** 2, weights=w))))
+    # one direction along all rods (the first rod's), so stations compare across rods
+    d_ref = extent[0][1] - extent[0][0]
+    extent = [e if (e[1] - e[0]) @ d_ref >= 0 else e[::-1].copy() for e in extent]
+    return RodLines(
+        np.array(rod_lines), vanishing, np.array(support), np.array(extent), rms, np.array(straight)
+    )
+
+
 def find_rod_lines(
     image: np.ndarray,
     undistort: Callable[[np.ndarray], np.ndarray] | None = None,
@@ -309,23 +405,15 @@ def find_rod_lines(
         return RodSearch(
             None, n_found, f"{n_found} of {n_rods} rods found: is the whole table in the picture?"
         )
-    rod_lines, support, extent, straight = [], [], [], []
-    for gi in idx:
-        members = [fam[j] for j in groups[gi]]
-        P = np.vstack([np.array(merged_k[m].pts) for m in members])
-        w = np.concatenate([np.array(merged_k[m].wts) for m in members])
-        rod = _line_through(P, w)
-        rod = rod / np.linalg.norm(rod[:2])
-        rod_lines.append(rod)
-        support.append(float(sum(merged_k[m].length for m in members)))
-        d = np.array([rod[1], -rod[0]])
-        proj = P @ d
-        foot = P - (P @ rod[:2] + rod[2])[:, None] * rod[:2]
-        extent.append(np.array([foot[np.argmin(proj)], foot[np.argmax(proj)]]))
-        straight.append(float(np.sqrt(np.average((P @ rod[:2] + rod[2]) ** 2, weights=w))))
-    # one direction along all rods (the first rod's), so stations compare across rods
-    d_ref = extent[0][1] - extent[0][0]
-    extent = [e if (e[1] - e[0]) @ d_ref >= 0 else e[::-1].copy() for e in extent]
+
+    def rods_of(sel_idx: np.ndarray, rms: float) -> RodLines:
+        P_all = [np.vstack([np.array(merged_k[fam[j]].pts) for j in groups[gi]]) for gi in sel_idx]
+        w_all = [np.concatenate([np.array(merged_k[fam[j]].wts) for j in groups[gi]]) for gi in sel_idx]
+        sup = [float(sum(merged_k[fam[j]].length for j in groups[gi])) for gi in sel_idx]
+        return _rod_lines(P_all, w_all, sup, v, rms)
+
+    primary = rods_of(idx, rms)
+    alternatives = tuple(rods_of(alt, _fit_rms(g_t, alt)) for alt in shifted_by_one(g_t, idx))
     others = np.flatnonzero(~inl)
     ends = []
     for i in others:
@@ -335,10 +423,11 @@ def find_rod_lines(
         proj = P @ d
         ends.append(np.array([P[np.argmin(proj)], P[np.argmax(proj)]]))
     return RodSearch(
-        RodLines(np.array(rod_lines), v, np.array(support), np.array(extent), rms, np.array(straight)),
+        primary,
         n_rods,
         "8 rods: equally spaced lines through one vanishing point",
         lines_arr[others, :3],
         L[others],
         np.array(ends).reshape(-1, 2, 2),
+        alternatives,
     )

@@ -494,6 +494,36 @@ def men_on_rod(
     return [runs[j] for j in sub[k]]
 
 
+def extra_men(
+    runs: list[tuple[float, float]],
+    men: list[tuple[float, float]],
+    lo: int,
+    hi: int,
+    spacing_st: float,
+) -> int:
+    """Runs that continue a rod's equally spaced men beyond its count (METHOD §2 invariants 2, 4).
+
+    ``men``: the rod's n ≥ 2 men as :func:`men_on_rod` found them; ``runs``: all the team
+    colour's runs on the rod. A rod carries exactly its n men, equally spaced: a run one men's
+    gap (within 25 %, :func:`men_on_rod`'s tolerance) beyond the first or the last, inside the
+    field and out of the wall zones, is an (n + 1)-th man of the same row, i.e. the rod holds
+    more men than the layout gives it (0-2; 0 for a keeper, who has no gap to continue). Where
+    the lines are read as the wrong rods (a table edge taken for a keeper rod, the rods
+    shifted by one) a 3-man rod is read as the 2-man one beside it, a 5-man one as the 3-man.
+    """
+    if len(men) < 2:
+        return 0
+    zone = WALL_ZONE_SPACINGS * spacing_st
+    own = {c for c, _ in men}
+    others = [r for r in runs if lo + zone <= r[0] <= hi - zone and r[0] not in own]
+    cs = sorted(own)
+    gap = (cs[-1] - cs[0]) / (len(cs) - 1)
+    return sum(
+        any(abs(r[0] - (end + sign * gap)) <= 0.25 * gap for r in others)
+        for end, sign in ((cs[0], -1.0), (cs[-1], 1.0))
+    )
+
+
 _SUBSETS: dict[tuple[int, int], np.ndarray] = {}
 
 
