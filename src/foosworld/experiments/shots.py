@@ -255,3 +255,117 @@ def summarise(
         "wall_s": wall_s,
         "shot_list": shots,
     }
+
+
+# -- our shots at the opponent's goal (issue 13, point 4) ---------------------------------
+
+
+@dataclass(frozen=True)
+class AttackConfig(SimChoice):
+    """Our strikes at the opponent's goal: a still ball put in a strike window of ``rods``."""
+
+    n: int = 30
+    rods: tuple[str, ...] = ("attack",)
+    rate_hz: float = 100.0
+    limits: RodLimits = REAL_TABLE
+    opponent_level: int = 2  # how its rods defend (it does not shoot here)
+    timeout_s: float = 3.0  # a ball neither in the goal nor back at our side by then: 'undecided'
+    strike: bool = True  # False: METHOD §6's plain kick only (the baseline)
+
+    def as_dict(self) -> dict[str, Any]:
+        return fields_dict(self, rename={"limits": "rod_limits"})
+
+
+def attack_positions(
+    sim: SimTable, cfg: AttackConfig, rng: np.random.Generator
+) -> list[tuple[str, float, float]]:
+    """``cfg.n`` still balls (rod, X, Y) in the strike windows of ``cfg.rods``, Y across the field."""
+    r = sim.profile.ratios
+    rods = {rod.role: rod for rod in sim.profile.layout.controlled}
+    out = []
+    for k in range(cfg.n):
+        role = cfg.rods[k % len(cfg.rods)]
+        x = rods[role].index * r.d_r + float(rng.uniform(0.19, 0.25)) * r.d_r
+        out.append((role, x, float(rng.uniform(0.08, 0.92))))
+    return out
+
+
+def attack_outcome(sim: SimTable, t0_s: float, timeout_s: float) -> str | None:
+    """'goal' (in the opponent's goal), 'conceded' (in ours), 'undecided' (timeout, off the table) or None."""
+    from foosworld.sim.opponent import goal_half_dw
+
+    r = sim.profile.ratios
+    x, y, _ = sim.ball_xyz_dw()
+    in_mouth = abs(y - 0.5) < goal_half_dw(sim)
+    if x > r.d_l + 0.5 * r.d_r and in_mouth:
+        return "goal"
+    if x < -0.5 * r.d_r and in_mouth:
+        return "conceded"
+    off = not (-0.5 * r.d_r <= x <= r.d_l + 0.5 * r.d_r and -0.05 <= y <= 1.05)
+    if off or sim.time_s - t0_s > timeout_s:
+        return "undecided"
+    return None
+
+
+def run_attacks(cfg: AttackConfig, progress: Progress | None = None) -> dict[str, Any]:
+    """Our player strikes ``cfg.n`` still balls at the level's defending opponent; outcomes counted.
+
+    Every ball is put down still in a strike window, Y drawn across the field (seeded);
+    our rods start hanging in the middle of their strokes. (The player's ball scan takes
+    only a whole ball: one that a man in front of it hides in part may not be found at all;
+    ``found`` counts the balls it saw.) The player finds the
+    ball, and strikes (aimed through a gap, or METHOD §6's plain kick with
+    ``cfg.strike`` off). A goal within ``cfg.timeout_s`` counts; everything else is not one.
+    """
+    say = progress or (lambda m: None)
+    t_wall = time.perf_counter()
+    sim = new_sim(cfg.table, cfg.pose, cfg.seed, rod_limits=cfg.limits)
+    play = PlaySettings(rate_hz=cfg.rate_hz)
+    if not cfg.strike:
+        play = replace(play, strike=None)
+    session = new_session(sim, play=play)
+    opp = Opponent(sim, LEVELS[cfg.opponent_level])
+    rng = np.random.default_rng([cfg.seed, 13])
+    trials = []
+    for k, (role, x, y) in enumerate(attack_positions(sim, cfg, rng)):
+        neutral(sim)
+        sim.place_ball((x, y))
+        session.loop.tracker.lose()
+        t0 = sim.time_s
+        strikes0 = len(session.loop.striker.strikes) if session.loop.striker else 0
+        out = None
+        seen = False
+        while out is None:
+            opp.act()
+            seen = any(tk.ball_xy_dw is not None for tk in session.loop.run(PERIOD_S)) or seen
+            out = attack_outcome(sim, t0, cfg.timeout_s)
+        st = session.loop.striker.strikes[strikes0:] if session.loop.striker else []
+        trials.append(
+            {
+                "rod": role,
+                "x_dw": x,
+                "y_dw": y,
+                "outcome": out,
+                "time_s": float(sim.time_s - t0),
+                "strikes": st,
+            }
+        )
+        say(f"attack {k + 1}/{cfg.n} from {role} at Y {y:.2f}: {out} (seen: {seen}, {len(st)} aimed strikes)")
+    sim.close()
+    n = len(trials)
+    goals = sum(t["outcome"] == "goal" for t in trials)
+    lo, hi = scenarios.wilson_interval(goals, n)
+    return {
+        "config": cfg.as_dict(),
+        "opponent": LEVELS[cfg.opponent_level].as_dict(),
+        "trials": n,
+        "goal": goals,
+        "conceded": sum(t["outcome"] == "conceded" for t in trials),
+        "undecided": sum(t["outcome"] == "undecided" for t in trials),
+        "found": sum(t["found"] for t in trials),
+        "aimed": sum(bool(t["strikes"]) for t in trials),
+        "goal_rate": goals / max(n, 1),
+        "ci95": [lo, hi],
+        "wall_s": time.perf_counter() - t_wall,
+        "trial_list": trials,
+    }

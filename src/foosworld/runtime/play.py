@@ -21,7 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -29,10 +29,13 @@ import numpy as np
 
 from foosworld.control.kalman import BallKalman
 from foosworld.control.response import ANGLE_BLOCK_RAD, RodCommand, respond
+from foosworld.control.strike import StrikeSettings
 from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
+from foosworld.runtime.strike import Striker
 from foosworld.runtime.tick import Tick
 from foosworld.vision.ball.tracker import BallObservation, BallState, BallTracker
+from foosworld.vision.opponents import OpponentMen, OpponentView
 from foosworld.world import EncoderCalibration, WorldModel
 
 if TYPE_CHECKING:
@@ -65,6 +68,9 @@ class PlaySettings:
     # a hidden ball is most often under a rod, and hanging feet stop it (raised ones let it by)
     hang_when_lost: bool = True
     angle_settle_s: float = 0.1  # a rod's angle is trusted this long after it was commanded
+    # offence (issue 13, point 4): a slow ball in a strike window is struck through a gap in
+    # the opponent's rods (control.strike, runtime.strike); None: METHOD §6's plain kick only
+    strike: StrikeSettings | None = field(default_factory=StrikeSettings)
 
     @property
     def period_s(self) -> float:
@@ -93,11 +99,33 @@ class PlayLoop:
     kalman: BallKalman = field(default_factory=BallKalman)
     latency_s: float = 0.0  # sum of the measured exposure→command latencies (see mean_latency_s)
     latency_n: int = 0
+    opponents: OpponentView | None = None  # the opponent's men in the image (None: not seen)
+    striker: Striker | None = field(default=None, init=False)
     _next_update_s: float = field(default=-np.inf, init=False)
     _angles: dict[str, float] = field(default_factory=dict, init=False)  # last commanded
     _camera: object = field(default=None, init=False)
     _angle_changed_s: dict[str, float] = field(default_factory=dict, init=False)
     _t_first_s: float | None = field(default=None, init=False)  # the clock at the first tick
+
+    def __post_init__(self) -> None:
+        if self.settings.strike is not None:
+            self.striker = Striker(self._look if self.opponents is not None else None, self.settings.strike)
+
+    def _look(self, world: WorldModel, roles: Sequence[str]) -> OpponentMen | None:
+        """The opponent's men on ``roles``' rods, in one ROI grabbed now over their rods."""
+        view = self.opponents
+        if view is None or not roles:
+            return None
+        if view.world is not world:  # a new model: the rods moved in the image
+            view = self.opponents = view.with_world(world)
+        try:
+            w1 = time.perf_counter()
+            frame = self.frames.grab_roi(*view.roi_px(roles, self.frames.image_size_px))
+            self.grab_s += time.perf_counter() - w1
+        except FrameError as exc:
+            log.warning("opponent not looked at: %s", exc)
+            return None
+        return view.measure(frame.image, frame.roi_px, roles, frame.timestamp_s)
 
     def _ball_state(
         self, obs: BallObservation, world: WorldModel
@@ -167,12 +195,21 @@ class PlayLoop:
                 guard=cfg.guard,
                 cover_held=cfg.cover_held,
             )
+            if self.striker is not None:
+                aim = self.striker.step(world, xy_act, v_act, alphas, t0)
+                if aim is not None:
+                    commands[aim.role] = aim
             for role, cmd in commands.items():
                 self.rods.move_to(role, self.encoders.counts(role, cmd.alpha))
                 self.rods.set_angle(role, cmd.angle_rad)
                 if self._angles.get(role, 0.0) != cmd.angle_rad:
                     self._angle_changed_s[role] = t0
                 self._angles[role] = cmd.angle_rad
+        elif self.striker is not None and (aim := self.striker.step(world, None, None, alphas, t0)):
+            # a strike under way goes on while the struck ball is lost from sight
+            commands[aim.role] = aim
+            self.rods.set_angle(aim.role, aim.angle_rad)
+            self._angles[aim.role] = aim.angle_rad
         elif cfg.hang_when_lost and obs.state == BallState.LOST and not obs.skipped:
             # the slides keep their targets; only rods whose men are not hanging are told
             for role, a in alphas.items():

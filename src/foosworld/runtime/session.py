@@ -7,6 +7,7 @@ tracker, the rod response and the world-model updater into a :class:`PlayLoop`.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import replace
@@ -31,8 +32,11 @@ from foosworld.vision.colour import ColourModel
 from foosworld.vision.first_ball import ball_radius_px
 from foosworld.vision.first_ball import find_ball as first_ball
 from foosworld.vision.foosmen import identify_foosmen
+from foosworld.vision.opponents import OpponentView
 from foosworld.vision.tracking import FoosmenTracker
 from foosworld.world import WorldModel
+
+log = logging.getLogger(__name__)
 
 # The centre spot is as calibration saw it unless this fraction of the pixels around it
 # changed by more than this many grey levels (sensor noise is a few levels).
@@ -228,5 +232,12 @@ def start_play(
     )
     detect = foosmen_detector(calib.team_colour, calib)
     updater = (ThreadedUpdater if threaded_update else DeferredUpdater)(ref, detect, update)
-    loop = PlayLoop(frames, rods, clock, ref, calib.encoders, tracker, updater, settings or PlaySettings())
+    settings = settings or PlaySettings()
+    opponents = None
+    if settings.strike is not None:
+        try:  # the opponent's colour by its layout along its rods (invariants 2, 8)
+            opponents = OpponentView.learn(frame.image, world, [calib.team_colour])
+        except ValueError as exc:
+            log.warning("the opponent's men will not be seen (strikes aim at the goal's middle): %s", exc)
+    loop = PlayLoop(frames, rods, clock, ref, calib.encoders, tracker, updater, settings, opponents=opponents)
     return loop, ident
