@@ -8,6 +8,7 @@ JSON of every configuration (without the per-shot lists unless ``--shots-json``)
     python benchmarks/bench_shots.py                                   # poses 1 2 4, 100 Hz, real limits
     python benchmarks/bench_shots.py --poses 2 --rates 500 --n 20
     python benchmarks/bench_shots.py --limits real fast
+    python benchmarks/bench_shots.py --poses 2 --attack 30    # our strikes at its goal instead
 """
 
 from __future__ import annotations
@@ -28,8 +29,18 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--shots-json", action="store_true", help="keep every shot in the JSON")
+    ap.add_argument(
+        "--attack",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead: N of our strikes at still balls in our attack's window (aimed, then the plain kick)",
+    )
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
+    if args.attack:
+        attack(args)
+        return
     from foosworld.control.limits import parse_limits
     from foosworld.experiments.shots import ShotsConfig, run_bands
 
@@ -55,6 +66,28 @@ def main() -> None:
                     if not args.shots_json:
                         r.pop("shot_list")
                     results.append(r)
+    print(json.dumps(results))
+
+
+def attack(args: argparse.Namespace) -> None:
+    """Our strikes at the opponent's goal (issue 13, point 4): aimed and plain, on the same balls."""
+    from foosworld.experiments.shots import AttackConfig, run_attacks
+
+    results = []
+    for pose in args.poses:
+        for strike in (True, False):
+            cfg = AttackConfig(pose=pose, n=args.attack, seed=args.seed, strike=strike)
+            r = run_attacks(cfg)
+            lo, hi = r["ci95"]
+            print(
+                f"pose {pose}, {'aimed' if strike else 'plain kick'}: goal {r['goal']}/{r['trials']} "
+                f"({r['goal_rate']:.0%}, {lo:.0%}-{hi:.0%}), conceded {r['conceded']}, "
+                f"undecided {r['undecided']}; ball found {r['found']}, aimed strikes {r['aimed']}",
+                flush=True,
+            )
+            if not args.shots_json:
+                r.pop("trial_list")
+            results.append(r)
     print(json.dumps(results))
 
 

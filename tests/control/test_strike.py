@@ -105,3 +105,19 @@ def test_too_steep_a_shot_is_not_planned():
     for y in rng.uniform(0.1, 0.9, 20):
         p = plan_strike(WORLD, (X_BALL, float(y)), MID, {})
         assert p is None or abs(p.angle_rad) <= StrikeSettings().max_angle_rad
+
+
+def test_from_behind_the_attack_a_blocked_goal_line_becomes_an_advance_past_the_nearest_rod():
+    x_mid = 3 * RATIOS.d_r + 0.2 * RATIOS.d_r  # in our midfield's strike window
+    mid_men = list(men_y(0.5, RATIOS.stroke("midfield"), RATIOS.spacing("midfield"), 5))
+    # a wall of men in front of the goal: no line to it is clear
+    men = {"midfield": mid_men, "defence": [0.4, 0.75], "keeper": [0.5]}
+    plan = plan_strike(WORLD, (x_mid, 0.45), MID, men)
+    assert plan is not None and plan.aim == "advance" and plan.slack_dw > 0
+    # its line passes between two of the opponent's midfielders at their rod
+    x_m = 4 * RATIOS.d_r
+    y_at = 0.45 + math.tan(plan.angle_rad) * (x_m - x_mid)
+    assert min(abs(y_at - y) for y in mid_men) > 2 * R_B
+    # with the goal open the goal is shot at, and our attack always shoots at the goal
+    assert plan_strike(WORLD, (x_mid, 0.45), MID, {}).aim == "goal"
+    assert plan_strike(WORLD, (X_BALL, 0.45), MID, men).aim == "goal"

@@ -56,6 +56,7 @@ class StrikeSettings:
     max_aim_s: float = 0.6  # aiming longer than this: strike at the best there is
     aligned_dw: float = 0.002  # the aiming foosman within this of its Y (1.3 mm on 64 cm)
     target_step_dw: float = 0.004  # targets tried across the goal mouth
+    goal_slack_dw: float = 0.005  # from behind our attack, a goal line clearer than this is shot at
     # what the opponent's men can do before the ball passes them: the table's motors (both
     # teams' rods have them), the ball as fast as our strikes send it (2.5-3.5 m/s measured
     # in the simulator at 40 rad/s), on a table this wide (the player's model is in d_w)
@@ -75,6 +76,7 @@ class StrikePlan:
     target_y_dw: float  # on the opponent's goal line
     angle_rad: float  # the ball's direction from +X (positive: towards +Y)
     slack_dw: float  # how clear the line is (:func:`slack_dw`; negative: a man can reach it)
+    aim: str = "goal"  # "goal", or "advance": past the opponent's nearest rod (plan_strike)
 
 
 def goal_line_x(world: WorldModel) -> float:
@@ -145,6 +147,7 @@ def slack_dw(
     target_y_dw: float,
     opponent_men_y: Mapping[str, Sequence[float]],
     cfg: StrikeSettings,
+    posts: bool = True,
 ) -> float:
     """How far (d_w) the line from the ball to ``target_y_dw`` on the goal line stays clear.
 
@@ -152,7 +155,8 @@ def slack_dw(
     line misses each (less half a foosman and the ball's radius) minus how far he can slide
     before the ball gets there (from rest, within the table's motor limits
     :class:`~foosworld.control.limits.RodLimits`, the ball at ``cfg.shot_speed_m_s``); and
-    of the distance to the nearer post of the scoring mouth. Negative: a man can block it.
+    of the distance to the nearer post of the scoring mouth (with ``posts``). Negative: a
+    man can block it.
     """
     xb, yb = float(ball_xy[0]), float(ball_xy[1])
     x_goal = goal_line_x(world)
@@ -161,7 +165,7 @@ def slack_dw(
     dy_dx = (target_y_dw - yb) / (x_goal - xb)
     sec = math.sqrt(1.0 + dy_dx * dy_dx)  # path length per unit of X
     v_dw_s = cfg.shot_speed_m_s / cfg.d_w_m
-    out = min(target_y_dw - lo, hi - target_y_dw)
+    out = min(target_y_dw - lo, hi - target_y_dw) if posts else math.inf
     for rod in world.layout.opponent:
         x_m = rod.index * world.ratios.d_r
         if x_m <= xb + 1e-9:
@@ -183,19 +187,63 @@ def plan_strike(
     """The strike of the rod whose window holds the ball, along the clearest line (module doc).
 
     Every target on the scoring mouth (every ``target_step_dw``) whose angle the foot's edge
-    can give is scored by :func:`slack_dw`; the best is struck at. With no view of the
-    opponent (``None``) the goal's middle is aimed at. None when no rod can strike (the ball
-    outside every window) or none of its men reaches the contact Y.
+    can give is scored by :func:`slack_dw`; the best is struck at. From behind our attack,
+    when no line to the goal is clear (slack below ``cfg.goal_slack_dw``), the ball is
+    *advanced* instead: the line across the whole field that passes the opponent's nearest
+    rod in front of it most clearly (the ball then meets our next rod, or its defence
+    kicks it back to ours). With no view of the opponent (``None``) the goal's middle is
+    aimed at. None when no rod can strike (the ball outside every window) or none of its
+    men reaches the contact Y.
     """
     cfg = settings or StrikeSettings()
     rod = striking_rod(world, ball_xy)
     if rod is None:
         return None
-    xb, yb = float(ball_xy[0]), float(ball_xy[1])
-    x_goal = goal_line_x(world)
+    if opponent_men_y is None:
+        return _best_line(world, rod, ball_xy, alphas_now, [0.5], None, cfg, "goal")
     lo, hi = scoring_mouth_dw(world)
     n = max(1, int((hi - lo) / cfg.target_step_dw))
-    targets = [0.5] if opponent_men_y is None else [lo + (hi - lo) * (k + 0.5) / n for k in range(n)]
+    goal = _best_line(
+        world,
+        rod,
+        ball_xy,
+        alphas_now,
+        [lo + (hi - lo) * (k + 0.5) / n for k in range(n)],
+        opponent_men_y,
+        cfg,
+        "goal",
+    )
+    front = max(r.index for r in world.layout.controlled)
+    if rod.index == front or (goal is not None and goal.slack_dw >= cfg.goal_slack_dw):
+        return goal
+    x_b = float(ball_xy[0])
+    nearest = min(
+        (r for r in world.layout.opponent if r.index * world.ratios.d_r > x_b),
+        key=lambda r: r.index,
+        default=None,
+    )
+    if nearest is None:
+        return goal
+    seen = {nearest.role: opponent_men_y.get(nearest.role, ())}
+    m = max(1, int(0.9 / cfg.target_step_dw))
+    wide = [0.05 + 0.9 * (k + 0.5) / m for k in range(m)]  # clear of the side walls
+    advance = _best_line(world, rod, ball_xy, alphas_now, wide, seen, cfg, "advance")
+    return advance if advance is not None else goal
+
+
+def _best_line(
+    world: WorldModel,
+    rod: RodSpec,
+    ball_xy: Sequence[float],
+    alphas_now: Mapping[str, float],
+    targets: Sequence[float],
+    men: Mapping[str, Sequence[float]] | None,
+    cfg: StrikeSettings,
+    aim: str,
+) -> StrikePlan | None:
+    """Of ``targets`` (Y on the goal line), the clearest the rod's foot can strike at (None: none)."""
+    xb, yb = float(ball_xy[0]), float(ball_xy[1])
+    x_goal = goal_line_x(world)
     s = world.ratios.stroke(rod.role)
     foot = cfg.foot_over_ball * 2.0 * world.ball_radius_dw
     a_now = float(alphas_now.get(rod.role, 0.5))
@@ -210,7 +258,7 @@ def plan_strike(
             continue
         w = min(reach, key=lambda w: abs((y_man - w.y_left) / s - a_now))
         alpha = min(max((y_man - w.y_left) / s, 0.0), 1.0)
-        clear = 0.0 if opponent_men_y is None else slack_dw(world, ball_xy, target, opponent_men_y, cfg)
+        clear = 0.0 if men is None else slack_dw(world, ball_xy, target, men, cfg, posts=aim == "goal")
         if best is None or clear > best.slack_dw + 1e-12:
-            best = StrikePlan(rod.role, w.man, y_man, alpha, target, angle, clear)
+            best = StrikePlan(rod.role, w.man, y_man, alpha, target, angle, clear, aim)
     return best

@@ -207,6 +207,9 @@ def play_match(cfg: MatchSettings, progress: Progress | None = None) -> dict[str
         "finished": max(score.values()) >= cfg.to,
         "opponent": lvl.as_dict(),
         "opponent_shots_taken": opp.shots_taken,
+        # our aimed strikes (control.strike): where from, at what, how clear the line looked
+        "aimed_strikes": list(s.loop.striker.strikes) if s.loop.striker is not None else [],
+        "opponent_seen": s.loop.opponents is not None,
         "serves": ref.serves,
         "pose": cfg.pose,
         "seed": cfg.seed,

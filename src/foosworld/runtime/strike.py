@@ -131,6 +131,7 @@ class Striker:
                 "target_y_dw": p.target_y_dw,
                 "angle_deg": float(np.degrees(p.angle_rad)),
                 "slack_dw": p.slack_dw,
+                "aim": p.aim,
             }
         )
         self.state, self._t_state = "striking", t_s
