@@ -43,7 +43,7 @@ def test_contact_on_the_foot_edge_gives_the_angle():
 def test_strike_window_is_in_front_of_the_rod_within_reach():
     lo, hi = strike_window(WORLD, ATTACK)
     x = 5 * RATIOS.d_r
-    assert x < lo < hi < WORLD.workspaces_by_role["attack"][0].x_front
+    assert x < lo < hi == pytest.approx(WORLD.workspaces_by_role["attack"][0].x_front)
     assert striking_rod(WORLD, (X_BALL, 0.5)).role == "attack"
     assert striking_rod(WORLD, (x - 0.01, 0.5)) is None  # behind the axis
     assert striking_rod(WORLD, (x + 0.5 * RATIOS.d_r, 0.5)) is None  # out of reach

@@ -81,3 +81,11 @@ def test_no_strike_on_a_fast_ball_or_out_of_every_window():
     # without a view of the opponent it still strikes, at the goal's middle
     assert st.step(WORLD, BALL, STILL, {"attack": 0.5}, 0.0).action == "aim"
     assert st.plan.target_y_dw == 0.5
+
+
+def test_a_slow_ball_rolling_out_of_the_window_before_the_aim_is_done_is_left_to_the_rod_response():
+    st = Striker(Look({}), CFG)
+    rolling_in = np.array([-0.9 * CFG.slow_dw_s, 0.0])  # towards the rod's axis: under it in stay_s
+    assert st.step(WORLD, BALL, rolling_in, {"attack": 0.5}, 0.0) is None and st.state == "idle"
+    creeping = np.array([0.05, 0.0])
+    assert st.step(WORLD, BALL, creeping, {"attack": 0.5}, 0.0).action == "aim"

@@ -51,6 +51,7 @@ class StrikeSettings:
     follow_rad: float = 0.3
     max_angle_rad: float = 0.6  # steeper contacts on the edge lose too much speed (and aim)
     slow_dw_s: float = 0.5  # a ball slower than this is ours to aim (0.32 m/s on a 64 cm table)
+    stay_s: float = 0.2  # ... if it will still be in the strike window this much later (rolling)
     wind_s: float = 0.06  # time for the wind-up (40 rad/s, 2000 rad/s²: a radian in ~45 ms)
     strike_s: float = 0.12  # the strike command is held this long, then the rod response resumes
     max_aim_s: float = 0.6  # aiming longer than this: strike at the best there is
@@ -95,11 +96,12 @@ def strike_window(world: WorldModel, rod: RodSpec) -> tuple[float, float]:
     """X range (d_w) of a ball the rod's feet can strike forward after a wind-up.
 
     From a ball radius in front of the rod's axis (nearer, the turning foot would meet
-    it from above) to just inside the foot's reach ``X_wf = X + d_f1`` (eq. 25).
+    it from above) to the foot's reach ``X_wf = X + d_f1`` (eq. 25): where METHOD §6's
+    rod response would kick.
     """
     x = rod.index * world.ratios.d_r
     d_f1, _ = reach_offsets(world.ratios, world.ball_radius_dw)
-    return x + world.ball_radius_dw, x + 0.95 * d_f1
+    return x + world.ball_radius_dw, x + d_f1
 
 
 def striking_rod(world: WorldModel, ball_xy: Sequence[float]) -> RodSpec | None:

@@ -110,8 +110,12 @@ class Striker:
                     return self._strike(t_s, xy)
                 self.plan, self._replans = new, self._replans + 1
             return self._command(cfg.wind_rad, "aim")
-        # idle: a slow ball in a strike window, not one the opponent can play
+        # idle: a slow ball in a strike window that stays there while we aim (else the rod
+        # response's plain kick plays it), not one the opponent can play
         if rod is None or not slow or held_by_opponent(world, xy[0]):
+            return None
+        later = (xy[0] + float(ball_v[0]) * cfg.stay_s, xy[1] + float(ball_v[1]) * cfg.stay_s)
+        if striking_rod(world, later) is not rod:
             return None
         plan = plan_strike(world, xy, alphas, self._seen(world, xy[0]), cfg)
         if plan is None:
