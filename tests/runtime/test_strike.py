@@ -85,7 +85,22 @@ def test_no_strike_on_a_fast_ball_or_out_of_every_window():
 
 def test_a_slow_ball_rolling_out_of_the_window_before_the_aim_is_done_is_left_to_the_rod_response():
     st = Striker(Look({}), CFG)
+    rolling_out = np.array([0.9 * CFG.slow_dw_s, 0.0])  # away from the rod: out of reach in stay_s
+    assert st.step(WORLD, BALL, rolling_out, {"attack": 0.5}, 0.0) is None and st.state == "idle"
     rolling_in = np.array([-0.9 * CFG.slow_dw_s, 0.0])  # towards the rod's axis: under it in stay_s
-    assert st.step(WORLD, BALL, rolling_in, {"attack": 0.5}, 0.0) is None and st.state == "idle"
+    assert st.step(WORLD, BALL, rolling_in, {"attack": 0.5}, 0.0).action == "trap"
     creeping = np.array([0.05, 0.0])
     assert st.step(WORLD, BALL, creeping, {"attack": 0.5}, 0.0).action == "aim"
+
+
+def test_a_ball_rolling_in_slowly_is_trapped_on_a_mans_line_then_aimed_at():
+    st = Striker(Look({}), CFG)
+    rolling_in = np.array([-0.5 * CFG.trap_dw_s, 0.05])
+    cmd = st.step(WORLD, BALL, rolling_in, {"attack": 0.5}, 0.0)
+    assert cmd.action == "trap" and cmd.angle_rad == 0.0 and st.state == "idle"
+    ys = cmd.alpha * RATIOS.stroke("attack") + np.arange(3) * RATIOS.spacing("attack")
+    assert abs(ys[cmd.man] - BALL[1]) < 1e-9  # a man on the ball's line
+    # stopped against his foot: now it is struck
+    assert st.step(WORLD, BALL, STILL, {"attack": cmd.alpha}, 0.1).action == "aim"
+    # a fast shot is not trapped here: the rod response blocks it (guard)
+    assert Striker(Look({}), CFG).step(WORLD, BALL, np.array([-3 * CFG.trap_dw_s, 0.0]), {}, 0.0) is None

@@ -52,6 +52,7 @@ class StrikeSettings:
     max_angle_rad: float = 0.6  # steeper contacts on the edge lose too much speed (and aim)
     slow_dw_s: float = 0.5  # a ball slower than this is ours to aim (0.32 m/s on a 64 cm table)
     stay_s: float = 0.2  # ... if it will still be in the strike window this much later (rolling)
+    trap_dw_s: float = 1.2  # a ball rolling in slower than this is trapped, not kicked (0.77 m/s)
     wind_s: float = 0.06  # time for the wind-up (40 rad/s, 2000 rad/s²: a radian in ~45 ms)
     strike_s: float = 0.12  # the strike command is held this long, then the rod response resumes
     max_aim_s: float = 0.6  # aiming longer than this: strike at the best there is

@@ -9,7 +9,9 @@ planned and the rod winds its men up and slides to the aim; when it is there, th
 opponent is looked at again and, if the plan still holds (the same α within
 ``aligned_dw``), → ``striking``: the rod turns forward through the ball for ``strike_s``;
 → ``cooldown``, then ``idle``. A ball that leaves the window or speeds up ends the aim
-(the rod response of METHOD §6 takes over again: its plain kick for a ball in reach).
+(the rod response of METHOD §6 takes over again: its plain kick for a ball in reach). A
+ball rolling in towards the rod, slower than ``trap_dw_s``, is trapped first instead of
+kicked: the men hang, one on its line, and it stops against his foot.
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from foosworld.control.response import RodCommand, held_by_opponent
+from foosworld.control.response import ANGLE_BLOCK_RAD, RodCommand, command_for_y, held_by_opponent
 from foosworld.control.strike import StrikePlan, StrikeSettings, plan_strike, striking_rod
+from foosworld.topology import men_y
 from foosworld.vision.opponents import OpponentMen
 from foosworld.world import WorldModel
 
@@ -110,18 +113,37 @@ class Striker:
                     return self._strike(t_s, xy)
                 self.plan, self._replans = new, self._replans + 1
             return self._command(cfg.wind_rad, "aim")
-        # idle: a slow ball in a strike window that stays there while we aim (else the rod
-        # response's plain kick plays it), not one the opponent can play
-        if rod is None or not slow or held_by_opponent(world, xy[0]):
+        # idle: a slow ball in a strike window that stays there while we aim, not one the
+        # opponent can play; one rolling in slowly is trapped first (below)
+        if rod is None or held_by_opponent(world, xy[0]):
+            return None
+        if not slow:
+            speed = float(np.hypot(ball_v[0], ball_v[1]))
+            if float(ball_v[0]) < 0.0 and speed < cfg.trap_dw_s:
+                return self._trap(world, rod.role, xy, alphas)
             return None
         later = (xy[0] + float(ball_v[0]) * cfg.stay_s, xy[1] + float(ball_v[1]) * cfg.stay_s)
         if striking_rod(world, later) is not rod:
+            if float(ball_v[0]) < 0.0:
+                # rolling in towards the rod: trap it (the men hang on its line and stop it
+                # against their feet) rather than METHOD §6's plain kick; then it is aimed at
+                return self._trap(world, rod.role, xy, alphas)
             return None
         plan = plan_strike(world, xy, alphas, self._seen(world, xy[0]), cfg)
         if plan is None:
             return None
         self.state, self.plan, self._t_state, self._replans = "aiming", plan, t_s, 0
         return self._command(cfg.wind_rad, "aim")
+
+    def _trap(
+        self, world: WorldModel, role: str, ball_xy: tuple[float, float], alphas: Mapping[str, float]
+    ) -> RodCommand:
+        """The rod's men hanging, one on the ball's line: a slow ball rolling in stops at his foot."""
+        r = world.ratios
+        rod = world.layout.rod("controlled", role)
+        now_y = men_y(float(alphas.get(role, 0.5)), r.stroke(role), r.spacing(role), rod.n_men)
+        cmd = command_for_y(world, role, ball_xy[1], now_y, ball_xy[0], guard=True, incoming=True)
+        return RodCommand(role, cmd.alpha, ANGLE_BLOCK_RAD, cmd.man, "trap")
 
     def _strike(self, t_s: float, ball_xy: tuple[float, float]) -> RodCommand:
         assert self.plan is not None
