@@ -356,9 +356,19 @@ def _spot_and_patch(
 
 def spot_patch(image: np.ndarray, u: float, v: float, radius_px: float) -> np.ndarray:
     """The square of the image around a spot, 2.5 radii each side (clipped to the image)."""
-    h = int(np.ceil(2.5 * radius_px)) + 2
-    x, y = int(round(u)), int(round(v))
+    x, y, h = _spot_square(u, v, radius_px)
     return image[max(y - h, 0) : y + h + 1, max(x - h, 0) : x + h + 1].copy()
+
+
+def spot_patch_centre(u: float, v: float, radius_px: float) -> tuple[int, int]:
+    """The spot's centre pixel (column, row) in its :func:`spot_patch`."""
+    x, y, h = _spot_square(u, v, radius_px)
+    return x - max(x - h, 0), y - max(y - h, 0)
+
+
+def _spot_square(u: float, v: float, radius_px: float) -> tuple[int, int, int]:
+    """Centre pixel and half side of a spot's square (before clipping to the image)."""
+    return int(round(u)), int(round(v)), int(np.ceil(2.5 * radius_px)) + 2
 
 
 def _spread_over_strokes(

@@ -15,7 +15,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from foosworld.calibration.pipeline import CalibrationResult, spot_patch
+from foosworld.calibration.pipeline import CalibrationResult, spot_patch, spot_patch_centre
 from foosworld.interfaces import Clock, Frame, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
 from foosworld.runtime.play import PlayLoop, PlaySettings
@@ -154,8 +154,7 @@ def _with_covered_spot(ident: BallIdentification, calib: CalibrationResult) -> B
     if math.hypot(ident.uv_px[0] - u, ident.uv_px[1] - v) > max(r, ident.radius_px):
         return ident  # the spot was in view: the identification has judged it
     patch = calib.centre_spot_patch
-    half = int(np.ceil(2.5 * r)) + 2  # as spot_patch cut it
-    cu, cv_ = round(u) - max(round(u) - half, 0), round(v) - max(round(v) - half, 0)
+    cu, cv_ = spot_patch_centre(u, v, r)
     yy, xx = np.mgrid[: patch.shape[0], : patch.shape[1]]
     disc = (xx - cu) ** 2 + (yy - cv_) ** 2 <= (0.8 * r) ** 2
     if not disc.any() or float(np.mean(ident.colour.mask(patch)[disc] > 0)) < 0.5:

@@ -445,27 +445,30 @@ def _uniformity_lab(lab_px: np.ndarray, med: np.ndarray) -> float:
 
 def _colour_fraction(hsv: np.ndarray, uv: np.ndarray, r: float, colours: Sequence[ColourModel]) -> float:
     """Fraction of the disc (uv, r) covered by any of ``colours``."""
-    H, W = hsv.shape[:2]
-    u0, v0 = int(max(0, np.floor(uv[0] - r))), int(max(0, np.floor(uv[1] - r)))
-    u1, v1 = int(min(W, np.ceil(uv[0] + r) + 1)), int(min(H, np.ceil(uv[1] + r) + 1))
-    if u1 <= u0 or v1 <= v0:
+    rows, cols, d2 = _window(hsv.shape, uv, r)
+    if d2.size == 0:
         return 0.0
-    patch = hsv[v0:v1, u0:u1]
-    yy, xx = np.mgrid[v0:v1, u0:u1]
-    disc = (xx - uv[0]) ** 2 + (yy - uv[1]) ** 2 <= r * r
+    patch = hsv[rows, cols]
+    disc = d2 <= r * r
     any_m = np.zeros(disc.shape, bool)
     for cm in colours:
         any_m |= cm.mask_hsv(patch) > 0
     return float(any_m[disc].mean()) if disc.any() else 0.0
 
 
-def _disc_pixels(img: np.ndarray, uv: np.ndarray, r: float) -> np.ndarray:
-    H, W = img.shape[:2]
+def _window(shape: tuple[int, ...], uv: np.ndarray, r: float) -> tuple[slice, slice, np.ndarray]:
+    """The image's square around ``uv`` reaching ``r`` (clipped): its rows, its columns and
+    every pixel's squared distance from ``uv`` (empty where the square is off the image)."""
+    H, W = shape[:2]
     u0, v0 = int(max(0, np.floor(uv[0] - r))), int(max(0, np.floor(uv[1] - r)))
     u1, v1 = int(min(W, np.ceil(uv[0] + r) + 1)), int(min(H, np.ceil(uv[1] + r) + 1))
-    yy, xx = np.mgrid[v0:v1, u0:u1]
-    disc = (xx - uv[0]) ** 2 + (yy - uv[1]) ** 2 <= r * r
-    return img[v0:v1, u0:u1][disc]
+    yy, xx = np.mgrid[v0 : max(v0, v1), u0 : max(u0, u1)]
+    return slice(v0, v1), slice(u0, u1), (xx - uv[0]) ** 2 + (yy - uv[1]) ** 2
+
+
+def _disc_pixels(img: np.ndarray, uv: np.ndarray, r: float) -> np.ndarray:
+    rows, cols, d2 = _window(img.shape, uv, r)
+    return img[rows, cols][d2 <= r * r]
 
 
 def _refine(img: np.ndarray, uv0: np.ndarray, r0: float) -> tuple[np.ndarray, float, ColourModel]:
@@ -502,15 +505,11 @@ def _apart_from_field(colour: ColourModel, img: np.ndarray, uv: np.ndarray, r: f
     than the field, a ceiling for a darker one). A colour that leaves the field out is
     returned as it is, and so is one whose ball is about as bright as the field.
     """
-    H, W = img.shape[:2]
     R = 2.8 * r
-    u0, v0 = int(max(0, np.floor(uv[0] - R))), int(max(0, np.floor(uv[1] - R)))
-    u1, v1 = int(min(W, np.ceil(uv[0] + R) + 1)), int(min(H, np.ceil(uv[1] + R) + 1))
-    if u1 <= u0 or v1 <= v0:
+    rows, cols, d2 = _window(img.shape, uv, R)
+    if d2.size == 0:
         return colour
-    hsv = cv2.cvtColor(img[v0:v1, u0:u1], cv2.COLOR_BGR2HSV)
-    yy, xx = np.mgrid[v0:v1, u0:u1]
-    d2 = (xx - uv[0]) ** 2 + (yy - uv[1]) ** 2
+    hsv = cv2.cvtColor(img[rows, cols], cv2.COLOR_BGR2HSV)
     ring = (d2 >= (1.6 * r) ** 2) & (d2 <= R * R)
     disc = d2 <= (0.7 * r) ** 2
     if ring.sum() < 20 or disc.sum() < 5 or np.mean(colour.mask_hsv(hsv)[ring] > 0) <= 0.5:
