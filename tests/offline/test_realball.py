@@ -7,7 +7,9 @@ from types import SimpleNamespace
 
 import cv2
 import numpy as np
+import pytest
 
+from foosworld.offline import realball
 from foosworld.offline.realball import (
     ACQUIRE_SCORE,
     BALL_OVER_FIELD_WIDTH,
@@ -466,3 +468,59 @@ def test_a_ball_in_its_own_shade_is_placed_at_its_middle_not_its_lit_cap() -> No
     assert min(cap_err) > 3.0
     assert all(abs(g) < c for g, c in zip(got_err, cap_err, strict=True))
     assert np.mean(cap_err) - np.mean(got_err) > 0.4
+
+
+def test_a_ball_in_a_hand_is_not_in_play() -> None:
+    """A hand over the field (none of the table's colours) holding the ball: the ball is out of play.
+
+    The same ball rolling on without the hand is reported in every frame. (Once the ball's
+    colour is known: before, anything far from the teams' and the field's colours, skin too,
+    may be the ball's.)
+    """
+    white = BallColour(bgr_to_lab(np.array([[235, 240, 240]], np.uint8))[0], np.eye(3) / 12.0**2)
+    path: list[tuple[float, float] | None] = [(230.0 + 32 * k, 90.0) for k in range(12)]
+    plain = _table(len(path), path, seed=11)
+    held = [img.copy() for img in plain]
+    for k, img in enumerate(held):
+        uv = path[k]
+        assert uv is not None
+        # fingers and palm beside the ball (skin, BGR), the ball seen between them
+        cv2.ellipse(img, (round(uv[0]) + 24, round(uv[1]) - 4), (30, 20), 20, 0, 360, (120, 150, 210), -1)
+        cv2.circle(img, (round(uv[0]), round(uv[1])), 12, (235, 240, 240), -1)
+    finder = _finder(plain)
+    finder.use_colour(white)
+    track = BallTrack()
+    for k, img in enumerate(plain):
+        uv = track.update(finder, img, 0)
+        assert uv is not None and np.hypot(*(uv - np.asarray(path[k]))) < 4.0, k
+    finder = _finder(held)
+    finder.use_colour(white)
+    track = BallTrack()
+    for k, img in enumerate(held):
+        assert track.update(finder, img, 0) is None, k
+        assert finder.held(finder.small(img), np.asarray(path[k])), k
+
+
+def test_a_frames_searches_share_one_colour_lookup(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The gate's and the field's searches of one frame look its colours up once; a newly given
+    ball colour is looked up afresh."""
+    path: list[tuple[float, float] | None] = [(230.0 + 32 * k, 90.0) for k in range(8)]
+    frames = _table(len(path), path, seed=12)
+    finder = _finder(frames)
+    calls = []
+    real = realball.lut_lookup
+
+    def counted(lut: np.ndarray, bgr: np.ndarray) -> np.ndarray:
+        calls.append(lut is finder.distinct_lut)
+        return real(lut, bgr)
+
+    monkeypatch.setattr(realball, "lut_lookup", counted)
+    small = finder.small(frames[4])
+    truth = np.asarray(path[4])
+    near = finder.candidates(small, near_uv=(truth, 30.0))
+    whole = finder.candidates(small)
+    assert sum(calls) == 1
+    assert any(np.hypot(*(c.uv_px - truth)) < 4 for c in near)
+    assert any(np.hypot(*(c.uv_px - truth)) < 4 for c in whole)
+    finder.use_colour(BallColour(bgr_to_lab(np.array([[40, 40, 200]], np.uint8))[0], np.eye(3) / 8.0**2))
+    assert not finder.candidates(small)  # a red ball: the white one is no longer the ball

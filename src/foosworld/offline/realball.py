@@ -133,6 +133,13 @@ white or grey: twice the JPEG and sensor noise (:data:`COLOUR_FLOOR`)."""
 BACKGROUND_FRAMES = 9
 """Frames of a segment whose median is its still background (the ball moves, markings do not)."""
 
+HELD_RING_RADII = (1.3, 3.0)
+"""The ring about a ball where a hand holding it shows: from just beyond its rim to a diameter beyond."""
+
+HELD_SHARE = 0.25
+"""A ball with this share of its ring (:data:`HELD_RING_RADII`) moving in none of the table's
+colours (neither a team's, the field's nor the ball's; not a shadow) is in a hand: out of play."""
+
 
 @dataclass(frozen=True)
 class BallColour:
@@ -261,6 +268,7 @@ class SegmentBall:
         self._diff_of: np.ndarray | None = None  # the small copy whose difference is kept
         self._diff = np.zeros(self.size[::-1], np.uint8)
         self._moved_over = 0.0
+        self._distinct = np.zeros(self.size[::-1], bool)
         man_lut = bgr_lut(lambda lab: np.isin(nearest_cluster(lab, c), list(men)))
         self._man_lut = man_lut
         self.background_man = lut_lookup(man_lut, self.background)
@@ -326,6 +334,7 @@ class SegmentBall:
         self.background_ball = lut_lookup(self.distinct_lut, self.background)
         self._behind = (self.background_man | self.background_ball).astype(float)
         self.colour = colour
+        self._diff_of = None  # the ball's colour changed: the frame's masks too
 
     def looks_like_ball(self, cand: BallCandidate) -> bool:
         """Whether a blob's mean colour has the ball's hue rather than the light's (only such
@@ -368,14 +377,9 @@ class SegmentBall:
         ``on_marking`` (bool, the window's shape): set where such a darker pixel lies on a
         marking of the ball's colour (a grey ball over a white line looks as its shadow).
         """
-        if self._diff_of is not small:  # once per frame: its gate, field and still searches share it
-            d = cv2.absdiff(small, self.background)
-            diff = np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
-            noise = _median_u8(diff.ravel()[self._noise_at]) + 1.0
-            self._diff_of, self._diff, self._moved_over = small, diff, MOVED_OVER_NOISE * noise
-        diff = self._diff
+        self._of_frame(small)
         win = window or (slice(None), slice(None))
-        moved = (diff[win] > self._moved_over) & self.inside[win]
+        moved = (self._diff[win] > self._moved_over) & self.inside[win]
         if where is not None:
             moved &= where
         ys, xs = np.nonzero(moved)
@@ -392,6 +396,19 @@ class SegmentBall:
                 on = shadow & self.background_ball[win][ys, xs]
                 on_marking[ys[on], xs[on]] = True
         return moved
+
+    def _of_frame(self, small: np.ndarray) -> None:
+        """What the searches of one frame share (its gate, field and still searches, and the
+        centre), once per frame: the difference to the background, its noise, and the
+        pixels of the ball's colour (:attr:`distinct_lut`)."""
+        if self._diff_of is small:
+            return
+        d = cv2.absdiff(small, self.background)
+        diff = np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
+        noise = _median_u8(diff.ravel()[self._noise_at]) + 1.0
+        self._diff, self._moved_over = diff, MOVED_OVER_NOISE * noise
+        self._distinct = lut_lookup(self.distinct_lut, small)
+        self._diff_of = small
 
     def _uncovered_share(self, small: np.ndarray, blob: np.ndarray, origin: tuple[int, int]) -> float:
         """Share of a moved blob that is what moved away uncovering what another frame shows there.
@@ -434,7 +451,7 @@ class SegmentBall:
         if x1 <= x0 or y1 <= y0:
             return np.asarray(uv_px, float)
         win = (slice(y0, y1), slice(x0, x1))
-        self._moved(small, win)  # the frame's difference to the background, once per frame
+        self._of_frame(small)  # the frame's difference to the background, once per frame
         differs = (self._diff[win] > self._moved_over) & self.search[win]
         ys, xs = np.nonzero(differs)
         pts = np.column_stack([xs + x0, ys + y0]).astype(float)
@@ -495,7 +512,8 @@ class SegmentBall:
             if x1 <= x0 or y1 <= y0:
                 return []
         win = (slice(y0, y1), slice(x0, x1))
-        ok = lut_lookup(self.distinct_lut, small[win]) & self.search[win]
+        self._of_frame(small)
+        ok = self._distinct[win] & self.search[win]
         seed = None
         if moving:
             shade = np.zeros_like(ok)
@@ -548,7 +566,35 @@ class SegmentBall:
             BallCandidate(uv[j], float(fill[j] * size_fit[j]), float(fill[j] * whole_fit[j]), lab[m])
             for m, j in enumerate(kept)
         ]
-        return [c for c in out if self.looks_like_ball(c)]
+        return [c for c in out if self.looks_like_ball(c) and not self.held(small, c.uv_px)]
+
+    def held(self, small: np.ndarray, uv_px: np.ndarray) -> bool:
+        """Whether a ball at ``uv_px`` (2,) working px is in a hand (out of play), in a small copy.
+
+        What moves on a table in play is of the table's colours: the men (the teams'), the
+        ball, and the shadows of both on the field; the rods are left out of the search. A
+        hand or an arm over the field is of none of them: where a large share
+        (:data:`HELD_SHARE`) of the ring about the ball (:data:`HELD_RING_RADII`) moves in
+        another colour, a hand holds the ball or reaches for it (placing or retrieving it),
+        and the ball is not in play.
+        """
+        p = self._to_small(np.asarray(uv_px, float)[None])[0]
+        r = self.radius_at(uv_px) * self.f
+        reach = int(np.ceil(HELD_RING_RADII[1] * r)) + 1
+        x0, y0 = max(0, int(p[0]) - reach), max(0, int(p[1]) - reach)
+        x1, y1 = min(self.size[0], int(p[0]) + reach + 1), min(self.size[1], int(p[1]) + reach + 1)
+        if x1 <= x0 or y1 <= y0:
+            return False
+        win = (slice(y0, y1), slice(x0, x1))
+        ys, xs = np.mgrid[y0:y1, x0:x1]
+        d = np.hypot(xs - p[0], ys - p[1])
+        ring = (d > HELD_RING_RADII[0] * r) & (d <= HELD_RING_RADII[1] * r) & self.search[win]
+        if not ring.any():
+            return False
+        self._of_frame(small)
+        other = lut_lookup(self.other_lut, small[win]) & ~self._distinct[win] & ring
+        moved = self._moved(small, win, where=other)
+        return bool(moved.sum() >= HELD_SHARE * ring.sum())
 
 
 def _median_u8(x: np.ndarray) -> float:
