@@ -38,9 +38,11 @@ from foosworld.world import WorldModel
 
 log = logging.getLogger(__name__)
 
-# The centre spot is as calibration saw it unless this fraction of the pixels around it
-# changed by more than this many grey levels (sensor noise is a few levels).
-SPOT_CHANGED_GREY, SPOT_CHANGED_FRACTION = 40, 0.04
+# The centre spot is as calibration saw it unless its disc changed: the median change over
+# the disc (the largest of the three channels) beyond SPOT_NOISE_FACTOR times what the rest of
+# its patch changed by (sensor noise, compression, a flicker of the light: the 90th
+# percentile outside two spot radii), and beyond SPOT_CHANGED_MIN_GREY grey levels.
+SPOT_NOISE_FACTOR, SPOT_CHANGED_MIN_GREY = 2.0, 8.0
 
 # The fastest ball the tracker's ROI must keep up with, in ball diameters per second: a
 # 30 mm ball (the simulated EUTAFT's) at 10 m/s, the fastest shots of issue 13 (a 35 mm
@@ -130,11 +132,30 @@ def _markings(calib: CalibrationResult, image: np.ndarray) -> list[CircularMarki
     if calib.centre_spot_px is not None and calib.centre_spot_patch is not None:
         u, v, r = calib.centre_spot_px
         now = spot_patch(image, u, v, r)
-        if now.shape == calib.centre_spot_patch.shape:
-            changed = cv2.absdiff(now, calib.centre_spot_patch).max(axis=2) > SPOT_CHANGED_GREY
-            if float(np.mean(changed)) < SPOT_CHANGED_FRACTION:
-                out.append(CircularMarking((u, v), r, "centre spot"))
+        if now.shape == calib.centre_spot_patch.shape and not spot_covered(
+            now, calib.centre_spot_patch, spot_patch_centre(u, v, r), r
+        ):
+            out.append(CircularMarking((u, v), r, "centre spot"))
     return out
+
+
+def spot_covered(now: np.ndarray, before: np.ndarray, centre: tuple[int, int], radius_px: float) -> bool:
+    """Has something covered the centre spot? Two patches of it (:func:`spot_patch`), now and
+    as calibration saw it, centred at ``centre`` (column, row) with the spot's radius.
+
+    Covered when the spot's disc changed well beyond the rest of the patch: a ball on the
+    spot changes all of its disc, by little when ball and spot are alike (a white ball on
+    a white spot in dim light: 14 grey levels), while noise, compression and the light
+    change the whole patch alike.
+    """
+    change = cv2.absdiff(now, before).max(axis=2).astype(np.float32)
+    yy, xx = np.mgrid[: change.shape[0], : change.shape[1]]
+    rad = np.hypot(xx - centre[0], yy - centre[1])
+    disc, rest = change[rad <= radius_px], change[rad > 2.0 * radius_px]
+    if disc.size == 0:
+        return False
+    noise = float(np.percentile(rest, 90)) if rest.size else 0.0
+    return float(np.median(disc)) > max(SPOT_CHANGED_MIN_GREY, SPOT_NOISE_FACTOR * noise)
 
 
 def _with_covered_spot(ident: BallIdentification, calib: CalibrationResult) -> BallIdentification:
