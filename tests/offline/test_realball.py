@@ -13,6 +13,7 @@ from foosworld.offline import realball
 from foosworld.offline.realball import (
     ACQUIRE_SCORE,
     BALL_OVER_FIELD_WIDTH,
+    MIN_OPACITY,
     BallCandidate,
     BallColour,
     BallTrack,
@@ -199,6 +200,9 @@ class _Blobs:
 
     def centre(self, small: int, uv_px: np.ndarray) -> np.ndarray:
         return uv_px
+
+    def opacity(self, small: int, uv_px: np.ndarray) -> float:
+        return 1.0  # solid balls
 
 
 def test_a_lit_cap_starts_a_track_only_when_the_next_frame_continues_it() -> None:
@@ -524,3 +528,36 @@ def test_a_frames_searches_share_one_colour_lookup(monkeypatch: pytest.MonkeyPat
     assert any(np.hypot(*(c.uv_px - truth)) < 4 for c in whole)
     finder.use_colour(BallColour(bgr_to_lab(np.array([[40, 40, 200]], np.uint8))[0], np.eye(3) / 8.0**2))
     assert not finder.candidates(small)  # a red ball: the white one is no longer the ball
+
+
+def test_a_ball_smeared_by_its_speed_is_followed_but_not_placed() -> None:
+    """A streak (the ball covering each pixel of its path for about half the exposure) has no
+    position to report; the solid ball before and after it is reported."""
+    r, s = 12, 40  # radius and travel during the exposure (px): 2r/s = 0.6 of the exposure
+    path: list[tuple[float, float] | None] = [(230.0 + 40 * k, 90.0) for k in range(12)]
+    smeared = {5, 6}
+    frames = _table(len(path), [None if k in smeared else uv for k, uv in enumerate(path)], seed=13)
+    for k in smeared:
+        uv = path[k]
+        assert uv is not None
+        acc = np.zeros(frames[k].shape, float)
+        steps = np.linspace(-s / 2, s / 2, 23)
+        for dx in steps:
+            img = frames[k].copy()
+            cv2.circle(img, (round(uv[0] + dx), round(uv[1])), r, (235, 240, 240), -1)
+            acc += img
+        frames[k] = (acc / len(steps)).round().astype(np.uint8)
+    finder = _finder(frames)
+    # the ball's colour as learned over its light and shade: broad enough for the streak's mix
+    finder.use_colour(BallColour(bgr_to_lab(np.array([[235, 240, 240]], np.uint8))[0], np.eye(3) / 25.0**2))
+    track = BallTrack()
+    for k, img in enumerate(frames):
+        uv = track.update(finder, img, 0)
+        truth = np.asarray(path[k])
+        if k in smeared:
+            assert uv is None, k
+            assert track.last_uv is not None and np.hypot(*(track.last_uv - truth)) < 8.0, k  # followed
+            assert finder.opacity(finder.small(img), truth) < MIN_OPACITY, k
+        else:
+            assert uv is not None and np.hypot(*(uv - truth)) < 4.0, k
+            assert finder.opacity(finder.small(img), uv) > 0.9, k

@@ -133,6 +133,12 @@ white or grey: twice the JPEG and sensor noise (:data:`COLOUR_FLOOR`)."""
 BACKGROUND_FRAMES = 9
 """Frames of a segment whose median is its still background (the ball moves, markings do not)."""
 
+MIN_OPACITY = 2.0 / 3.0
+"""The least opacity (:meth:`SegmentBall.opacity`) of a ball whose position an image gives. A ball
+of radius r that travels s during the exposure covers a point of its path for at most 2r/s of it:
+under 2/3, it was smeared over more than 1.5 diameters (a streak 2.5 diameters long), and where
+it was at the frame's time is not known to within a radius."""
+
 HELD_RING_RADII = (1.3, 3.0)
 """The ring about a ball where a hand holding it shows: from just beyond its rim to a diameter beyond."""
 
@@ -335,6 +341,10 @@ class SegmentBall:
         self._behind = (self.background_man | self.background_ball).astype(float)
         self.colour = colour
         self._diff_of = None  # the ball's colour changed: the frame's masks too
+        # the ball's mean colour in BGR (the inverse of bgr_to_lab's scaling), for opacity()
+        lab8 = np.asarray(colour.mean_lab, float) * [255.0 / 100.0, 1.0, 1.0] + [0.0, 128.0, 128.0]
+        bgr = cv2.cvtColor(lab8.clip(0, 255).astype(np.uint8).reshape(1, 1, 3), cv2.COLOR_LAB2BGR)
+        self._ball_bgr = bgr[0, 0].astype(float)
 
     def looks_like_ball(self, cand: BallCandidate) -> bool:
         """Whether a blob's mean colour has the ball's hue rather than the light's (only such
@@ -431,6 +441,36 @@ class SegmentBall:
         cur = small[ys, xs].astype(np.int16)
         d = np.abs(self._stack[other][:, ys, xs].astype(np.int16) - cur[None]).max(axis=2).min(axis=0)
         return float(((d <= self._moved_over) & (self._behind[ys, xs] > 0)).sum()) / max(len(ys), 1)
+
+    def opacity(self, small: np.ndarray, uv_px: np.ndarray) -> float:
+        """How opaque the ball at ``uv_px`` (2,) working px is in a small copy (about 1 for a
+        solid ball; 1.0 while the ball's colour is not known).
+
+        A ball hides what lies under it; smeared by its speed, it shows at each pixel of its
+        path a mix of itself and the field (the share of the exposure it covered that pixel).
+        Per pixel of its expected disc, where the still background is not of the ball's
+        colour, the share is the projection of (pixel − background) on (ball − background);
+        the ball's opacity is the 90th percentile of that share (its lit cap is at 1 or more
+        when it is solid, its shaded side lower).
+        """
+        if self.colour is None:
+            return 1.0
+        p = self._to_small(np.asarray(uv_px, float)[None])[0]
+        r = self.radius_at(uv_px) * self.f
+        reach = int(np.ceil(r)) + 1
+        x0, y0 = max(0, int(p[0]) - reach), max(0, int(p[1]) - reach)
+        x1, y1 = min(self.size[0], int(p[0]) + reach + 1), min(self.size[1], int(p[1]) + reach + 1)
+        if x1 <= x0 or y1 <= y0:
+            return 1.0
+        win = (slice(y0, y1), slice(x0, x1))
+        d2 = (np.arange(x0, x1) - p[0])[None, :] ** 2 + (np.arange(y0, y1) - p[1])[:, None] ** 2
+        at = (d2 <= r * r) & self.inside[win] & ~self.background_ball[win]
+        if at.sum() < 3:
+            return 1.0  # over a marking of its own colour: nothing to tell
+        bg = self.background[win][at].astype(float)
+        to_ball = self._ball_bgr[None] - bg
+        share = ((small[win][at] - bg) * to_ball).sum(axis=1) / np.maximum((to_ball**2).sum(axis=1), 1.0)
+        return float(np.percentile(share, 90))
 
     def centre(self, small: np.ndarray, uv_px: np.ndarray) -> np.ndarray:
         """The ball's centre (2,) working px, from a blob of its colour about ``uv_px`` (2,).
@@ -689,4 +729,7 @@ class BallTrack:
             self.last_uv, self.age, self.on_trial = uv, 0, trial
         if trial or uv is None:
             return None
-        return finder.centre(small, uv)
+        centre = finder.centre(small, uv)
+        if finder.opacity(small, centre) < MIN_OPACITY:
+            return None  # a streak: the ball is followed, its position not reported (MIN_OPACITY)
+        return centre
