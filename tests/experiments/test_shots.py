@@ -80,3 +80,17 @@ def test_judge_calls_a_rolling_ball_undecided_only_after_the_timeout(sim):
     assert judge(t0) is None
     sim.step(0.3)
     assert judge(t0) == "undecided"
+
+
+def test_attack_counts_its_trials():
+    from foosworld.experiments.shots import attack_counts
+
+    trials = [
+        {"outcome": "goal", "found": True, "strikes": [{"aim": "goal"}]},
+        {"outcome": "undecided", "found": False, "strikes": []},
+        {"outcome": "conceded", "found": True, "strikes": []},
+    ]
+    c = attack_counts(trials)
+    counts = (c["trials"], c["goal"], c["conceded"], c["undecided"], c["found"], c["aimed"])
+    assert counts == (3, 1, 1, 1, 2, 1)
+    assert c["ci95"] == list(scenarios.wilson_interval(1, 3))

@@ -346,18 +346,28 @@ def run_attacks(cfg: AttackConfig, progress: Progress | None = None) -> dict[str
                 "x_dw": x,
                 "y_dw": y,
                 "outcome": out,
+                "found": seen,
                 "time_s": float(sim.time_s - t0),
                 "strikes": st,
             }
         )
         say(f"attack {k + 1}/{cfg.n} from {role} at Y {y:.2f}: {out} (seen: {seen}, {len(st)} aimed strikes)")
     sim.close()
+    return {
+        "config": cfg.as_dict(),
+        "opponent": LEVELS[cfg.opponent_level].as_dict(),
+        **attack_counts(trials),
+        "wall_s": time.perf_counter() - t_wall,
+        "trial_list": trials,
+    }
+
+
+def attack_counts(trials: list[dict[str, Any]]) -> dict[str, Any]:
+    """What :func:`run_attacks` counts over its trials: outcomes, balls found, aimed strikes, goal rate."""
     n = len(trials)
     goals = sum(t["outcome"] == "goal" for t in trials)
     lo, hi = scenarios.wilson_interval(goals, n)
     return {
-        "config": cfg.as_dict(),
-        "opponent": LEVELS[cfg.opponent_level].as_dict(),
         "trials": n,
         "goal": goals,
         "conceded": sum(t["outcome"] == "conceded" for t in trials),
@@ -366,6 +376,4 @@ def run_attacks(cfg: AttackConfig, progress: Progress | None = None) -> dict[str
         "aimed": sum(bool(t["strikes"]) for t in trials),
         "goal_rate": goals / max(n, 1),
         "ci95": [lo, hi],
-        "wall_s": time.perf_counter() - t_wall,
-        "trial_list": trials,
     }
