@@ -34,6 +34,7 @@ from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
 from foosworld.runtime.strike import Striker
 from foosworld.runtime.tick import Tick
+from foosworld.vision.ball.measure import RodAxes
 from foosworld.vision.ball.tracker import BallObservation, BallState, BallTracker
 from foosworld.vision.opponents import OpponentMen, OpponentView
 from foosworld.world import EncoderCalibration, WorldModel
@@ -42,6 +43,20 @@ if TYPE_CHECKING:
     from foosworld.runtime.update import ModelUpdater
 
 log = logging.getLogger(__name__)
+
+
+def rod_axes_px(world: WorldModel, n: int = 12) -> RodAxes:
+    """Every rod's axis (both teams') in the image, wall to wall: ``X = i d_r``, ``Z = 0`` (METHOD §3).
+
+    For the ball tracker, which takes no whole blob centred on one for the ball (:class:`RodAxes`).
+    """
+    ys = np.linspace(-0.05, 1.05, n)
+    d_r = world.ratios.d_r
+    lines = []
+    for rod in (*world.layout.controlled, *world.layout.opponent):
+        pts = np.column_stack([np.full(n, rod.index * d_r), ys, np.zeros(n)])
+        lines.append(world.camera.project(pts))
+    return RodAxes.from_polylines(lines)
 
 
 @dataclass(frozen=True)
@@ -157,7 +172,8 @@ class PlayLoop:
         world = self.model.current  # one model for the whole iteration
         if world.camera is not self._camera:  # a new pose was swapped in: the field moved in the image
             if self._camera is not None:
-                self.tracker.set_field(world.field_corners_px(margin_dw=0.02))
+                axes = rod_axes_px(world) if self.tracker.rod_axes is not None else None
+                self.tracker.set_field(world.field_corners_px(margin_dw=0.02), axes)
             self._camera = world.camera
         roi = self.tracker.next_roi()
         try:

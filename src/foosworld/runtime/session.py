@@ -18,7 +18,7 @@ import numpy as np
 from foosworld.calibration.pipeline import CalibrationResult, spot_patch, spot_patch_centre
 from foosworld.interfaces import Clock, Frame, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
-from foosworld.runtime.play import PlayLoop, PlaySettings
+from foosworld.runtime.play import PlayLoop, PlaySettings, rod_axes_px
 from foosworld.runtime.update import DeferredUpdater, FoosmenDetector, ThreadedUpdater, UpdateSettings
 from foosworld.topology import TableLayoutError
 from foosworld.vision.ball.identify import (
@@ -249,6 +249,7 @@ def start_play(
         timestamp_s=frame.timestamp_s,
         config=play_tracker_config(),
         radius_at=ball_radius_px_at(ref),
+        rod_axes=rod_axes_px(world),  # no whole ball on a rod: a rod's highlight is not followed
     )
     detect = foosmen_detector(calib.team_colour, calib)
     updater = (ThreadedUpdater if threaded_update else DeferredUpdater)(ref, detect, update)

@@ -37,6 +37,53 @@ class BlobLimits:
 _MERGED_AREA_RATIO = 1.2
 """A whole blob larger than this × π r² may be the ball merged with a line of its colour."""
 
+ON_ROD_OF_RADIUS = 0.5
+"""A whole blob whose centre is this many ball radii from a rod's axis in the image is the rod."""
+
+
+@dataclass(frozen=True)
+class RodAxes:
+    """The rods' axes in the image (polylines, px): no whole ball can be centred on one.
+
+    The rods lie in the topology plane, ``d_h − r_b`` above the ball's centre (METHOD §3),
+    so every rod is between the camera and the field: a ball whose image centre lies on a
+    rod's image is cut through its middle by the rod and seen in two pieces, or not at all,
+    never whole. A whole blob of the ball's colour there is a piece of the rod itself (a
+    steel rod's highlight between a side wall and the first foosman, which a white ball's
+    achromatic colour model takes in, and which the tracker would otherwise follow for as
+    long as the rod stays).
+    """
+
+    # per rod: its bounding box (u0, v0, u1, v1) and its segments (u0, v0, u1, v1)
+    rods: tuple[tuple[tuple[float, float, float, float], tuple[tuple[float, float, float, float], ...]], ...]
+
+    @classmethod
+    def from_polylines(cls, polylines: list[np.ndarray]) -> RodAxes:
+        """From each rod's axis as points (n, 2) px along it."""
+        rods = []
+        for line in polylines:
+            pts = np.asarray(line, float).reshape(-1, 2)
+            if len(pts) < 2 or not np.all(np.isfinite(pts)):
+                continue
+            (u0, v0), (u1, v1) = pts.min(axis=0).tolist(), pts.max(axis=0).tolist()
+            p = pts.tolist()
+            segs = tuple((a[0], a[1], b[0], b[1]) for a, b in zip(p[:-1], p[1:], strict=True))
+            rods.append(((u0, v0, u1, v1), segs))
+        return cls(tuple(rods))
+
+    def near(self, u: float, v: float, d: float) -> bool:
+        """Is the pixel (u, v) within ``d`` px of a rod's axis?"""
+        for (bu0, bv0, bu1, bv1), segs in self.rods:
+            if u < bu0 - d or u > bu1 + d or v < bv0 - d or v > bv1 + d:
+                continue
+            for u0, v0, u1, v1 in segs:
+                du, dv = u1 - u0, v1 - v0
+                ll = du * du + dv * dv
+                t = 0.0 if ll <= 0.0 else min(max(((u - u0) * du + (v - v0) * dv) / ll, 0.0), 1.0)
+                if math.hypot(u - u0 - t * du, v - v0 - t * dv) <= d:
+                    return True
+        return False
+
 
 @dataclass(frozen=True)
 class BallMeasurement:
@@ -59,6 +106,7 @@ def measure_ball(
     predicted_uv_px: np.ndarray | None = None,
     gate_px: float = math.inf,
     distractors_px: np.ndarray | None = None,
+    rods: RodAxes | None = None,
 ) -> BallMeasurement | None:
     """The ball in an image (h, w, 3) BGR whose pixel (0, 0) is ``offset_px`` in the frame, or None.
 
@@ -73,13 +121,14 @@ def measure_ball(
         top speed): a blob this far from the prediction costs as much as one of e× the
         expected area.
     distractors_px : (M, 3) rows (u, v, r) of static ball-like blobs a scan must not acquire.
+    rods : the rods' axes in the image: a whole blob centred on one is not the ball (:class:`RodAxes`).
 
     An image much larger than the ball is looked at coarsely first: its colour mask on every
     k-th pixel (:func:`coarse_step`) says where anything of the ball's colour is, and only
     the regions around those places are measured at full resolution. A ball hidden in a
     big ROI (a rod over it) then costs a mask of 1/k² of its pixels, not a full one.
     """
-    blobs = _BlobPicker(radius_px, limits, scanning, predicted_uv_px, gate_px, distractors_px)
+    blobs = _BlobPicker(radius_px, limits, scanning, predicted_uv_px, gate_px, distractors_px, rods)
     k = coarse_step(image_bgr.shape, radius_px)
     if k == 1:
         return _measure_in(image_bgr, offset_px, colour, radius_px, blobs)
@@ -239,6 +288,7 @@ def look_near(
     half_px: float,
     *,
     gate_px: float = math.inf,
+    rods: RodAxes | None = None,
 ) -> BallMeasurement | None:
     """The tracker's first look: a whole ball within ``half_px`` of the prediction, or None.
 
@@ -260,12 +310,16 @@ def look_near(
     window = colour.mask(image_bgr[y0:y1, x0:x1])
     n, _, stats, cents = cv2.connectedComponentsWithStats(window, connectivity=8, ltype=cv2.CV_16U)
     if n == 2:  # the usual frame: one blob, in plain floats
-        return _whole_ball_alone(
+        alone = _whole_ball_alone(
             stats[1].tolist(), cents[1].tolist(), window.shape, (ou + x0, ov + y0), radius_px, limits
         )
+        if alone is not None and rods is not None:
+            if rods.near(float(alone.uv_px[0]), float(alone.uv_px[1]), ON_ROD_OF_RADIUS * radius_px):
+                return None  # a piece of a rod: measure_ball, which skips it, looks at the whole ROI
+        return alone
     if n == 1:
         return None
-    picker = _BlobPicker(radius_px, limits, False, np.array(predicted_uv_px), gate_px, None)
+    picker = _BlobPicker(radius_px, limits, False, np.array(predicted_uv_px), gate_px, None, rods)
     near = picker.best(window, np.array([ou + x0, ov + y0]), whole_only=True)
     return None if near is None or near.partial or near.area_ratio > _MERGED_AREA_RATIO else near
 
@@ -325,6 +379,7 @@ class _BlobPicker:
     predicted_uv_px: np.ndarray | None
     gate_px: float
     distractors_px: np.ndarray | None
+    rods: RodAxes | None = None  # a whole blob centred on a rod's axis is the rod (RodAxes)
     max_area: float = 0.0  # the largest blob's area (px) in the last mask looked at
 
     def best(
@@ -399,6 +454,8 @@ class _BlobPicker:
                 continue
             touches = gx0 == 0 or gy0 == 0 or gx1 == W or gy1 == H
             partial = ar < c.full_area_ratio or touches or len(group) > 1
+            if not partial and self.rods is not None and self.rods.near(cu, cv_, ON_ROD_OF_RADIUS * r):
+                continue  # whole, on a rod's axis: a piece of the rod (RodAxes)
             if scanning:
                 if partial or not _thick_enough(labels[gy0:gy1, gx0:gx1] == lab, r):
                     continue

@@ -24,7 +24,7 @@ import numpy as np
 
 from foosworld.interfaces import Frame, FrameError, FrameSource
 from foosworld.vision.ball.identify import BallIdentification
-from foosworld.vision.ball.measure import BallMeasurement, BlobLimits, look_near, measure_ball
+from foosworld.vision.ball.measure import BallMeasurement, BlobLimits, RodAxes, look_near, measure_ball
 from foosworld.vision.blobs import polygon_mask
 from foosworld.vision.colour import ColourModel
 
@@ -103,6 +103,8 @@ class BallTracker:
         in an oblique view the ball images much bigger near the camera than far from
         it). The tracker then expects ``radius_at(roi centre) × k`` in every ROI, and
         learns the one factor ``k`` from whole-ball measurements; without it, one radius.
+    rod_axes : the rods' axes in the image (from the world model, :class:`RodAxes`): a whole
+        blob centred on one is a piece of a rod, never the ball. None: not used.
     """
 
     def __init__(
@@ -117,6 +119,7 @@ class BallTracker:
         distractors_px: np.ndarray | None = None,
         config: BallTrackerConfig | None = None,
         radius_at: Callable[[np.ndarray], float] | None = None,
+        rod_axes: RodAxes | None = None,
     ) -> None:
         if not radius_px > 0:
             raise ValueError(f"radius_px must be positive, got {radius_px}")
@@ -124,6 +127,7 @@ class BallTracker:
         self.config = config or BallTrackerConfig()
         self.radius_px = float(radius_px)
         self.radius_at = radius_at
+        self.rod_axes = rod_axes
         self._radius_k = 1.0
         if radius_at is not None and uv_px is not None:
             self._radius_k = float(radius_px) / max(float(radius_at(np.asarray(uv_px, float))), 1e-6)
@@ -159,6 +163,7 @@ class BallTracker:
         timestamp_s: float | None = None,
         config: BallTrackerConfig | None = None,
         radius_at: Callable[[np.ndarray], float] | None = None,
+        rod_axes: RodAxes | None = None,
     ) -> BallTracker:
         """A tracker starting at the identified ball, with its learned colour."""
         return cls(
@@ -171,6 +176,7 @@ class BallTracker:
             distractors_px=ident.distractors_px,
             config=config,
             radius_at=radius_at,
+            rod_axes=rod_axes,
         )
 
     # -- quantities ------------------------------------------------------------------
@@ -324,7 +330,8 @@ class BallTracker:
         gate = r + self.max_speed_px_s * self._period
         meas = None
         if c.first_look_factor is not None and p is not None and not scanning:
-            meas = look_near(sub, (ax0, ay0), self.colour, r, c, p, c.first_look_factor * r, gate_px=gate)
+            half = c.first_look_factor * r
+            meas = look_near(sub, (ax0, ay0), self.colour, r, c, p, half, gate_px=gate, rods=self.rod_axes)
         if meas is None:
             meas = measure_ball(
                 sub,
@@ -336,6 +343,7 @@ class BallTracker:
                 predicted_uv_px=None if p is None else np.array(p),
                 gate_px=gate,
                 distractors_px=self.distractors_px,
+                rods=self.rod_axes,
             )
         if (
             meas is not None
@@ -435,11 +443,13 @@ class BallTracker:
             self._v = (0.0, 0.0) if self.state == BallState.LOST else (0.5 * self._v[0], 0.5 * self._v[1])
         return self._not_seen(t, roi)
 
-    def set_field(self, field_polygon_px: np.ndarray) -> None:
+    def set_field(self, field_polygon_px: np.ndarray, rod_axes: RodAxes | None = None) -> None:
         """The field moved in the image (the camera was bumped): new outline, new scan tiles.
 
         Distractors were found in the old view; they are dropped rather than trusted.
+        ``rod_axes``: the rods' axes in the new view (None: none are used any more).
         """
+        self.rod_axes = rod_axes
         self.field_polygon_px = np.asarray(field_polygon_px, float).reshape(-1, 2)
         self.scan_tiles_px = self._make_tiles()
         self._scan_i = 0
