@@ -68,72 +68,69 @@ def test_a_lone_frame_needs_both_teams_layouts_a_still_shot_one() -> None:
 
 @pytest.mark.skipif(not ZOOMS.exists(), reason=f"real footage not found at {REAL}")
 def test_slow_zoom_frames_are_searched_a_fast_one_is_not() -> None:
-    """460-549 zooms out twice. Frames 85-86 of the slow zoom show the whole field, small: they are
-    searched with their own rods and field and are in view. Frame 51 (between two cuts, the near end
-    cut off) is not searched and not in view."""
+    """460-549 zooms out twice. Frames 48 and 83-86 of the slow zooms show the whole field, small:
+    they are searched with their own rods and field; 48, 83, 85 and 86 are in view. Frame 51
+    (between two cuts, the near end cut off) is not searched and not in view."""
     from foosworld.offline.scene import analyse_scene
     from foosworld.offline.video import VideoFrames
 
     video = VideoFrames(ZOOMS)
     scene = analyse_scene(video, len(video), find_ball=False)
-    for i in (85, 86):
+    for i in (48, 83, 85, 86):
         f = scene.frames[i]
         seg = scene.segments[f.segment]
         assert seg.stop - seg.start < MIN_STILL_FRAMES
         assert f.in_view and f.rods_found == 8 and f.teams_found >= 1, (i, seg.reason)
+        # each rod sampled between the side walls, dark men read apart from their shadows, a
+        # rod's men most of its colour's runs: both teams in 83, 85 and 86, read in that very frame
+        if i != 48:
+            assert f.teams_found == 2 and f.men_seen == (4, 4), (i, seg.reason)
     f51 = scene.frames[51]
     assert not f51.in_view and f51.men_px is None
     assert "moving" in scene.segments[f51.segment].reason
-    # 48: the 8 most equally spaced lines are the front panel's edge and rods 0-6 (the far keeper
-    # rod left out); the teams' layout fails on them and holds on the reading shifted by one
-    seg48 = scene.segments[scene.frames[48].segment]
-    assert "shifted by one" in seg48.reason and scene.frames[48].in_view, seg48.reason
-    assert seg48.rods is not None
-    front = max(float(np.mean(e[:, 1])) for e in seg48.rods.extent_px) / scene.scale  # full-res px
-    assert front < 1040  # the near keeper rod (≈ 980), not the panel's lower edge (≈ 1070)
+    # 48 and 83: the 8 most equally spaced lines are the front panel's edge and rods 0-6 (the far
+    # keeper rod left out); the layout holds on both readings, the field is in the picture and
+    # fewer team runs are left unexplained on the reading shifted by one
+    for i in (48, 83):
+        seg = scene.segments[scene.frames[i].segment]
+        assert "shifted by one" in seg.reason, (i, seg.reason)
+        assert seg.rods is not None
+        front = max(float(np.mean(e[:, 1])) for e in seg.rods.extent_px) / scene.scale  # full-res px
+        assert front < 1040, i  # the near keeper rod (≈ 980), not the panel's lower edge (≈ 1070)
     # 47: the lines as found hold the layout (only the corners fall outside): not shifted
     seg47 = scene.segments[scene.frames[47].segment]
     assert "shifted" not in seg47.reason and not scene.frames[47].in_view
+    # the still shots keep their readings and both teams
+    assert sum(f.teams_found == 2 for f in scene.frames[:47]) >= 45
+    assert sum(f.teams_found == 2 for f in scene.frames[52:83]) >= 29
 
 
-def test_extra_men_counts_a_man_beyond_a_rods_count() -> None:
-    from foosworld.vision.rodteams import extra_men
-
-    sp = 50.0  # stations per rod spacing; the field is stations 0..400, the wall zones 20 wide
-    row3 = [(120.0, 10.0), (200.0, 10.0), (280.0, 10.0)]
-    # a 3-man rod read as a 2-man one: its third man continues the row
-    assert extra_men(row3, row3[1:], 0, 400, sp) == 1
-    assert extra_men(row3, row3[:2], 0, 400, sp) == 1
-    # the rod's own count: nothing beyond
-    assert extra_men(row3, row3, 0, 400, sp) == 0
-    # a run beyond, but not one men's gap out (a handle, a shadow), or in the wall zone
-    assert extra_men([*row3[1:], (150.0, 8.0)], row3[1:], 0, 400, sp) == 0
-    pair = [(90.0, 10.0), (170.0, 10.0)]
-    assert extra_men([(10.0, 8.0), *pair], pair, 0, 400, sp) == 0
-    # a keeper has no gap to continue
-    assert extra_men(row3, [row3[1]], 0, 400, sp) == 0
-
-
-def test_the_lines_as_found_are_the_rods_unless_the_layout_fails_there_and_holds_shifted() -> None:
+def test_the_lines_as_found_are_the_rods_unless_out_of_view_and_a_shift_explains_more() -> None:
     from types import SimpleNamespace
 
     from foosworld.offline.scene import choose_reading
 
-    def judged(verified: bool, extra: int) -> SimpleNamespace:
-        return SimpleNamespace(verified=verified, extra_men=extra)
+    def judged(verified: bool, unexplained: int, in_view: bool = False) -> SimpleNamespace:
+        return SimpleNamespace(verified=verified, unexplained=unexplained, in_view=in_view)
 
     found, alt_a, alt_b = object(), object(), object()
 
     def judge_with(table: dict) -> object:  # type: ignore[type-arg]
         return lambda hyp: table[id(hyp)]
 
-    # verified as found: kept, the shifted readings not even judged
-    j = judge_with({id(found): judged(True, 2)})
-    assert choose_reading(j, found, (alt_a,)) == (judged(True, 2), False)  # type: ignore[arg-type]
-    # not verified as found: the first shifted reading verified with no more extra men
-    j = judge_with({id(found): judged(False, 1), id(alt_a): judged(False, 0), id(alt_b): judged(True, 1)})
-    assert choose_reading(j, found, (alt_a, alt_b)) == (judged(True, 1), True)  # type: ignore[arg-type]
-    # a shifted reading whose rods carry more men than their counts is no reading of the rods
-    j = judge_with({id(found): judged(False, 0), id(alt_a): judged(True, 2)})
-    assert choose_reading(j, found, (alt_a,)) == (judged(False, 0), False)  # type: ignore[arg-type]
-    assert choose_reading(j, found, ()) == (judged(False, 0), False)  # type: ignore[arg-type]
+    # verified with the whole field in view as found: kept, the shifted readings not even judged
+    j = judge_with({id(found): judged(True, 9, in_view=True)})
+    assert choose_reading(j, found, (alt_a,)) == (judged(True, 9, True), False)  # type: ignore[arg-type]
+    # not verified as found: the verified shifted reading
+    j = judge_with({id(found): judged(False, 1), id(alt_a): judged(False, 0), id(alt_b): judged(True, 5)})
+    assert choose_reading(j, found, (alt_a, alt_b)) == (judged(True, 5), True)  # type: ignore[arg-type]
+    # verified as found but its corners outside (a table edge taken for the keeper rod): the
+    # verified shifted reading that leaves fewer of the teams' runs unexplained
+    j = judge_with({id(found): judged(True, 28), id(alt_a): judged(True, 11, in_view=True)})
+    assert choose_reading(j, found, (alt_a,)) == (judged(True, 11, True), True)  # type: ignore[arg-type]
+    # ... and not one that explains no more of them, nor an unverified one
+    j = judge_with(
+        {id(found): judged(True, 11), id(alt_a): judged(True, 11, True), id(alt_b): judged(False, 0)}
+    )
+    assert choose_reading(j, found, (alt_a, alt_b)) == (judged(True, 11), False)  # type: ignore[arg-type]
+    assert choose_reading(j, found, ()) == (judged(True, 11), False)  # type: ignore[arg-type]

@@ -44,14 +44,15 @@ from foosworld.vision.rodteams import (
     TeamColours,
     band_grid,
     bgr_lut,
-    colour_runs,
-    extra_men,
     field_span,
     find_team_colours,
-    men_on_rod,
+    men_runs,
     nearest_cluster,
+    rod_men,
+    rods_between_walls,
     sample_bands,
     sample_labels,
+    stray_runs,
 )
 
 FRAMES_PER_SEGMENT = 3
@@ -217,32 +218,32 @@ def _read_men(
     labels: np.ndarray,
     widths: list[float] | None = None,
     men_labels: tuple[list[np.ndarray], list[np.ndarray]] | None = None,
-    extra: list[int] | None = None,
+    unexplained: list[int] | None = None,
 ) -> tuple[list[list[np.ndarray | None]], list[float]]:
     """Per team, per rod: its men's stations (undistorted px (n, 2)) or None; and the share held.
 
     ``widths``: if given, the men's widths along their rods (px) are appended to it;
-    ``men_labels``: per team, the clusters of the band pixels over its men (off the rod's axis).
+    ``men_labels``: per team, the clusters of the band pixels over its men (off the rod's axis);
+    ``unexplained``: per team and rod, the team colour's runs there that are none of its men
+    (:func:`foosworld.vision.rodteams.stray_runs`; on a rod without its men, all of them).
     """
     out: list[list[np.ndarray | None]] = []
     held = []
     for t, members in enumerate((teams.top_keeper, teams.bottom_keeper)):
         pat = _team_pattern(t)
-        runs = colour_runs(bands, span, labels, members)
+        runs = men_runs(bands, span, labels, members)
         rods: list[np.ndarray | None] = []
         own = 0
         for i, n in enumerate(pat):
-            if n == 0:
-                rods.append(None)
-                continue
             sp = bands.spacing_px[i] / bands.step_px[i]
-            men = men_on_rod(runs[i], int(n), int(span.lo[i]), int(span.hi[i]), sp)
+            lo, hi = int(span.lo[i]), int(span.hi[i])
+            men = rod_men(runs[i], int(n), lo, hi, sp) if n else None
+            if unexplained is not None:
+                unexplained.append(stray_runs(runs[i], men or [], lo, hi, sp))
             if men is None:
                 rods.append(None)
                 continue
             own += 1
-            if extra is not None:
-                extra.append(extra_men(runs[i], men, int(span.lo[i]), int(span.hi[i]), sp))
             if widths is not None:
                 widths += [length * float(bands.step_px[i]) for _, length in men]
             if men_labels is not None:
@@ -307,6 +308,13 @@ def _field_corners(rods: RodLines, span: FieldSpan, bands: RodBands) -> np.ndarr
     return np.array([pts[0], pts[1], pts[3], pts[2]])
 
 
+def _bands_and_span(
+    img: np.ndarray, rods: RodLines, search: RodSearch, dis: Callable[[np.ndarray], np.ndarray]
+) -> tuple[RodBands, FieldSpan]:
+    bands = sample_bands(img, rods, dis, 1.0)
+    return bands, field_span(bands, search)
+
+
 @dataclass(frozen=True)
 class _RodsJudged:
     """One reading of a segment's rod lines and what the field and the teams made of it."""
@@ -322,7 +330,7 @@ class _RodsJudged:
     men_clusters: tuple[int, ...] = ()
     hexes: tuple[str, str] | None = None
     verified: bool = False
-    extra_men: int = 0
+    unexplained: int = 0
 
 
 def _judge_rods(
@@ -338,11 +346,18 @@ def _judge_rods(
     """The field, the teams and the layout held on ``rods`` in a segment's searched frames.
 
     ``judge_layout``: search the teams also where the field's corners fall outside the picture
-    (to tell this reading of the lines from another: :func:`choose_reading`)."""
-    per = []
-    for img in imgs:
-        bands = sample_bands(img, rods, dis, 1.0)
-        per.append((bands, field_span(bands, search)))
+    (to tell this reading of the lines from another: :func:`choose_reading`). A lone frame of a
+    moving camera (fewer than :data:`MIN_STILL_FRAMES`: a slow zoom, the table small) has each
+    rod sampled from one side wall to the other (:func:`foosworld.vision.rodteams.rods_between_walls`):
+    its rods are 2-3 working px thick, their segments broken by hands and men or run on along
+    an arm, and one view is all there is. A still shot keeps the extents seen on its best
+    frame, which size its ball search (sampled between the walls too, 460-549's ball went
+    51 → 43/58 within 10 px: docs/results/real.md, session 10)."""
+    per = [_bands_and_span(img, rods, search, dis) for img in imgs]
+    walled = rods_between_walls(rods, *per[0]) if len(imgs) < MIN_STILL_FRAMES else None
+    if walled is not None:  # each rod sampled over its whole field, not over what is seen of it
+        rods = walled
+        per = [_bands_and_span(img, rods, search, dis) for img in imgs]
     span = per[0][1]
     corners = dis(_field_corners(rods, span, per[0][0]))
     w_s, h_s = size_px
@@ -360,9 +375,9 @@ def _judge_rods(
     teams = find_team_colours(per, prior=prior)
     widths: list[float] = []
     on_men: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
-    extra: list[int] = []
+    unexplained: list[int] = []
     helds = [
-        _read_men(bb, sp, teams, nearest_cluster(bb.lab, teams.centres), widths, on_men, extra)[1]
+        _read_men(bb, sp, teams, nearest_cluster(bb.lab, teams.centres), widths, on_men, unexplained)[1]
         for bb, sp in per
     ]
     held = (float(np.mean([h[0] for h in helds])), float(np.mean([h[1] for h in helds])))
@@ -372,7 +387,7 @@ def _judge_rods(
     )
     verified = layout_verified(held, len(imgs))
     if not inside:  # what the corners say is reported; the layout only judges the reading
-        return _RodsJudged(rods, span, corners, outside, verified=verified, extra_men=sum(extra))
+        return _RodsJudged(rods, span, corners, outside, verified=verified, unexplained=sum(unexplained))
     in_view = verified
     reason = None
     if not in_view:
@@ -393,7 +408,7 @@ def _judge_rods(
         _men_clusters(teams, on_men),
         hexes,
         verified,
-        sum(extra),
+        sum(unexplained),
     )
 
 
@@ -406,23 +421,26 @@ def choose_reading(
     """Which reading of the rod lines are the rods: the 8 lines as found, or shifted by one.
 
     The lines as found (the most equally spaced lines, then the most length: eq. 1) are the
-    rods when the teams' layout verifies them (:func:`layout_verified`, whether or not the
-    field's corners are in the picture). Where it does not and a 9th line continues their
-    spacing (:func:`foosworld.vision.rodlines.shifted_by_one`), a table edge may have been
-    taken for a keeper rod: the reading shifted by one is the rods when the layout verifies
-    it and its rods carry no more men beyond their counts than the lines as found (a 3-man rod
-    read as the 2-man one beside it shows a third man in the row: invariants 2 and 4,
-    :func:`foosworld.vision.rodteams.extra_men`). Returns the judged reading and whether it
-    is a shifted one.
+    rods when the teams' layout verifies them (:func:`layout_verified`) with the whole field in
+    the picture. Otherwise, where a 9th line continues their spacing
+    (:func:`foosworld.vision.rodlines.shifted_by_one`), a table edge may have been taken for a
+    keeper rod, and the layout may hold on either reading (a rod's count of equally spaced men
+    also holds on a subset of a longer row). Then the rods are the verified reading whose teams'
+    colours leave the fewest runs that are none of their men (``unexplained``: on the right
+    rods every run of a team's colour is one of its men; shifted by one, a 3-man rod is read
+    as the 2-man rod beside it with a man left over, and the other team's rods show the
+    colour: invariants 2 and 4), the lines as found on a tie. Returns the judged reading and
+    whether it is a shifted one.
     """
     first = judge(found)
-    if first.verified:
+    if first.in_view or not shifted:
         return first, False
+    best, is_shifted = first, False
     for hyp in shifted:
         alt = judge(hyp)
-        if alt.verified and alt.extra_men <= first.extra_men:
-            return alt, True
-    return first, False
+        if alt.verified and (not best.verified or alt.unexplained < best.unexplained):
+            best, is_shifted = alt, True
+    return best, is_shifted
 
 
 def analyse_scene(

@@ -160,12 +160,15 @@ class FieldSpan:
     """Where the playing field is along each rod: stations [lo, hi) of :class:`RodBands`.
 
     ``lo``/``hi``: (8,) station indices; ``walls_found``: side walls found (0–2; the
-    rods' visible ends stand in for a missing one).
+    rods' visible ends stand in for a missing one); ``wall_st``: (8, 2) where each found wall
+    crosses each rod, in stations, not clipped to the rod's visible extent (NaN for a wall
+    not found), or None.
     """
 
     lo: np.ndarray
     hi: np.ndarray
     walls_found: int
+    wall_st: np.ndarray | None = None
 
 
 def _kmeans(x: np.ndarray, k: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -207,6 +210,7 @@ def field_span(bands: RodBands, search: RodSearch) -> FieldSpan:
     n_st = bands.uv_px.shape[1]
     lo, hi = np.zeros(rods.n_rods, int), np.full(rods.n_rods, n_st)
     walls_found = 0
+    wall_st = np.full((rods.n_rods, 2), np.nan)
     if search.other_lines_h is not None and search.other_ends_px is not None and len(search.other_lines_h):
         cross = np.full((len(search.other_lines_h), rods.n_rods), np.nan)
         for j, (ln, ends) in enumerate(zip(search.other_lines_h, search.other_ends_px, strict=True)):
@@ -237,12 +241,44 @@ def field_span(bands: RodBands, search: RodSearch) -> FieldSpan:
             j = ok[np.argmin(np.abs(off[ok]))]
             row = c[j]
             fill = np.where(np.isfinite(row), row, mid + off[j])
+            wall_st[:, 0 if side < 0 else 1] = fill
             if side < 0:
                 lo = np.clip(np.round(fill), 0, n_st).astype(int)
             else:
                 hi = np.clip(np.round(fill) + 1, 0, n_st).astype(int)
             walls_found += 1
-    return FieldSpan(lo, hi, walls_found)
+    return FieldSpan(lo, hi, walls_found, wall_st)
+
+
+WALL_MARGIN_SPACINGS = 0.5
+"""How far beyond each side wall :func:`rods_between_walls` samples a rod, in rod spacings (the
+walls' own width and the bumpers, so the walls are found again inside the samples)."""
+
+
+def rods_between_walls(rods: RodLines, bands: RodBands, span: FieldSpan) -> RodLines | None:
+    """The rods with each one's extent from one side wall to the other (METHOD §2), or None.
+
+    Every rod crosses the whole field and passes through both side walls; what is *seen* of it
+    (its line segments) stops where a player's hand or a man hides it, or runs on along an arm
+    that continues its line. The field between the walls is the same for all 8 rods: sampled
+    over it (and :data:`WALL_MARGIN_SPACINGS` beyond), every rod has its stations over its
+    whole field and its local spacing at the field's middle. None where a wall was not found.
+    """
+    if span.walls_found < 2 or span.wall_st is None or not np.all(np.isfinite(span.wall_st)):
+        return None
+    n_st = bands.uv_px.shape[1]
+    walls = np.zeros((rods.n_rods, 2, 2))
+    for i in range(rods.n_rods):
+        lo_st, hi_st = sorted(span.wall_st[i])
+        if hi_st - lo_st < 1.0:
+            return None
+        per_st = (bands.uv_px[i, -1] - bands.uv_px[i, 0]) / (n_st - 1)
+        walls[i] = [bands.uv_px[i, 0] + lo_st * per_st, bands.uv_px[i, 0] + hi_st * per_st]
+    spacing = rod_spacing_px(replace(rods, extent_px=walls))  # at the field's middle
+    d = walls[:, 1] - walls[:, 0]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    grow = (WALL_MARGIN_SPACINGS * spacing)[:, None] * d
+    return replace(rods, extent_px=np.stack([walls[:, 0] - grow, walls[:, 1] + grow], axis=1))
 
 
 @dataclass(frozen=True)
@@ -318,17 +354,25 @@ def sample_labels(image: np.ndarray, grid: BandGrid, lut: np.ndarray) -> np.ndar
     return lut_lookup(lut, bgr).reshape(n_r, n, m)
 
 
-def colour_runs(
-    bands: RodBands | BandGrid,
-    span: FieldSpan,
-    labels: np.ndarray,
-    members: tuple[int, ...],
-    min_share: float = 0.4,
-) -> list[list[tuple[float, float]]]:
-    """Per rod, the runs (station, length) of band columns mostly in the given clusters.
+def _smoothed_runs(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rod, start, stop) of the runs of a (8, n) mask after a 3-station majority filter: a gap
+    of a station (a highlight on a man's head) does not split a man, a lone station is no run."""
+    n_r, n = m.shape
+    mi = m.astype(np.int8)
+    near = mi.copy()
+    near[:, 1:] += mi[:, :-1]
+    near[:, :-1] += mi[:, 1:]
+    on = np.zeros((n_r, n + 2), bool)
+    on[:, 1:-1] = near >= 2
+    rod, starts = np.nonzero(on[:, 1:] & ~on[:, :-1])  # row-major: each start is followed by its stop
+    stops = np.nonzero(~on[:, 1:] & on[:, :-1])[1]
+    return rod, starts, stops
 
-    ``labels``: (8, n, m) nearest cluster of every band pixel.
-    """
+
+def _member_share(
+    span: FieldSpan, labels: np.ndarray, members: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(8, n) share of each band column in the given clusters, and whether it is inside the field."""
     member = np.zeros(max(int(labels.max(initial=0)), *members) + 1, np.uint8)
     member[list(members)] = 1
     n_r, n, m_px = labels.shape
@@ -338,23 +382,75 @@ def colour_runs(
     count = flags[..., 0].astype(np.int16)
     for j in range(1, m_px):  # a sum over the band's few columns: no reduction over a short axis
         count += flags[..., j]
-    m = (count / m_px >= min_share) & inside
-    # a gap of a station or two (a highlight on a man's head) does not split a man
-    mi = m.astype(np.int8)
-    near = mi.copy()
-    near[:, 1:] += mi[:, :-1]
-    near[:, :-1] += mi[:, 1:]
-    on = np.zeros((n_r, n + 2), bool)
-    on[:, 1:-1] = near >= 2
-    rod, starts = np.nonzero(on[:, 1:] & ~on[:, :-1])  # row-major: each start is followed by its stop
-    stops = np.nonzero(~on[:, 1:] & on[:, :-1])[1]
+    return count / m_px, inside
+
+
+def colour_runs(
+    bands: RodBands | BandGrid,
+    span: FieldSpan,
+    labels: np.ndarray,
+    members: tuple[int, ...],
+    min_share: float = 0.4,
+) -> list[list[tuple[float, float]]]:
+    """Per rod, the runs (station, length) of band columns mostly in the given clusters.
+
+    ``labels``: (8, n, m) nearest cluster of every band pixel. Only runs of a foosman's width
+    (:data:`MAN_WIDTH_SPACINGS`) are kept.
+    """
+    return _runs(bands, span, labels, members, min_share, split_wide=False)
+
+
+def men_runs(
+    bands: RodBands | BandGrid,
+    span: FieldSpan,
+    labels: np.ndarray,
+    members: tuple[int, ...],
+    min_share: float = 0.4,
+) -> list[list[tuple[float, float]]]:
+    """:func:`colour_runs`, and the men inside runs too wide to be one man.
+
+    A dark team's men cast shadows of their own colour's cluster on the field and the rod
+    beside them (lit from above), so a man and his shadow make one run wider than a man can
+    be. The shadow covers part of the band across the rod; the man covers most of it: inside
+    such a run, the man is where the band is more his colour (the next share the band's
+    samples give, up to all of them), as wide as a man.
+    """
+    return _runs(bands, span, labels, members, min_share, split_wide=True)
+
+
+def _runs(
+    bands: RodBands | BandGrid,
+    span: FieldSpan,
+    labels: np.ndarray,
+    members: tuple[int, ...],
+    min_share: float,
+    split_wide: bool,
+) -> list[list[tuple[float, float]]]:
+    share, inside = _member_share(span, labels, members)
+    rod, starts, stops = _smoothed_runs((share >= min_share) & inside)
     length = stops - starts
     sp = bands.spacing_px / bands.step_px
     lo_len, hi_len = MAN_WIDTH_SPACINGS[0] * sp[rod], MAN_WIDTH_SPACINGS[1] * sp[rod]
     keep = (length >= lo_len) & (length <= hi_len)
-    out: list[list[tuple[float, float]]] = [[] for _ in range(n_r)]
+    out: list[list[tuple[float, float]]] = [[] for _ in range(labels.shape[0])]
     for r, a, b in zip(rod[keep].tolist(), starts[keep].tolist(), stops[keep].tolist(), strict=True):
         out[r].append((0.5 * (a + b - 1), float(b - a)))
+    if not split_wide:
+        return out
+    m_px = labels.shape[2]
+    levels = [k / m_px for k in range(1, m_px + 1) if k / m_px > min_share]
+    wide = np.flatnonzero(length > hi_len)
+    for r, a, b in zip(rod[wide].tolist(), starts[wide].tolist(), stops[wide].tolist(), strict=True):
+        for level in levels:
+            sub = np.zeros((1, share.shape[1]), bool)
+            sub[0, a:b] = share[r, a:b] >= level - 1e-9
+            _, s0, s1 = _smoothed_runs(sub)
+            w = s1 - s0
+            ok = (w >= MAN_WIDTH_SPACINGS[0] * sp[r]) & (w <= MAN_WIDTH_SPACINGS[1] * sp[r])
+            if ok.any():
+                core = zip(s0[ok].tolist(), s1[ok].tolist(), strict=True)
+                out[r] = sorted(out[r] + [(0.5 * (x + y - 1), float(y - x)) for x, y in core])
+                break
     return out
 
 
@@ -404,7 +500,7 @@ def find_team_colours(
     scores_top, scores_bot = np.zeros(len(cands)), np.zeros(len(cands))
     for labels, (bands, span) in zip(labels_all, frames, strict=True):
         for ci, cand in enumerate(cands):
-            runs = colour_runs(bands, span, labels, cand)
+            runs = men_runs(bands, span, labels, cand)
             scores_top[ci] += layout_score(runs, pat_top, bands, span)
             scores_bot[ci] += layout_score(runs, pat_bot, bands, span)
     best = (-1.0, 0, 0)
@@ -431,14 +527,16 @@ def find_team_colours(
         for bands, span in frames:
             labels = nearest_cluster(bands.lab, prior.centres)
             lab0 = labels if lab0 is None else lab0
-            sc += layout_score(colour_runs(bands, span, labels, prior.top_keeper), pattern, bands, span)
-            sc += layout_score(
-                colour_runs(bands, span, labels, prior.bottom_keeper), pattern[::-1], bands, span
-            )
+            sc += layout_score(men_runs(bands, span, labels, prior.top_keeper), pattern, bands, span)
+            sc += layout_score(men_runs(bands, span, labels, prior.bottom_keeper), pattern[::-1], bands, span)
         if sc / len(frames) >= found.score and lab0 is not None:
             return replace(prior, labels=lab0, score=sc / len(frames))
     return found
 
+
+MIN_MEN_GAP_SPACINGS = 0.3
+"""Two men of one rod are farther apart than this, in rod spacings (the 5-man rod's men are about
+0.8 apart, on every table: 5 men across a field about 4.5 rod spacings wide)."""
 
 KEEPER_REACH = 0.3
 """Half the keeper's reach, over the field width (goal ≈ a third of it, plus his width)."""
@@ -473,6 +571,19 @@ def men_on_rod(
         mid, half = 0.5 * (lo + hi), KEEPER_REACH * (hi - lo)
         pool = [r for r in runs if abs(r[0] - mid) <= half]
         return [max(pool, key=lambda r: r[1])] if pool else None
+    cands = _men_candidates(runs, n_men, lo, hi, spacing_st)
+    if cands is None:
+        return None
+    kept, sub, err = cands
+    k = int(np.argmin(err))  # the first of equal errors, as a scan in order would keep
+    return [kept[j] for j in sub[k]]
+
+
+def _men_candidates(
+    runs: list[tuple[float, float]], n_men: int, lo: int, hi: int, spacing_st: float
+) -> tuple[list[tuple[float, float]], np.ndarray, np.ndarray] | None:
+    """:func:`men_on_rod`'s candidates for n ≥ 2 men: the runs tried, the subsets (S, n) that pass
+    its tests and their spacing errors (S,), or None."""
     width = hi - lo
     if len(runs) > n_men + 4:  # the widest runs are the men; slivers are noise
         keep = sorted(range(len(runs)), key=lambda j: -runs[j][1])[: n_men + 4]
@@ -483,45 +594,58 @@ def men_on_rod(
     c = np.array([r[0] for r in runs])[sub]
     g = np.diff(c, axis=1)
     mean = g.mean(axis=1)
-    ok = (g.min(axis=1) >= 0.3 * spacing_st) & (mean <= width / max(n_men - 1, 1))
+    ok = (g.min(axis=1) >= MIN_MEN_GAP_SPACINGS * spacing_st) & (mean <= width / max(n_men - 1, 1))
+    err = np.ptp(g, axis=1) / mean if n_men >= 3 else np.zeros(len(sub))
+    ok &= err <= 0.25
     if not ok.any():
         return None
-    err = np.ptp(g, axis=1) / mean if n_men >= 3 else np.zeros(len(sub))
-    err = np.where(ok, err, np.inf)
-    k = int(np.argmin(err))  # the first of equal errors, as a scan in order would keep
-    if err[k] > 0.25:
-        return None
-    return [runs[j] for j in sub[k]]
+    return runs, sub[ok], err[ok]
 
 
-def extra_men(
-    runs: list[tuple[float, float]],
-    men: list[tuple[float, float]],
-    lo: int,
-    hi: int,
-    spacing_st: float,
+def stray_runs(
+    runs: list[tuple[float, float]], men: list[tuple[float, float]], lo: int, hi: int, spacing_st: float
 ) -> int:
-    """Runs that continue a rod's equally spaced men beyond its count (METHOD §2 invariants 2, 4).
+    """Runs of a rod's colour in the field, out of the wall zones, not part of one of its ``men``
+    (:func:`men_on_rod`): what of the colour on the rod is not its men. A run nearer a man than
+    the least gap between two men (:data:`MIN_MEN_GAP_SPACINGS`) is a part of him (split by a
+    highlight, or his shadow)."""
+    return int(_strays(runs, np.array([[m for m, _ in men]]), lo, hi, spacing_st)[0])
 
-    ``men``: the rod's n ≥ 2 men as :func:`men_on_rod` found them; ``runs``: all the team
-    colour's runs on the rod. A rod carries exactly its n men, equally spaced: a run one men's
-    gap (within 25 %, :func:`men_on_rod`'s tolerance) beyond the first or the last, inside the
-    field and out of the wall zones, is an (n + 1)-th man of the same row, i.e. the rod holds
-    more men than the layout gives it (0-2; 0 for a keeper, who has no gap to continue). Where
-    the lines are read as the wrong rods (a table edge taken for a keeper rod, the rods
-    shifted by one) a 3-man rod is read as the 2-man one beside it, a 5-man one as the 3-man.
-    """
-    if len(men) < 2:
-        return 0
+
+def _strays(
+    runs: list[tuple[float, float]], men_c: np.ndarray, lo: int, hi: int, spacing_st: float
+) -> np.ndarray:
+    """:func:`stray_runs` for each of S sets of men's stations ``men_c`` (S, n) at once: (S,)."""
     zone = WALL_ZONE_SPACINGS * spacing_st
-    own = {c for c, _ in men}
-    others = [r for r in runs if lo + zone <= r[0] <= hi - zone and r[0] not in own]
-    cs = sorted(own)
-    gap = (cs[-1] - cs[0]) / (len(cs) - 1)
-    return sum(
-        any(abs(r[0] - (end + sign * gap)) <= 0.25 * gap for r in others)
-        for end, sign in ((cs[0], -1.0), (cs[-1], 1.0))
-    )
+    c = np.array([r[0] for r in runs])
+    c = c[(c >= lo + zone) & (c <= hi - zone)]
+    if men_c.shape[1] == 0:
+        return np.full(len(men_c), len(c))
+    near = np.abs(c[None, :, None] - men_c[:, None, :]).min(axis=2) <= MIN_MEN_GAP_SPACINGS * spacing_st
+    return np.sum(~near, axis=1)
+
+
+def rod_men(
+    runs: list[tuple[float, float]], n_men: int, lo: int, hi: int, spacing_st: float
+) -> list[tuple[float, float]] | None:
+    """The ``n_men`` men of one rod (:func:`men_on_rod`), where they are most of its colour's runs.
+
+    A team's colour shows on its rods as its men (a man split by a highlight or his shadow is
+    still one place); a colour that also makes more runs than the rod has men elsewhere in the
+    field (the rods' steel, the field's lines, a player's sleeve along the rod) holds any
+    count of equally spaced runs among them and is not a team's (invariant 2: a rod carries
+    exactly its men). For n ≥ 2: of the subsets :func:`men_on_rod` accepts, the one that leaves
+    the fewest of the colour's runs unexplained (:func:`stray_runs`), and at most n of them.
+    """
+    if n_men < 2:
+        return men_on_rod(runs, n_men, lo, hi, spacing_st)
+    cands = _men_candidates(runs, n_men, lo, hi, spacing_st)
+    if cands is None:
+        return None
+    kept, sub, err = cands
+    strays = _strays(runs, np.array([r[0] for r in kept])[sub], lo, hi, spacing_st)
+    k = int(np.lexsort((err, strays))[0])  # the fewest strays, then the most equal spacing
+    return [kept[j] for j in sub[k]] if strays[k] <= n_men else None
 
 
 _SUBSETS: dict[tuple[int, int], np.ndarray] = {}
@@ -546,6 +670,6 @@ def layout_score(
     ok = 0.0
     for i, n in enumerate(pattern):
         sp = bands.spacing_px[i] / bands.step_px[i]
-        hit = men_on_rod(runs[i], int(n), int(span.lo[i]), int(span.hi[i]), sp) is not None
+        hit = rod_men(runs[i], int(n), int(span.lo[i]), int(span.hi[i]), sp) is not None
         ok += (2.0 if n else 1.0) * hit
     return ok
