@@ -535,8 +535,9 @@ def find_team_colours(
 
 
 MIN_MEN_GAP_SPACINGS = 0.3
-"""Two men of one rod are farther apart than this, in rod spacings (the 5-man rod's men are about
-0.8 apart, on every table: 5 men across a field about 4.5 rod spacings wide)."""
+"""Two men of one rod are farther apart than this, in local rod spacings in the image (on the table
+the 5-man rod's men, the closest, are about 0.8 rod spacings apart: 5 men across a field about 4.5
+wide; a view along the rods foreshortens that, one from a goal end the spacing across them)."""
 
 KEEPER_REACH = 0.3
 """Half the keeper's reach, over the field width (goal ≈ a third of it, plus his width)."""
