@@ -247,3 +247,42 @@ def test_a_team_coloured_bar_against_the_keeper_is_blanked_for_the_layout_test()
     barred = with_bar(still.image)
     assert not holds_layout(model, DEFAULT_LAYOUT, [barred])
     assert holds_layout(model, DEFAULT_LAYOUT, [barred], median_filtered(sweep))
+
+
+def test_an_arm_of_the_team_s_hue_moving_over_the_table_is_left_out() -> None:
+    # An orange team and a bare arm reaching over the table: skin shares the team's hue at a
+    # lower saturation, and the arm moves in every frame; its creases cut it, in the team's
+    # colour, into pieces of a foosman's size, so no colour moves as eleven blobs. The arm
+    # moves as one blob tens of times a foosman's: left out, the team is found by motion.
+    import cv2
+
+    import foosworld.vision.motion as motion
+
+    field_bgr, team_bgr, skin_bgr = (40, 120, 40), (0, 110, 230), (120, 165, 225)
+    rng = np.random.default_rng(2)
+    frames = []
+    for i in range(12):
+        img = np.full((360, 540, 3), field_bgr, np.uint8)
+        for k in range(11):
+            x, y = 30 + 45 * k, 60 + 15 * (k % 3) + 8 * i
+            img[y : y + 14, x : x + 10] = team_bgr
+        x0 = 60 + 25 * i  # the arm, reaching in from the side, creased every 18 px
+        img[250:272, x0 : x0 + 260] = skin_bgr
+        for c in range(x0 + 12, x0 + 260, 18):
+            img[250:272, c : c + 4] = (40, 60, 90)
+        frames.append(np.clip(img + rng.normal(0.0, 3.0, img.shape), 0, 255).astype(np.uint8))
+    hsv = {
+        n: cv2.cvtColor(np.uint8([[c]]), cv2.COLOR_BGR2HSV).reshape(1, 3).astype(float)
+        for n, c in (("team", team_bgr), ("skin", skin_bgr))
+    }
+    mi = identify_team_by_motion(frames, need_candidates=False)
+    assert mi.colour.contains_hsv(hsv["team"]).all()
+    assert (mi.counts == 11).mean() > 0.8
+    # with the arm kept, no colour moves as the team's eleven blobs
+    keep = motion.ARM_AREA_FACTOR
+    try:
+        motion.ARM_AREA_FACTOR = float("inf")
+        with pytest.raises(CalibrationError, match="no colour moved as 11 blobs"):
+            identify_team_by_motion(frames, need_candidates=False)
+    finally:
+        motion.ARM_AREA_FACTOR = keep

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -150,48 +151,27 @@ def identify_team_by_motion(
     if fraction < min_moving_fraction:
         raise CalibrationError(NO_MOTION)
     hsv = [cv2.cvtColor(im, cv2.COLOR_BGR2HSV) for im in small]
-
-    # Colours of moving pixels, k-means on the chroma disc (+ value, so white ≠ black).
-    px = np.concatenate([h[m > 0] for h, m in zip(hsv, moving, strict=True)])
-    step = max(1, len(px) // 12000)
-    px = px[::step].astype(np.float32)
-    ang = px[:, 0] * (2 * np.pi / 180.0)
-    sat = px[:, 1] / 255.0
-    feat = np.column_stack([sat * np.cos(ang), sat * np.sin(ang), 0.5 * px[:, 2] / 255.0]).astype(np.float32)
-    cv2.setRNGSeed(seed)
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
-    models: list[ColourModel] = []
-    for k in range(2, max_clusters + 1):
-        if len(feat) < 4 * k:
-            break
-        _, labels, _ = cv2.kmeans(feat, k, None, crit, 1, cv2.KMEANS_PP_CENTERS)
-        labels = labels.ravel()
-        for c in range(k):
-            sel = px[labels == c]
-            if len(sel) < 20:
-                continue
-            m = ColourModel.from_pixels(sel.astype(np.uint8), space="hsv")
-            if all(m.distance(o) > 0.25 or m.achromatic != o.achromatic for o in models):
-                models.append(m)
-
-    min_area = max(4.0, 12.0 * scale * scale)
-    best: tuple[float, float, int] | None = None
-    best_i = -1
-    best_counts = np.zeros(len(full), int)
-    ranked: list[tuple[tuple[float, float, int], int, np.ndarray]] = []
     bg_hsv = cv2.cvtColor(bg, cv2.COLOR_BGR2HSV)
-    for mi, model in enumerate(models):
-        if np.count_nonzero(model.mask_hsv(bg_hsv)) > max_background_fraction * bg_hsv[..., 0].size:
-            continue  # the field or the room: a moving man uncovers it as a blob of its own
-        counts = np.array(
-            [len(_moving_blobs(model, h, m, min_area)) for h, m in zip(hsv, moving, strict=True)]
+    min_area = max(4.0, 12.0 * scale * scale)
+
+    def search(masks: Sequence[np.ndarray]) -> tuple[list[ColourModel], list[Any], Any]:
+        models, ranked = _rank_colours(
+            hsv, masks, bg_hsv, min_area, expected_count, max_clusters, seed, max_background_fraction
         )
-        hit = float(np.mean(counts == expected_count))
-        miss = float(np.mean(np.abs(counts - expected_count)))
-        key = (hit, -miss, -mi)
-        ranked.append((key, mi, counts))
-        if best is None or key > best:
-            best, best_i, best_counts = key, mi, counts
+        return models, ranked, max(ranked, key=lambda r: r[0], default=None)
+
+    models, ranked, top = search(moving)
+    if top is None or top[0][0] == 0.0:
+        # A hand or an arm reaching over the table moves the most; skin shares a red, orange
+        # or yellow team's hue, so its pixels take the team's colour cluster and its pieces
+        # add to the team's count. Try once more without the moving blobs far bigger than
+        # a foosman's (not always: in a low view a rod's moving men can merge into one).
+        arm_free = _without_arms(moving, min_area)
+        again = search(arm_free)
+        if again[2] is not None and again[2][0][0] > 0.0:
+            moving = arm_free
+            models, ranked, top = again
+    best, best_i, best_counts = (None, -1, np.zeros(len(full), int)) if top is None else top
     if best is None or best[0] == 0.0:
         # No colour moved as the team's blobs (hands and arms moving too, men merging with
         # their shadows): test the colours that moved against the layout itself (METHOD §5).
@@ -257,6 +237,85 @@ def identify_team_by_motion(
             "is something covering the foosmen?"
         )
     return MotionIdentification(colour, blobs, ref, best_counts, fraction)
+
+
+def _rank_colours(
+    hsv: Sequence[np.ndarray],
+    moving: Sequence[np.ndarray],
+    bg_hsv: np.ndarray,
+    min_area: float,
+    expected_count: int,
+    max_clusters: int,
+    seed: int,
+    max_background_fraction: float,
+) -> tuple[list[ColourModel], list[tuple[tuple[float, float, int], int, np.ndarray]]]:
+    """The colours of the moving pixels, and how often each moved as the team's blobs:
+    (models, ranked), ``ranked`` holding (key, model index, blob counts per frame) with
+    ``key`` = (fraction of frames with ``expected_count`` blobs, −mean miss, −index)."""
+    # Colours of moving pixels, k-means on the chroma disc (+ value, so white ≠ black).
+    px = np.concatenate([h[m > 0] for h, m in zip(hsv, moving, strict=True)])
+    step = max(1, len(px) // 12000)
+    px = px[::step].astype(np.float32)
+    ang = px[:, 0] * (2 * np.pi / 180.0)
+    sat = px[:, 1] / 255.0
+    feat = np.column_stack([sat * np.cos(ang), sat * np.sin(ang), 0.5 * px[:, 2] / 255.0]).astype(np.float32)
+    cv2.setRNGSeed(seed)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3)
+    models: list[ColourModel] = []
+    for k in range(2, max_clusters + 1):
+        if len(feat) < 4 * k:
+            break
+        _, labels, _ = cv2.kmeans(feat, k, None, crit, 1, cv2.KMEANS_PP_CENTERS)
+        labels = labels.ravel()
+        for c in range(k):
+            sel = px[labels == c]
+            if len(sel) < 20:
+                continue
+            m = ColourModel.from_pixels(sel.astype(np.uint8), space="hsv")
+            if all(m.distance(o) > 0.25 or m.achromatic != o.achromatic for o in models):
+                models.append(m)
+    ranked: list[tuple[tuple[float, float, int], int, np.ndarray]] = []
+    for mi, model in enumerate(models):
+        if np.count_nonzero(model.mask_hsv(bg_hsv)) > max_background_fraction * bg_hsv[..., 0].size:
+            continue  # the field or the room: a moving man uncovers it as a blob of its own
+        counts = np.array(
+            [len(_moving_blobs(model, h, m, min_area)) for h, m in zip(hsv, moving, strict=True)]
+        )
+        hit = float(np.mean(counts == expected_count))
+        miss = float(np.mean(np.abs(counts - expected_count)))
+        ranked.append(((hit, -miss, -mi), mi, counts))
+    return models, ranked
+
+
+ARM_AREA_FACTOR = 10.0
+"""A moving blob this many times the median moving blob is an arm or a body, not a foosman."""
+
+
+def _without_arms(moving: Sequence[np.ndarray], min_area_px: float) -> list[np.ndarray]:
+    """The motion masks less the blobs far bigger than a foosman's.
+
+    A moving foosman is a small blob (the man and the field he uncovered); a hand, an arm
+    or a player leaning over the table moves as one blob tens of times bigger. Their colours
+    (skin, sleeves) would enter the team's colour clusters and their pieces its counts. The
+    reference is the median area of the blobs of at least ``min_area_px`` over all frames:
+    the foosmen's, as there are eleven of them moving in every frame of the sweep.
+    """
+    stats = [cv2.connectedComponentsWithStats(m, connectivity=8) for m in moving]
+    areas = np.concatenate([st[2][1:, cv2.CC_STAT_AREA] for st in stats])
+    areas = areas[areas >= min_area_px]
+    if len(areas) == 0:
+        return list(moving)
+    limit = ARM_AREA_FACTOR * float(np.median(areas))
+    out = []
+    for m, (n, labels, st, _) in zip(moving, stats, strict=True):
+        big = np.flatnonzero(st[1:, cv2.CC_STAT_AREA] > limit) + 1
+        if len(big) == 0:
+            out.append(m)
+            continue
+        keep = np.ones(n, bool)
+        keep[big] = False
+        out.append(np.where(keep[labels], m, 0).astype(np.uint8))
+    return out
 
 
 def _moving_blobs(model: ColourModel, hsv: np.ndarray, moving: np.ndarray, min_area_px: float) -> Blobs:
