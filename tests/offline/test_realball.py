@@ -561,3 +561,21 @@ def test_a_ball_smeared_by_its_speed_is_followed_but_not_placed() -> None:
         else:
             assert uv is not None and np.hypot(*(uv - truth)) < 4.0, k
             assert finder.opacity(finder.small(img), uv) > 0.9, k
+
+
+def test_a_solid_ball_in_less_light_is_no_streak() -> None:
+    """A part of the field in 40 % less light (a table's far corner, a wide lens's vignetting):
+    the ball there is darker than its learned colour, as the field under it is, and is reported."""
+    path: list[tuple[float, float] | None] = [(230.0 + 40 * k, 90.0) for k in range(12)]
+    frames = _table(len(path), path, seed=14)
+    light = np.ones((540, 960, 1))
+    light[:, 600:] = 0.6
+    frames = [(img * light).round().astype(np.uint8) for img in frames]
+    finder = _finder(frames)
+    finder.use_colour(BallColour(bgr_to_lab(np.array([[235, 240, 240]], np.uint8))[0], np.eye(3) / 25.0**2))
+    track = BallTrack()
+    for k, img in enumerate(frames):
+        uv = track.update(finder, img, 0)
+        truth = np.asarray(path[k])
+        assert uv is not None and np.hypot(*(uv - truth)) < 4.0, k
+        assert finder.opacity(finder.small(img), uv) > 0.9, k

@@ -345,6 +345,9 @@ class SegmentBall:
         lab8 = np.asarray(colour.mean_lab, float) * [255.0 / 100.0, 1.0, 1.0] + [0.0, 128.0, 128.0]
         bgr = cv2.cvtColor(lab8.clip(0, 255).astype(np.uint8).reshape(1, 1, 3), cv2.COLOR_LAB2BGR)
         self._ball_bgr = bgr[0, 0].astype(float)
+        # the bare field's typical brightness (BGR norm), the light the ball's colour was learned in
+        bare = self.inside & ~self.background_ball & ~self.background_man
+        self._field_norm = float(np.median(self._background_norm[bare])) if bare.any() else 1.0
 
     def looks_like_ball(self, cand: BallCandidate) -> bool:
         """Whether a blob's mean colour has the ball's hue rather than the light's (only such
@@ -451,7 +454,10 @@ class SegmentBall:
         Per pixel of its expected disc, where the still background is not of the ball's
         colour, the share is the projection of (pixel − background) on (ball − background);
         the ball's opacity is the 90th percentile of that share (its lit cap is at 1 or more
-        when it is solid, its shaded side lower).
+        when it is solid, its shaded side lower). The same light falls on the ball and on the
+        field under it: where the bare field is darker than it typically is (a table's corners
+        in less light, a wide lens's vignetting), the ball's colour is scaled down by that
+        ratio; in more light a solid ball is brighter than its colour and opaque all the same.
         """
         if self.colour is None:
             return 1.0
@@ -468,7 +474,9 @@ class SegmentBall:
         if at.sum() < 3:
             return 1.0  # over a marking of its own colour: nothing to tell
         bg = self.background[win][at].astype(float)
-        to_ball = self._ball_bgr[None] - bg
+        bare = self._background_norm[win][at][~self.background_man[win][at]]
+        light = min(1.0, float(np.median(bare)) / self._field_norm) if len(bare) else 1.0
+        to_ball = light * self._ball_bgr[None] - bg
         share = ((small[win][at] - bg) * to_ball).sum(axis=1) / np.maximum((to_ball**2).sum(axis=1), 1.0)
         return float(np.percentile(share, 90))
 
