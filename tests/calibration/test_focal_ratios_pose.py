@@ -144,3 +144,21 @@ def cv_angle(R1, R2):
 def test_pose_needs_four_points():
     with pytest.raises(CalibrationError, match="≥ 4"):
         solve_pose(np.zeros((3, 3)), np.zeros((3, 2)), np.eye(3))
+
+
+@pytest.mark.parametrize("pose", ["oblique_a", "oblique_b", "oblique_c"])
+@pytest.mark.parametrize(("man", "off"), [(2, 0.02), (7, 0.02), (10, -0.02), (2, 0.01)])
+def test_a_rod_off_eq12_widens_f_to_cover_its_error(scene, pose, man, off):
+    # One rod reaches 1-2 % further or shorter than eq. 12 says (its last man at α = 1 at
+    # Y = 1 + off): its rectangles are trapezoids, and eq. 9's f moves by 2-10 %, far more
+    # than pixel noise explains. The rectangles then disagree, and the std scales with their
+    # spread (the Birge ratio): f is reported unobservable, or its std covers the error.
+    cam = scene.camera(pose)
+    xyz_R = scene.men_xyz(1.0)
+    xyz_R[man, 1] += off  # the defence's (2), the midfield's (7) or the attack's (10) last man
+    uv_L = cam.project_undistorted(scene.men_xyz(0.0))
+    fe = estimate_focal(uv_L, cam.project_undistorted(xyz_R), scene.pp_px)
+    if fe.focal_observable:
+        assert abs(fe.f_px - scene.f_px) < 3 * fe.f_std_px
+    else:
+        assert "disagree" in fe.reason or "ill-conditioned" in fe.reason

@@ -163,7 +163,7 @@ def estimate_focal(
     valid_frac = valid.mean(axis=0)
 
     usable = np.isfinite(f_r) & (valid_frac >= 0.97) & np.isfinite(f_std_r) & (f_std_r > 0)
-    f_px, f_std = math.nan, math.inf
+    f_px, f_std, disagreement = math.nan, math.inf, 1.0
     if np.any(usable):
         w = np.where(usable, 1.0 / np.where(usable, f_std_r, 1.0) ** 2, 0.0)
         w /= w.sum()
@@ -171,6 +171,14 @@ def estimate_focal(
         ok = np.all(valid[:, usable], axis=1)
         comb = np.nansum(np.where(usable, samples_f, 0.0) * w, axis=1)[ok]
         f_std = _robust_std(comb) if ok.mean() >= 0.97 else math.inf
+        # The rectangles must agree within their noise: where they do not (eq. 12 off on this
+        # table, blobs off their rods), the pixel noise does not describe the error. Scale
+        # the std by the Birge ratio sqrt(χ² / dof) (the PDG's scale factor) when it is > 1.
+        dof = int(usable.sum()) - 1
+        if dof >= 1:
+            chi2 = float(np.sum(((f_r[usable] - f_px) / f_std_r[usable]) ** 2))
+            disagreement = math.sqrt(chi2 / dof)
+            f_std *= max(1.0, disagreement)
 
     # Perspective per edge direction: |n3| and its noise.
     persp = np.abs(np.array([[n[0][2], n[1][2]] for _, n_w, n_h, _ in nominal for n in [(n_w, n_h)]]))
@@ -198,6 +206,12 @@ def estimate_focal(
         reason = (
             "eq. 9 has no stable positive solution for any rod rectangle: too little perspective "
             "(camera perpendicular, or tilted only about an axis parallel to a table edge)"
+        )
+    elif not f_std / f_px <= rel_std_max and disagreement > 1.0:
+        reason = (
+            f"the rod rectangles disagree: f = {f_px:.0f} ± {f_std:.0f} px ({100 * f_std / f_px:.1f} % > "
+            f"{100 * rel_std_max:.0f} %), their spread {disagreement:.1f}× what {noise_px} px of pixel noise "
+            "explains (the table's rods reach unequally far, eq. 12, or foosmen were taken off their rods)"
         )
     elif not f_std / f_px <= rel_std_max:
         reason = (
