@@ -8,8 +8,8 @@ Per clip (``*.mp4`` with ``*.labels.json`` beside it, as in ``../shared/real``):
   none is labelled, of those frames;
 * seconds of initialisation (reading, camera motion, rods, λ, teams per segment, and each
   segment's sampling grid, colour tables and ball background and colour: everything
-  before the per-frame pass) and ms per frame of tracking (the per-frame pass: men read
-  along the rod lines, the ball; decoding excluded), wall clock and CPU, over the frames
+  before the per-frame pass; wall clock and CPU) and ms per frame of tracking (the per-frame
+  pass: men read along the rod lines, the ball; decoding excluded), wall clock and CPU, over the frames
   tracked (those with the field in view: the others cost nothing).
 
 Usage: ``python benchmarks/bench_real.py [DIR]`` (default ``../shared/real`` relative to
@@ -71,7 +71,10 @@ def bench_clip(video: Path) -> dict[str, Any]:
     t = res.timing_s
     scene_t = res.scene.timing_s if res.scene is not None else {}
     init_s = float(sum(scene_t.get(k, 0.0) for k in ("read_and_motion", "segments", "frames_init")))
+    cpu_keys = ("read_and_motion_cpu", "segments_cpu", "frames_init_cpu")
+    init_cpu_s = float(sum(scene_t.get(k, 0.0) for k in cpu_keys))
     out["init_s"] = round(init_s, 2)
+    out["init_cpu_s"] = round(init_cpu_s, 2)
     out["init_ms_per_frame"] = round(1000 * init_s / max(n, 1), 1)
     out["tracking_ms_per_frame"] = round(float(scene_t.get("frames_per_frame_ms", float("nan"))), 1)
     out["tracking_cpu_ms_per_frame"] = round(float(scene_t.get("frames_cpu_per_frame_ms", float("nan"))), 1)
@@ -102,7 +105,7 @@ def main(argv: list[str]) -> int:
         n = r["frames"]
         print(
             f"{r['clip']}: both teams + 8 rods {r['both_teams_and_8_rods']}/{n}, in view {r['in_view']}/{n}; "
-            f"{ball}; init {r['init_s']} s ({r['init_ms_per_frame']} ms/frame), "
+            f"{ball}; init {r['init_s']} s ({r['init_cpu_s']} CPU; {r['init_ms_per_frame']} ms/frame), "
             f"tracking {r['tracking_ms_per_frame']} ms/frame ({r['tracking_cpu_ms_per_frame']} CPU) "
             f"over the {r['frames_tracked']} frames tracked",
             flush=True,

@@ -456,7 +456,7 @@ def analyse_scene(
     """
     say = progress or (lambda m: None)
     timing: dict[str, float] = {}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     motion: list[FrameMotion] = []
     prev = None
     size = (0, 0)
@@ -475,6 +475,7 @@ def analyse_scene(
     segs = segments_from_motion(motion)
     drift = drifting(motion, MIN_STILL_FRAMES)
     timing["read_and_motion"] = time.perf_counter() - t0
+    timing["read_and_motion_cpu"] = time.process_time() - c0
     say(f"scene: {len(segs)} segment(s) by camera motion")
 
     def work(i: int) -> np.ndarray:
@@ -490,7 +491,7 @@ def analyse_scene(
         for i in np.unique(np.linspace(a, b - 1, min(FRAMES_PER_SEGMENT, b - a)).round().astype(int)):
             want[int(i)] = si
     kept = {i: work(i) for i in want}
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     longest = max(range(len(segs)), key=lambda s: segs[s][1] - segs[s][0])
     lens_cache: dict[int, tuple[float, float | None, str]] = {}
 
@@ -591,6 +592,7 @@ def analyse_scene(
             )
         )
     timing["segments"] = time.perf_counter() - t1
+    timing["segments_cpu"] = time.process_time() - c1
     n_in = sum(s.stop - s.start for s in seg_out if s.in_view)
     say(f"scene: whole field in view in {n_in}/{n_frames} frames")
     # per frame ---------------------------------------------------------------------------
@@ -602,7 +604,7 @@ def analyse_scene(
     last: list[list[np.ndarray | None]] | None = None
     read: dict[int, tuple[list[list[np.ndarray | None]], np.ndarray | None]] = {}
     ball = BallTrack()
-    ball_s = init_s = 0.0
+    ball_s = init_s = init_cpu_s = 0.0
     finders: dict[int, SegmentBall | None] = {}
     ball_colour: BallColour | None = None
     grids: dict[int, BandGrid] = {}
@@ -636,18 +638,20 @@ def analyse_scene(
         s for s in seg_out if s.rods is not None and s.teams is not None and s.span is not None and s.in_view
     ]
     if tracked:  # the ball's colour from the longest segment first: the most frames show it there
-        ti = time.perf_counter()
+        ti, ci = time.perf_counter(), time.process_time()
         prepare(max(tracked, key=lambda x: x.stop - x.start))
         init_s += time.perf_counter() - ti
+        init_cpu_s += time.process_time() - ci
     for i in range(n_frames):
         s = seg_out[seg_of[i]]
         if s.rods is None or s.teams is None or s.span is None or not s.in_view:
             continue
         image = work(i)
         if s.index not in grids:
-            ti = time.perf_counter()
+            ti, ci = time.perf_counter(), time.process_time()
             prepare(s)
             init_s += time.perf_counter() - ti
+            init_cpu_s += time.process_time() - ci
         tf, cf = time.perf_counter(), time.process_time()
         grid = grids[s.index]
         men, _ = _read_men(grid, spans[s.index], s.teams, sample_labels(image, grid, luts[s.index]))
@@ -700,6 +704,7 @@ def analyse_scene(
     timing["frames"] = time.perf_counter() - t2
     timing["ball"] = ball_s
     timing["frames_init"] = init_s  # the segments' sampling grids, colour tables, ball backgrounds
+    timing["frames_init_cpu"] = init_cpu_s
     # decoding the kept copy excluded: a live camera hands over decoded frames
     # per frame tracked: a frame whose field is not in view costs nothing and is no frame tracked
     timing["frames_tracked"] = float(len(read))

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from itertools import combinations
 
 import cv2
@@ -370,19 +371,29 @@ def _smoothed_runs(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _member_share(
-    span: FieldSpan, labels: np.ndarray, members: tuple[int, ...]
+    span: FieldSpan, labels: np.ndarray, members: tuple[int, ...], counts: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(8, n) share of each band column in the given clusters, and whether it is inside the field."""
-    member = np.zeros(max(int(labels.max(initial=0)), *members) + 1, np.uint8)
-    member[list(members)] = 1
+    """(8, n) share of each band column in the given clusters, and whether it is inside the field.
+
+    ``counts``: :func:`cluster_counts` of ``labels``, when many members' sets are tried on them.
+    """
     n_r, n, m_px = labels.shape
     st = np.arange(n)[None, :]
     inside = (st >= span.lo[:, None]) & (st < span.hi[:, None])
+    if counts is not None:
+        return counts[list(members)].sum(axis=0) / m_px, inside
+    member = np.zeros(max(int(labels.max(initial=0)), *members) + 1, np.uint8)
+    member[list(members)] = 1
     flags = np.take(member, labels)
     count = flags[..., 0].astype(np.int16)
     for j in range(1, m_px):  # a sum over the band's few columns: no reduction over a short axis
         count += flags[..., j]
     return count / m_px, inside
+
+
+def cluster_counts(labels: np.ndarray, k: int) -> np.ndarray:
+    """(k, 8, n) band pixels of each of ``k`` clusters per band column of ``labels`` (8, n, m)."""
+    return np.stack([(labels == c).sum(axis=2) for c in range(k)])
 
 
 def colour_runs(
@@ -406,6 +417,7 @@ def men_runs(
     labels: np.ndarray,
     members: tuple[int, ...],
     min_share: float = 0.4,
+    counts: np.ndarray | None = None,
 ) -> list[list[tuple[float, float]]]:
     """:func:`colour_runs`, and the men inside runs too wide to be one man.
 
@@ -413,9 +425,10 @@ def men_runs(
     beside them (lit from above), so a man and his shadow make one run wider than a man can
     be. The shadow covers part of the band across the rod; the man covers most of it: inside
     such a run, the man is where the band is more his colour (the next share the band's
-    samples give, up to all of them), as wide as a man.
+    samples give, up to all of them), as wide as a man. ``counts``: :func:`cluster_counts` of
+    ``labels`` (the same runs, faster when many members' sets are tried).
     """
-    return _runs(bands, span, labels, members, min_share, split_wide=True)
+    return _runs(bands, span, labels, members, min_share, split_wide=True, counts=counts)
 
 
 def _runs(
@@ -425,8 +438,9 @@ def _runs(
     members: tuple[int, ...],
     min_share: float,
     split_wide: bool,
+    counts: np.ndarray | None = None,
 ) -> list[list[tuple[float, float]]]:
-    share, inside = _member_share(span, labels, members)
+    share, inside = _member_share(span, labels, members, counts)
     rod, starts, stops = _smoothed_runs((share >= min_share) & inside)
     length = stops - starts
     sp = bands.spacing_px / bands.step_px
@@ -438,19 +452,27 @@ def _runs(
     if not split_wide:
         return out
     m_px = labels.shape[2]
-    levels = [k / m_px for k in range(1, m_px + 1) if k / m_px > min_share]
+    levels = np.array([k / m_px for k in range(1, m_px + 1) if k / m_px > min_share]) - 1e-9
     wide = np.flatnonzero(length > hi_len)
-    for r, a, b in zip(rod[wide].tolist(), starts[wide].tolist(), stops[wide].tolist(), strict=True):
-        for level in levels:
-            sub = np.zeros((1, share.shape[1]), bool)
-            sub[0, a:b] = share[r, a:b] >= level - 1e-9
-            _, s0, s1 = _smoothed_runs(sub)
-            w = s1 - s0
-            ok = (w >= MAN_WIDTH_SPACINGS[0] * sp[r]) & (w <= MAN_WIDTH_SPACINGS[1] * sp[r])
-            if ok.any():
-                core = zip(s0[ok].tolist(), s1[ok].tolist(), strict=True)
-                out[r] = sorted(out[r] + [(0.5 * (x + y - 1), float(y - x)) for x, y in core])
-                break
+    if not len(wide) or not len(levels):
+        return out
+    # every wide run at every share level at once: one row each, zero beyond the run's end (the
+    # majority filter sees nothing there, as beyond the run in the whole rod's row)
+    n_l = len(levels)
+    sub = np.zeros((len(wide), n_l, int(length[wide].max())), bool)
+    spans = zip(rod[wide].tolist(), starts[wide].tolist(), stops[wide].tolist(), strict=True)
+    for wi, (r, a, b) in enumerate(spans):
+        sub[wi, :, : b - a] = share[r, a:b][None, :] >= levels[:, None]
+    row, s0, s1 = _smoothed_runs(sub.reshape(len(wide) * n_l, -1))
+    wi_of, level_of = row // n_l, row % n_l
+    w = s1 - s0
+    ok = (w >= lo_len[wide][wi_of]) & (w <= hi_len[wide][wi_of])
+    for wi in np.unique(wi_of[ok]).tolist():
+        at = ok & (wi_of == wi)
+        at &= level_of == level_of[at].min()  # the first level that yields runs of a man's width
+        r, a = int(rod[wide[wi]]), int(starts[wide[wi]])
+        core = zip((s0[at] + a).tolist(), (s1[at] + a).tolist(), strict=True)
+        out[r] = sorted(out[r] + [(0.5 * (x + y - 1), float(y - x)) for x, y in core])
     return out
 
 
@@ -499,8 +521,9 @@ def find_team_colours(
     pat_bot = pat_top[::-1]
     scores_top, scores_bot = np.zeros(len(cands)), np.zeros(len(cands))
     for labels, (bands, span) in zip(labels_all, frames, strict=True):
+        counts = cluster_counts(labels, k)
         for ci, cand in enumerate(cands):
-            runs = men_runs(bands, span, labels, cand)
+            runs = men_runs(bands, span, labels, cand, counts=counts)
             scores_top[ci] += layout_score(runs, pat_top, bands, span)
             scores_bot[ci] += layout_score(runs, pat_bot, bands, span)
     best = (-1.0, 0, 0)
@@ -640,13 +663,23 @@ def rod_men(
     """
     if n_men < 2:
         return men_on_rod(runs, n_men, lo, hi, spacing_st)
-    cands = _men_candidates(runs, n_men, lo, hi, spacing_st)
+    men = _rod_men(tuple(runs), n_men, lo, hi, float(spacing_st))
+    return None if men is None else list(men)
+
+
+@lru_cache(maxsize=1 << 16)
+def _rod_men(
+    runs: tuple[tuple[float, float], ...], n_men: int, lo: int, hi: int, spacing_st: float
+) -> tuple[tuple[float, float], ...] | None:
+    """:func:`rod_men` for n ≥ 2, remembered: a resting rod shows the same runs frame after
+    frame, and the team search tries many colours whose runs on a rod are the same."""
+    cands = _men_candidates(list(runs), n_men, lo, hi, spacing_st)
     if cands is None:
         return None
     kept, sub, err = cands
-    strays = _strays(runs, np.array([r[0] for r in kept])[sub], lo, hi, spacing_st)
+    strays = _strays(list(runs), np.array([r[0] for r in kept])[sub], lo, hi, spacing_st)
     k = int(np.lexsort((err, strays))[0])  # the fewest strays, then the most equal spacing
-    return [kept[j] for j in sub[k]] if strays[k] <= n_men else None
+    return tuple(kept[j] for j in sub[k]) if strays[k] <= n_men else None
 
 
 _SUBSETS: dict[tuple[int, int], np.ndarray] = {}
