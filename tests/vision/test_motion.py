@@ -47,6 +47,28 @@ def _sweep(cam: Camera, team: str, seed: int, n: int = 12, moving: bool = True):
     return frames, truths
 
 
+def _men_frames(team_bgr, seed, shown=lambda i, k: True, paint=lambda img, i: None):  # type: ignore[no-untyped-def]
+    """12 noisy frames (360 × 540) of eleven men of ``team_bgr`` moving 8 px a frame on a green
+    field; ``shown(i, k)``: man k in frame i; ``paint(img, i)`` adds what else moves."""
+    rng = np.random.default_rng(seed)
+    frames = []
+    for i in range(12):
+        img = np.full((360, 540, 3), (40, 120, 40), np.uint8)
+        for k in range(11):
+            x, y = 30 + 45 * k, 60 + 15 * (k % 3) + 8 * i
+            if shown(i, k):
+                img[y : y + 14, x : x + 10] = team_bgr
+        paint(img, i)
+        frames.append(np.clip(img + rng.normal(0.0, 3.0, img.shape), 0, 255).astype(np.uint8))
+    return frames
+
+
+def _hsv(bgr) -> np.ndarray:  # type: ignore[no-untyped-def]
+    import cv2
+
+    return cv2.cvtColor(np.uint8([[bgr]]), cv2.COLOR_BGR2HSV).reshape(1, 3).astype(float)
+
+
 @pytest.mark.parametrize(
     ("pose", "team"), [("top", "red"), ("oblique_end", "teal"), ("oblique_corner", "purple")]
 )
@@ -158,26 +180,17 @@ def test_a_sleeve_moving_as_eleven_pieces_is_not_the_team_when_it_does_not_hold_
     # The team moves as eleven blobs in two frames only (a man hidden in the others); a sleeve
     # breaks into eleven moving pieces in four. Motion alone picks the sleeve; the layout
     # test (here: the stand-in "is the team's colour") vetoes it and the team is taken.
-    import cv2
 
-    field_bgr, team_bgr, sleeve_bgr = (40, 120, 40), (20, 200, 230), (210, 170, 110)
-    rng = np.random.default_rng(1)
-    frames = []
-    for i in range(12):
-        img = np.full((360, 540, 3), field_bgr, np.uint8)
-        for k in range(11):
-            x, y = 30 + 45 * k, 60 + 15 * (k % 3) + 8 * i
-            if i in (3, 9) or k != 4:
-                img[y : y + 14, x : x + 10] = team_bgr
+    team_bgr, sleeve_bgr = (20, 200, 230), (210, 170, 110)
+
+    def sleeve(img: np.ndarray, i: int) -> None:
         if 4 <= i < 8:
             for k in range(11):
                 x, y = 20 + 47 * k + 6 * i, 280 + 4 * (k % 2)
                 img[y : y + 9, x : x + 12] = sleeve_bgr
-        frames.append(np.clip(img + rng.normal(0.0, 3.0, img.shape), 0, 255).astype(np.uint8))
-    hsv = {
-        n: cv2.cvtColor(np.uint8([[c]]), cv2.COLOR_BGR2HSV).reshape(1, 3).astype(float)
-        for n, c in (("team", team_bgr), ("sleeve", sleeve_bgr))
-    }
+
+    frames = _men_frames(team_bgr, 1, shown=lambda i, k: i in (3, 9) or k != 4, paint=sleeve)
+    hsv = {"team": _hsv(team_bgr), "sleeve": _hsv(sleeve_bgr)}
     by_motion = identify_team_by_motion(frames, need_candidates=False)
     assert by_motion.colour.contains_hsv(hsv["sleeve"]).all()
     tested: list[bool] = []
@@ -254,27 +267,19 @@ def test_an_arm_of_the_team_s_hue_moving_over_the_table_is_left_out() -> None:
     # lower saturation, and the arm moves in every frame; its creases cut it, in the team's
     # colour, into pieces of a foosman's size, so no colour moves as eleven blobs. The arm
     # moves as one blob tens of times a foosman's: left out, the team is found by motion.
-    import cv2
 
     import foosworld.vision.motion as motion
 
-    field_bgr, team_bgr, skin_bgr = (40, 120, 40), (0, 110, 230), (120, 165, 225)
-    rng = np.random.default_rng(2)
-    frames = []
-    for i in range(12):
-        img = np.full((360, 540, 3), field_bgr, np.uint8)
-        for k in range(11):
-            x, y = 30 + 45 * k, 60 + 15 * (k % 3) + 8 * i
-            img[y : y + 14, x : x + 10] = team_bgr
-        x0 = 60 + 25 * i  # the arm, reaching in from the side, creased every 18 px
+    team_bgr, skin_bgr = (0, 110, 230), (120, 165, 225)
+
+    def arm(img: np.ndarray, i: int) -> None:
+        x0 = 60 + 25 * i  # reaching in from the side, creased every 18 px
         img[250:272, x0 : x0 + 260] = skin_bgr
         for c in range(x0 + 12, x0 + 260, 18):
             img[250:272, c : c + 4] = (40, 60, 90)
-        frames.append(np.clip(img + rng.normal(0.0, 3.0, img.shape), 0, 255).astype(np.uint8))
-    hsv = {
-        n: cv2.cvtColor(np.uint8([[c]]), cv2.COLOR_BGR2HSV).reshape(1, 3).astype(float)
-        for n, c in (("team", team_bgr), ("skin", skin_bgr))
-    }
+
+    frames = _men_frames(team_bgr, 2, paint=arm)
+    hsv = {"team": _hsv(team_bgr), "skin": _hsv(skin_bgr)}
     mi = identify_team_by_motion(frames, need_candidates=False)
     assert mi.colour.contains_hsv(hsv["team"]).all()
     assert (mi.counts == 11).mean() > 0.8

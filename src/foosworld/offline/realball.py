@@ -461,11 +461,7 @@ class SegmentBall:
         """
         if self.colour is None:
             return 1.0
-        p = self._to_small(np.asarray(uv_px, float)[None])[0]
-        r = self.radius_at(uv_px) * self.f
-        reach = int(np.ceil(r)) + 1
-        x0, y0 = max(0, int(p[0]) - reach), max(0, int(p[1]) - reach)
-        x1, y1 = min(self.size[0], int(p[0]) + reach + 1), min(self.size[1], int(p[1]) + reach + 1)
+        p, r, (x0, y0, x1, y1) = self._disc_box(uv_px)
         if x1 <= x0 or y1 <= y0:
             return 1.0
         win = (slice(y0, y1), slice(x0, x1))
@@ -491,11 +487,7 @@ class SegmentBall:
         cap's centre. One step, not a mean shift to convergence: a second step would
         follow whatever else moved beside the ball (the man who just hit it).
         """
-        p = self._to_small(np.asarray(uv_px, float)[None])[0]
-        r = self.radius_at(uv_px) * self.f
-        reach = int(np.ceil(r)) + 1
-        x0, y0 = max(0, int(p[0]) - reach), max(0, int(p[1]) - reach)
-        x1, y1 = min(self.size[0], int(p[0]) + reach + 1), min(self.size[1], int(p[1]) + reach + 1)
+        p, r, (x0, y0, x1, y1) = self._disc_box(uv_px)
         if x1 <= x0 or y1 <= y0:
             return np.asarray(uv_px, float)
         win = (slice(y0, y1), slice(x0, x1))
@@ -507,6 +499,16 @@ class SegmentBall:
         if not inside.any():
             return np.asarray(uv_px, float)
         return np.asarray(pts[inside].mean(axis=0) / self.f + np.array(self.box[:2], float))
+
+    def _disc_box(self, uv_px: np.ndarray) -> tuple[np.ndarray, float, tuple[int, int, int, int]]:
+        """The ball's expected disc about a pixel (2,) in the small copy: its centre (2,) and
+        radius in working px, and the box (x0, y0, x1, y1) that holds it, clipped to the copy."""
+        p = self._to_small(np.asarray(uv_px, float)[None])[0]
+        r = self.radius_at(uv_px) * self.f
+        reach = int(np.ceil(r)) + 1
+        x0, y0 = max(0, int(p[0]) - reach), max(0, int(p[1]) - reach)
+        x1, y1 = min(self.size[0], int(p[0]) + reach + 1), min(self.size[1], int(p[1]) + reach + 1)
+        return p, r, (x0, y0, x1, y1)
 
     def radius_at(self, uv_px: np.ndarray) -> float:
         """The ball's expected radius (working px) at a pixel (2,): the small copy's table of
