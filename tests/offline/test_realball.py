@@ -530,6 +530,14 @@ def test_a_frames_searches_share_one_colour_lookup(monkeypatch: pytest.MonkeyPat
     assert not finder.candidates(small)  # a red ball: the white one is no longer the ball
 
 
+def _white_ball_finder(frames: list[np.ndarray]) -> SegmentBall:
+    """:func:`_finder` with the white ball's colour as learned over its light and shade: broad
+    enough for a streak's mix of ball and field."""
+    finder = _finder(frames)
+    finder.use_colour(BallColour(bgr_to_lab(np.array([[235, 240, 240]], np.uint8))[0], np.eye(3) / 25.0**2))
+    return finder
+
+
 def test_a_ball_smeared_by_its_speed_is_followed_but_not_placed() -> None:
     """A streak (the ball covering each pixel of its path for about half the exposure) has no
     position to report; the solid ball before and after it is reported."""
@@ -547,9 +555,7 @@ def test_a_ball_smeared_by_its_speed_is_followed_but_not_placed() -> None:
             cv2.circle(img, (round(uv[0] + dx), round(uv[1])), r, (235, 240, 240), -1)
             acc += img
         frames[k] = (acc / len(steps)).round().astype(np.uint8)
-    finder = _finder(frames)
-    # the ball's colour as learned over its light and shade: broad enough for the streak's mix
-    finder.use_colour(BallColour(bgr_to_lab(np.array([[235, 240, 240]], np.uint8))[0], np.eye(3) / 25.0**2))
+    finder = _white_ball_finder(frames)
     track = BallTrack()
     for k, img in enumerate(frames):
         uv = track.update(finder, img, 0)
@@ -571,8 +577,7 @@ def test_a_solid_ball_in_less_light_is_no_streak() -> None:
     light = np.ones((540, 960, 1))
     light[:, 600:] = 0.6
     frames = [(img * light).round().astype(np.uint8) for img in frames]
-    finder = _finder(frames)
-    finder.use_colour(BallColour(bgr_to_lab(np.array([[235, 240, 240]], np.uint8))[0], np.eye(3) / 25.0**2))
+    finder = _white_ball_finder(frames)
     track = BallTrack()
     for k, img in enumerate(frames):
         uv = track.update(finder, img, 0)

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import cv2
 import numpy as np
@@ -25,6 +24,9 @@ from foosworld.errors import CalibrationError
 from foosworld.interfaces import Frame
 from foosworld.vision.blobs import Blobs, clean_mask, detect_colour_blobs, filter_by_size, find_blobs
 from foosworld.vision.colour import ColourModel
+
+Ranked = tuple[tuple[float, float, int], int, np.ndarray]
+"""A colour's rank: (fraction of frames with the team's count, −mean miss, −index), its index, counts."""
 
 NO_MOTION = "no motion seen during identification: are the rods moving, is the camera seeing the table?"
 
@@ -154,7 +156,7 @@ def identify_team_by_motion(
     bg_hsv = cv2.cvtColor(bg, cv2.COLOR_BGR2HSV)
     min_area = max(4.0, 12.0 * scale * scale)
 
-    def search(masks: Sequence[np.ndarray]) -> tuple[list[ColourModel], list[Any], Any]:
+    def search(masks: Sequence[np.ndarray]) -> tuple[list[ColourModel], list[Ranked], Ranked | None]:
         models, ranked = _rank_colours(
             hsv, masks, bg_hsv, min_area, expected_count, max_clusters, seed, max_background_fraction
         )
@@ -248,7 +250,7 @@ def _rank_colours(
     max_clusters: int,
     seed: int,
     max_background_fraction: float,
-) -> tuple[list[ColourModel], list[tuple[tuple[float, float, int], int, np.ndarray]]]:
+) -> tuple[list[ColourModel], list[Ranked]]:
     """The colours of the moving pixels, and how often each moved as the team's blobs:
     (models, ranked), ``ranked`` holding (key, model index, blob counts per frame) with
     ``key`` = (fraction of frames with ``expected_count`` blobs, −mean miss, −index)."""
@@ -274,7 +276,7 @@ def _rank_colours(
             m = ColourModel.from_pixels(sel.astype(np.uint8), space="hsv")
             if all(m.distance(o) > 0.25 or m.achromatic != o.achromatic for o in models):
                 models.append(m)
-    ranked: list[tuple[tuple[float, float, int], int, np.ndarray]] = []
+    ranked: list[Ranked] = []
     for mi, model in enumerate(models):
         if np.count_nonzero(model.mask_hsv(bg_hsv)) > max_background_fraction * bg_hsv[..., 0].size:
             continue  # the field or the room: a moving man uncovers it as a blob of its own
