@@ -584,3 +584,48 @@ def test_a_solid_ball_in_less_light_is_no_streak() -> None:
         truth = np.asarray(path[k])
         assert uv is not None and np.hypot(*(uv - truth)) < 4.0, k
         assert finder.opacity(finder.small(img), uv) > 0.9, k
+
+
+def _transposed_finder(frames: list[np.ndarray]) -> SegmentBall:
+    """:func:`_finder`'s table turned a quarter (rods down the picture), for transposed frames."""
+    lines = np.array([[1.0, 0.0, -(60.0 + 60 * i)] for i in range(8)])
+    extent = np.array([[[60 + 60 * i, 200.0], [60 + 60 * i, 760.0]] for i in range(8)])
+    rods = RodLines(lines, np.array([0.0, 1.0, 0.0]), np.full(8, 560.0), extent, 0.0, np.zeros(8))
+    scale = FieldScale(
+        extent.mean(axis=1), np.full(8, 24.0 / BALL_OVER_FIELD_WIDTH), 0.0, np.array([270.0, 480.0])
+    )
+    corners = np.array([[30.0, 200.0], [510.0, 200.0], [510.0, 760.0], [30.0, 760.0]])
+    centres = bgr_to_lab(np.array([(70, 120, 40), (170, 170, 170), (20, 20, 20)], np.uint8))
+    return SegmentBall(frames, corners, scale, rods, centres, men=(2,), field=(0,))
+
+
+@pytest.mark.parametrize("turned", [False, True])
+def test_a_lit_piece_of_a_resting_man_is_no_ball_and_the_ball_in_front_of_him_is(
+    turned: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A man about a ball wide rests between two rods; in one frame his back shows a white
+    stripe half a ball wide (a glossy back in the light, a printed number), in another the ball
+    covers him. The stripe has the man on both sides along the rod: a piece of him; the ball
+    hides his width. Rods across the picture and down it."""
+    frames = _table(9, [None] * 9, seed=15)
+    for img in frames:
+        cv2.rectangle(img, (489, 70), (511, 110), (20, 20, 20), -1)  # the resting man, 23 px wide
+    stripe, ball = frames[0].copy(), frames[1].copy()
+    cv2.rectangle(stripe, (495, 81), (505, 99), (235, 240, 240), -1)
+    cv2.circle(ball, (500, 90), 12, (235, 240, 240), -1)
+    if turned:
+        frames, stripe, ball = (
+            [f.transpose(1, 0, 2).copy() for f in frames],
+            stripe.transpose(1, 0, 2),
+            ball.transpose(1, 0, 2),
+        )
+    finder = (_transposed_finder if turned else _finder)(frames)
+    at = np.array([90.0, 500.0] if turned else [500.0, 90.0])
+
+    def found(img: np.ndarray) -> bool:
+        finder._diff_of = None
+        return any(np.hypot(*(c.uv_px - at)) < 6 for c in finder.candidates(finder.small(img)))
+
+    assert found(ball) and not found(stripe)
+    monkeypatch.setattr(realball, "MAN_PIECE_GAP", 0.0)  # without the rule the stripe is a candidate
+    assert found(stripe)

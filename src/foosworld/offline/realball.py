@@ -139,6 +139,11 @@ of radius r that travels s during the exposure covers a point of its path for at
 under 2/3, it was smeared over more than 1.5 diameters (a streak 2.5 diameters long), and where
 it was at the frame's time is not known to within a radius."""
 
+MAN_PIECE_GAP = 0.5
+"""A blob between two sides of one resting foosman closer than this share of the ball's diameter is a
+piece of him (:meth:`SegmentBall.on_a_man`): a ball there would show its whole width, less a pixel of
+the man's rim on each side (at :data:`WORK_RADIUS_PX`, 3/4 of it)."""
+
 HELD_RING_RADII = (1.3, 3.0)
 """The ring about a ball where a hand holding it shows: from just beyond its rim to a diameter beyond."""
 
@@ -238,15 +243,18 @@ class SegmentBall:
         inside = np.zeros(self.size[::-1], np.uint8)
         cv2.fillConvexPoly(inside, self._to_small(field_px).round().astype(np.int32), 1)
         rod_band = np.zeros_like(inside)
+        rod_ends = []  # (n_rods, 2, 2) each rod's two ends in the small copy
         for i in range(rods.n_rods):
             ends = distort_px(
                 np.linspace(rods.extent_px[i][0], rods.extent_px[i][1], 40), scale.lam, scale.pp
             )
+            rod_ends.append(self._to_small(ends[[0, -1]]))
             thick = ROD_OVER_BALL * 2.0 * float(scale.radius_px(ends[20])[0]) * self.f
             cv2.polylines(
                 rod_band, [self._to_small(ends).round().astype(np.int32)], False, 1, max(1, round(thick))
             )
         self.search = (inside > 0) & (rod_band == 0)
+        self._rod_ends = np.array(rod_ends, float).reshape(-1, 2, 2)
         # the expected radius at every pixel of the small copy (small px)
         ys, xs = np.mgrid[0 : self.size[1], 0 : self.size[0]]
         uv = np.column_stack([xs.ravel(), ys.ravel()]) / self.f + np.array(self.box[:2], float)
@@ -616,7 +624,63 @@ class SegmentBall:
             BallCandidate(uv[j], float(fill[j] * size_fit[j]), float(fill[j] * whole_fit[j]), lab[m])
             for m, j in enumerate(kept)
         ]
-        return [c for c in out if self.looks_like_ball(c) and not self.held(small, c.uv_px)]
+        return [
+            c
+            for c in out
+            if self.looks_like_ball(c) and not self.held(small, c.uv_px) and not self.on_a_man(small, c.uv_px)
+        ]
+
+    def on_a_man(self, small: np.ndarray, uv_px: np.ndarray) -> bool:
+        """Whether the blob of the ball's colour at ``uv_px`` (2,) working px is a piece of a resting
+        foosman (his lit back, a printed number or stripe), in a small copy.
+
+        A foosman is about a ball wide (invariant 8) and the men of a rod are several ball
+        widths apart: a ball in front of a man covers his width, one behind him shows beside
+        him. So where a man who rests (his colour in the still background and in this frame)
+        shows on both sides of the blob along the rod, closer together than
+        :data:`MAN_PIECE_GAP` of the ball's diameter, what lies between is narrower than the
+        ball and inside that man's outline: a piece of him. Measured over the blob's middle
+        (within half a radius of the line along the rod through its centre, where a ball is
+        widest); the man's rim, a mix with the field in the small copy, counts one pixel wide.
+        """
+        p, r, (x0, y0, x1, y1) = self._disc_box(uv_px)
+        disc = (slice(y0, y1), slice(x0, x1))
+        if x1 <= x0 or y1 <= y0 or not len(self._rod_ends) or not self.background_man[disc].any():
+            return False  # no man rests where the blob is: it is no piece of one
+        u = self._rod_direction(p)
+        xs, ys = np.arange(x0, x1)[None, :] - p[0], np.arange(y0, y1)[:, None] - p[1]
+        along, across = xs * u[0] + ys * u[1], ys * u[0] - xs * u[1]
+        middle = (along**2 + across**2 <= r * r) & (np.abs(across) <= 0.5 * r) & self.search[disc]
+        self._of_frame(small)
+        blob = self._moved(small, disc, where=middle & self._distinct[disc])
+        if not blob.any():
+            return False
+        n = int(np.ceil(2.0 * r))  # looked for within a diameter on each side
+        wx0, wy0 = max(0, x0 - n), max(0, y0 - n)
+        wx1, wy1 = min(self.size[0], x1 + n), min(self.size[1], y1 + n)
+        win = (slice(wy0, wy1), slice(wx0, wx1))
+        resting = lut_lookup(self._man_lut, small[win]) & self.background_man[win]
+        resting = cv2.dilate(resting.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        by, bx = np.nonzero(blob)
+        by, bx = by + (y0 - wy0), bx + (x0 - wx0)
+        h, w = resting.shape
+        steps = np.arange(1, n + 1, dtype=float)[:, None]
+        gap = np.full(len(by), -1.0)
+        for sign in (1.0, -1.0):  # the nearest resting man's pixel on each side along the rod
+            qx = np.clip(np.rint(bx + sign * steps * u[0]).astype(int), 0, w - 1)
+            qy = np.clip(np.rint(by + sign * steps * u[1]).astype(int), 0, h - 1)
+            hits = resting[qy, qx]  # (steps, pixels)
+            gap += np.where(hits.any(axis=0), hits.argmax(axis=0) + 1.0, np.inf)
+        return bool(np.median(gap) < MAN_PIECE_GAP * 2.0 * r)
+
+    def _rod_direction(self, p_small: np.ndarray) -> np.ndarray:
+        """The unit direction (2,) of the rod nearest to a point (2,) of the small copy."""
+        a, b = self._rod_ends[:, 0], self._rod_ends[:, 1]
+        d = b - a
+        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        off = p_small - a
+        dist = np.abs(off[:, 0] * d[:, 1] - off[:, 1] * d[:, 0])
+        return np.asarray(d[int(np.argmin(dist))])
 
     def held(self, small: np.ndarray, uv_px: np.ndarray) -> bool:
         """Whether a ball at ``uv_px`` (2,) working px is in a hand (out of play), in a small copy.
