@@ -38,6 +38,7 @@ from foosworld.calibration.sightings import (
     fit_sightings,
     off_track,
 )
+from foosworld.calibration.vanishing import VanishingFocal, focal_from_vanishing_points, track_lines, x_lines
 from foosworld.camera import Camera, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.topology import DEFAULT_LAYOUT, Layout, TopologyRatios, controlled_slices
@@ -138,10 +139,42 @@ class Solution:
     n_used: int
     notes: tuple[str, ...]
     not_estimated: tuple[str, ...]
+    vanishing: VanishingFocal | None = None
 
     @property
     def rms_px(self) -> float:
         return self.refined.rms_px if self.refined is not None else self.pose.rms_px
+
+
+VANISHING_AGREE_SIGMA = 3.0
+"""Eq. 9's f and the vanishing points' f further apart than this many of their combined
+standard deviations: one of eq. 9's assumptions fails (eq. 12, or a foosman taken off its
+rod), and eq. 9's error bars do not hold."""
+
+
+def checked_by_vanishing_points(focal: FocalEstimate, vanishing: VanishingFocal) -> FocalEstimate:
+    """Eq. 9's f, reported not observable when the vanishing points disagree with it.
+
+    The two share the principal point (METHOD §4) but not eq. 12: eq. 9's rectangle is only a
+    rectangle where the rods reach equally far, the vanishing points' lines are parallel in
+    any case (:mod:`foosworld.calibration.vanishing`). Without a usable vanishing-point f
+    (too few lines, too little perspective) eq. 9 stands as it is.
+    """
+    if not (np.isfinite(vanishing.f_px) and np.isfinite(vanishing.f_std_px)):
+        return focal
+    sigma = float(np.hypot(focal.f_std_px, vanishing.f_std_px))
+    gap = abs(focal.f_px - vanishing.f_px)
+    if gap <= VANISHING_AGREE_SIGMA * sigma:
+        return focal
+    return replace(
+        focal,
+        focal_observable=False,
+        reason=f"the rod rectangles (eq. 9) give f = {focal.f_px:.0f} ± {focal.f_std_px:.0f} px, the "
+        f"vanishing points of the rods and the table's sides "
+        f"{vanishing.f_px:.0f} ± {vanishing.f_std_px:.0f} px "
+        f"({gap / sigma:.1f} σ apart): the table's rods reach unequally far (eq. 12), or foosmen were "
+        "taken off their rods",
+    )
 
 
 def focal_to_use(focal: FocalEstimate, known_focal_px: float | None, W: int, H: int) -> tuple[float, str]:
@@ -300,6 +333,14 @@ def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
             f"{misfit:.0f} px from straight (a strong wide-angle or fisheye lens), so f = "
             f"{focal.f_px:.0f} px is only a guess",
         )
+    vanishing = None
+    if focal.focal_observable and known is None and obs.centre_image is not None:
+        vanishing = focal_from_vanishing_points(
+            x_lines(obs.centre_image, lam, pp, fit.homography),
+            track_lines(uv_und, hidden | off_axis),
+            (W, H),
+        )
+        focal = checked_by_vanishing_points(focal, vanishing)
     f_px, focal_used = focal_to_use(focal, known, W, H)
     if focal_used.startswith("unobservable"):
         if not focal.d_l_observable and np.isfinite(focal.f_px):
@@ -403,4 +444,5 @@ def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
         int(seen.sum()),
         tuple(notes),
         tuple(dict.fromkeys(not_estimated)),
+        vanishing,
     )
