@@ -59,6 +59,22 @@ def rod_axes_px(world: WorldModel, n: int = 12) -> RodAxes:
     return RodAxes.from_polylines(lines)
 
 
+def ball_field_px(world: WorldModel, margin_dw: float = 0.02) -> np.ndarray:
+    """Where the ball can be in the image, (4, 2) px: the field from end wall to end wall.
+
+    The topology plane's corners (:meth:`WorldModel.field_corners_px`) span the rods only,
+    X = 0 to d_l; the field goes on half a rod spacing behind each keeper, to the end walls
+    (the goal lines, :func:`foosworld.control.response.goal_mouth_dw`'s ``x_goal``). A ball
+    there (between our keeper and the wall: 11 % of a match's ticks on seed 1) is where the
+    lost-ball scan must look too. Projected on the field plane ``Z = d_h``, ``margin_dw``
+    beyond it on every side, as the ROI bounds.
+    """
+    r = world.ratios
+    x0, x1 = -0.5 * r.d_r - margin_dw, r.d_l + 0.5 * r.d_r + margin_dw
+    y0, y1, z = -margin_dw, 1.0 + margin_dw, r.d_h
+    return world.camera.project(np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]]))
+
+
 @dataclass(frozen=True)
 class PlaySettings:
     """Rates and delays of the play loop."""
@@ -173,7 +189,7 @@ class PlayLoop:
         if world.camera is not self._camera:  # a new pose was swapped in: the field moved in the image
             if self._camera is not None:
                 axes = rod_axes_px(world) if self.tracker.rod_axes is not None else None
-                self.tracker.set_field(world.field_corners_px(margin_dw=0.02), axes)
+                self.tracker.set_field(ball_field_px(world), axes)
             self._camera = world.camera
         roi = self.tracker.next_roi()
         try:

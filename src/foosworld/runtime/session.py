@@ -18,7 +18,7 @@ import numpy as np
 from foosworld.calibration.pipeline import CalibrationResult, spot_patch, spot_patch_centre
 from foosworld.interfaces import Clock, Frame, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
-from foosworld.runtime.play import PlayLoop, PlaySettings, rod_axes_px
+from foosworld.runtime.play import PlayLoop, PlaySettings, ball_field_px, rod_axes_px
 from foosworld.runtime.update import DeferredUpdater, FoosmenDetector, ThreadedUpdater, UpdateSettings
 from foosworld.topology import TableLayoutError
 from foosworld.vision.ball.identify import (
@@ -244,7 +244,7 @@ def start_play(
     # oblique view the ball images ~2x bigger near the camera).
     tracker = BallTracker.from_identification(
         ident,
-        world.field_corners_px(margin_dw=0.02),
+        ball_field_px(world),  # end wall to end wall: behind the keepers too
         frames.image_size_px,
         timestamp_s=frame.timestamp_s,
         config=play_tracker_config(),

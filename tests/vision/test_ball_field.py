@@ -1,0 +1,44 @@
+"""The lost-ball scan covers the field from end wall to end wall, behind the keepers too.
+
+The topology plane's corners span the rods only (X = 0 to d_l); a ball resting between a
+keeper and its end wall (11 % of a match's ticks on seed 1, nearly all of them without a
+ball estimate) lay outside every scan tile and was never found again.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ball_synthetic import ListFrameSource, SyntheticRenderer, SyntheticTable, default_camera
+
+from foosworld.runtime.play import ball_field_px
+from foosworld.vision.ball.identify import identify_ball
+from foosworld.vision.ball.tracker import BallState, BallTracker, BallTrackerConfig
+from foosworld.world import WorldModel
+
+
+def _found_within(field_px: np.ndarray, r: SyntheticRenderer, ball: np.ndarray, frames: int) -> bool:
+    first = np.array([0.8, 0.6])
+    ident = identify_ball(r.render(first), r.field_polygon_px(), 1.1 * r.ball_radius_px(first))
+    tr = BallTracker(
+        ident.colour,
+        r.ball_radius_px(ball),
+        field_px,
+        r.camera.image_size_px,
+        config=BallTrackerConfig(full_area_ratio=0.65),
+    )  # no position: lost, scanning
+    src = ListFrameSource([r.render(ball)], period_s=0.01)
+    for _ in range(frames):
+        ob = tr.step(src)
+        if ob.state == BallState.FOUND:
+            return bool(np.linalg.norm(ob.uv_px - r.ball_px(ball)) < 0.5 * r.ball_radius_px(ball))
+    return False
+
+
+def test_a_ball_behind_the_keeper_is_found_by_the_scan():
+    table = SyntheticTable(ball_color="#fafafa")
+    r = SyntheticRenderer(default_camera("top", (1280, 960)), table, seed=4)
+    world = WorldModel(r.camera, table.ratios, table.ball_radius_dw)
+    ball = np.array([-0.07, 0.45])  # between our keeper (X = 0) and the end wall (-d_r / 2)
+    rods_only = world.field_corners_px(margin_dw=0.02)
+    assert not _found_within(rods_only, r, ball, 200)
+    assert _found_within(ball_field_px(world), r, ball, 200)
