@@ -59,3 +59,47 @@ def test_a_whole_blob_on_a_rods_axis_is_left_for_the_real_ball():
 
     assert np.linalg.norm(follow(None) - fake) < 2.0  # without the rods: the piece is followed
     assert np.linalg.norm(follow(rod_axes_px(world)) - r.ball_px(ball)) < 1.0
+
+
+def test_a_piece_of_rod_fitted_as_a_partly_seen_ball_is_left_for_the_real_ball():
+    # A rod's highlight between two foosmen, a ball diameter long and narrower than the ball,
+    # fits a circle of the ball's radius centred on the rod's axis (its two ends on the
+    # circle): a partly seen ball, which the tracker followed (seed 1 of a match).
+    table = SyntheticTable(ball_color="#fafafa")
+    r = SyntheticRenderer(default_camera("top", (640, 480)), table, seed=5)
+    ball = np.array([1.29, 0.6])  # in plain view
+    image = r.render(ball)
+    world = WorldModel(r.camera, table.ratios, table.ball_radius_dw)
+    x_rod = 3 * table.ratios.d_r
+    piece = world.camera.project(np.array([[x_rod, 0.3, 0.0]]))[0]
+    radius = r.ball_radius_px(np.array([x_rod, 0.3]))
+    along = world.camera.project(np.array([[x_rod, 0.31, 0.0]]))[0] - piece
+    along = along / np.linalg.norm(along) * radius  # half the piece's length: r, along the rod
+    across = np.array([-along[1], along[0]]) * 0.3  # half its width: 0.3 r
+    corners = np.array(
+        [piece - along - across, piece + along - across, piece + along + across, piece - along + across]
+    )
+    cv2.fillConvexPoly(image, np.round(corners).astype(np.int32), (250, 250, 250))
+    ident = identify_ball(r.render(ball), r.field_polygon_px(), 1.1 * r.ball_radius_px(ball))
+
+    def follow(axes: RodAxes | None) -> np.ndarray:
+        tr = BallTracker(
+            ident.colour,
+            radius,
+            r.field_polygon_px(),
+            r.camera.image_size_px,
+            uv_px=piece,  # locked on the piece of rod
+            timestamp_s=0.0,
+            config=BallTrackerConfig(full_area_ratio=0.65),
+            rod_axes=axes,
+        )
+        src = ListFrameSource([image], period_s=0.01)
+        for _ in range(120):
+            ob = tr.step(src)
+            if ob.state == BallState.FOUND:
+                break
+        assert ob.uv_px is not None
+        return ob.uv_px
+
+    assert np.linalg.norm(follow(None) - piece) < 2.0  # without the rods: the piece is followed
+    assert np.linalg.norm(follow(rod_axes_px(world)) - r.ball_px(ball)) < 1.0

@@ -40,6 +40,17 @@ _MERGED_AREA_RATIO = 1.2
 ON_ROD_OF_RADIUS = 0.5
 """A whole blob whose centre is this many ball radii from a rod's axis in the image is the rod."""
 
+PIECE_ON_ROD_OF_RADIUS = 0.3
+"""A partly seen ball fitted this near a rod's axis (in ball radii) is a piece of the rod.
+
+A steel rod's highlight between two foosmen (or a man and a side wall), about a ball
+diameter long, fits a circle of the ball's radius centred on the rod's axis: its two ends
+lie on the circle and its long edges, well inside it, count as an occluder's. In a match
+(seed 1) 110 of the 165 partly-seen estimates more than 0.05 d_w off the true ball were
+fitted within 4 px (0.3 r) of a rod's axis, and 9 of the 265 right ones: the real ball
+under a rod is mostly hidden whole by it.
+"""
+
 
 @dataclass(frozen=True)
 class RodAxes:
@@ -469,6 +480,10 @@ class _BlobPicker:
                 fit = _partial_centre(labels, group, box, offset_px, (H, W), r)
                 if fit is None:
                     continue
+                if self.rods is not None and self.rods.near(
+                    float(fit[0]), float(fit[1]), PIECE_ON_ROD_OF_RADIUS * r
+                ):
+                    continue  # a piece of a rod (PIECE_ON_ROD_OF_RADIUS)
                 uv = fit
             return BallMeasurement(uv, math.sqrt(g_area / math.pi), ar, partial)
         return None
