@@ -42,3 +42,31 @@ def test_a_ball_behind_the_keeper_is_found_by_the_scan():
     rods_only = world.field_corners_px(margin_dw=0.02)
     assert not _found_within(rods_only, r, ball, 200)
     assert _found_within(ball_field_px(world), r, ball, 200)
+
+
+def test_a_served_ball_is_looked_for_where_it_was_put_down():
+    # after a goal the ball is served from the centre spot; a scan starting from the goal
+    # it went into (the last position) took up to 2 s to reach it in a match
+    table = SyntheticTable(ball_color="#fafafa")
+    r = SyntheticRenderer(default_camera("top", (1280, 960)), table, seed=6)
+    world = WorldModel(r.camera, table.ratios, table.ball_radius_dw)
+    first = np.array([0.8, 0.6])
+    ident = identify_ball(r.render(first), r.field_polygon_px(), 1.1 * r.ball_radius_px(first))
+    served = np.array([0.5 * table.ratios.d_l + 0.04, 0.52])
+    src = ListFrameSource([r.render(served)], period_s=0.01)
+
+    def frames_to_find(near: np.ndarray | None) -> int:
+        last = world.ball_px(np.array([-0.05, 0.1]))[0]  # the ball went out by our goal
+        tr = BallTracker(
+            ident.colour, r.ball_radius_px(served), ball_field_px(world), r.camera.image_size_px, uv_px=last
+        )
+        tr.lose(near)
+        for i in range(200):
+            if tr.step(src).state == BallState.FOUND:
+                assert np.linalg.norm(tr.uv_px - r.ball_px(served)) < 0.5 * r.ball_radius_px(served)
+                return i + 1
+        return 200
+
+    spot = world.ball_px(np.array([0.5 * table.ratios.d_l, 0.5]))[0]
+    assert frames_to_find(spot) <= 2
+    assert frames_to_find(None) > 10

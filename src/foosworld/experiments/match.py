@@ -111,6 +111,16 @@ class Game:
         return game_stats(np.array(self.track_t), np.array(self.track_xy), fld, self.referee.goals, out_dir)
 
 
+def served_px(s: Session) -> np.ndarray:
+    """The centre spot in the image (2,) px, from the player's own world model.
+
+    Every serve is from there (the rule of the game, not the simulator's truth): the
+    player's lost-ball scan starts at it.
+    """
+    world = s.loop.model.current
+    return world.ball_px(np.array([0.5 * world.ratios.d_l, 0.5]))[0]
+
+
 def run_game(
     s: Session,
     lvl: OpponentLevel,
@@ -132,7 +142,7 @@ def run_game(
     ref = Referee(sim, rng, score, [], t0_s=sim.time_s)
     game = Game(score, ref, opp, [], [])
     ref.serve("ours" if rng.uniform() < 0.5 else "opponent")
-    s.loop.tracker.lose()
+    s.loop.tracker.lose(served_px(s))
     t0 = sim.time_s
     while max(score.values()) < to and sim.time_s - t0 < max_s:
         opp.act()
@@ -143,7 +153,7 @@ def run_game(
         if ev is not None:  # the ball jumped: no velocity across the jump
             game.track_t.append(sim.time_s - t0)
             game.track_xy.append(np.full(2, np.nan))
-            s.loop.tracker.lose()  # the ball was put down: the player looks for it
+            s.loop.tracker.lose(served_px(s))  # the ball was put down: the player looks for it
             if ev == "goal":
                 say(
                     f"  {sim.time_s - t0:6.1f} s  goal for {ref.goals[-1]['team']}: "

@@ -455,11 +455,17 @@ class BallTracker:
         self._scan_i = 0
         self.distractors_px = np.zeros((0, 3))
 
-    def lose(self) -> None:
+    def lose(self, near_uv_px: np.ndarray | None = None) -> None:
         """Forget where the ball is (it was picked up and put down elsewhere): scan again.
 
-        The scan accepts only a whole ball, never a fragment near the old position.
+        The scan accepts only a whole ball, never a fragment near the old position. With
+        ``near_uv_px`` (2,) px, where the ball was put down (a kick-off from the centre
+        spot), the scan starts at that tile and its revisits look there, not at the ball's
+        last position (the goal it went into: after a goal a scan from the far end took
+        up to 2 s to reach the served ball).
         """
+        if near_uv_px is not None:
+            self._x = _pair(near_uv_px)
         self.state = BallState.LOST
         self._scan_i = self._nearest_tile()
         self._scan_calls = 0
