@@ -243,18 +243,18 @@ class SegmentBall:
         inside = np.zeros(self.size[::-1], np.uint8)
         cv2.fillConvexPoly(inside, self._to_small(field_px).round().astype(np.int32), 1)
         rod_band = np.zeros_like(inside)
-        rod_ends = []  # (n_rods, 2, 2) each rod's two ends in the small copy
+        rod_path = []  # (n_rods, 40, 2) each rod's image (curved by the lens) in the small copy
         for i in range(rods.n_rods):
             ends = distort_px(
                 np.linspace(rods.extent_px[i][0], rods.extent_px[i][1], 40), scale.lam, scale.pp
             )
-            rod_ends.append(self._to_small(ends[[0, -1]]))
+            rod_path.append(self._to_small(ends))
             thick = ROD_OVER_BALL * 2.0 * float(scale.radius_px(ends[20])[0]) * self.f
             cv2.polylines(
                 rod_band, [self._to_small(ends).round().astype(np.int32)], False, 1, max(1, round(thick))
             )
         self.search = (inside > 0) & (rod_band == 0)
-        self._rod_ends = np.array(rod_ends, float).reshape(-1, 2, 2)
+        self._rod_path = np.array(rod_path, float).reshape(-1, 40, 2)
         # the expected radius at every pixel of the small copy (small px)
         ys, xs = np.mgrid[0 : self.size[1], 0 : self.size[0]]
         uv = np.column_stack([xs.ravel(), ys.ravel()]) / self.f + np.array(self.box[:2], float)
@@ -645,7 +645,7 @@ class SegmentBall:
         """
         p, r, (x0, y0, x1, y1) = self._disc_box(uv_px)
         disc = (slice(y0, y1), slice(x0, x1))
-        if x1 <= x0 or y1 <= y0 or not len(self._rod_ends) or not self.background_man[disc].any():
+        if x1 <= x0 or y1 <= y0 or not len(self._rod_path) or not self.background_man[disc].any():
             return False  # no man rests where the blob is: it is no piece of one
         u = self._rod_direction(p)
         xs, ys = np.arange(x0, x1)[None, :] - p[0], np.arange(y0, y1)[:, None] - p[1]
@@ -674,13 +674,13 @@ class SegmentBall:
         return bool(np.median(gap) < MAN_PIECE_GAP * 2.0 * r)
 
     def _rod_direction(self, p_small: np.ndarray) -> np.ndarray:
-        """The unit direction (2,) of the rod nearest to a point (2,) of the small copy."""
-        a, b = self._rod_ends[:, 0], self._rod_ends[:, 1]
-        d = b - a
-        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-        off = p_small - a
-        dist = np.abs(off[:, 0] * d[:, 1] - off[:, 1] * d[:, 0])
-        return np.asarray(d[int(np.argmin(dist))])
+        """The unit direction (2,) of the nearest rod's image where it passes nearest to a point (2,)
+        of the small copy (a wide lens bends the rods' images)."""
+        d2 = ((self._rod_path - p_small) ** 2).sum(axis=2)  # (n_rods, 40)
+        i, j = np.unravel_index(int(np.argmin(d2)), d2.shape)
+        path = self._rod_path[i]
+        d = path[min(j + 1, len(path) - 1)] - path[max(j - 1, 0)]
+        return np.asarray(d / max(float(np.linalg.norm(d)), 1e-9))
 
     def held(self, small: np.ndarray, uv_px: np.ndarray) -> bool:
         """Whether a ball at ``uv_px`` (2,) working px is in a hand (out of play), in a small copy.
