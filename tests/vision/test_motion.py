@@ -204,7 +204,7 @@ def test_a_sleeve_moving_as_eleven_pieces_is_not_the_team_when_it_does_not_hold_
     assert tested[0] is False  # the sleeve was tested first, and refused
 
 
-@pytest.mark.parametrize("n", [1, 2, 5, 24, 25])
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 23, 24, 25])
 def test_median_background_is_the_per_pixel_median(n: int) -> None:
     import cv2
 
@@ -215,6 +215,17 @@ def test_median_background_is_the_per_pixel_median(n: int) -> None:
     assert np.array_equal(median_background(images), np.median(np.stack(images), axis=0).astype(np.uint8))
     d = cv2.absdiff(images[0], images[-1])
     assert np.array_equal(channel_max(d), d.max(axis=2))
+
+
+def test_the_sorting_network_sorts_every_input() -> None:
+    """The 0-1 principle: a comparator network that sorts every 0/1 input sorts every input."""
+    from foosworld.vision.motion import _sorting_network
+
+    for n in range(1, 17):
+        v = (np.arange(2**n)[:, None] >> np.arange(n)) & 1  # every 0/1 input, (2^n, n)
+        for i, j in _sorting_network(n):
+            v[:, i], v[:, j] = np.minimum(v[:, i], v[:, j]), np.maximum(v[:, i], v[:, j])
+        assert np.all(np.diff(v, axis=1) >= 0), n
 
 
 def test_a_team_coloured_bar_against_the_keeper_is_blanked_for_the_layout_test() -> None:

@@ -14,6 +14,7 @@ enters them).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -62,26 +63,75 @@ def median_background(images: Sequence[np.ndarray], max_frames: int = 25) -> np.
     stack = np.stack([images[i] for i in np.unique(sel)])
     n = len(stack)
     if n % 2:
-        return _kth_smallest_u8(stack, n // 2)
+        return _kth_smallest_u8(stack, (n // 2,))[0]
     # as np.median, then truncated to uint8: the mean of the two middle values, rounded down
-    low, high = _kth_smallest_u8(stack, n // 2 - 1), _kth_smallest_u8(stack, n // 2)
+    low, high = _kth_smallest_u8(stack, (n // 2 - 1, n // 2))
     return ((low.astype(np.uint16) + high) // 2).astype(np.uint8)
 
 
-def _kth_smallest_u8(stack: np.ndarray, k: int) -> np.ndarray:
-    """Per-pixel k-th smallest (0-based) of a uint8 stack (n, ...) → (...) uint8.
+@functools.cache
+def _sorting_network(n: int) -> tuple[tuple[int, int], ...]:
+    """Batcher's odd–even merge sort of n values: compare-exchanges (i, j), i < j, in order.
 
-    Bit by bit from the top: the answer is at least ``cand`` when at most k values lie below
-    it. Eight passes of counting, some 4× faster than sorting along the stack.
+    After them, value i is the i-th smallest whatever the input (tested by the 0-1 principle).
     """
-    lo = np.zeros(stack.shape[1:], np.uint8)
-    for bit in range(7, -1, -1):
-        cand = lo | np.uint8(1 << bit)
-        below = np.zeros(stack.shape[1:], np.uint8)
-        for image in stack:
-            below += image < cand
-        lo = np.where(below <= k, cand, lo)
-    return lo
+    pairs = []
+    p = 1
+    while p < n:
+        k = p
+        while k >= 1:
+            for j in range(k % p, n - k, 2 * k):
+                for i in range(min(k, n - j - k)):
+                    if (i + j) // (2 * p) == (i + j + k) // (2 * p):
+                        pairs.append((i + j, i + j + k))
+            k //= 2
+        p *= 2
+    return tuple(pairs)
+
+
+@functools.cache
+def _selection_network(n: int, ranks: tuple[int, ...]) -> tuple[tuple[int, int, bool, bool], ...]:
+    """The part of :func:`_sorting_network` that the values of the given ranks depend on:
+    (i, j, keep the minimum at i, keep the maximum at j), in order."""
+    need = set(ranks)
+    out = []
+    for i, j in reversed(_sorting_network(n)):
+        lo, hi = i in need, j in need
+        if lo or hi:
+            out.append((i, j, lo, hi))
+            need |= {i, j}
+    return tuple(reversed(out))
+
+
+def _kth_smallest_u8(stack: np.ndarray, ranks: tuple[int, ...], rows: int = 45) -> list[np.ndarray]:
+    """Per-pixel k-th smallest (0-based) of a uint8 stack (n, h, ...) for each k of ``ranks``
+    → one (h, ...) uint8 array each.
+
+    A selection network of per-pixel minima and maxima (:func:`_selection_network`), run on
+    bands of ``rows`` rows so that the band of every image stays in the cache: some 5× faster
+    than counting bit by bit, which is in turn 4× faster than sorting along the stack. The
+    stack is overwritten.
+    """
+    n, h = stack.shape[:2]
+    ops = _selection_network(n, ranks)
+    out = [np.empty_like(stack[0]) for _ in ranks]
+    spare = np.empty_like(stack[0, :rows])
+    for r0 in range(0, h, rows):
+        band = [stack[i, r0 : r0 + rows] for i in range(n)]
+        tmp = spare[: len(band[0])]
+        for i, j, lo, hi in ops:
+            a, b = band[i], band[j]
+            if lo and hi:
+                cv2.min(a, b, dst=tmp)
+                cv2.max(a, b, dst=b)
+                band[i], tmp = tmp, a
+            elif lo:
+                cv2.min(a, b, dst=a)
+            else:
+                cv2.max(a, b, dst=b)
+        for o, k in zip(out, ranks, strict=True):
+            o[r0 : r0 + rows] = band[k]
+    return out
 
 
 def channel_max(image: np.ndarray) -> np.ndarray:
