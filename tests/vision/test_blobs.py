@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from foosworld.vision.blobs import detect_colour_blobs, filter_by_size, find_blobs
+from foosworld.vision.blobs import detect_colour_blobs, filter_by_size, find_blobs, label_components
 from foosworld.vision.colour import ColourModel
 
 
@@ -63,3 +63,24 @@ def test_blobs_in_a_corner_of_the_image_are_found_as_in_the_whole_image(kwargs: 
     assert len(a) > 5 and len(a) == len(b)
     assert np.array_equal(a.area_px, b.area_px) and np.array_equal(a.bbox_px, b.bbox_px)
     assert np.allclose(a.uv_px, b.uv_px, atol=1e-9) and np.allclose(a.mean_hsv, b.mean_hsv, atol=1e-9)
+
+
+@pytest.mark.parametrize("shape", [(37, 53), (400, 300), (1500, 90)])
+def test_label_components_gives_opencvs_labels_stats_and_centroids(shape: tuple[int, int]) -> None:
+    rng = np.random.default_rng(shape[0])
+    for p in (0.01, 0.3, 0.7):
+        mask = cv2.morphologyEx(
+            (rng.random(shape) < p).astype(np.uint8) * 255, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)
+        )
+        want = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        got = label_components(mask)
+        assert got[0] == want[0]
+        assert np.array_equal(got[1], want[1]) and np.array_equal(got[2], want[2])
+        assert np.array_equal(got[3], want[3], equal_nan=True)  # an empty background's is NaN
+
+
+def test_label_components_of_more_components_than_uint16_labels() -> None:
+    mask = np.zeros((600, 600), np.uint8)
+    mask[::2, ::2] = 255  # 90,000 single pixels
+    n, labels, _, _ = label_components(mask)
+    assert n == 90_001 and labels.max() == 90_000

@@ -25,6 +25,7 @@ import numpy as np
 
 from foosworld.errors import CalibrationError
 from foosworld.geometry import CircleFit, fit_circles, line_coordinates
+from foosworld.vision.blobs import label_components
 
 
 @dataclass(frozen=True)
@@ -136,7 +137,7 @@ def _chains(edges: np.ndarray, settings: ArcSettings, staircases: bool) -> list[
     junction = cv2.dilate(junction.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     on[junction] = 0
 
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(on, connectivity=8)
+    n, labels, stats, _ = label_components(on)
     if staircases:
         size = np.hypot(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
     else:

@@ -58,6 +58,22 @@ def clean_mask(mask: np.ndarray, open_px: int = 3, close_px: int = 5) -> np.ndar
     return out
 
 
+def label_components(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """``cv2.connectedComponentsWithStats(mask, connectivity=8)`` of a (h, w) uint8 mask:
+    (n, labels (h, w), stats (n, 5), centroids (n, 2)), the same numbers.
+
+    The labels are uint16 whenever fewer than 65535 components are possible (fewer pixels
+    set, or fewer 2×2 blocks: 8-connected components never share one): OpenCV labels
+    uint16 in one pass, where int32 labels take its multi-threaded labelling, whose
+    stripes and merging cost about three times the CPU on small masks (same labels).
+    """
+    h, w = mask.shape[:2]
+    small = ((h + 1) // 2) * ((w + 1) // 2) < 65535 or cv2.countNonZero(mask) < 65535
+    ltype = cv2.CV_16U if small else cv2.CV_32S
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
+    return n, labels, stats, centroids
+
+
 def find_blobs(
     mask: np.ndarray,
     image_bgr: np.ndarray | None = None,
@@ -113,7 +129,7 @@ def find_blobs(
     if merge_gap_px >= 1.0:
         k = int(np.ceil(merge_gap_px)) | 1
         grouped = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(grouped, connectivity=8)
+        n, labels, stats, _ = label_components(grouped)
         labels = np.where(m > 0, labels, 0).astype(np.int32)
         centroids: np.ndarray = np.zeros((n, 2))
         tight = np.zeros((n, 4), int)
@@ -126,7 +142,7 @@ def find_blobs(
                 tight[g] = xs.min() + x0, ys.min() + y0, np.ptp(xs) + 1, np.ptp(ys) + 1
         stats[:, :4] = tight
     else:
-        n, labels, stats, centroids = cv2.connectedComponentsWithStats(m, connectivity=8)
+        n, labels, stats, centroids = label_components(m)
     if n <= 1:
         return Blobs.empty()
     area = stats[1:, cv2.CC_STAT_AREA].astype(float)

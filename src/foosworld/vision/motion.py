@@ -23,7 +23,14 @@ import numpy as np
 
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Frame
-from foosworld.vision.blobs import Blobs, clean_mask, detect_colour_blobs, filter_by_size, find_blobs
+from foosworld.vision.blobs import (
+    Blobs,
+    clean_mask,
+    detect_colour_blobs,
+    filter_by_size,
+    find_blobs,
+    label_components,
+)
 from foosworld.vision.colour import ColourModel
 
 Ranked = tuple[tuple[float, float, int], int, np.ndarray]
@@ -352,7 +359,7 @@ def _without_arms(moving: Sequence[np.ndarray], min_area_px: float) -> list[np.n
     reference is the median area of the blobs of at least ``min_area_px`` over all frames:
     the foosmen's, as there are eleven of them moving in every frame of the sweep.
     """
-    stats = [cv2.connectedComponentsWithStats(m, connectivity=8) for m in moving]
+    stats = [label_components(m) for m in moving]
     areas = np.concatenate([st[2][1:, cv2.CC_STAT_AREA] for st in stats])
     areas = areas[areas >= min_area_px]
     if len(areas) == 0:
