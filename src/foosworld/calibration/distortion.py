@@ -132,10 +132,10 @@ def _chains(edges: np.ndarray, settings: ArcSettings, staircases: bool) -> list[
     on = edges.copy()
     if staircases:
         on = _thin_staircases(on)
-    neighbours = cv2.filter2D(on, cv2.CV_16S, np.ones((3, 3), np.int16), borderType=cv2.BORDER_CONSTANT)
-    junction = (on > 0) & (neighbours - 1 > 2)
-    junction = cv2.dilate(junction.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-    on[junction] = 0
+    # a junction: an edge pixel with more than two edge neighbours (the 3×3 sums fit uint8)
+    count = cv2.boxFilter(on, cv2.CV_8U, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    junction = cv2.bitwise_and(cv2.compare(count, 3, cv2.CMP_GT), cv2.compare(on, 0, cv2.CMP_GT))
+    on[cv2.dilate(junction, np.ones((3, 3), np.uint8)) > 0] = 0
 
     n, labels, stats, _ = label_components(on)
     if staircases:
@@ -146,18 +146,15 @@ def _chains(edges: np.ndarray, settings: ArcSettings, staircases: bool) -> list[
     big = big[big != 0]
     if len(big) == 0:
         return []
-    flat = labels.ravel()
-    idx = np.flatnonzero(np.isin(flat, big))
-    lab = flat[idx]
+    uv = cv2.findNonZero(on).reshape(-1, 2)  # the chains' pixels (u, v) in raster order
+    lab = labels[uv[:, 1], uv[:, 0]]
+    is_big = np.zeros(n, bool)
+    is_big[big] = True
+    keep = is_big[lab]
+    uv, lab = uv[keep], lab[keep]
     order = np.argsort(lab, kind="stable")
-    idx, lab = idx[order], lab[order]
-    cuts = np.flatnonzero(np.diff(lab)) + 1
-    w = labels.shape[1]
-    chains = []
-    for group in np.split(idx, cuts):
-        v, u = np.divmod(group, w)
-        chains.append(np.column_stack([u, v]).astype(float))
-    return chains
+    uv, lab = uv[order], lab[order]
+    return [chain.astype(float) for chain in np.split(uv, np.flatnonzero(np.diff(lab)) + 1)]
 
 
 def _redundant_codes() -> np.ndarray:
