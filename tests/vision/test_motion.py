@@ -302,3 +302,26 @@ def test_an_arm_of_the_team_s_hue_moving_over_the_table_is_left_out() -> None:
             identify_team_by_motion(frames, need_candidates=False)
     finally:
         motion.ARM_AREA_FACTOR = keep
+
+
+def test_a_colours_moving_blobs_from_the_moving_pixels_alone_are_those_of_the_masked_frame() -> None:
+    import cv2
+
+    from foosworld.vision.blobs import filter_by_size, find_blobs
+    from foosworld.vision.colour import ColourModel
+    from foosworld.vision.motion import _moving_blobs, _nonzero_uv
+
+    rng = np.random.default_rng(3)
+    hsv = rng.integers(0, 256, (120, 160, 3), dtype=np.uint8)
+    hsv[..., 0] //= 2  # OpenCV hues, 0-127
+    moving = np.zeros((120, 160), np.uint8)
+    for _ in range(15):
+        cv2.circle(
+            moving, tuple(int(c) for c in rng.integers(0, [160, 120])), int(rng.integers(2, 9)), 255, -1
+        )
+    model = ColourModel(20.0, 20.0, (30.0, 255.0), (30.0, 255.0))
+    want = filter_by_size(find_blobs(cv2.bitwise_and(model.mask_hsv(hsv), moving), open_px=0, close_px=3))
+    uv = _nonzero_uv(moving)
+    got = _moving_blobs(model, moving.shape, uv, hsv[uv[:, 1], uv[:, 0]], 12.0)
+    assert len(want) > 3
+    assert np.array_equal(got.uv_px, want.uv_px) and np.array_equal(got.area_px, want.area_px)

@@ -311,8 +311,12 @@ def _rank_colours(
     """The colours of the moving pixels, and how often each moved as the team's blobs:
     (models, ranked), ``ranked`` holding (key, model index, blob counts per frame) with
     ``key`` = (fraction of frames with ``expected_count`` blobs, −mean miss, −index)."""
+    # The moving pixels of every frame, once: their (u, v) (N, 2) and HSV values (N, 3), in
+    # raster order; a colour's moving blobs are made of them alone.
+    where = [_nonzero_uv(m) for m in moving]
+    values = [h[uv[:, 1], uv[:, 0]] for h, uv in zip(hsv, where, strict=True)]
     # Colours of moving pixels, k-means on the chroma disc (+ value, so white ≠ black).
-    px = np.concatenate([h[m > 0] for h, m in zip(hsv, moving, strict=True)])
+    px = np.concatenate(values)
     step = max(1, len(px) // 12000)
     px = px[::step].astype(np.float32)
     ang = px[:, 0] * (2 * np.pi / 180.0)
@@ -338,7 +342,10 @@ def _rank_colours(
         if np.count_nonzero(model.mask_hsv(bg_hsv)) > max_background_fraction * bg_hsv[..., 0].size:
             continue  # the field or the room: a moving man uncovers it as a blob of its own
         counts = np.array(
-            [len(_moving_blobs(model, h, m, min_area)) for h, m in zip(hsv, moving, strict=True)]
+            [
+                len(_moving_blobs(model, m.shape, uv, hv, min_area))
+                for m, uv, hv in zip(moving, where, values, strict=True)
+            ]
         )
         hit = float(np.mean(counts == expected_count))
         miss = float(np.mean(np.abs(counts - expected_count)))
@@ -377,6 +384,19 @@ def _without_arms(moving: Sequence[np.ndarray], min_area_px: float) -> list[np.n
     return out
 
 
-def _moving_blobs(model: ColourModel, hsv: np.ndarray, moving: np.ndarray, min_area_px: float) -> Blobs:
-    mask = cv2.bitwise_and(model.mask_hsv(hsv), moving)
+def _nonzero_uv(mask: np.ndarray) -> np.ndarray:
+    """The (u, v) (N, 2) int of a mask's set pixels (h, w), in raster order."""
+    uv = cv2.findNonZero(mask)  # several times faster than np.nonzero; None when there are none
+    return np.zeros((0, 2), np.int32) if uv is None else uv.reshape(-1, 2)
+
+
+def _moving_blobs(
+    model: ColourModel, shape: tuple[int, ...], uv: np.ndarray, hsv_values: np.ndarray, min_area_px: float
+) -> Blobs:
+    """The blobs of ``model``'s colour among the moving pixels ``uv`` (N, 2) of a frame of
+    ``shape`` (h, w), whose HSV values are ``hsv_values`` (N, 3): the colour's mask is tested
+    on those pixels only (every other pixel is out of the motion mask anyway)."""
+    mask = np.zeros(shape[:2], np.uint8)
+    if len(uv):
+        mask[uv[:, 1], uv[:, 0]] = model.mask_hsv(hsv_values.reshape(1, -1, 3)).ravel()
     return filter_by_size(find_blobs(mask, open_px=0, close_px=3, min_area_px=min_area_px))
