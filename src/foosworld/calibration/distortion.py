@@ -134,7 +134,8 @@ def _chains(edges: np.ndarray, settings: ArcSettings, staircases: bool) -> list[
         on = _thin_staircases(on)
     # a junction: an edge pixel with more than two edge neighbours (the 3×3 sums fit uint8)
     count = cv2.boxFilter(on, cv2.CV_8U, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    junction = cv2.bitwise_and(cv2.compare(count, 3, cv2.CMP_GT), cv2.compare(on, 0, cv2.CMP_GT))
+    more = cv2.threshold(count, 3, 255, cv2.THRESH_BINARY)[1]  # 255 where > 3 (itself and 3 others)
+    junction = cv2.bitwise_and(more, cv2.threshold(on, 0, 255, cv2.THRESH_BINARY)[1])
     on[cv2.dilate(junction, np.ones((3, 3), np.uint8)) > 0] = 0
 
     n, labels, stats, _ = label_components(on)
