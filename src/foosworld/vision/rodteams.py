@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from itertools import combinations
 
 import cv2
@@ -88,6 +88,18 @@ class BandGrid:
     spacing_px: np.ndarray
     step_px: np.ndarray
 
+    @cached_property
+    def _row_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """``map_px``'s x and y as (1, 8·n·m) float32 rows: ``cv2.remap`` samples each pixel alike
+        whatever the maps' shape, and runs about 3 × faster on one long row than on 8·n rows of m."""
+        flat = self.map_px.reshape(1, -1, 2)
+        return np.ascontiguousarray(flat[..., 0]), np.ascontiguousarray(flat[..., 1])
+
+    def remap(self, image: np.ndarray) -> np.ndarray:
+        """(1, 8·n·m, 3) ``image`` (H, W, 3) sampled at ``map_px`` (bilinear, edges replicated)."""
+        map_x, map_y = self._row_maps
+        return cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
 
 def band_grid(
     rods: RodLines,
@@ -131,10 +143,7 @@ def sample_grid(image: np.ndarray, grid: BandGrid) -> RodBands:
     """The band pixels of ``image`` at a precomputed :class:`BandGrid`, in Lab."""
     n_r, n = grid.uv_px.shape[:2]
     m = grid.map_px.shape[1]
-    bgr = cv2.remap(
-        image, grid.map_px[..., 0], grid.map_px[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-    )
-    lab = cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).astype(np.float32).reshape(n_r, n, m, 3)
+    lab = cv2.cvtColor(grid.remap(image), cv2.COLOR_BGR2LAB).astype(np.float32).reshape(n_r, n, m, 3)
     lab[..., 0] *= 100.0 / 255.0
     lab[..., 1:] -= 128.0
     return RodBands(lab, grid.uv_px, grid.spacing_px, grid.step_px)
@@ -348,11 +357,7 @@ def lut_lookup(lut: np.ndarray, bgr: np.ndarray) -> np.ndarray:
 def sample_labels(image: np.ndarray, grid: BandGrid, lut: np.ndarray) -> np.ndarray:
     """(8, n, m) cluster of every band pixel at ``grid``, by a :func:`bgr_lut` of the clusters."""
     n_r, n = grid.uv_px.shape[:2]
-    m = grid.map_px.shape[1]
-    bgr = cv2.remap(
-        image, grid.map_px[..., 0], grid.map_px[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-    )
-    return lut_lookup(lut, bgr).reshape(n_r, n, m)
+    return lut_lookup(lut, grid.remap(image)).reshape(n_r, n, grid.map_px.shape[1])
 
 
 def _smoothed_runs(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
