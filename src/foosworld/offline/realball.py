@@ -287,7 +287,7 @@ class SegmentBall:
         self._man_lut = man_lut
         self.background_man = lut_lookup(man_lut, self.background)
         self.background_ball = lut_lookup(self.distinct_lut, self.background)
-        self._behind = (self.background_man | self.background_ball).astype(float)
+        self._behind = self.background_man | self.background_ball
 
     def learn_colour(self, frames: list[np.ndarray]) -> bool:
         """Learn the ball's own colour from its most convincing blobs in ``frames`` (working copies).
@@ -346,7 +346,7 @@ class SegmentBall:
         self._man_lut = man_lut
         self.background_man = lut_lookup(man_lut, self.background)
         self.background_ball = lut_lookup(self.distinct_lut, self.background)
-        self._behind = (self.background_man | self.background_ball).astype(float)
+        self._behind = self.background_man | self.background_ball
         self.colour = colour
         self._diff_of = None  # the ball's colour changed: the frame's masks too
         # the ball's mean colour in BGR (the inverse of bgr_to_lab's scaling), for opacity()
@@ -450,8 +450,8 @@ class SegmentBall:
         if not other.any():
             return 0.0
         cur = small[ys, xs].astype(np.int16)
-        d = np.abs(self._stack[other][:, ys, xs].astype(np.int16) - cur[None]).max(axis=2).min(axis=0)
-        return float(((d <= self._moved_over) & (self._behind[ys, xs] > 0)).sum()) / max(len(ys), 1)
+        d = np.abs(self._stack[:, ys, xs][other].astype(np.int16) - cur[None]).max(axis=2).min(axis=0)
+        return float(((d <= self._moved_over) & self._behind[ys, xs]).sum()) / max(len(ys), 1)
 
     def opacity(self, small: np.ndarray, uv_px: np.ndarray) -> float:
         """How opaque the ball at ``uv_px`` (2,) working px is in a small copy (about 1 for a
@@ -535,9 +535,7 @@ class SegmentBall:
         # INTER_AREA (no aliasing of a ball a few px across) at a fraction of its cost
         k = self._blur_px
         crop = image[y0:y1, x0:x1]
-        return cv2.resize(
-            cv2.blur(crop, (k, k)) if k > 1 else crop, self.size, interpolation=cv2.INTER_LINEAR
-        )
+        return cv2.resize(_box_blur(crop, k) if k > 1 else crop, self.size, interpolation=cv2.INTER_LINEAR)
 
     def candidates(
         self,
@@ -581,7 +579,14 @@ class SegmentBall:
             # a still thing of the ball's colour that the still background shows too is a
             # marking (a spot, a line), not a ball that came to rest there
             ok &= ~self.background_ball[win]
-        mask = cv2.morphologyEx(ok.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((2, 2), np.uint8))
+        # the blobs are made of these pixels, few on a field: the rest runs on their box only
+        box = _blob_box(ok)
+        if box is None:
+            return []
+        ok, seed = ok[box], None if seed is None else seed[box]
+        x0, y0 = x0 + box[1].start, y0 + box[0].start
+        win = (slice(y0, y0 + ok.shape[0]), slice(x0, x0 + ok.shape[1]))
+        mask = cv2.morphologyEx(ok.astype(np.uint8), cv2.MORPH_CLOSE, _CLOSE_2X2)
         n, lbl, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
         if n <= 1:
             return []
@@ -603,9 +608,11 @@ class SegmentBall:
             keep &= (moved_n >= SEED_SHARE * (moved_n + shade_n)) & (area - shade_n >= lo * area0)
         if moving and keep.any():
             # what moved away: a foosman, or the ball itself (resting in most background frames)
-            behind = np.bincount(lbl.ravel(), weights=self._behind[win].ravel(), minlength=n)[1:]
+            behind = np.bincount(lbl[self._behind[win]], minlength=n)[1:]
             for j in np.flatnonzero(keep & (behind / area > GHOST_SHARE)):
-                keep[j] = self._uncovered_share(small, lbl == j + 1, (y0, x0)) <= GHOST_SHARE
+                bx, by, bw, bh = stats[j + 1, :4]
+                blob = lbl[by : by + bh, bx : bx + bw] == j + 1
+                keep[j] = self._uncovered_share(small, blob, (y0 + by, x0 + bx)) <= GHOST_SHARE
         # anything from the lit cap to the whole disc is the ball's size; beyond, blur or another thing
         over = np.log(np.maximum(area / area0, SEEN_SHARE[1]) / SEEN_SHARE[1])
         under = np.log(SEEN_SHARE[0] / np.minimum(area / area0, SEEN_SHARE[0]))
@@ -709,6 +716,39 @@ class SegmentBall:
         other = lut_lookup(self.other_lut, small[win]) & ~self._distinct[win] & ring
         moved = self._moved(small, win, where=other)
         return bool(moved.sum() >= HELD_SHARE * ring.sum())
+
+
+_QUARTERS = np.full((2, 2), 0.25, np.float32)
+
+
+def _box_blur(image: np.ndarray, k: int) -> np.ndarray:
+    """``cv2.blur(image, (k, k))`` of a uint8 image; for k = 2 the same pixels 2-3 × faster.
+
+    OpenCV's 2 × 2 box average of uint8 is ⌊(s + 3) / 4⌋ of the sum s, which is
+    round(s / 4 + 3/8) exactly (no halves to round): a 2 × 2 ``filter2D`` with the same
+    anchor and border computes that, where OpenCV's even-sized box filter is slow.
+    """
+    if k != 2:
+        return cv2.blur(image, (k, k))
+    return cv2.filter2D(image, -1, _QUARTERS, anchor=(1, 1), delta=0.375, borderType=cv2.BORDER_REFLECT_101)
+
+
+_CLOSE_2X2 = np.ones((2, 2), np.uint8)
+
+
+def _blob_box(mask: np.ndarray) -> tuple[slice, slice] | None:
+    """(rows, columns) of a (h, w) bool mask about its pixels (None: it has none), within which
+    closing it by 2 × 2 and labelling its blobs give what they give on the whole mask.
+
+    Two pixels more on every side (the closing reaches one pixel out, and is zero one
+    further); the box starts on even rows and columns, as OpenCV labels 2 × 2 blocks at a
+    time (the blobs keep their numbers).
+    """
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    if w == 0 or h == 0:
+        return None
+    x0, y0 = max(x - 2, 0) & ~1, max(y - 2, 0) & ~1
+    return slice(y0, min(y + h + 2, mask.shape[0])), slice(x0, min(x + w + 2, mask.shape[1]))
 
 
 def _median_u8(x: np.ndarray) -> float:
