@@ -528,10 +528,11 @@ def track_video(
         raise VideoError(f"{video.name} has {n_frames} frame(s); a few seconds of play are needed")
     W, H = video.image_size_px
     say(f"{video.name}: {n_frames} frames of {W}×{H} px at {video.fps:g} fps")
-    if video.ends_early is not None:
-        say(video.ends_early)
     res = _track(video, cfg, say, on_frame, timing, t0, n_frames)
-    return res if video.ends_early is None else replace(res, notes=(video.ends_early, *res.notes))
+    if video.ends_early is None:  # known after the first full pass
+        return res
+    say(video.ends_early)
+    return replace(res, notes=(video.ends_early, *res.notes))
 
 
 def _track(

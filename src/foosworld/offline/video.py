@@ -15,6 +15,9 @@ import numpy as np
 
 from foosworld.interfaces import FrameError
 
+MIN_FRAMES_CHECKED = 3
+"""Frames that must decode before the header's frame count is taken for the video's length."""
+
 
 class VideoError(FrameError):
     """The video cannot be read, or holds too few frames; the message says what to do."""
@@ -33,6 +36,7 @@ class VideoFrames:
         self._path: Path | None = None
         self._frames: Sequence[np.ndarray] | None = None
         self._declared: int | None = None
+        self._first_decode: bool | None = None  # whether the first frames decode (file, checked once)
         if isinstance(source, str | Path):
             path = Path(source)
             if not path.is_file():
@@ -105,9 +109,27 @@ class VideoFrames:
         )
 
     def __len__(self) -> int:
-        if self._n is None:
-            self._n = sum(1 for _ in self)
+        """The number of frames: as counted by a full pass once one was made; before that, what
+        the file's header announces when its first frames decode (decoding a whole video
+        only to count it costs seconds; a file cut short decodes fewer, and
+        :attr:`ends_early` says so after the pass), else counted by a pass."""
+        if self._n is not None:
+            return self._n
+        if self._declared is not None and self._decodes(min(self._declared, MIN_FRAMES_CHECKED)):
+            return self._declared
+        self._n = sum(1 for _ in self)
         return self._n
+
+    def _decodes(self, n: int) -> bool:
+        """Whether the first ``n`` frames of the file decode (checked once)."""
+        if self._first_decode is None:
+            assert self._path is not None
+            cap = cv2.VideoCapture(str(self._path))
+            try:
+                self._first_decode = sum(bool(cap.grab()) for _ in range(n)) == n
+            finally:
+                cap.release()
+        return self._first_decode
 
     def sample(self, n: int) -> list[tuple[int, np.ndarray]]:
         """Up to ``n`` (index, image) pairs evenly spread over the video (one pass)."""
