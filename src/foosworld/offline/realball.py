@@ -579,17 +579,13 @@ class SegmentBall:
             # a still thing of the ball's colour that the still background shows too is a
             # marking (a spot, a line), not a ball that came to rest there
             ok &= ~self.background_ball[win]
-        # the blobs are made of these pixels, few on a field: the rest runs on their box only
-        box = _blob_box(ok)
-        if box is None:
+        found = _blobs(ok)
+        if found is None:
             return []
+        box, n, lbl, stats, cents = found
         ok, seed = ok[box], None if seed is None else seed[box]
-        x0, y0 = x0 + box[1].start, y0 + box[0].start
-        win = (slice(y0, y0 + ok.shape[0]), slice(x0, x0 + ok.shape[1]))
-        mask = cv2.morphologyEx(ok.astype(np.uint8), cv2.MORPH_CLOSE, _CLOSE_2X2)
-        n, lbl, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        if n <= 1:
-            return []
+        bx0, by0 = x0 + box[1].start, y0 + box[0].start
+        win = (slice(by0, by0 + ok.shape[0]), slice(bx0, bx0 + ok.shape[1]))
         area = stats[1:, cv2.CC_STAT_AREA].astype(float)
         if seed is not None:  # what truly moved, and what only looks as a shadow on a marking
             moved_n = np.bincount(lbl[seed], minlength=n)[1:].astype(float)
@@ -612,7 +608,7 @@ class SegmentBall:
             for j in np.flatnonzero(keep & (behind / area > GHOST_SHARE)):
                 bx, by, bw, bh = stats[j + 1, :4]
                 blob = lbl[by : by + bh, bx : bx + bw] == j + 1
-                keep[j] = self._uncovered_share(small, blob, (y0 + by, x0 + bx)) <= GHOST_SHARE
+                keep[j] = self._uncovered_share(small, blob, (by0 + by, bx0 + bx)) <= GHOST_SHARE
         # anything from the lit cap to the whole disc is the ball's size; beyond, blur or another thing
         over = np.log(np.maximum(area / area0, SEEN_SHARE[1]) / SEEN_SHARE[1])
         under = np.log(SEEN_SHARE[0] / np.minimum(area / area0, SEEN_SHARE[0]))
@@ -736,19 +732,32 @@ def _box_blur(image: np.ndarray, k: int) -> np.ndarray:
 _CLOSE_2X2 = np.ones((2, 2), np.uint8)
 
 
-def _blob_box(mask: np.ndarray) -> tuple[slice, slice] | None:
-    """(rows, columns) of a (h, w) bool mask about its pixels (None: it has none), within which
-    closing it by 2 × 2 and labelling its blobs give what they give on the whole mask.
+def _blobs(
+    mask: np.ndarray,
+) -> tuple[tuple[slice, slice], int, np.ndarray, np.ndarray, np.ndarray] | None:
+    """The blobs of a (h, w) bool mask closed by 2 × 2, found on the box about its pixels.
 
-    Two pixels more on every side (the closing reaches one pixel out, and is zero one
-    further); the box starts on even rows and columns, as OpenCV labels 2 × 2 blocks at a
-    time (the blobs keep their numbers).
+    Returns (box (rows, columns), n labels, labels (the box's shape, int32), stats (n, 5) in
+    the box, centroids (n, 2) in the mask's px), or None when the mask is empty: the labels,
+    sizes and centroids that ``cv2.morphologyEx`` and ``cv2.connectedComponentsWithStats``
+    give on the whole mask, at the cost of the box (few pixels on a field are the ball's
+    colour). The box has two pixels more on every side (the closing reaches one pixel out,
+    and is zero one further) and starts on even rows and columns (OpenCV labels 2 × 2 blocks
+    at a time: the blobs keep their numbers); each centroid is the whole mask's pixel sum
+    over the area, divided as OpenCV divides it (the same floats).
     """
     x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
     if w == 0 or h == 0:
         return None
     x0, y0 = max(x - 2, 0) & ~1, max(y - 2, 0) & ~1
-    return slice(y0, min(y + h + 2, mask.shape[0])), slice(x0, min(x + w + 2, mask.shape[1]))
+    box = (slice(y0, min(y + h + 2, mask.shape[0])), slice(x0, min(x + w + 2, mask.shape[1])))
+    closed = cv2.morphologyEx(mask[box].astype(np.uint8), cv2.MORPH_CLOSE, _CLOSE_2X2)
+    n, lbl, stats, cents = cv2.connectedComponentsWithStats(closed, connectivity=8)
+    if n <= 1:
+        return None
+    area = np.maximum(stats[:, cv2.CC_STAT_AREA, None], 1).astype(float)  # (the background may be none)
+    sums = np.rint(cents * area) + np.array([x0, y0], float) * area
+    return box, n, lbl, stats, sums / area
 
 
 def _median_u8(x: np.ndarray) -> float:
