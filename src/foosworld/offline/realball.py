@@ -234,6 +234,7 @@ class SegmentBall:
         x0, y0 = np.floor(field_px.min(axis=0)).astype(int)
         x1, y1 = np.ceil(field_px.max(axis=0)).astype(int)
         self.box = (max(int(x0), 0), max(int(y0), 0), min(int(x1), W), min(int(y1), H))
+        self._origin = np.array(self.box[:2], float)  # the small copy's (0, 0) in working px
         self.scale = scale
         r_med = float(np.median(0.5 * BALL_OVER_FIELD_WIDTH * scale.width_px))
         self.f = min(1.0, WORK_RADIUS_PX / max(r_med, 1e-6))
@@ -259,6 +260,8 @@ class SegmentBall:
         ys, xs = np.mgrid[0 : self.size[1], 0 : self.size[0]]
         uv = np.column_stack([xs.ravel(), ys.ravel()]) / self.f + np.array(self.box[:2], float)
         self.radius_small = (scale.radius_px(uv) * self.f).reshape(self.size[1], self.size[0])
+        self._radius_max = float(self.radius_small.max())
+        self._last_px = np.array([self.size[0] - 1, self.size[1] - 1])
         self.inside = inside > 0
         self._stack = np.stack([self.small(f) for f in frames])
         self.background = np.median(self._stack, axis=0).astype(np.uint8)
@@ -506,7 +509,7 @@ class SegmentBall:
         inside = np.sum((pts - p) ** 2, axis=1) <= r * r
         if not inside.any():
             return np.asarray(uv_px, float)
-        return np.asarray(pts[inside].mean(axis=0) / self.f + np.array(self.box[:2], float))
+        return np.asarray(pts[inside].mean(axis=0) / self.f + self._origin)
 
     def _disc_box(self, uv_px: np.ndarray) -> tuple[np.ndarray, float, tuple[int, int, int, int]]:
         """The ball's expected disc about a pixel (2,) in the small copy: its centre (2,) and
@@ -526,7 +529,7 @@ class SegmentBall:
         return float(self.radius_small[iy, ix]) / self.f
 
     def _to_small(self, uv_px: np.ndarray) -> np.ndarray:
-        return (np.asarray(uv_px, float) - np.array(self.box[:2], float)) * self.f
+        return (np.asarray(uv_px, float) - self._origin) * self.f
 
     def small(self, image: np.ndarray) -> np.ndarray:
         """The small copy of the field the search runs on, of a working copy (H, W, 3)."""
@@ -562,7 +565,7 @@ class SegmentBall:
         x0, y0, x1, y1 = 0, 0, self.size[0], self.size[1]
         if near_uv is not None:
             p = self._to_small(np.asarray(near_uv[0], float)[None])[0]
-            reach = near_uv[1] * self.f + 4.0 * float(self.radius_small.max())
+            reach = near_uv[1] * self.f + 4.0 * self._radius_max
             x0, y0 = max(0, int(p[0] - reach)), max(0, int(p[1] - reach))
             x1, y1 = min(self.size[0], int(p[0] + reach) + 2), min(self.size[1], int(p[1] + reach) + 2)
             if x1 <= x0 or y1 <= y0:
@@ -592,7 +595,7 @@ class SegmentBall:
             shade_n = np.bincount(lbl[ok & ~seed], minlength=n)[1:].astype(float)
         w, h = stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT]
         c = cents[1:] + np.array([x0, y0], float)
-        ij = np.clip(c.round().astype(int), 0, [self.size[0] - 1, self.size[1] - 1])
+        ij = np.minimum(np.maximum(c.round().astype(int), 0), self._last_px)
         area0 = np.pi * self.radius_small[ij[:, 1], ij[:, 0]] ** 2
         fill = area / (w * h)
         lo = TRACKED_AREA_MIN if tracked else AREA_RANGE[0]
@@ -614,7 +617,7 @@ class SegmentBall:
         under = np.log(SEEN_SHARE[0] / np.minimum(area / area0, SEEN_SHARE[0]))
         size_fit = 1.0 - (over + under) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
         whole_fit = 1.0 - np.abs(np.log(area / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
-        uv = c / self.f + np.array(self.box[:2], float)
+        uv = c / self.f + self._origin
         kept = np.flatnonzero(keep)
         if not len(kept):
             return []
@@ -703,8 +706,7 @@ class SegmentBall:
         if x1 <= x0 or y1 <= y0:
             return False
         win = (slice(y0, y1), slice(x0, x1))
-        ys, xs = np.mgrid[y0:y1, x0:x1]
-        d = np.hypot(xs - p[0], ys - p[1])
+        d = np.hypot((np.arange(x0, x1) - p[0])[None, :], (np.arange(y0, y1) - p[1])[:, None])
         ring = (d > HELD_RING_RADII[0] * r) & (d <= HELD_RING_RADII[1] * r) & self.search[win]
         if not ring.any():
             return False
