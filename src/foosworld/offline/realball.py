@@ -44,6 +44,7 @@ import cv2
 import numpy as np
 
 from foosworld.camera import distort_px, undistort_px
+from foosworld.vision.blobs import label_components
 from foosworld.vision.rodlines import RodLines
 from foosworld.vision.rodteams import bgr_lut, bgr_to_lab, lut_lookup, nearest_cluster
 
@@ -754,7 +755,7 @@ def _blobs(
     x0, y0 = max(x - 2, 0) & ~1, max(y - 2, 0) & ~1
     box = (slice(y0, min(y + h + 2, mask.shape[0])), slice(x0, min(x + w + 2, mask.shape[1])))
     closed = cv2.morphologyEx(mask[box].astype(np.uint8), cv2.MORPH_CLOSE, _CLOSE_2X2)
-    n, lbl, stats, cents = cv2.connectedComponentsWithStats(closed, connectivity=8)
+    n, lbl, stats, cents = label_components(closed)
     if n <= 1:
         return None
     area = np.maximum(stats[:, cv2.CC_STAT_AREA, None], 1).astype(float)  # (the background may be none)
