@@ -110,6 +110,9 @@ def main(argv: list[str]) -> int:
             f"over the {r['frames_tracked']} frames tracked",
             flush=True,
         )
+    # the machine may be shared: its load at the end too (timings at load are upper bounds)
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"bench_real: load average {load} at the end", flush=True)
     print(json.dumps(rows))
     return 0
 
