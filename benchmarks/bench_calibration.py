@@ -27,7 +27,9 @@ def one(job: tuple[str, int, int, str, bool, str]) -> dict:
 
     table, pose, seed, light, refine, colour = job
     profile = load_profile(table)
-    settings = CalibrationSettings(layout=profile.layout, refine=refine)
+    # the original's protocol (README's claims): the principal point known at the image centre,
+    # as the reference cameras have it
+    settings = CalibrationSettings(layout=profile.layout, refine=refine, principal_point_std_frac=0.0)
     try:
         r = run(
             profile,

@@ -22,6 +22,9 @@ from foosworld.sim.table import SimTable  # noqa: E402
 from foosworld.topology import TableLayoutError  # noqa: E402
 
 FOCAL_REL, LAMBDA_REL, RATIO_ABS, D_L_REL = 0.03, 0.05, 0.004, 0.01
+# README's claims are under the original's protocol: the principal point known at the image
+# centre (the reference cameras have it there); by default f's error bars allow for an offset
+CENTRE_KNOWN = CalibrationSettings(principal_point_std_frac=0.0)
 
 
 def _within_bounds(r: dict, focal: bool = True, d_l_rel: float = D_L_REL) -> None:
@@ -39,7 +42,7 @@ def _within_bounds(r: dict, focal: bool = True, d_l_rel: float = D_L_REL) -> Non
 # the suite builds anyway; here the other tables with f estimated.
 @pytest.mark.parametrize("table, pose, seed", [("c", 4, 1), ("a", 2, 2)])
 def test_oblique_poses_recover_everything(table, pose, seed):
-    r = run(table, pose=pose, seed=seed)
+    r = run(table, pose=pose, seed=seed, settings=CENTRE_KNOWN)
     _within_bounds(r)
     assert r["error"]["reprojection_px"] < 3.0
 
@@ -53,7 +56,7 @@ def test_perpendicular_camera_says_focal_is_unobservable():
 
 
 def test_dim_light_still_identifies():
-    r = run("a", pose=2, seed=3, light="dim")
+    r = run("a", pose=2, seed=3, light="dim", settings=CENTRE_KNOWN)
     _within_bounds(r)
 
 
@@ -77,7 +80,7 @@ ball = "#fdd835"
 field = "#1e5aa0"
 """)
     # an orange team the hue of the wooden walls, white opponents, a blue field
-    r = run(load_profile(toml), pose=2, seed=4)
+    r = run(load_profile(toml), pose=2, seed=4, settings=CENTRE_KNOWN)
     _within_bounds(r, d_l_rel=0.02)
 
 

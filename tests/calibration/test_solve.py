@@ -31,12 +31,14 @@ LAM = -1.5e-7
 SIZE = (1080, 1440)
 
 
-def _observations(scene: SimpleNamespace, pose: str, alphas: tuple[float, ...] = ALPHAS) -> Observations:
-    cam = scene.camera(pose, lam=LAM)
-    cam = Camera(cam.focal_px, cam.principal_point_px, LAM, cam.rvec, cam.tvec, image_size_px=SIZE)
+def _observations(
+    scene: SimpleNamespace, pose: str, alphas: tuple[float, ...] = ALPHAS, lam: float = LAM
+) -> Observations:
+    cam = scene.camera(pose, lam=lam)
+    cam = Camera(cam.focal_px, cam.principal_point_px, lam, cam.rvec, cam.tvec, image_size_px=SIZE)
     truth = WorldModel(cam, scene.ratios, 0.02, blob_depth_dw=default_blob_depth(scene.ratios))
     uv = np.stack([truth.predict_foosmen_px(dict.fromkeys(scene.roles, a)) for a in alphas])
-    lens = DistortionEstimate(LAM, 1e-9, 1e-10, 10, 0, ())
+    lens = DistortionEstimate(lam, 1e-9, 1e-10, 10, 0, ())
     return Observations(Sightings.all_seen(alphas, uv), lens, SIZE)
 
 
@@ -45,9 +47,12 @@ def _ratio_errors(scene: SimpleNamespace, world: WorldModel) -> dict[str, float]
     return {k: est[k] - true[k] for k in true}
 
 
+CENTRE_KNOWN = SolveSettings(principal_point_std_frac=0.0)
+
+
 @pytest.mark.parametrize("pose", ["oblique_a", "oblique_b", "oblique_c"])
 def test_exact_oblique_views_give_the_truth(scene: SimpleNamespace, pose: str) -> None:
-    sol = solve(_observations(scene, pose))
+    sol = solve(_observations(scene, pose), CENTRE_KNOWN)
     # noise-free: what is left is the solvers' own numerics (homography, SQPnP)
     err = _ratio_errors(scene, sol.world)
     assert max(abs(v) for v in err.values()) < 1e-6, err
@@ -99,8 +104,8 @@ def test_without_the_walls_it_says_what_is_missing(scene: SimpleNamespace) -> No
 
 def test_the_noise_floor_sets_the_focal_uncertainty(scene: SimpleNamespace) -> None:
     obs = _observations(scene, "oblique_a")
-    loose = solve(obs, SolveSettings(noise_px=1.0)).focal.f_std_px
-    tight = solve(obs, SolveSettings(noise_px=0.1)).focal.f_std_px
+    loose = solve(obs, replace(CENTRE_KNOWN, noise_px=1.0)).focal.f_std_px
+    tight = solve(obs, replace(CENTRE_KNOWN, noise_px=0.1)).focal.f_std_px
     assert tight < loose
 
 
@@ -117,10 +122,10 @@ def test_a_lens_the_division_model_does_not_fit_gives_no_confident_focal_length(
     """f's error bars are for pixel noise in a division-model image: with edges left far from
     straight (the arcs' λ trending with their radius), f is a guess, said so, and still used."""
     obs = _observations(scene, "oblique_a")
-    fits = solve(obs)
+    fits = solve(obs, CENTRE_KNOWN)
     assert fits.focal.focal_observable
     bent = Observations(obs.sightings, replace(obs.lens, misfit_px=8.0), SIZE)
-    sol = solve(bent)
+    sol = solve(bent, CENTRE_KNOWN)
     assert not sol.focal.focal_observable and "focal_px" in sol.not_estimated
     assert (
         "does not follow the one-parameter division model" in sol.focal.reason and "8 px" in sol.focal.reason
@@ -151,3 +156,27 @@ def test_blobs_that_are_not_all_foosmen_are_refused_not_fitted(scene: SimpleName
     uv[:, 8:11] += (2.0 * step, 0.0)
     with pytest.raises(CalibrationError, match="the foosmen found do not fit one table"):
         solve(Observations(Sightings.all_seen(obs.sightings.alphas, uv), obs.lens, SIZE))
+
+
+@pytest.mark.parametrize("pose", ["oblique_a", "oblique_b", "oblique_c"])
+def test_f_error_bars_include_the_principal_point(scene: SimpleNamespace, pose: str) -> None:
+    """METHOD §4 takes the principal point at the image centre; a real camera's lies off it.
+    With that allowed for, f's std grows by what a 2 % offset moves f by in this view, and f
+    is observable only where the total stays within 3 %; the estimate itself is unchanged."""
+    obs = _observations(scene, pose, lam=0.0)  # no lens: moving the pixels moves the centre exactly
+    known = solve(obs, CENTRE_KNOWN)
+    allowed = solve(obs)
+    assert allowed.world.camera.focal_px == pytest.approx(known.world.camera.focal_px, rel=1e-9)
+    assert allowed.focal.f_std_px > known.focal.f_std_px
+    # the share is what moving the centre by 2 % of the image does to eq. 9's f
+    shifts = []
+    for du, dv in ((0.02 * SIZE[0], 0.0), (0.0, 0.02 * SIZE[1])):
+        moved = replace(obs, sightings=replace(obs.sightings, uv_px=obs.sightings.uv_px - [du, dv]))
+        # the same foosmen seen by a camera whose centre lies (du, dv) further: shift the pixels
+        shifts.append(solve(moved, CENTRE_KNOWN).focal.f_px - known.focal.f_px)
+    expected = np.hypot(known.focal.f_std_px, np.hypot(*shifts))
+    assert allowed.focal.f_std_px == pytest.approx(expected, rel=0.05)
+    if allowed.focal.focal_observable:
+        assert allowed.focal.f_std_px <= 0.03 * allowed.focal.f_px
+    else:
+        assert "principal point" in allowed.focal.reason and "focal_px" in allowed.not_estimated

@@ -39,7 +39,12 @@ def _tracks(cam: Camera) -> np.ndarray:
     a depth below the rods that differs by rod."""
     alphas = np.linspace(0.0, 1.0, 7)
     d_r = D_L / 7
-    rods = [(0, [0.35], 0.03), (1, [0.0, 0.39], 0.05), (3, [0.0, 0.2, 0.4, 0.6, 0.8], 0.02), (5, [0.0, 0.33, 0.66], 0.04)]
+    rods = [
+        (0, [0.35], 0.03),
+        (1, [0.0, 0.39], 0.05),
+        (3, [0.0, 0.2, 0.4, 0.6, 0.8], 0.02),
+        (5, [0.0, 0.33, 0.66], 0.04),
+    ]
     strokes = {0: 0.3, 1: 0.62, 3: 0.2, 5: 0.35}
     out = []
     for a in alphas:
@@ -103,4 +108,6 @@ def test_eq9_disagreeing_with_the_vanishing_points_is_not_observable() -> None:
     # no usable vanishing points: eq. 9 stands
     none = VanishingFocal(math.nan, math.inf, 1, 11, "too few")
     assert checked_by_vanishing_points(_eq9(1512.0, 15.0), none).focal_observable
-    assert checked_by_vanishing_points(replace(_eq9(1512.0, 15.0)), replace(vp, f_std_px=math.inf)).focal_observable
+    assert checked_by_vanishing_points(
+        replace(_eq9(1512.0, 15.0)), replace(vp, f_std_px=math.inf)
+    ).focal_observable

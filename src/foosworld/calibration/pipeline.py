@@ -61,6 +61,9 @@ class CalibrationSettings:
     capture_period_s: float = 0.04  # frames grabbed while the rods sweep, for motion
     rest_capture_period_s: float = 0.25  # ... and while they rest against a wall
     noise_px: float = 0.3  # least detection noise assumed for the focal-length uncertainty
+    # 1 σ of the principal point's offset from the image centre, as a fraction of the image
+    # size, in f's error bars (SolveSettings.principal_point_std_frac); 0: known at the centre
+    principal_point_std_frac: float = 0.02
 
     @property
     def acquisition(self) -> AcquireSettings:
@@ -229,7 +232,14 @@ def calibrate(
     with watch:
         seen = observe(captures, cfg, say)
         say("ratios (eq. 10–14), focal length and table length (eq. 7–9, 16), pose by SQPnP")
-        sol = solve(seen.observations, SolveSettings(noise_px=cfg.noise_px, refine=cfg.refine))
+        sol = solve(
+            seen.observations,
+            SolveSettings(
+                noise_px=cfg.noise_px,
+                refine=cfg.refine,
+                principal_point_std_frac=cfg.principal_point_std_frac,
+            ),
+        )
     say(f"done: reprojection {sol.rms_px:.2f} px over {sol.n_used} foosman sightings")
     return result_of(sol, seen, captures, watch.total, time.perf_counter() - t_start, watch.cpu)
 

@@ -21,6 +21,7 @@ the walls) build their observations each their own way and call the same solver.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -114,10 +115,15 @@ class Observations:
 class SolveSettings:
     """``noise_px``: least detection noise assumed for f's uncertainty; None: the rod-plane
     homography's own residual (at least 0.05 px), for sightings that average many frames.
-    ``refine``: add the joint least-squares refinement (METHOD §8, Beyond)."""
+    ``refine``: add the joint least-squares refinement (METHOD §8, Beyond).
+    ``principal_point_std_frac``: how far (1 σ, a fraction of the image's width and height) the
+    principal point may lie from the image centre that METHOD §4 assumes; f's error bars include
+    what that moves f by (:func:`with_principal_point`). 0: the centre is known (the original's
+    protocol, and the simulator's reference cameras)."""
 
     noise_px: float | None = 0.3
     refine: bool = False
+    principal_point_std_frac: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -174,6 +180,48 @@ def checked_by_vanishing_points(focal: FocalEstimate, vanishing: VanishingFocal)
         f"{vanishing.f_px:.0f} ± {vanishing.f_std_px:.0f} px "
         f"({gap / sigma:.1f} σ apart): the table's rods reach unequally far (eq. 12), or foosmen were "
         "taken off their rods",
+    )
+
+
+PRINCIPAL_POINT_MAX_REL_STD = 0.03
+"""f with the principal point's share in its error bars is reported observable up to this
+relative std (as eq. 9's own pixel-noise std, :func:`~foosworld.calibration.focal.estimate_focal`)."""
+
+
+def with_principal_point(
+    focal: FocalEstimate,
+    uv_L: np.ndarray,
+    uv_R: np.ndarray,
+    pp: np.ndarray,
+    pp_std_px: np.ndarray,
+    layout: Layout,
+) -> FocalEstimate:
+    """Eq. 9's f with the principal point's uncertainty in its error bars.
+
+    Eq. 7–9 (and the vanishing points alike) take the principal point at the image centre;
+    a real camera's lies a few pixels to a few percent off it. Moving it by one σ in u and in
+    v moves f by ``∂f/∂p·σ``: large where the table's X or Y vanishing point lies far out (a
+    tilt mostly about one axis), small in views with strong perspective both ways. That share
+    joins f's std in quadrature; f stays observable only if the total is within
+    :data:`PRINCIPAL_POINT_MAX_REL_STD`.
+    """
+    shifts = []
+    for d in ((pp_std_px[0], 0.0), (0.0, pp_std_px[1])):
+        moved = estimate_focal(uv_L, uv_R, tuple(pp + np.array(d)), layout=layout, n_samples=40)
+        shifts.append(moved.f_px - focal.f_px if np.isfinite(moved.f_px) else np.inf)
+    share = math.hypot(shifts[0], shifts[1])
+    total = float(np.hypot(focal.f_std_px, share))
+    if total <= PRINCIPAL_POINT_MAX_REL_STD * focal.f_px:
+        return replace(focal, f_std_px=total)
+    return replace(
+        focal,
+        f_std_px=total,
+        focal_observable=False,
+        reason=f"f = {focal.f_px:.0f} ± {total:.0f} px ({total / focal.f_px:.1%} > "
+        f"{PRINCIPAL_POINT_MAX_REL_STD:.0%}): a principal point {pp_std_px[0]:.0f} px / "
+        f"{pp_std_px[1]:.0f} px off the image centre (METHOD §4 assumes it there) moves f by "
+        f"{share:.0f} px in this view; give the focal length if known, or tilt the camera so "
+        "the table shows perspective in both directions",
     )
 
 
@@ -341,6 +389,9 @@ def solve(obs: Observations, settings: SolveSettings | None = None) -> Solution:
             (W, H),
         )
         focal = checked_by_vanishing_points(focal, vanishing)
+    if focal.focal_observable and known is None and cfg.principal_point_std_frac > 0:
+        pp_std = cfg.principal_point_std_frac * np.array([W, H], float)
+        focal = with_principal_point(focal, uv_L, uv_R, pp, pp_std, layout)
     f_px, focal_used = focal_to_use(focal, known, W, H)
     if focal_used.startswith("unobservable"):
         if not focal.d_l_observable and np.isfinite(focal.f_px):

@@ -74,6 +74,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     cal.add_argument(
         "--refine", action="store_true", help="add a joint least-squares refinement over every rod position"
     )
+    cal.add_argument(
+        "--principal-point-std",
+        type=float,
+        default=0.02,
+        metavar="FRAC",
+        help="how far the camera's principal point may lie from the image centre (1 sigma, a fraction "
+        "of the image size) in the focal length's error bars (default 0.02; 0: exactly at the "
+        "centre, as the original work and the simulator's reference cameras assume)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
@@ -125,7 +134,9 @@ def run(args: argparse.Namespace) -> int:
     colour = None if args.team_color == "auto" else args.team_color
     profile = load_profile(args.table)
     camera = camera_from_args(args, profile)
-    settings = CalibrationSettings(layout=profile.layout, refine=args.refine)
+    settings = CalibrationSettings(
+        layout=profile.layout, refine=args.refine, principal_point_std_frac=args.principal_point_std
+    )
     progress = stamped(quiet=args.json)
 
     result = run_sim(
@@ -178,7 +189,12 @@ def _run_real(args: argparse.Namespace) -> int:
     from foosworld.recording import RecordingError
 
     colour = None if args.team_color == "auto" else args.team_color
-    settings = CalibrationSettings(focal_px=args.known_focal_px, team_colour=colour, refine=args.refine)
+    settings = CalibrationSettings(
+        focal_px=args.known_focal_px,
+        team_colour=colour,
+        refine=args.refine,
+        principal_point_std_frac=args.principal_point_std,
+    )
     progress = stamped(quiet=args.json)
 
     from foosworld.interfaces import Clock, FrameSource, Rods

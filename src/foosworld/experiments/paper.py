@@ -114,7 +114,7 @@ class Job:
                 cmd += f" --light {self.light}"
             if self.focal == "fixed":
                 cmd += f" --known-focal-px {FIXED_FOCAL_PX:g}"
-            return cmd + " --json"
+            return cmd + " --principal-point-std 0 --json"
         return (
             'python -c "from foosworld.experiments.checkerboard import calibrate_checkerboard as c; '
             "from foosworld.sim.poses import default_intrinsics as d; "
@@ -197,14 +197,16 @@ def _calibrate(job: Job) -> dict[str, Any]:
     from foosworld.sim.profiles import load_profile
 
     profile = load_profile(job.table)
-    # the settings `foosworld calibrate` uses, so the reproduce line gives the same numbers
+    # the settings `foosworld calibrate` uses with the reproduce line's options, so it gives the
+    # same numbers; the principal point known at the image centre, as the original assumed
+    # (METHOD §4) and the reference cameras have it
     r = run(
         profile,
         pose=job.pose,
         light=job.light,
         seed=job.seed,
         focal_px=job.focal_px,
-        settings=CalibrationSettings(layout=profile.layout, refine=False),
+        settings=CalibrationSettings(layout=profile.layout, refine=False, principal_point_std_frac=0.0),
     )
     est = r["estimate"]
     return {
@@ -232,7 +234,11 @@ def _calibrate_and_align(job: Job) -> dict[str, Any]:
     pose = job.pose
     profile = load_profile(job.table)
     try:
-        session = new_session(new_sim(profile, pose, job.seed, light=job.light), focal_px=job.focal_px)
+        session = new_session(
+            new_sim(profile, pose, job.seed, light=job.light),
+            focal_px=job.focal_px,
+            principal_point_std_frac=0.0,
+        )
     except Exception as exc:  # noqa: BLE001
         out = _calibrate(job)
         out["alignment_failed"] = f"{type(exc).__name__}: {exc}"

@@ -6,7 +6,7 @@ ball and the foosmen really are) is read only here, to score it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -40,19 +40,18 @@ def new_session(
     focal_px: float | None = None,
     play: PlaySettings | None = None,
     progress: Progress | None = None,
+    principal_point_std_frac: float | None = None,
 ) -> Session:
     """Calibrate ``sim`` (from :func:`new_sim`) from scratch, put a ball down and identify it.
 
     ``sim`` stays the caller's, so it keeps the table when calibration fails.
+    ``principal_point_std_frac``: as :class:`CalibrationSettings` (None: its default).
     """
     profile = sim.profile
-    calib = calibrate(
-        sim.frames,
-        sim.rods,
-        sim.clock,
-        CalibrationSettings(layout=profile.layout, focal_px=focal_px),
-        progress=progress,
-    )
+    cfg = CalibrationSettings(layout=profile.layout, focal_px=focal_px)
+    if principal_point_std_frac is not None:
+        cfg = replace(cfg, principal_point_std_frac=principal_point_std_frac)
+    calib = calibrate(sim.frames, sim.rods, sim.clock, cfg, progress=progress)
     # the ball goes on the field where nothing hides it: in front of our midfield
     sim.place_ball((3.5 * profile.ratios.d_r, 0.5))
     sim.step(0.05)
