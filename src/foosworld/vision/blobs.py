@@ -130,7 +130,7 @@ def find_blobs(
         k = int(np.ceil(merge_gap_px)) | 1
         grouped = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
         n, labels, stats, _ = label_components(grouped)
-        labels = np.where(m > 0, labels, 0).astype(np.int32)
+        labels = cv2.bitwise_and(labels, labels, dst=np.zeros_like(labels), mask=m)  # the fragments alone
         centroids: np.ndarray = np.zeros((n, 2))
         tight = np.zeros((n, 4), int)
         for g in range(1, n):
@@ -202,7 +202,13 @@ def detect_colour_blobs(
     """
     hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
     mask = colour.mask_hsv(hsv)  # type: ignore[attr-defined]
-    blobs = find_blobs(mask, hsv=hsv, open_px=open_px, close_px=close_px, min_area_px=min_area_px)
+    # with fragments to merge, the first blobs give only the gap: their colour is not needed
+    merging = merge_gap_rel is not None
+    blobs = find_blobs(
+        mask, hsv=None if merging else hsv, open_px=open_px, close_px=close_px, min_area_px=min_area_px
+    )
+    if merging and len(blobs) <= 1:
+        blobs = find_blobs(mask, hsv=hsv, open_px=open_px, close_px=close_px, min_area_px=min_area_px)
     if merge_gap_rel is not None and len(blobs) > 1:
         # Gap relative to a foosman's size: the median of the larger half of the blobs
         # (specks must not shrink it).
