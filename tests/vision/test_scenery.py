@@ -37,3 +37,16 @@ def test_the_static_mask_is_the_colour_seen_in_nearly_every_frame(n: int, frac: 
     assert np.array_equal(got, _by_definition(colour, filtered, frac))
     if n == 22 and frac == 0.9:
         assert got[63, 20] and not got[15, 135] and not got[30, 60]
+
+
+def test_frames_filtered_when_read_are_those_filtered_whole() -> None:
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (40, 57, 3), dtype=np.uint8) for _ in range(3)]
+    filtered = median_filtered(frames)
+    boxes = [(0, 0, 57, 40), (0, 0, 1, 1), (3, 5, 20, 9), (50, 30, 57, 40), (10, 0, 11, 40)]
+    for i, box in enumerate(boxes * 3):
+        x0, y0, x1, y1 = box
+        want = cv2.medianBlur(frames[i % 3], 5)[y0:y1, x0:x1]
+        assert np.array_equal(filtered.box(i % 3, *box), want)
+    assert all(np.array_equal(f, cv2.medianBlur(img, 5)) for f, img in zip(filtered, frames, strict=True))
+    assert len(filtered) == 3 and len(filtered[1:]) == 2

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import overload
 
 import cv2
 import numpy as np
@@ -30,9 +31,63 @@ def static_colour_mask(colour: ColourModel, frames: Sequence[np.ndarray], frac: 
     return static_mask_of_filtered(colour, median_filtered(frames), frac)
 
 
-def median_filtered(frames: Sequence[np.ndarray]) -> list[np.ndarray]:
-    """The frames median-filtered (5 px) as :func:`static_colour_mask` reads them."""
-    return [cv2.medianBlur(img, 5) for img in frames]
+MEDIAN_PX = 5
+"""Side of the median filter the frames are read through."""
+
+
+class MedianFiltered(Sequence[np.ndarray]):
+    """Frames median-filtered (:data:`MEDIAN_PX`) when read: a frame read whole is filtered
+    once and kept; :meth:`box` filters only a part of one (the same pixels there).
+
+    :func:`static_mask_of_filtered` reads most frames in a small part only, so most of
+    the filtering (the most costly step of finding the scenery) is never done.
+    """
+
+    def __init__(self, frames: Sequence[np.ndarray]) -> None:
+        self._frames = list(frames)
+        self._whole: list[np.ndarray | None] = [None] * len(self._frames)
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    @overload
+    def __getitem__(self, i: int) -> np.ndarray: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[np.ndarray]: ...
+
+    def __getitem__(self, i: int | slice) -> np.ndarray | list[np.ndarray]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        whole = self._whole[i]
+        if whole is None:
+            whole = self._whole[i] = cv2.medianBlur(self._frames[i], MEDIAN_PX)
+        return whole
+
+    def box(self, i: int, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+        """``self[i][y0:y1, x0:x1]``, filtering only that box (and the filter's margin).
+
+        The median of a pixel reads the pixels within ``MEDIAN_PX // 2`` of it, and
+        replicates the image's edge beyond it: the box is filtered with that margin of the
+        image around it (where there is one), and the margin dropped.
+        """
+        whole = self._whole[i]
+        if whole is not None:
+            return whole[y0:y1, x0:x1]
+        frame = self._frames[i]
+        H, W = frame.shape[:2]
+        if (x0, y0, x1, y1) == (0, 0, W, H):
+            return self[i]
+        r = MEDIAN_PX // 2
+        X0, Y0, X1, Y1 = max(x0 - r, 0), max(y0 - r, 0), min(x1 + r, W), min(y1 + r, H)
+        part = cv2.medianBlur(np.ascontiguousarray(frame[Y0:Y1, X0:X1]), MEDIAN_PX)
+        return part[y0 - Y0 : y1 - Y0, x0 - X0 : x1 - X0]
+
+
+def median_filtered(frames: Sequence[np.ndarray]) -> MedianFiltered:
+    """The frames median-filtered (5 px) as :func:`static_colour_mask` reads them (each
+    when read: :class:`MedianFiltered`)."""
+    return MedianFiltered(frames)
 
 
 def static_mask_of_filtered(
@@ -44,16 +99,22 @@ def static_mask_of_filtered(
     The colour is looked for only where a pixel may still be team-coloured in ``frac`` of
     the frames: a pixel missed by more frames than that allows is left out of the rest, and
     so is the image outside the box of the pixels left (the foosmen move on, the scenery
-    stays): the same mask, some frames read in a small part of the image only.
+    stays): the same mask, some frames read (and, from :func:`median_filtered`, filtered) in a
+    small part of the image only.
     """
     n = len(filtered)
     H, W = filtered[0].shape[:2]
     count = np.zeros((H, W), np.uint16)
     need = math.ceil(frac * n)  # an integer count reaches frac·n when it reaches this
     x0, y0, x1, y1 = 0, 0, W, H  # the box where a pixel may still reach it
-    for i, img in enumerate(filtered):
+    for i in range(n):
         box = count[y0:y1, x0:x1]
-        box += colour.mask(img[y0:y1, x0:x1]) > 0
+        part = (
+            filtered.box(i, x0, y0, x1, y1)
+            if isinstance(filtered, MedianFiltered)
+            else filtered[i][y0:y1, x0:x1]
+        )
+        box += colour.mask(part) > 0
         left = n - i - 1  # frames still to come: a pixel below need − left can no longer reach need
         if 0 < need - left <= i + 1 and left > 0:
             bx, by, bw, bh = cv2.boundingRect((box >= need - left).astype(np.uint8))
