@@ -156,7 +156,8 @@ def moving_mask(
 ) -> np.ndarray:
     """Pixels (h, w) uint8 ∈ {0, 255} differing from the background by more than ``threshold``."""
     diff = channel_max(cv2.absdiff(image, background))
-    return clean_mask(((diff > threshold) * 255).astype(np.uint8), open_px, 0)
+    # cv2.threshold: 255 where diff > threshold (for uint8 it compares with ⌊threshold⌋, the same)
+    return clean_mask(cv2.threshold(diff, threshold, 255, cv2.THRESH_BINARY)[1], open_px, 0)
 
 
 def identify_team_by_motion(
