@@ -121,6 +121,9 @@ def main() -> int:
     if cpus:
         mean = sum(cpus) / len(cpus)
         print(f"calibration compute CPU: mean {mean:.2f} s, max {max(cpus):.2f} s (all threads)")
+    # the machine may be shared: at a load above its cores, times are upper bounds (CPU the fairer)
+    load = os.getloadavg()
+    print(f"load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} cores")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0
