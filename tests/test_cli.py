@@ -157,8 +157,9 @@ def test_play_on_the_simulator_then_vision_only_on_its_frames_until_they_run_out
 
     out, rec, shots, events = sim_play
     assert "ball found at" in out and "iterations: ball seen in" in out
-    # progress every 2 s, in time into play (the simulator's clock has run through calibration)
-    assert re.search(r"\] 2\.0 s into play: ball \(", out), out
+    # progress every 2 s, in time into play (the simulator's clock has run through calibration);
+    # at that moment the ball may be under a rod, where a piece of it is not taken (efab1b9)
+    assert re.search(r"\] 2\.0 s into play: ball (\(|lost;)", out), out
     assert {"frame", "roi", "encoders", "command"} <= {e["kind"] for e in events}
     argv = ["play", "--camera", str(shots), "--rods", "none", "--calibration", str(rec)]
     run = subprocess.run(
