@@ -69,11 +69,11 @@ def test_reproduce_lines() -> None:
     j = Job("calibrate", "eutaft", 2, 7, "fixed")
     assert j.reproduce() == (
         f"foosworld calibrate --sim --table eutaft --pose 2 --seed 7 "
-        f"--known-focal-px {FIXED_FOCAL_PX:g} --json"
+        f"--known-focal-px {FIXED_FOCAL_PX:g} --principal-point-std 0 --json"
     )
     assert (
         Job("calibrate", "b", 4, 3).reproduce()
-        == "foosworld calibrate --sim --table b --pose 4 --seed 3 --json"
+        == "foosworld calibrate --sim --table b --pose 4 --seed 3 --principal-point-std 0 --json"
     )
 
 
