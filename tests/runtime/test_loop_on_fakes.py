@@ -23,8 +23,6 @@ import numpy as np
 import pytest
 
 from fakes import FakeFrames, FakeRods, FakeTable, ManualClock, bumped, calibrated
-from foosworld.control.cover import covered, shadow_on_goal
-from foosworld.control.response import goal_mouth_dw
 from foosworld.runtime.play import PlayLoop
 from foosworld.runtime.session import start_play
 from foosworld.vision.ball.tracker import BallState
@@ -126,28 +124,13 @@ def test_a_lost_ball_holds_the_rods_hanging_and_is_found_again_where_it_is_put_d
     assert set(states[n_occluded:]) == {BallState.LOST}
     lost_at = ticks[n_occluded].time_s
     assert all(tk.ball_xy_dw is None for tk in ticks[n_occluded:])
-    # no ball at all: the men hang (a hidden ball is most often under a rod, and hanging
-    # feet stop it); keeper and defence slide to cover the goal against a ball on the
-    # centre spot (control.response.cover_unseen), midfield and attack stay where they are
+    # no ball at all: the men hang where they stand (a hidden ball is most often under a
+    # rod, and hanging feet stop it), once; the slides get no command: nothing moves
     holds = [c for tk in ticks[n_occluded:] for c in tk.commands.values()]
     assert holds and all(c.action == "hold" and c.angle_rad == 0.0 for c in holds)
+    assert not any(tk.commands for tk in ticks[n_occluded + 1 :])
     after = [c for c in s.rods.commands if c[0] >= lost_at]
-    assert all(c[3] == 0.0 for c in after if c[1] == "set_angle")
-    slid = {c[2] for c in after if c[1] != "set_angle"}
-    assert slid == {"keeper", "defence"}, slid
-    world = s.loop.model.current
-    centre = np.array([0.5 * world.ratios.d_l, 0.5])
-    shadows = []
-    for role in ("keeper", "defence"):  # each its own part of the goal, seen from the centre spot
-        rod = world.layout.rod("controlled", role)
-        x = rod.index * world.ratios.d_r
-        shadows += [
-            shadow_on_goal(centre, x, y, -0.5 * world.ratios.d_r, 2 * world.ball_radius_dw)
-            for y in s.table.man_y_dw(role)
-        ]
-    assert (
-        covered(goal_mouth_dw(world), shadows) > 0.85 * np.diff(goal_mouth_dw(world))[0]
-    )  # what two men can
+    assert after and all(c[1] == "set_angle" and c[3] == 0.0 for c in after)
     new_xy = (0.5 * s.table.ratios.d_l, 0.75)
     s.table.ball_xy_dw = new_xy  # put down elsewhere
     ticks = s.run(1.5)

@@ -145,27 +145,6 @@ def respond(
     return {rod.role: best[rod.role] for rod in world.layout.controlled}
 
 
-def cover_unseen(
-    world: WorldModel, alphas_now: Mapping[str, float], n_rods: int = 2
-) -> dict[str, RodCommand]:
-    """With the ball nowhere to be seen: our ``n_rods`` rods nearest our goal cover it, hanging.
-
-    They cover against a ball on the centre spot (where every serve starts), each its own
-    part of the goal (as for a ball the opponent holds, :func:`respond`): held where they
-    stood, they left the goal open to whatever came out of the unseen ball (a match, seed 1:
-    keeper and defence both by one post, the ball lost at the serve, a shot from the
-    opponent's midfield went in).
-    """
-    centre = np.array([0.5 * world.ratios.d_l, 0.5])
-    rods = sorted(world.layout.controlled, key=lambda rod: -rod.index)[-n_rods:]  # far end first
-    plans = [
-        _respond_once(world, rods, centre, alphas_now, None, 0.0, True, True, False, end)
-        for end in ("low", "high")
-    ]
-    best = max(plans, key=lambda p: (round(p[1], 4), -p[2]))[0]
-    return {role: RodCommand(role, c.alpha, ANGLE_BLOCK_RAD, c.man, "hold") for role, c in best.items()}
-
-
 def held_by_opponent(world: WorldModel, x_ball: float) -> bool:
     """Is the ball within reach (along X) of an opponent rod, with a rod of ours in front of it?
 

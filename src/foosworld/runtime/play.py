@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from foosworld.control.kalman import BallKalman
-from foosworld.control.response import ANGLE_BLOCK_RAD, RodCommand, cover_unseen, respond
+from foosworld.control.response import ANGLE_BLOCK_RAD, RodCommand, respond
 from foosworld.control.strike import StrikeSettings
 from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
@@ -98,8 +98,6 @@ class PlaySettings:
     # with no ball at all (lost: not even coasting) every rod hangs its men where it stands:
     # a hidden ball is most often under a rod, and hanging feet stop it (raised ones let it by)
     hang_when_lost: bool = True
-    # ... and keeper and defence slide to cover the goal against a ball on the centre spot
-    cover_when_lost: bool = True
     angle_settle_s: float = 0.1  # a rod's angle is trusted this long after it was commanded
     # offence (issue 13, point 4): a slow ball in a strike window is struck through a gap in
     # the opponent's rods (control.strike, runtime.strike); None: METHOD §6's plain kick only
@@ -245,17 +243,10 @@ class PlayLoop:
             self.rods.set_angle(aim.role, aim.angle_rad)
             self._angles[aim.role] = aim.angle_rad
         elif cfg.hang_when_lost and obs.state == BallState.LOST and not obs.skipped:
-            # keeper and defence cover the goal (control.response.cover_unseen); the other
-            # slides keep their targets; only rods whose men are not hanging are told to hang
-            covers = cover_unseen(world, alphas) if cfg.cover_when_lost else {}
-            for cmd in covers.values():
-                self.rods.move_to(cmd.role, self.encoders.counts(cmd.role, cmd.alpha))
+            # the slides keep their targets; only rods whose men are not hanging are told
             for role, a in alphas.items():
-                if role in covers and abs(covers[role].alpha - a) > 0.01:
-                    commands[role] = covers[role]
                 if self._angles.get(role, ANGLE_BLOCK_RAD) != ANGLE_BLOCK_RAD:
-                    to = covers[role].alpha if role in covers else a
-                    commands[role] = RodCommand(role, to, ANGLE_BLOCK_RAD, None, "hold")
+                    commands[role] = RodCommand(role, a, ANGLE_BLOCK_RAD, None, "hold")
                     self.rods.set_angle(role, ANGLE_BLOCK_RAD)
                     self._angle_changed_s[role] = t0
                     self._angles[role] = ANGLE_BLOCK_RAD
