@@ -16,6 +16,11 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
+PRINCIPAL_POINT_STD_FRAC = 0.02
+"""How far (1 σ, a fraction of the image's width and height) a camera's principal point is
+taken to lie from the image centre that METHOD §4 assumes, by default: real cameras lie 1-2 %
+off it; the generalize grid draws it uniformly within ±4 % (a std of 2.3 %)."""
+
 
 def undistort_px(uv_d: np.ndarray, lam: float, center_px: np.ndarray) -> np.ndarray:
     """Undistort pixels by the division model (eq. 4–5). ``uv_d``: (..., 2) → (..., 2)."""

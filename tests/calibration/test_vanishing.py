@@ -108,6 +108,4 @@ def test_eq9_disagreeing_with_the_vanishing_points_is_not_observable() -> None:
     # no usable vanishing points: eq. 9 stands
     none = VanishingFocal(math.nan, math.inf, 1, 11, "too few")
     assert checked_by_vanishing_points(_eq9(1512.0, 15.0), none).focal_observable
-    assert checked_by_vanishing_points(
-        replace(_eq9(1512.0, 15.0)), replace(vp, f_std_px=math.inf)
-    ).focal_observable
+    assert checked_by_vanishing_points(_eq9(1512.0, 15.0), replace(vp, f_std_px=math.inf)).focal_observable

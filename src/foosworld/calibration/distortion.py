@@ -107,7 +107,7 @@ def edge_chains(
     (:func:`_thin_staircases`), and measure a chain by its extent rather than its pixel
     count (√2 times fewer pixels on a diagonal than along an axis for the same length).
     """
-    return _chains(edge_map(image, settings), settings, staircases)
+    return chains_of_edges(edge_map(image, settings), settings, staircases)
 
 
 def edge_map(image: np.ndarray, settings: ArcSettings = ArcSettings()) -> np.ndarray:
@@ -127,7 +127,7 @@ def edge_map(image: np.ndarray, settings: ArcSettings = ArcSettings()) -> np.nda
     return (edges > 0).astype(np.uint8)
 
 
-def _chains(edges: np.ndarray, settings: ArcSettings, staircases: bool) -> list[np.ndarray]:
+def chains_of_edges(edges: np.ndarray, settings: ArcSettings, staircases: bool) -> list[np.ndarray]:
     """The chains of :func:`edge_chains` from an :func:`edge_map` (left unchanged)."""
     on = edges.copy()
     if staircases:
@@ -408,7 +408,7 @@ def frame_arcs(
 
     def arcs(staircases: bool) -> list[ArcLambda]:
         out = []
-        for fit, pts in _fit_arcs(_chains(edges, settings, staircases), settings, staircases):
+        for fit, pts in _fit_arcs(chains_of_edges(edges, settings, staircases), settings, staircases):
             if fit.radius_px < min_radius_frac * max(w, h):
                 continue
             lam, lam_std = arc_lambda(fit, p0)

@@ -32,7 +32,7 @@ from foosworld.calibration.pose import PoseEstimate
 from foosworld.calibration.refine import RefineResult
 from foosworld.calibration.sightings import track_at
 from foosworld.calibration.solve import FoosmanWidth, Observations, Sightings, Solution, SolveSettings, solve
-from foosworld.camera import undistort_px
+from foosworld.camera import PRINCIPAL_POINT_STD_FRAC, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.interfaces import Clock, Frame, FrameSource, Rods
 from foosworld.progress import Progress
@@ -63,7 +63,7 @@ class CalibrationSettings:
     noise_px: float = 0.3  # least detection noise assumed for the focal-length uncertainty
     # 1 σ of the principal point's offset from the image centre, as a fraction of the image
     # size, in f's error bars (SolveSettings.principal_point_std_frac); 0: known at the centre
-    principal_point_std_frac: float = 0.02
+    principal_point_std_frac: float = PRINCIPAL_POINT_STD_FRAC
 
     @property
     def acquisition(self) -> AcquireSettings:

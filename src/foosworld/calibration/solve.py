@@ -40,7 +40,7 @@ from foosworld.calibration.sightings import (
     off_track,
 )
 from foosworld.calibration.vanishing import VanishingFocal, focal_from_vanishing_points, track_lines, x_lines
-from foosworld.camera import Camera, undistort_px
+from foosworld.camera import PRINCIPAL_POINT_STD_FRAC, Camera, undistort_px
 from foosworld.errors import CalibrationError
 from foosworld.topology import DEFAULT_LAYOUT, Layout, TopologyRatios, controlled_slices
 from foosworld.world import BLOB_DEPTH_OF_D_R, EncoderCalibration, WorldModel, default_blob_depth
@@ -123,7 +123,7 @@ class SolveSettings:
 
     noise_px: float | None = 0.3
     refine: bool = False
-    principal_point_std_frac: float = 0.02
+    principal_point_std_frac: float = PRINCIPAL_POINT_STD_FRAC
 
 
 @dataclass(frozen=True)

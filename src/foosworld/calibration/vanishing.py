@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from foosworld.calibration.distortion import edge_chains
+from foosworld.calibration.distortion import ArcSettings, chains_of_edges, edge_map
 from foosworld.camera import undistort_px
 
 LINE_NOISE_PX = 0.3
@@ -46,6 +46,10 @@ the rods, so its directions are good to a degree or two."""
 SAME_LINE_DY = 0.006
 """Segments whose rod-plane Y (d_w) differ by less than this are pieces of one edge (a wall
 edge cut by the rods crossing it)."""
+MIN_PLAIN_CHAINS = 40
+"""Fewer plain edge chains than this: the frame's straight edges lie diagonally (a rolled
+camera), and the chains are built again across Canny's staircases (as
+:func:`~foosworld.calibration.distortion.frame_arcs` does, on the same edge map)."""
 MIN_LINE_EXTENT = 0.35
 """An X line must span this fraction of the rods' extent in the image (rod 0 to rod 7)."""
 
@@ -119,9 +123,11 @@ def x_lines(image: np.ndarray, lam: float, pp: np.ndarray, homography: np.ndarra
     """
     H = np.asarray(homography, float)
     Hinv = np.linalg.inv(H)
-    chains = edge_chains(image)
-    if len(chains) < 40:  # a rolled camera: its straight edges lie diagonally
-        chains = edge_chains(image, staircases=True)
+    settings = ArcSettings()
+    edges = edge_map(image, settings)
+    chains = chains_of_edges(edges, settings, False)
+    if len(chains) < MIN_PLAIN_CHAINS:
+        chains = chains_of_edges(edges, settings, True)
     tol = math.radians(X_DIRECTION_TOL_DEG)
     pieces: list[tuple[float, np.ndarray]] = []
     for ch in chains:

@@ -32,6 +32,7 @@ the calibration a focal length it may assume (as from a lens data sheet).
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from foosworld.camera import PRINCIPAL_POINT_STD_FRAC
     from foosworld.sim.options import add_scene_arguments
 
     src = parser.add_argument_group("source (one of)")
@@ -77,11 +78,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     cal.add_argument(
         "--principal-point-std",
         type=float,
-        default=0.02,
+        default=PRINCIPAL_POINT_STD_FRAC,
         metavar="FRAC",
         help="how far the camera's principal point may lie from the image centre (1 sigma, a fraction "
-        "of the image size) in the focal length's error bars (default 0.02; 0: exactly at the "
-        "centre, as the original work and the simulator's reference cameras assume)",
+        f"of the image size) in the focal length's error bars (default {PRINCIPAL_POINT_STD_FRAC:g}; 0: "
+        "exactly at the centre, as the original work and the simulator's reference cameras assume)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
