@@ -184,6 +184,13 @@ def test_calibration_from_a_folder_that_is_no_recording_says_how_to_make_one(tmp
     assert "record one with --record DIR of `foosworld calibrate` or `foosworld play`" in err
 
 
+@pytest.mark.parametrize("value", ["-0.02", "0.5", "nan"])
+def test_a_principal_point_std_out_of_range_says_what_it_should_be(value, capsys):
+    assert main(["calibrate", "--sim", f"--principal-point-std={value}"]) == 2
+    err = capsys.readouterr().err
+    assert "--principal-point-std must be a fraction of the image size in [0, 0.5)" in err
+
+
 @pytest.mark.parametrize("exc, code", [(KeyboardInterrupt, 0), (CalibrationError, 2)])
 def test_play_stops_the_motors_on_ctrl_c_and_on_errors(tmp_path, monkeypatch, capsys, exc, code):
     """On real rods (the fake driver on a pty), whatever ends the session stops every motor."""

@@ -128,6 +128,11 @@ def run(args: argparse.Namespace) -> int:
             "say where the frames come from: exactly one of --sim, --recording DIR, "
             "--camera SRC --rods serial:PORT"
         )
+    if not 0.0 <= args.principal_point_std < 0.5:
+        raise ValueError(
+            f"--principal-point-std must be a fraction of the image size in [0, 0.5), got "
+            f"{args.principal_point_std} (0.02 for a usual camera, 0 if the principal point is at the centre)"
+        )
     if not args.sim:
         return _run_real(args)
     if args.known_focal_px is not None and not args.known_focal_px > 0:
