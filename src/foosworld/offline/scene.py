@@ -596,6 +596,21 @@ def analyse_scene(
     n_in = sum(s.stop - s.start for s in seg_out if s.in_view)
     say(f"scene: whole field in view in {n_in}/{n_frames} frames")
     # per frame ---------------------------------------------------------------------------
+    out = _track_frames(seg_out, work, n_frames, scale, pp, find_ball, timing)
+    return Scene(out, tuple(seg_out), size, scale, timing)
+
+
+def _track_frames(
+    seg_out: list[SegmentScene],
+    work: Callable[[int], np.ndarray],
+    n_frames: int,
+    scale: float,
+    pp: np.ndarray,
+    find_ball: bool,
+    timing: dict[str, float],
+) -> tuple[FrameScene, ...]:
+    """The per-frame pass of :func:`analyse_scene`: each in-view frame's men and ball (``work``:
+    frame index → working copy; ``timing`` gets its times)."""
     t2 = time.perf_counter()
     out: list[FrameScene] = []
     seg_of = np.zeros(n_frames, int)
@@ -710,7 +725,7 @@ def analyse_scene(
     timing["frames_tracked"] = float(len(read))
     timing["frames_per_frame_ms"] = 1000 * (track_s + ball_s) / max(1, len(read))
     timing["frames_cpu_per_frame_ms"] = 1000 * cpu_s / max(1, len(read))  # less sensitive to a loaded machine
-    return Scene(tuple(out), tuple(seg_out), size, scale, timing)
+    return tuple(out)
 
 
 def _first_sightings(
