@@ -38,6 +38,7 @@ alone only on trial, confirmed when the next frame finds it moved or whole.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -549,6 +550,7 @@ class SegmentBall:
         tracked: bool = False,
         blurred: bool = False,
         markings: bool = True,
+        select: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None,
     ) -> list[BallCandidate]:
         """Ball-like blobs in a small copy (:meth:`small`); ``moving=False``: still ones too.
 
@@ -562,6 +564,10 @@ class SegmentBall:
         pixel of it now darker with the same hue may be the ball over it (it looks as a
         shadow there) and completes a blob that truly moved (:data:`SEED_SHARE`).
         Only blobs of the ball's hue, not the light's, are candidates (:meth:`looks_like_ball`).
+        ``select``: (centres (N, 2) working px, scores (N,), wholes (N,)) → (N,) bool, the blobs
+        the caller may use (a superset of those it keeps): the others are left out before the
+        costlier tests of a blob (what it uncovers, its colour, a hand, a resting man), which
+        change nothing for the blobs they are not run on.
         """
         x0, y0, x1, y1 = 0, 0, self.size[0], self.size[1]
         if near_uv is not None:
@@ -606,6 +612,14 @@ class SegmentBall:
         if seed is not None and markings:
             # a marking's pixels only complete a ball that moved: without them, it is one still
             keep &= (moved_n >= SEED_SHARE * (moved_n + shade_n)) & (area - shade_n >= lo * area0)
+        # anything from the lit cap to the whole disc is the ball's size; beyond, blur or another thing
+        over = np.log(np.maximum(area / area0, SEEN_SHARE[1]) / SEEN_SHARE[1])
+        under = np.log(SEEN_SHARE[0] / np.minimum(area / area0, SEEN_SHARE[0]))
+        size_fit = 1.0 - (over + under) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
+        whole_fit = 1.0 - np.abs(np.log(area / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
+        uv = c / self.f + self._origin
+        if select is not None and keep.any():
+            keep &= select(uv, fill * size_fit, fill * whole_fit)
         if moving and keep.any():
             # what moved away: a foosman, or the ball itself (resting in most background frames)
             behind = np.bincount(lbl[self._behind[win]], minlength=n)[1:]
@@ -613,12 +627,6 @@ class SegmentBall:
                 bx, by, bw, bh = stats[j + 1, :4]
                 blob = lbl[by : by + bh, bx : bx + bw] == j + 1
                 keep[j] = self._uncovered_share(small, blob, (by0 + by, bx0 + bx)) <= GHOST_SHARE
-        # anything from the lit cap to the whole disc is the ball's size; beyond, blur or another thing
-        over = np.log(np.maximum(area / area0, SEEN_SHARE[1]) / SEEN_SHARE[1])
-        under = np.log(SEEN_SHARE[0] / np.minimum(area / area0, SEEN_SHARE[0]))
-        size_fit = 1.0 - (over + under) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
-        whole_fit = 1.0 - np.abs(np.log(area / area0)) / np.log(AREA_RANGE[1] / AREA_RANGE[0])
-        uv = c / self.f + self._origin
         kept = np.flatnonzero(keep)
         if not len(kept):
             return []
@@ -774,6 +782,26 @@ def _median_u8(x: np.ndarray) -> float:
     return 0.5 * (lo + hi)
 
 
+# what BallTrack.update keeps of a search (SegmentBall.candidates' ``select``): supersets of
+# its own tests, by a hair at the distances (the same test in numpy's vector arithmetic)
+_MARGIN = 1.0 + 1e-9
+
+
+def _within(at: np.ndarray, radius: float) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """Blobs within ``radius`` working px of ``at`` (2,)."""
+    return lambda uv, score, whole: np.asarray(np.hypot(*(uv - at).T) <= radius * _MARGIN)
+
+
+def _whole_beyond(at: np.ndarray, reach: float) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """Whole balls further than ``reach`` working px from ``at`` (2,)."""
+    return lambda uv, score, whole: (whole >= ACQUIRE_SCORE) & (np.hypot(*(uv - at).T) * _MARGIN > reach)
+
+
+def _acquiring(uv: np.ndarray, score: np.ndarray, whole: np.ndarray) -> np.ndarray:
+    """Blobs that may start a track (a lit cap or a whole ball)."""
+    return np.asarray((score >= ACQUIRE_SCORE) | (whole >= ACQUIRE_SCORE))
+
+
 @dataclass
 class BallTrack:
     """Temporal consistency: one ball, continued near its last position, started only by a good blob.
@@ -805,7 +833,9 @@ class BallTrack:
             gate = GATE_RADII * r * (1 + self.age)
             near = [
                 c
-                for c in finder.candidates(small, near_uv=(last, gate), blurred=True)
+                for c in finder.candidates(
+                    small, near_uv=(last, gate), blurred=True, select=_within(last, gate)
+                )
                 if np.hypot(*(c.uv_px - last)) <= gate
             ]
             if near:
@@ -814,7 +844,9 @@ class BallTrack:
             elif not was_trial:  # a resting ball: of its colour, where it was
                 still = [
                     c
-                    for c in finder.candidates(small, moving=False, near_uv=(last, r), tracked=True)
+                    for c in finder.candidates(
+                        small, moving=False, near_uv=(last, r), tracked=True, select=_within(last, r)
+                    )
                     if np.hypot(*(c.uv_px - last)) <= r
                 ]
                 if still:
@@ -833,14 +865,14 @@ class BallTrack:
             here, reach = uv, GATE_RADII * finder.radius_at(uv)
             far = [
                 c
-                for c in finder.candidates(small)
+                for c in finder.candidates(small, select=_whole_beyond(here, reach))
                 if c.whole >= ACQUIRE_SCORE and np.hypot(*(c.uv_px - here)) > reach
             ]
             if far:
                 uv = max(far, key=lambda c: c.whole).uv_px
                 self.confirmed = None
         if uv is None:
-            cands = finder.candidates(small)
+            cands = finder.candidates(small, select=_acquiring)
             strong = [c for c in cands if c.whole >= ACQUIRE_SCORE]
             if strong:
                 uv = max(strong, key=lambda c: c.whole).uv_px
