@@ -219,8 +219,12 @@ def _read_men(
     widths: list[float] | None = None,
     men_labels: tuple[list[np.ndarray], list[np.ndarray]] | None = None,
     unexplained: list[int] | None = None,
+    stations: bool = False,
 ) -> tuple[list[list[np.ndarray | None]], list[float]]:
     """Per team, per rod: its men's stations (undistorted px (n, 2)) or None; and the share held.
+
+    ``stations``: the men's station indices (n,) along their rods instead of their pixels (the
+    pixels are ``bands.uv_px[rod, indices]``).
 
     ``widths``: if given, the men's widths along their rods (px) are appended to it;
     ``men_labels``: per team, the clusters of the band pixels over its men (off the rod's axis);
@@ -255,7 +259,7 @@ def _read_men(
             last_st = bands.uv_px.shape[1] - 1
             # round half to even, as np.round; plain ints: np.clip costs more than the rest on 1-5 men
             st = [min(max(round(c), 0), last_st) for c, _ in men]
-            rods.append(bands.uv_px[i, st])
+            rods.append(np.array(st) if stations else bands.uv_px[i, st])
         out.append(rods)
         held.append(own / int(np.sum(pat > 0)))
     return out, held
@@ -623,6 +627,7 @@ def _track_frames(
     finders: dict[int, SegmentBall | None] = {}
     ball_colour: BallColour | None = None
     grids: dict[int, BandGrid] = {}
+    stations_px: dict[int, np.ndarray] = {}  # (8, n, 2) each segment's stations, distorted, full-res px
     luts: dict[int, np.ndarray] = {}
     spans: dict[int, FieldSpan] = {}
     track_s = cpu_s = 0.0
@@ -638,6 +643,8 @@ def _track_frames(
 
         density = track_stations_per_px(s.man_width_px * scale)
         grids[s.index] = band_grid(s.rods, dis2, density)
+        # where the men read at a station are in the video: once, not for every man of every frame
+        stations_px[s.index] = dis2(grids[s.index].uv_px) / scale
         spans[s.index] = _coarser(s.span, density)
         luts[s.index] = cluster_lut(s.teams.centres)
         finder = (
@@ -669,7 +676,9 @@ def _track_frames(
             init_cpu_s += time.process_time() - ci
         tf, cf = time.perf_counter(), time.process_time()
         grid = grids[s.index]
-        men, _ = _read_men(grid, spans[s.index], s.teams, sample_labels(image, grid, luts[s.index]))
+        men, _ = _read_men(
+            grid, spans[s.index], s.teams, sample_labels(image, grid, luts[s.index]), stations=True
+        )
         tb = time.perf_counter()
         track_s += tb - tf
         finder = finders[s.index]
@@ -688,7 +697,7 @@ def _track_frames(
         if i == s.start or last is None:
             last = _first_sightings(read, s)
         men, uv_ball = read[i]
-        lam = s.lam / (scale * scale)
+        at_px = stations_px[s.index]
         found_teams = 0
         men_px = []
         seen = []
@@ -708,7 +717,7 @@ def _track_frames(
                     ok = False
                     rows.append(np.full((int(n), 2), np.nan))
                 else:
-                    rows.append(distort_px(p, lam, pp) / scale)
+                    rows.append(at_px[ri, p])
             found_teams += ok
             seen.append(n_seen)
             men_px.append(_team_order(rows, pat))
