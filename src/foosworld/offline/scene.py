@@ -29,6 +29,7 @@ from typing import TypeVar
 
 import cv2
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from foosworld.calibration.distortion import estimate_distortion
 from foosworld.camera import distort_px, undistort_px
@@ -614,7 +615,28 @@ def _track_frames(
     timing: dict[str, float],
 ) -> tuple[FrameScene, ...]:
     """The per-frame pass of :func:`analyse_scene`: each in-view frame's men and ball (``work``:
-    frame index → working copy; ``timing`` gets its times)."""
+    frame index → working copy; ``timing`` gets its times).
+
+    BLAS on one thread (the same products, element for element): the pass's products are
+    small (a segment's colour tables: 32 768 colours by a few clusters), and OpenBLAS's
+    helper thread, after each one it shares, spins some 50 ms waiting for the next (measured
+    here): a core's time taken from everything else on the machine while the frames that
+    follow are tracked, counted as the tracking's CPU time (a video of many short shots sets
+    up many tables).
+    """
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _track_frames_in(seg_out, work, n_frames, scale, pp, find_ball, timing)
+
+
+def _track_frames_in(
+    seg_out: list[SegmentScene],
+    work: Callable[[int], np.ndarray],
+    n_frames: int,
+    scale: float,
+    pp: np.ndarray,
+    find_ball: bool,
+    timing: dict[str, float],
+) -> tuple[FrameScene, ...]:
     t2 = time.perf_counter()
     out: list[FrameScene] = []
     seg_of = np.zeros(n_frames, int)
