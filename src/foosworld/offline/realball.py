@@ -285,6 +285,8 @@ class SegmentBall:
         self.colour: BallColour | None = None
         self._light_ab = None if not steel else np.asarray(centres, np.float32)[list(steel)].mean(axis=0)[1:]
         self._diff_of: np.ndarray | None = None  # the small copy whose difference is kept
+        self._others_of: np.ndarray | None = None  # the small copy whose other frames are kept
+        self._others = np.zeros(len(frames), bool)
         self._diff = np.zeros(self.size[::-1], np.uint8)
         self._moved_over = 0.0
         self._distinct = np.zeros(self.size[::-1], bool)
@@ -448,15 +450,22 @@ class SegmentBall:
         """
         ys, xs = np.nonzero(blob)
         ys, xs = ys + origin[0], xs + origin[1]
-        # this very frame, when it is one of the background frames, is no other frame
-        at = self._noise_at[:: max(1, len(self._noise_at) // 256)]
-        flat = self._stack.reshape(len(self._stack), -1, 3)
-        other = ~np.all(flat[:, at] == small.reshape(-1, 3)[at], axis=(1, 2))
+        other = self._other_frames(small)
         if not other.any():
             return 0.0
         cur = small[ys, xs].astype(np.int16)
         d = np.abs(self._stack[:, ys, xs][other].astype(np.int16) - cur[None]).max(axis=2).min(axis=0)
         return float(((d <= self._moved_over) & self._behind[ys, xs]).sum()) / max(len(ys), 1)
+
+    def _other_frames(self, small: np.ndarray) -> np.ndarray:
+        """(len(frames),) bool: the background frames that are not this small copy itself (a
+        frame of the background is no other frame), once per frame."""
+        if self._others_of is not small:
+            at = self._noise_at[:: max(1, len(self._noise_at) // 256)]
+            flat = self._stack.reshape(len(self._stack), -1, 3)
+            self._others = ~np.all(flat[:, at] == small.reshape(-1, 3)[at], axis=(1, 2))
+            self._others_of = small
+        return self._others
 
     def opacity(self, small: np.ndarray, uv_px: np.ndarray) -> float:
         """How opaque the ball at ``uv_px`` (2,) working px is in a small copy (about 1 for a
@@ -630,11 +639,14 @@ class SegmentBall:
         kept = np.flatnonzero(keep)
         if not len(kept):
             return []
-        # each blob's mean colour (sums per label over the blobs' pixels only)
-        ys, xs = np.nonzero(lbl)
-        at, px = lbl[ys, xs], small[win][ys, xs].astype(np.float64)
-        bgr = np.column_stack([np.bincount(at, weights=px[:, k], minlength=n)[1:] for k in range(3)])
-        lab = bgr_to_lab((bgr[kept] / area[kept, None]).round().clip(0, 255).astype(np.uint8))
+        # each kept blob's mean colour, summed on its own box (sums of integers: exact in any order)
+        sub = small[win]
+        bgr = np.empty((len(kept), 3))
+        for m, blob_label in enumerate((kept + 1).tolist()):
+            bx, by, bw, bh = stats[blob_label, :4]
+            at = lbl[by : by + bh, bx : bx + bw] == blob_label
+            bgr[m] = sub[by : by + bh, bx : bx + bw][at].sum(axis=0, dtype=np.float64)
+        lab = bgr_to_lab((bgr / area[kept, None]).round().clip(0, 255).astype(np.uint8))
         out = [
             BallCandidate(uv[j], float(fill[j] * size_fit[j]), float(fill[j] * whole_fit[j]), lab[m])
             for m, j in enumerate(kept)
