@@ -20,7 +20,14 @@ from foosworld.offline.realball import (
     FieldScale,
     SegmentBall,
 )
-from foosworld.offline.scene import MEN_CLUSTER_SHARE, SegmentScene, _men_clusters, _segment_ball
+from foosworld.offline.scene import (
+    MEN_CLUSTER_SHARE,
+    SegmentScene,
+    _men_clusters,
+    _read_men,
+    _segment_ball,
+    cluster_lut,
+)
 from foosworld.vision.rodlines import RodLines
 from foosworld.vision.rodteams import (
     MAN_WIDTH_SPACINGS,
@@ -33,6 +40,7 @@ from foosworld.vision.rodteams import (
     lut_lookup,
     men_on_rod,
     nearest_cluster,
+    sample_labels,
 )
 
 
@@ -328,6 +336,57 @@ def test_every_rods_station_step_is_its_own() -> None:
     assert np.allclose(grid.step_px, 2 * half / (n - 1))
     # a span of stations in px along each rod: the rod's own length, not the longest rod's
     assert np.allclose((n - 1) * grid.step_px, 2 * half)
+
+
+def test_a_searchs_selection_leaves_out_only_the_blobs_it_rules_out() -> None:
+    """``candidates(select=...)``: the candidates of the plain search that the selection keeps,
+    the same ones (centre, scores, colour), in the same order; the costlier per-blob tests are
+    not run on the others."""
+    path: list[tuple[float, float] | None] = [(230.0 + 32 * k, 90.0) for k in range(8)]
+    frames = _table(len(path), path, seed=13)
+    last = frames[-1].copy()
+    for uv in [(620, 150), (400, 330), (700, 450)]:  # more balls: more blobs to choose from
+        cv2.circle(last, uv, 12, (235, 240, 240), -1)
+    finder = _finder(frames)
+    small = finder.small(last)
+    plain = finder.candidates(small)
+    assert len(plain) >= 3
+    far = np.array([600.0, 300.0])
+
+    def beyond(uv: np.ndarray, score: np.ndarray, whole: np.ndarray) -> np.ndarray:
+        return np.asarray(np.hypot(*(uv - far).T) > 200.0)
+
+    for select in [beyond, lambda uv, s, w: s >= ACQUIRE_SCORE, lambda uv, s, w: np.zeros(len(uv), bool)]:
+        got = finder.candidates(small, select=select)
+        want = [c for c in plain if select(c.uv_px[None], np.array([c.score]), np.array([c.whole]))[0]]
+        assert [(tuple(c.uv_px), c.score, c.whole, tuple(c.lab)) for c in got] == [
+            (tuple(c.uv_px), c.score, c.whole, tuple(c.lab)) for c in want
+        ]
+    assert 0 < len(finder.candidates(small, select=beyond)) < len(plain)
+
+
+def test_the_men_read_as_stations_are_the_men_read_as_pixels() -> None:
+    """``_read_men(stations=True)``: each rod's men as station indices along it, the very
+    stations whose pixels the plain reading gives."""
+    frames = _table(1, [None], seed=14)
+    lines = np.array([[0.0, 1.0, -(60.0 + 60 * i)] for i in range(8)])
+    extent = np.array([[[200.0, 60 + 60 * i], [760.0, 60 + 60 * i]] for i in range(8)])
+    rods = RodLines(lines, np.array([1.0, 0, 0]), np.full(8, 560.0), extent, 0.0, np.zeros(8))
+    grid = band_grid(rods, None, 0.5)
+    centres = bgr_to_lab(np.array([(70, 120, 40), (170, 170, 170), (20, 20, 20)], np.uint8))
+    teams = TeamColours(centres, np.zeros((1,), int), (2,), (2,), 1.0, (0, 1), (0,))
+    n = grid.uv_px.shape[1]
+    span = FieldSpan(np.zeros(8, int), np.full(8, n), 2)
+    labels = sample_labels(frames[0], grid, cluster_lut(centres))
+    px, held = _read_men(grid, span, teams, labels)
+    st, held_st = _read_men(grid, span, teams, labels, stations=True)
+    assert held == held_st and any(p is not None for team in px for p in team)
+    for t in range(2):
+        for i in range(8):
+            p, s = px[t][i], st[t][i]
+            assert (p is None) == (s is None)
+            if p is not None and s is not None:
+                assert np.array_equal(grid.uv_px[i, s], p)
 
 
 def _coloured_finder(ball_bgr: tuple[int, int, int], frames: list[np.ndarray] | None = None) -> SegmentBall:
