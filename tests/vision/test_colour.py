@@ -146,3 +146,23 @@ def test_image_mask_is_the_hsv_box_on_any_shape():
         for im in (image, strided):
             expected = c.mask_hsv(cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_BGR2HSV))
             np.testing.assert_array_equal(c.mask(im), expected)
+
+
+def test_black_ball_is_achromatic_whatever_its_tint() -> None:
+    """A black ball's pixels read saturated (a ratio of small numbers) with the hue of what it
+    reflects: its colour is black, held whatever the tint, and the field stays out."""
+    rng = np.random.default_rng(3)
+    models, pixels = [], []
+    for tint in ((0, 7, 2), (8, 2, 0)):  # BGR: the green field's reflection, a blue one
+        base = rng.uniform(12, 40, (300, 1))  # shaded side to lit side
+        bgr = np.clip(base + np.array(tint) + rng.normal(0, 1.0, (300, 3)), 0, 255).astype(np.uint8)
+        hsv = cv2.cvtColor(bgr.reshape(-1, 1, 3), cv2.COLOR_BGR2HSV).reshape(-1, 3)
+        assert np.median(hsv[:, 1]) > 50  # saturated by the HSV formula: the old test called it a colour
+        models.append(ColourModel.from_ball_pixels(bgr))
+        pixels.append(hsv.reshape(-1, 1, 3))
+    field = cv2.cvtColor(np.full((1, 1, 3), (30, 90, 35), np.uint8), cv2.COLOR_BGR2HSV)  # dark green
+    for model in models:
+        assert model.achromatic
+        for hsv in pixels:
+            assert np.mean(model.mask_hsv(hsv) > 0) >= 0.95
+        assert not model.mask_hsv(field).any()

@@ -30,6 +30,12 @@ ACHROMATIC_SAT = 45.0
 BALL_ACHROMATIC_SAT = 50.0
 """Median saturation below which a ball is treated as achromatic (:meth:`ColourModel.from_ball_pixels`)."""
 
+BALL_ACHROMATIC_CHROMA = 20.0
+"""Median chroma (S·V/255: grey levels between a pixel's strongest and weakest channel)
+below which a ball is achromatic whatever its saturation. A dark pixel's saturation is a
+ratio of two small numbers: a black ball's pixels at V ≈ 25 read S ≈ 60 from a tint of 6
+levels (sensor noise, compression, the field's colour reflected), and their hue is noise."""
+
 MIN_CHROMATIC_VALUE = 16.0
 """Darkest value (0-255) whose hue still means something: deep shadow on a coloured foosman."""
 
@@ -140,7 +146,8 @@ class ColourModel:
         ball (its shaded side keeps its hue); for an achromatic one (median saturation
         below :data:`BALL_ACHROMATIC_SAT`), where value is what separates it from grey
         rods, down to half its lit side's value (95th percentile): the shaded side of a
-        ball under table lights gets at least half the light.
+        ball under table lights gets at least half the light. A black ball (median chroma
+        below :data:`BALL_ACHROMATIC_CHROMA`): any hue and saturation, from black up.
         """
         px = np.asarray(pixels_bgr, dtype=np.uint8).reshape(-1, 1, 3)
         if len(px) < 5:
@@ -148,11 +155,15 @@ class ColourModel:
         hsv = cv2.cvtColor(px, cv2.COLOR_BGR2HSV).reshape(-1, 3).astype(float)
         h, s, v = hsv[:, 0], hsv[:, 1], hsv[:, 2]
         v10 = float(np.percentile(v, 10))
+        v_hi = min(255.0, float(np.percentile(v, 95)) * 1.25 + 15.0)
         if float(np.median(s)) < BALL_ACHROMATIC_SAT:
             s_hi = float(np.clip(np.percentile(s, 95) * 1.4 + 15.0, 35.0, 110.0))
             v_lo = 0.5 * float(np.percentile(v, 95))
-            v_hi = min(255.0, float(np.percentile(v, 95)) * 1.25 + 15.0)
             return cls(0.0, 90.0, (0.0, s_hi), (v_lo, v_hi))
+        if float(np.median(s * v / 255.0)) < BALL_ACHROMATIC_CHROMA:
+            # A black ball: saturated only as dark pixels are (their hue is noise), and
+            # its shaded side as dark as black gets. Told from the field by its darkness.
+            return cls(0.0, 90.0, (0.0, 255.0), (0.0, v_hi))
         centre = circular_mean_hue(h, weights=s)
         dev = np.abs(hue_difference(h, centre))
         half = float(np.clip(np.percentile(dev, 95) + 4.0, 5.0, 16.0))
