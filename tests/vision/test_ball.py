@@ -139,6 +139,14 @@ def test_no_ball_gives_a_clear_error():
     assert issubclass(BallIdentificationError, CalibrationError)
 
 
+def test_a_ball_of_a_team_colour_is_an_error_that_says_so():
+    r = renderer("top", "#c62828")  # the red team's own colour
+    xy = np.array([1.05, 0.2])
+    with pytest.raises(BallIdentificationError, match="play with a ball of another colour"):
+        identify(r, xy)
+    identify(renderer("top", ORANGE), xy)  # another colour: found
+
+
 def test_wrong_expected_size_is_reported():
     r = renderer("top", ORANGE)
     xy = np.array([1.05, 0.2])

@@ -400,7 +400,8 @@ def identify_ball(
         seen = ", ".join(f"{n} {k}" for k, n in sorted(why.items(), key=lambda kv: -kv[1])) or "none"
         raise BallIdentificationError(
             f"no round object of the expected size (radius ≈ {r_exp:.1f} px) found inside the field: "
-            f"is the ball on the table and in view? Saw {len(cands)} round candidates; rejected: {seen}",
+            f"is the ball on the table and in view? Saw {len(cands)} round candidates; rejected: {seen}"
+            + "".join(_hints(cands, r_exp)),
             tuple(cands),
         )
     best = distinct[0]
@@ -419,6 +420,25 @@ def identify_ball(
     distractors = _distractors(img, poly, colour, uv, r_px)
     conf = float(best.score * (0.5 + 0.5 * margin))
     return BallIdentification(uv, r_px, colour, conf, tuple(cands), distractors)
+
+
+def _hints(cands: Sequence[BallCandidate], r_exp: float) -> list[str]:
+    """What to change, for rejections a user can do something about: candidates of about the
+    ball's size (within 30 %) dropped only for lying on a marking, or for their colour."""
+    ball_sized = [c for c in cands if abs(math.log(max(c.radius_px, 1e-6) / r_exp)) < math.log(1.3)]
+    out = []
+    if any(c.rejected.startswith("at the ") for c in ball_sized):
+        out.append(
+            ". Something of the ball's size lies on a round marking of that size: a ball there "
+            "looks like the marking when it has the marking's colour; put it beside the marking"
+        )
+    n_team = sum("team colour" in c.rejected and c.scores.get("roundness", 0.0) > 0.0 for c in ball_sized)
+    if n_team:
+        out.append(
+            f". {n_team} round object(s) of the ball's size had a team's colour (foosmen's heads, "
+            "or the ball if it has a team's colour: then play with a ball of another colour)"
+        )
+    return out
 
 
 def _uniformity_lab(lab_px: np.ndarray, med: np.ndarray) -> float:
