@@ -65,15 +65,19 @@ def test_ratios_lambda_and_what_is_not_estimated(clip: SimpleNamespace, tracked:
 
 def test_ball_within_1_cm_of_the_truth(clip: SimpleNamespace, tracked: TrackResult) -> None:
     width_cm = clip.info["width_cm"]
-    err, visible, seen = [], 0, 0
+    err, mostly_visible, seen_then = [], 0, 0
     for f, t in zip(tracked.frames, clip.truth, strict=True):
-        visible += t["ball_px"] is not None
+        # at least half of the ball in view: a white ball half under a grey rod is not
+        # followed (the known limitation), and where the ball ends up is chaotic (the
+        # same seed rolls it elsewhere on another CPU's floating point)
+        mostly = t["ball_visible_frac"] >= 0.5
+        mostly_visible += mostly
         if f.ball_xy_dw is None:
             continue
-        seen += 1
+        seen_then += mostly
         err.append(float(np.hypot(*(f.ball_xy_dw - np.array(t["ball_xy_dw"])))) * width_cm)
     e = np.array(err)
-    assert seen >= 0.45 * visible  # a white ball under rods and foosmen is often hidden
+    assert seen_then >= 0.45 * mostly_visible
     assert np.median(e) < 0.5
     assert np.percentile(e, 95) < 1.0
     assert e.max() < 1.5

@@ -76,6 +76,12 @@ def test_ball_centre_projects_to_its_centroid(tables, pose):
     uv = t.camera.project(np.array([truth["ball_xyz_dw"]]))[0]
     assert np.linalg.norm(np.array(truth["ball_px"]) - uv) < 0.5
     assert len(truth["foosmen_px"]) == 11 and all(p is not None for p in truth["foosmen_px"])
+    assert truth["ball_visible_frac"] > 0.9  # in the open: all of it (the outline to a few %)
+    t.place_ball((3.0 * R.d_r, 0.1))  # under the midfield rod, by the wall
+    frac = t.truth()["ball_visible_frac"]
+    assert 0.0 <= frac <= 1.0
+    if pose == 1:  # straight above, the rod crosses the ball's middle
+        assert frac < 0.9
 
 
 @pytest.mark.parametrize("pose", [1, 2, 3])

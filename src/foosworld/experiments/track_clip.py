@@ -54,7 +54,8 @@ def render_clip(
     """Render the clip: (frames BGR, per-frame truth, clip truth); optionally write an MP4.
 
     Per-frame truth: ``index``, ``time_s``, ``ball_xy_dw`` (ball centre, table frame),
-    ``ball_px`` (label centroid, None when hidden), ``foosmen_px`` (11 controlled label
+    ``ball_px`` (label centroid, None when hidden), ``ball_visible_frac`` (the share of the
+    ball's image seen), ``foosmen_px`` (11 controlled label
     centroids, None when hidden), ``alpha`` (controlled rods),
     ``opponent_alpha``. Clip truth: the camera, ratios, ``width_cm`` and the team colours.
     """
@@ -111,6 +112,7 @@ def render_clip(
                     "time_s": float(sim.time_s),
                     "ball_xy_dw": tr["ball_xy_dw"],
                     "ball_px": tr["ball_px"],
+                    "ball_visible_frac": tr["ball_visible_frac"],
                     "foosmen_px": tr["foosmen_px"],
                     "alpha": tr["alpha"],
                     "opponent_alpha": tr["opponent_alpha"],

@@ -485,10 +485,26 @@ class SimTable:
         """Centroid (u, v) px of every label in the current frame, (n_labels, 2); NaN where unseen."""
         return label_centroids(self.labels(), self.scene.n_labels)
 
+    def _ball_visible_frac(self, labels: np.ndarray) -> float:
+        """The share of the ball's image that is seen (not hidden by a rod, a foosman, a wall):
+        its label's pixels over the disc of its projected radius (a sphere's outline, to a
+        few per cent off the optical axis); 0 when hidden."""
+        c = self.ball_xyz_dw()
+        r = float(self.profile.ball_radius_dw)
+        pts = self._camera.project(
+            np.array([c, c + [r, 0.0, 0.0], c - [r, 0.0, 0.0], c + [0.0, r, 0.0], c - [0.0, r, 0.0]])
+        )
+        if not np.all(np.isfinite(pts)):
+            return 0.0
+        r_px = float(np.mean(np.linalg.norm(pts[1:] - pts[0], axis=1)))
+        seen = int(np.count_nonzero(labels == self.scene.label_ball))
+        return float(min(1.0, seen / (np.pi * r_px * r_px))) if r_px > 0 else 0.0
+
     def truth(self) -> dict[str, Any]:
         """Ground truth for tests and experiments (JSON-ready)."""
         cam = self._camera
-        cent = self.label_centroids_px()
+        labels = self.labels()
+        cent = label_centroids(labels, self.scene.n_labels)
         nc = self.scene.n_controlled_men
 
         def px(c: np.ndarray) -> list[float] | None:
@@ -516,6 +532,7 @@ class SimTable:
             "opponent_angle": self.angles("opponent"),
             "foosmen_px": [px(cent[1 + j]) for j in range(nc)],
             "ball_px": px(cent[self.scene.label_ball]),
+            "ball_visible_frac": self._ball_visible_frac(labels),
             "ball_xy_dw": [float(ball[0]), float(ball[1])],
             "ball_xyz_dw": [float(v) for v in ball],
             "time_s": self.time_s,
