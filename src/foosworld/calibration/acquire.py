@@ -37,14 +37,21 @@ class SweepSettings:
     min_range_sigma: float = 50.0  # P_R − P_L must exceed this many noise sigmas
 
 
-def _stalled(samples: np.ndarray) -> tuple[bool, float]:
+def _stalled(samples: np.ndarray, times_s: np.ndarray | None = None) -> tuple[bool, float]:
     """Has the encoder stopped over this window? Returns (stalled, noise σ).
 
     The noise σ comes from successive differences (median absolute deviation), which a
     steady motion does not inflate. The rod has stopped when the two halves of the
-    window differ by less than that noise can explain.
+    window differ by less than that noise can explain. With the polls' times, each
+    difference is scaled to the median poll interval first: a busy host (or a USB link)
+    polls unevenly, and a steady motion's differences then vary with the intervals, which
+    would read as noise and call a moving rod stalled.
     """
     d = np.diff(samples)
+    if times_s is not None:
+        dt = np.diff(np.asarray(times_s, float))
+        if len(dt) == len(d) and np.all(dt > 0):
+            d = d * (float(np.median(dt)) / dt)
     sigma = 1.4826 * float(np.median(np.abs(d - np.median(d)))) / np.sqrt(2.0)
     half = len(samples) // 2
     step = abs(float(np.mean(samples[half:]) - np.mean(samples[:half])))
@@ -70,9 +77,10 @@ def _sweep(
     try:
         while len(done) < len(roles):
             clock.sleep(cfg.poll_s)
-            now = clock.now()
+            before = clock.now()
             counts = rods.read_encoders()
-            times.append(now)
+            now = clock.now()
+            times.append(0.5 * (before + now))  # the driver read its counts in between
             for r in roles:
                 history[r].append(float(counts[r]))
             if on_poll is not None:
@@ -83,7 +91,7 @@ def _sweep(
                 if r in done:
                     continue
                 window = np.asarray(history[r][-n_win:])
-                stalled, sigma = _stalled(window)
+                stalled, sigma = _stalled(window, np.asarray(times[-n_win:]))
                 if stalled:
                     done[r] = float(np.median(window))
                     sigmas[r] = sigma
