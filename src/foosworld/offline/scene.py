@@ -24,8 +24,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from functools import partial
-from typing import TypeVar
+from functools import partial, wraps
+from typing import ParamSpec, TypeVar
 
 import cv2
 import numpy as np
@@ -605,6 +605,22 @@ def analyse_scene(
     return Scene(out, tuple(seg_out), size, scale, timing)
 
 
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def _one_blas_thread(fn: Callable[P, R]) -> Callable[P, R]:
+    """``fn`` run with BLAS on one thread (the same products, element for element)."""
+
+    @wraps(fn)
+    def wrapped(*args: P.args, **kwargs: P.kwargs) -> R:
+        with threadpool_limits(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+
+    return wrapped
+
+
+@_one_blas_thread
 def _track_frames(
     seg_out: list[SegmentScene],
     work: Callable[[int], np.ndarray],
@@ -624,19 +640,6 @@ def _track_frames(
     follow are tracked, counted as the tracking's CPU time (a video of many short shots sets
     up many tables).
     """
-    with threadpool_limits(limits=1, user_api="blas"):
-        return _track_frames_in(seg_out, work, n_frames, scale, pp, find_ball, timing)
-
-
-def _track_frames_in(
-    seg_out: list[SegmentScene],
-    work: Callable[[int], np.ndarray],
-    n_frames: int,
-    scale: float,
-    pp: np.ndarray,
-    find_ball: bool,
-    timing: dict[str, float],
-) -> tuple[FrameScene, ...]:
     t2 = time.perf_counter()
     out: list[FrameScene] = []
     seg_of = np.zeros(n_frames, int)
