@@ -1,7 +1,8 @@
 """``foosworld experiments paper``: grid, aggregation, report structure and one real (small) run.
 
 The end-to-end test runs the whole ``--quick`` grid, as CI does (30 runs, about three
-minutes on two cores), and checks the report's structure, that every run keeps the claims
+minutes on two cores; kept in pytest's cache for the next run of the same code, libraries
+and renderer: tests/codecache.py), and checks the report's structure, that every run keeps the claims
 of README.md's results table (the bounds are the README's numbers), and that the report's
 tables are computed from its runs; the pending sections (alignment not available) are
 checked on synthetic run records.
@@ -165,25 +166,20 @@ def test_every_section_from_synthetic_runs(align: bool) -> None:
 # -- end to end ---------------------------------------------------------------------------
 
 
+QUICK_ARGS = ("experiments", "paper", "--quick", "--jobs", "2", "--no-progress")
+
+
 @pytest.fixture(scope="module")
-def quick_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def quick_report(tmp_path_factory: pytest.TempPathFactory, pytestconfig: pytest.Config) -> Path:
+    """The ``--quick`` report, made by the CLI; or, where an earlier run made it from byte-for-byte
+    the same code, libraries and renderer, a copy of that one (tests/codecache.py)."""
+    from codecache import cached_dir
     from foosworld.cli import main
 
-    out = tmp_path_factory.mktemp("paper")
-    rc = main(
-        [
-            "experiments",
-            "paper",
-            "--out",
-            str(out),
-            "--quick",
-            "--jobs",
-            "2",
-            "--no-progress",
-        ]
-    )
-    assert rc == 0
-    return out
+    def build(out: Path) -> None:
+        assert main([*QUICK_ARGS, "--out", str(out)]) == 0
+
+    return cached_dir(pytestconfig, "paper-quick", QUICK_ARGS, build, tmp_path_factory.mktemp("paper"))
 
 
 @pytest.mark.slow
