@@ -48,24 +48,7 @@ def test_bad_input_is_a_clear_error(argv, message, capsys):
     assert message in err and "Traceback" not in err
 
 
-def test_calibrate_from_a_recording_matches_live(tmp_path, capsys):
-    pytest.importorskip("mujoco")
-    from foosworld.calibration.pipeline import calibrate
-    from foosworld.recording import Recorder
-    from foosworld.sim.poses import reference_pose
-    from foosworld.sim.profiles import load_profile
-    from foosworld.sim.table import SimTable
-
-    p = load_profile("eutaft")
-    sim = SimTable(p, reference_pose(2, p), seed=0)
-    rec = Recorder(tmp_path / "rec", sim.frames, sim.rods, sim.clock, image_format="png")
-    live = calibrate(rec.frames, rec.rods, rec.clock)
-    rec.close()
-    assert main(["calibrate", "--recording", str(tmp_path / "rec"), "--json"]) == 0
-    est = json.loads(capsys.readouterr().out)["estimate"]
-    assert est["focal_px"] == pytest.approx(live.world.camera.focal_px, rel=1e-3)
-    for k, v in live.world.ratios.as_dict().items():
-        assert est["ratios"][k] == pytest.approx(v, abs=1e-3)
+# `calibrate --recording` against the live calibration it recorded: tests/recording/test_recording.py
 
 
 # -- play: --camera SRC --rods serial:PORT|sim|none -------------------------------------------

@@ -140,22 +140,33 @@ def test_a_missing_frame_file_is_a_frame_error(tmp_path, clock):
         Replay(tmp_path / "rec").frames.grab()
 
 
-def test_calibration_live_and_from_its_recording_agree(tmp_path):
-    """Acceptance: calibrate a simulated table through the recorder, then from the replay."""
+@pytest.fixture(scope="module")
+def live_session(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """A simulated table (EUTAFT, pose 2, seed 0) calibrated live through the recorder (PNG
+    frames): the recording's folder and the live result; read, never written, by its tests."""
     pytest.importorskip("mujoco")
     from foosworld.calibration.pipeline import calibrate
     from foosworld.sim.poses import reference_pose
     from foosworld.sim.profiles import load_profile
     from foosworld.sim.table import SimTable
 
+    folder = tmp_path_factory.mktemp("live") / "session"
     profile = load_profile("eutaft")
     sim = SimTable("eutaft", reference_pose(2, profile), seed=0)
     try:
-        with Recorder(tmp_path / "session", sim.frames, sim.rods, sim.clock) as rec:
+        with Recorder(folder, sim.frames, sim.rods, sim.clock, image_format="png") as rec:
             live = calibrate(rec.frames, rec.rods, rec.clock)
     finally:
         sim.close()
-    replay = Replay(tmp_path / "session")
+    return folder, live
+
+
+def test_calibration_live_and_from_its_recording_agree(live_session):
+    """Acceptance: calibrate a simulated table through the recorder, then from the replay."""
+    from foosworld.calibration.pipeline import calibrate
+
+    folder, live = live_session
+    replay = Replay(folder)
     again = calibrate(replay.frames, replay.rods, replay.clock)
 
     a, b = live.world, again.world
@@ -167,6 +178,18 @@ def test_calibration_live_and_from_its_recording_agree(tmp_path):
     # the consumer asked the replay for the same things at the same times as the live table
     assert [c[1:] for c in replay.rods.commands] == [c[1:] for c in replay.recorded_commands]
     assert np.allclose([c[0] for c in replay.rods.commands], [c[0] for c in replay.recorded_commands])
+
+
+def test_calibrate_from_a_recording_matches_live(live_session, capsys):
+    """``foosworld calibrate --recording DIR --json`` on the same recording: the live estimate."""
+    from foosworld.cli import main
+
+    folder, live = live_session
+    assert main(["calibrate", "--recording", str(folder), "--json"]) == 0
+    est = json.loads(capsys.readouterr().out)["estimate"]
+    assert est["focal_px"] == pytest.approx(live.world.camera.focal_px, rel=1e-3)
+    for k, v in live.world.ratios.as_dict().items():
+        assert est["ratios"][k] == pytest.approx(v, abs=1e-3)
 
 
 # -- the background writer ----------------------------------------------------------------
