@@ -21,9 +21,10 @@ gl: $(STAMP)
 demo: $(STAMP) gl
 	$(BIN)/foosworld demo
 
-# one worker per core; a test file's tests stay together (module fixtures are built once)
+# one worker per core; a test file's tests stay together (module fixtures are built once), the
+# longest files handed out first (tests/conftest.py: LONGEST_FIRST)
 test: $(STAMP) gl
-	$(BIN)/python -m pytest -q -n auto --dist loadfile --durations=15
+	$(BIN)/python -m pytest -q -n auto --dist loadfile --no-loadscope-reorder --durations=15
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -21,6 +21,40 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
     cv2.setNumThreads(1)
 
 
+# The longest test files first (CPU seconds measured in session 12, two workers), so that
+# `make test` (xdist --dist loadfile --no-loadscope-reorder: files handed out in this order)
+# never starts a long file last and leaves the other worker idle while it runs. The paper
+# grid runs on two processes of its own: the other worker meanwhile takes all the rest.
+LONGEST_FIRST = (
+    "experiments/test_paper.py",  # the --quick grid: 30 calibrations + alignments, ~420 s CPU
+    "experiments/test_generalize.py",  # ~55 s
+    "runtime/test_play.py",  # ~54 s
+    "calibration/test_pipeline.py",  # ~45 s
+    "test_cli.py",  # ~26 s
+    "offline/test_cli_track.py",  # ~26 s (with the clip and its analysis, shared with test_track)
+    "offline/test_track.py",
+    "vision/test_ball.py",  # ~13 s
+    "sim/test_world.py",  # ~12 s
+    "offline/test_real.py",  # ~10 s
+    "recording/test_recording.py",  # ~10 s
+    "sim/test_sim.py",  # ~10 s
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Files of :data:`LONGEST_FIRST` first, in its order; the others after, as collected."""
+    here = Path(__file__).parent
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+
+    def key(item: pytest.Item) -> int:
+        try:
+            return rank.get(item.path.relative_to(here).as_posix(), len(rank))
+        except ValueError:  # a test outside tests/
+            return len(rank)
+
+    items.sort(key=key)  # stable: each file's tests stay together and in their order
+
+
 @pytest.fixture
 def clock():  # type: ignore[no-untyped-def]
     """A clock that moves only when slept on, from t = 0 (``fakes.ManualClock``)."""
