@@ -29,14 +29,13 @@ LONGEST_FIRST = (
     "experiments/test_paper.py",  # the --quick grid: 30 calibrations + alignments, ~420 s CPU
     "experiments/test_generalize.py",  # ~55 s
     "runtime/test_play.py",  # ~54 s
+    "offline/test_track.py",  # ~50 s: the clip (~7 s), its analysis (~14 s), `foosworld track` (~26 s)
     "calibration/test_pipeline.py",  # ~45 s
-    "test_cli.py",  # ~26 s
-    "offline/test_cli_track.py",  # ~26 s (with the clip and its analysis, shared with test_track)
-    "offline/test_track.py",
+    "test_cli.py",  # ~16 s
+    "recording/test_recording.py",  # ~15 s
     "vision/test_ball.py",  # ~13 s
     "sim/test_world.py",  # ~12 s
     "offline/test_real.py",  # ~10 s
-    "recording/test_recording.py",  # ~10 s
     "sim/test_sim.py",  # ~10 s
 )
 
