@@ -9,7 +9,8 @@ the same seed gives the same result). :func:`cached_dir` keeps what such a run w
 pytest's cache folder (``.pytest_cache/d/foosworld``) under a key made of
 
 * every file of the imported ``foosworld`` package (source, tables, data), byte for byte;
-* the name and version of every installed distribution, the Python version and machine;
+* the name and version of every installed distribution, the Python version, the machine and
+  its processor's model;
 * the environment variables that choose the renderer and the libraries' thread counts;
 * the bytes of one frame the simulator renders here (Mesa's version, its driver);
 * the run's own arguments.
@@ -60,10 +61,20 @@ def package_fingerprint() -> str:
             h.update(p.relative_to(pkg).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
     dists = sorted(f"{d.metadata['Name']}=={d.version}" for d in importlib.metadata.distributions())
     h.update("\n".join(dists).encode())
-    h.update(f"{sys.version}\n{platform.machine()}\n{platform.system()}".encode())
+    h.update(f"{sys.version}\n{platform.machine()}\n{platform.system()}\n{_cpu_model()}".encode())
     for var in ENV_VARS:
         h.update(f"\n{var}={os.environ.get(var, '')}".encode())
     return h.hexdigest()
+
+
+def _cpu_model() -> str:
+    """The processor's model name: the same seed can roll a simulated ball elsewhere on another
+    processor's floating point (the physics' vector paths), so a run is not reused across them."""
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor()
 
 
 @functools.cache
