@@ -141,6 +141,23 @@ def test_a_lost_ball_holds_the_rods_hanging_and_is_found_again_where_it_is_put_d
         assert s.misalignment_dw(role) < ALIGNED_DW, role
 
 
+def test_nothing_beyond_an_end_wall_is_taken_for_the_ball():
+    """The lost-ball scan reaches the end walls with a margin; a ball-like thing followed past
+    one (a pale corner of a goal mouth) is no ball: no ball's centre lies beyond a wall."""
+    s = Session()
+    r = s.table.ratios
+    wall_x = r.d_l + 0.5 * r.d_r
+    s.run(0.3)
+    ticks = []
+    for x in np.linspace(s.table.ball_xy_dw[0], wall_x + 0.012, 60):  # rolled past the far wall
+        s.table.ball_xy_dw = (float(x), 0.6)
+        ticks += s.run(0.01)
+    ticks += s.run(0.5)  # and stays there, a thing the scan can see
+    assert s.loop.off_field > 0
+    # the filter may coast past the wall for a moment; then the player has no ball
+    assert all(tk.ball_xy_dw is None for tk in ticks[-40:])
+
+
 def test_a_camera_bump_is_noticed_and_the_pose_re_estimated():
     s = Session()
     s.run(0.6)

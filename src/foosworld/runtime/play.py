@@ -122,6 +122,7 @@ class PlayLoop:
     settings: PlaySettings = field(default_factory=PlaySettings)
     ticks: int = 0
     frame_errors: int = 0
+    off_field: int = 0  # tracker observations beyond a wall, dropped (see _ball_state)
     compute_s: float = 0.0  # wall time of our own work (not the grabs, the sleeps or the full frames)
     grab_s: float = 0.0  # wall time spent waiting for ROI frames (the camera, or the simulator's renderer)
     # wall time of world-model checks run in the loop's own thread (the simulator's
@@ -172,6 +173,16 @@ class PlayLoop:
         # eq. 18-21 for the one pixel (world.ball_xy, in plain floats)
         x, y = world.camera.backproject_point(float(obs.uv_px[0]), float(obs.uv_px[1]), world.ball_z_dw)
         if not (math.isfinite(x) and math.isfinite(y)):
+            est = kf.predict(t_meas)
+            return (None, None) if est is None else est
+        r = world.ratios
+        if not (-0.5 * r.d_r <= x <= r.d_l + 0.5 * r.d_r and 0.0 <= y <= 1.0):
+            # No ball's centre lies beyond a wall (the end walls are half a rod spacing behind
+            # the keepers): what the tracker follows there is scenery taken for a partly seen
+            # ball (a pale corner of a goal mouth). Not a measurement; the tracker looks again,
+            # and its scan takes only a whole ball.
+            self.off_field += 1
+            self.tracker.lose()
             est = kf.predict(t_meas)
             return (None, None) if est is None else est
         kf.update(np.array([x, y]), t_meas)
