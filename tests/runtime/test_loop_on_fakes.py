@@ -153,7 +153,8 @@ def test_nothing_beyond_an_end_wall_is_taken_for_the_ball():
         s.table.ball_xy_dw = (float(x), 0.6)
         ticks += s.run(0.01)
     ticks += s.run(0.5)  # and stays there, a thing the scan can see
-    assert s.loop.off_field > 0
+    # dropped, then ruled out for good: not taken up again by every scan (a distractor)
+    assert 0 < s.loop.off_field <= 3
     # the filter may coast past the wall for a moment; then the player has no ball
     assert all(tk.ball_xy_dw is None for tk in ticks[-40:])
 

@@ -180,12 +180,9 @@ class PlayLoop:
             # No ball's centre lies beyond a wall (the end walls are half a rod spacing behind
             # the keepers): what the tracker follows there is scenery taken for a partly seen
             # ball (a pale corner of a goal mouth). Not a measurement; the tracker looks again,
-            # its scan taking only a whole ball and never that one again (a distractor: else
-            # the scan, starting where it lost the ball, takes it up first every time).
+            # its scan taking only a whole ball and never that one again.
             self.off_field += 1
-            u, v = float(obs.uv_px[0]), float(obs.uv_px[1])
-            self.tracker.distractors_px = np.vstack([self.tracker.distractors_px, [u, v, obs.radius_px]])
-            self.tracker.lose()
+            self.tracker.rule_out(obs.uv_px, obs.radius_px)
             est = kf.predict(t_meas)
             return (None, None) if est is None else est
         kf.update(np.array([x, y]), t_meas)

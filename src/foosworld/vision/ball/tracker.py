@@ -455,6 +455,15 @@ class BallTracker:
         self._scan_i = 0
         self.distractors_px = np.zeros((0, 3))
 
+    def rule_out(self, uv_px: np.ndarray, radius_px: float) -> None:
+        """What the tracker holds at ``uv_px`` (2,) is no ball (the caller knows where no ball
+        can be): a distractor from now on, so the scan never takes it up again, and the ball
+        lost. Without the distractor the scan, starting where it lost the ball, would take
+        the same thing up first every time."""
+        row = [float(uv_px[0]), float(uv_px[1]), float(radius_px)]
+        self.distractors_px = np.vstack([self.distractors_px, row])
+        self.lose()
+
     def lose(self, near_uv_px: np.ndarray | None = None) -> None:
         """Forget where the ball is (it was picked up and put down elsewhere): scan again.
 
