@@ -118,6 +118,7 @@ def print_table(r: dict) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from foosworld.calibration.pipeline import CalibrationSettings
+    from foosworld.camera import PRINCIPAL_POINT_STD_FRAC
     from foosworld.experiments.sim_calibration import run as run_sim
     from foosworld.sim.options import camera_from_args, scene_options
     from foosworld.sim.profiles import load_profile
@@ -131,7 +132,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.principal_point_std < 0.5:
         raise ValueError(
             f"--principal-point-std must be a fraction of the image size in [0, 0.5), got "
-            f"{args.principal_point_std} (0.02 for a usual camera, 0 if the principal point is at the centre)"
+            f"{args.principal_point_std} ({PRINCIPAL_POINT_STD_FRAC:g} for a usual camera, 0 if the "
+            "principal point is at the centre)"
         )
     if not args.sim:
         return _run_real(args)
