@@ -114,7 +114,10 @@ def _draw_table(rng: np.random.Generator, index: int) -> dict[str, Any]:
     for role, s in strokes.items():
         n = men[role]
         off = float(rng.uniform(-0.03, 0.03)) if rng.random() < 0.6 else 0.0  # eq. 12 broken by `off`
-        spacings[role] = (1.0 + off - s) / 2.0 if n == 1 else (1.0 + off - s) / (n - 1)
+        # a single keeper's stroke stays centred between its stoppers (invariant 6: the goal is
+        # the table's middle), so eq. 12's keeper form holds; `off` is drawn all the same, to
+        # keep the draws that follow
+        spacings[role] = (1.0 - s) / 2.0 if n == 1 else (1.0 + off - s) / (n - 1)
     ball_cm = float(rng.uniform(3.0, 3.6))
     teams = rng.choice(list(TEAM_PALETTE), size=2, replace=False)
     field_name = str(rng.choice(list(FIELD_PALETTE)))
