@@ -8,6 +8,7 @@ from vision_synth import COLOURS_BGR, camera_pose, render_scene
 
 from foosworld.camera import Camera
 from foosworld.errors import CalibrationError
+from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import identify_foosmen
 from foosworld.vision.motion import identify_team_by_motion
 
@@ -325,3 +326,32 @@ def test_a_colours_moving_blobs_from_the_moving_pixels_alone_are_those_of_the_ma
     got = _moving_blobs(model, moving.shape, uv, hsv[uv[:, 1], uv[:, 0]], 12.0)
     assert len(want) > 3
     assert np.array_equal(got.uv_px, want.uv_px) and np.array_equal(got.area_px, want.area_px)
+
+
+def test_foosmen_too_small_for_the_working_copy_are_found_at_a_higher_resolution() -> None:
+    """A small table far off: eleven men 7 × 9 px in a 2160 px wide picture are about 2 px in the
+    540 px working copy, which the motion mask's opening erases; the search looks again wider."""
+    from foosworld.vision import motion
+
+    rng = np.random.default_rng(5)
+    team = (200, 160, 30)  # BGR: a teal-blue team on a green field
+    frames = []
+    for i in range(12):
+        img = np.full((1440, 2160, 3), (40, 120, 40), np.uint8)
+        for k in range(11):
+            x, y = 700 + 60 * k, 600 + 20 * (k % 3) + 12 * i
+            img[y : y + 9, x : x + 7] = team
+        frames.append(np.clip(img + rng.normal(0.0, 3.0, img.shape), 0, 255).astype(np.uint8))
+    args = dict(expected_count=11, diff_threshold=30, min_moving_fraction=2e-4, max_clusters=6, seed=0)
+    with pytest.raises(CalibrationError):
+        motion._identify_at(
+            frames,
+            work_width_px=540,
+            need_candidates=False,
+            max_background_fraction=0.5,
+            layout_test=None,
+            **args,
+        )
+    mi = identify_team_by_motion(frames, need_candidates=False)
+    assert np.all(mi.counts[1:-1] == 11)
+    assert mi.colour.distance(ColourModel.from_pixels(np.uint8([[team]] * 50), space="bgr")) < 0.25

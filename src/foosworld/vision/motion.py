@@ -193,14 +193,62 @@ def identify_team_by_motion(
         colours that moved are tried in turn, and the first that passes is returned (with
         empty ``blobs``); when none passes, the motion's colour stands.
 
+    Where nothing moved or no colour moved as the team at ``work_width_px``, the search runs
+    again at twice the width, up to the full resolution: a foosman a few pixels across in the
+    working copy (a small table far off, a wide lens) is erased by the motion mask's opening.
+
     Raises
     ------
     CalibrationError
-        when nothing moved, or no colour moved as ``expected_count`` blobs.
+        when nothing moved, or no colour moved as ``expected_count`` blobs, at any width.
     """
     full = [_as_image(f) for f in frames]
     if len(full) < 3:
         raise CalibrationError(f"motion identification needs at least 3 frames of the sweep, got {len(full)}")
+    W = full[0].shape[1]
+    # A foosman a few pixels across in the working copy (a small table far off, a wide lens)
+    # is erased by the motion mask's opening: where nothing is found, look again at twice the
+    # width, up to the full resolution.
+    widths = [min(W, work_width_px)]
+    while widths[-1] < W:
+        widths.append(min(W, 2 * widths[-1]))
+    for k, width in enumerate(widths):
+        try:
+            return _identify_at(
+                full,
+                expected_count=expected_count,
+                work_width_px=width,
+                diff_threshold=diff_threshold,
+                min_moving_fraction=min_moving_fraction,
+                max_clusters=max_clusters,
+                seed=seed,
+                need_candidates=need_candidates,
+                max_background_fraction=max_background_fraction,
+                layout_test=layout_test,
+            )
+        except CalibrationError as e:
+            if k == len(widths) - 1 or not (e.args and str(e.args[0]).startswith(_RETRY_ON)):
+                raise
+    raise AssertionError("unreachable")
+
+
+_RETRY_ON = (NO_MOTION, "things moved during identification, but no colour moved")
+
+
+def _identify_at(
+    full: list[np.ndarray],
+    *,
+    expected_count: int,
+    work_width_px: int,
+    diff_threshold: int,
+    min_moving_fraction: float,
+    max_clusters: int,
+    seed: int,
+    need_candidates: bool,
+    max_background_fraction: float,
+    layout_test: Callable[[ColourModel], bool] | None,
+) -> MotionIdentification:
+    """:func:`identify_team_by_motion` at one working width."""
     H, W = full[0].shape[:2]
     scale = min(1.0, work_width_px / W)
     size = (max(1, round(W * scale)), max(1, round(H * scale)))
