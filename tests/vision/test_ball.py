@@ -487,3 +487,17 @@ def test_a_ball_apart_from_the_field_keeps_its_colour():
     img = _hsv_image((60, 150, 110), (15, 85, 235))  # the same ball on a green field
     colour = ColourModel.from_ball_pixels(img[95:105, 95:105])
     assert _apart_from_field(colour, img, np.array([100.0, 100.0]), 8.0) == colour
+
+
+def test_a_ball_a_few_pixels_across_still_gets_its_colour_learned() -> None:
+    """A far camera: a ball of radius 1.8 px leaves 4 pixels in 0.7 of its radius; its colour
+    comes from a disc of 2 px instead (it raised a bare ValueError, a crash in the grid)."""
+    import cv2
+
+    from foosworld.vision.ball.identify import _refine
+
+    img = np.full((60, 80, 3), (40, 120, 40), np.uint8)
+    cv2.circle(img, (162, 122), 8, (0, 140, 255), -1, lineType=cv2.LINE_AA, shift=2)  # (40.5, 30.5)
+    uv, r, colour = _refine(img, np.array([40.5, 30.5]), 1.8)
+    assert np.hypot(*(uv - [40.5, 30.5])) < 1.0
+    assert colour.mask(img)[30, 40] > 0 and colour.mask(img)[5, 5] == 0

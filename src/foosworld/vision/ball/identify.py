@@ -491,19 +491,36 @@ def _disc_pixels(img: np.ndarray, uv: np.ndarray, r: float) -> np.ndarray:
     return img[rows, cols][d2 <= r * r]
 
 
+MIN_SAMPLE_RADIUS_PX = 2.0
+"""The ball's colour is read from a disc at least this wide (a dozen pixels, wherever its centre
+falls between them): a ball a few pixels across (a far camera) leaves as few as 4 pixels in
+0.7 of its radius."""
+
+
+def _ball_colour(img: np.ndarray, uv: np.ndarray, r_sample: float, r: float) -> ColourModel:
+    """The ball's colour from the disc of radius ``r_sample`` (at least
+    :data:`MIN_SAMPLE_RADIUS_PX`) about ``uv``, kept apart from the field's."""
+    px = _disc_pixels(img, uv, max(r_sample, MIN_SAMPLE_RADIUS_PX))
+    if len(px) < 5:
+        raise BallIdentificationError(
+            f"the ball at ({uv[0]:.0f}, {uv[1]:.0f}) px is too small or too near the picture's edge to "
+            f"learn its colour (radius {r:.1f} px, {len(px)} pixels): bring the camera closer or use a "
+            "higher resolution, and keep the whole table in the picture"
+        )
+    return _apart_from_field(ColourModel.from_ball_pixels(px), img, uv, r)
+
+
 def _refine(img: np.ndarray, uv0: np.ndarray, r0: float) -> tuple[np.ndarray, float, ColourModel]:
     """Full-resolution centre, radius and colour of the ball near (uv0, r0)."""
     uv, r = np.asarray(uv0, float), float(r0)
-    colour = _apart_from_field(ColourModel.from_ball_pixels(_disc_pixels(img, uv, 0.7 * r)), img, uv, r)
+    colour = _ball_colour(img, uv, 0.7 * r, r)
     for _ in range(3):
         m = _blob_at(img, colour, uv, r)
         if m is None or not 0.5 * r0 <= m[1] <= 2.0 * r0:
             break  # (a blob far off the candidate's size is not this ball: keep what was)
         uv, r = m
         # The whole disc but its anti-aliased rim: the shaded side belongs to the ball.
-        colour = _apart_from_field(
-            ColourModel.from_ball_pixels(_disc_pixels(img, uv, max(0.9 * r - 0.7, 0.6 * r))), img, uv, r
-        )
+        colour = _ball_colour(img, uv, max(0.9 * r - 0.7, 0.6 * r), r)
     return uv, r, colour
 
 
