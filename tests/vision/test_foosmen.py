@@ -162,3 +162,19 @@ def test_truth_helper_matches_topology() -> None:
     scene = render_scene(cam, "red", np.random.default_rng(0), clutter=False)
     xy = controlled_men_xy(EUTAFT, scene.alphas)
     np.testing.assert_allclose(scene.truth_uv_px, cam.project(np.column_stack([xy, np.zeros(11)])))
+
+
+@pytest.mark.parametrize("pose", ["top", "oblique_end", "oblique_corner"])
+def test_team_coloured_bumpers_beside_the_attack_are_not_taken_for_its_outer_men(pose: str) -> None:
+    """Bumpers outside both walls are rigid with the rod and symmetric about its middle man:
+    (bumper, middle attacker, bumper) is collinear and equally spaced too, and wider. A rod's
+    men are consecutive along it, and that triple passes over the two outer attackers."""
+    cam = camera_pose(pose, lam=0.0)
+    alphas = dict.fromkeys(EUTAFT_ROLES, 0.5)
+    men = controlled_men_xy(EUTAFT, alphas)
+    x_attack = men[-1, 0]
+    bumpers = np.array([[x_attack, -0.12], [x_attack, 1.12]])  # 0.62 d_w either side of Y = 0.5
+    xyz = np.column_stack([np.vstack([men, bumpers]), np.zeros(13)])
+    uv = cam.project(xyz)
+    ident = identify_foosmen(uv)
+    np.testing.assert_allclose(ident.uv_px, uv[:11], atol=1e-6)

@@ -80,6 +80,9 @@ class IdentifyTolerances:
     width_over_first_extent: float = 1.33
     """Rough d_w over the image extent of the first rod's men (5 midfielders span about
     3/4 of the width on common tables); scales the centring prior below."""
+    skipped_weight: float = 1.0
+    """Score added for every free candidate on a rod's line between its first and last man
+    (a rod's men are consecutive along it; :meth:`_Searcher._skipped`)."""
     centring_weight: float = 1.0
     """Weight of the prior that a rod's men are centred on the table (their mean Y lies
     within 0.5 − (n − 1) δ / 2 of the centre, eq. 12). Breaks ties between candidates on
@@ -589,6 +592,8 @@ class _Searcher:
                     along = float(np.linalg.norm(c - x[:2] / x[2])) / width_local
                     score += self.tol.centring_weight * along**2
             score += (cr / self.tol.cross_ratio_log if n >= 3 else 0.0) + self.colour_penalty(idx_s)
+            if n >= 2:
+                score += self.tol.skipped_weight * self._skipped(idx_s, line, lt, hyp, c, dv, t)
             rod = _Rod(spec, idx_s, line, q, rms, cr, score)
             rods = dict(hyp.rods)
             rods[spec.index] = rod
@@ -660,6 +665,31 @@ class _Searcher:
             lt = np.maximum(self.tol.line_min_px / self.scale, self.tol.line_rel * ext)
             out &= rms <= lt * (1 + 1e-6) + 1e-12
         return out
+
+    def _skipped(
+        self,
+        idx: tuple[int, ...],
+        line: np.ndarray,
+        lt: float,
+        hyp: _Hyp,
+        c: np.ndarray,
+        dv: np.ndarray,
+        t: np.ndarray,
+    ) -> int:
+        """How many free candidates lie on this rod's line between its first and last man.
+
+        A rod's men are consecutive along it: nothing of the team colour lies on the rod
+        between two of them. Team-coloured bumpers outside both walls are rigid with the
+        rod and symmetric about its middle man, so (bumper, middle man, bumper) is as
+        collinear and as equally spaced as the three attackers, and wider (a smaller
+        collinearity residual for its extent); but it passes over the two outer attackers.
+        """
+        dist = np.abs(self.p @ line[:2] + line[2])
+        extra = [i for i in np.flatnonzero(dist <= lt) if i not in hyp.used and i not in idx]
+        if not extra:
+            return 0
+        te = (self.p[extra] - c) @ dv
+        return int(np.count_nonzero((te > t.min()) & (te < t.max())))
 
     def _part_of_longer_rod(self, idx: tuple[int, ...], line: np.ndarray, lt: float, hyp: _Hyp) -> bool:
         """Do free candidates on this line extend ``idx`` to a longer equally spaced rod?"""
