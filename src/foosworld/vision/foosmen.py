@@ -363,6 +363,11 @@ class _Hyp:
     n0: np.ndarray
 
 
+SKIP_APART_OF_SPACING = 0.25
+"""A candidate between a rod's men counts as passed over (:meth:`_Searcher._skipped`) only this
+far (in the rod's mean spacing) from each of them: a piece of a man lies by him."""
+
+
 class _Searcher:
     def __init__(
         self, p_n: np.ndarray, scale: float, weights: np.ndarray, layout: Layout, tol: IdentifyTolerances
@@ -592,7 +597,7 @@ class _Searcher:
                     along = float(np.linalg.norm(c - x[:2] / x[2])) / width_local
                     score += self.tol.centring_weight * along**2
             score += (cr / self.tol.cross_ratio_log if n >= 3 else 0.0) + self.colour_penalty(idx_s)
-            if n >= 2:
+            if n >= 3:  # a pair has no equal spacing to hold: there the blob passed over may be a piece
                 score += self.tol.skipped_weight * self._skipped(idx_s, line, lt, hyp, c, dv, t)
             rod = _Rod(spec, idx_s, line, q, rms, cr, score)
             rods = dict(hyp.rods)
@@ -689,7 +694,11 @@ class _Searcher:
         if not extra:
             return 0
         te = (self.p[extra] - c) @ dv
-        return int(np.count_nonzero((te > t.min()) & (te < t.max())))
+        between = (te > t.min()) & (te < t.max())
+        # a piece of one of the men (a blob the rod cut in two) lies by him, not between two
+        gap = float(np.ptp(t)) / max(len(t) - 1, 1)
+        apart = np.min(np.abs(te[:, None] - t[None, :]), axis=1) >= SKIP_APART_OF_SPACING * gap
+        return int(np.count_nonzero(between & apart))
 
     def _part_of_longer_rod(self, idx: tuple[int, ...], line: np.ndarray, lt: float, hyp: _Hyp) -> bool:
         """Do free candidates on this line extend ``idx`` to a longer equally spaced rod?"""
