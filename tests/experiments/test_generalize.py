@@ -33,7 +33,7 @@ def test_worlds_are_seeded_varied_and_within_the_ranges():
             width = s + 2 * d if n == 1 else s + (n - 1) * d
             assert abs(width - 1) <= 0.0301
             if n == 1:  # invariant 6: a single keeper's stroke stays centred between its stoppers
-                assert width == pytest.approx(1.0, abs=1e-12)
+                assert width == pytest.approx(1.0, abs=1e-4)  # strokes kept to 4 decimals, spacings to 5
     assert len({w["camera"]["lens"]["model"] for w in a}) >= 2
 
 
