@@ -168,24 +168,19 @@ class PlayLoop:
         if not obs.visible or obs.uv_px is None:
             if obs.state == BallState.LOST:
                 kf.reset()
-            est = kf.predict(t_meas)
-            return (None, None) if est is None else est
-        # eq. 18-21 for the one pixel (world.ball_xy, in plain floats)
-        x, y = world.camera.backproject_point(float(obs.uv_px[0]), float(obs.uv_px[1]), world.ball_z_dw)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            est = kf.predict(t_meas)
-            return (None, None) if est is None else est
-        r = world.ratios
-        if not (-0.5 * r.d_r <= x <= r.d_l + 0.5 * r.d_r and 0.0 <= y <= 1.0):
-            # No ball's centre lies beyond a wall (the end walls are half a rod spacing behind
-            # the keepers): what the tracker follows there is scenery taken for a partly seen
-            # ball (a pale corner of a goal mouth). Not a measurement; the tracker looks again,
-            # its scan taking only a whole ball and never that one again.
-            self.off_field += 1
-            self.tracker.rule_out(obs.uv_px, obs.radius_px)
-            est = kf.predict(t_meas)
-            return (None, None) if est is None else est
-        kf.update(np.array([x, y]), t_meas)
+        else:
+            # eq. 18-21 for the one pixel (world.ball_xy, in plain floats)
+            x, y = world.camera.backproject_point(float(obs.uv_px[0]), float(obs.uv_px[1]), world.ball_z_dw)
+            r = world.ratios
+            if -0.5 * r.d_r <= x <= r.d_l + 0.5 * r.d_r and 0.0 <= y <= 1.0:  # (False for NaN)
+                kf.update(np.array([x, y]), t_meas)
+            elif math.isfinite(x) and math.isfinite(y):
+                # No ball's centre lies beyond a wall (the end walls are half a rod spacing behind
+                # the keepers): what the tracker follows there is scenery taken for a partly seen
+                # ball (a pale corner of a goal mouth). Not a measurement; the tracker looks again,
+                # its scan taking only a whole ball and never that one again.
+                self.off_field += 1
+                self.tracker.rule_out(obs.uv_px, obs.radius_px)
         est = kf.predict(t_meas)
         return (None, None) if est is None else est
 

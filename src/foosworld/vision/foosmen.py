@@ -689,8 +689,7 @@ class _Searcher:
         collinear and as equally spaced as the three attackers, and wider (a smaller
         collinearity residual for its extent); but it passes over the two outer attackers.
         """
-        dist = np.abs(self.p @ line[:2] + line[2])
-        extra = [i for i in np.flatnonzero(dist <= lt) if i not in hyp.used and i not in idx]
+        extra = self._free_on_line(idx, line, lt, hyp)
         if not extra:
             return 0
         te = (self.p[extra] - c) @ dv
@@ -700,10 +699,14 @@ class _Searcher:
         apart = np.min(np.abs(te[:, None] - t[None, :]), axis=1) >= SKIP_APART_OF_SPACING * gap
         return int(np.count_nonzero(between & apart))
 
+    def _free_on_line(self, idx: tuple[int, ...], line: np.ndarray, lt: float, hyp: _Hyp) -> list[int]:
+        """The candidates within ``lt`` of ``line`` that neither ``hyp`` nor ``idx`` holds."""
+        dist = np.abs(self.p @ line[:2] + line[2])
+        return [int(i) for i in np.flatnonzero(dist <= lt) if i not in hyp.used and i not in idx]
+
     def _part_of_longer_rod(self, idx: tuple[int, ...], line: np.ndarray, lt: float, hyp: _Hyp) -> bool:
         """Do free candidates on this line extend ``idx`` to a longer equally spaced rod?"""
-        dist = np.abs(self.p @ line[:2] + line[2])
-        extra = [i for i in np.nonzero(dist <= lt)[0] if i not in hyp.used and i not in idx]
+        extra = self._free_on_line(idx, line, lt, hyp)
         if not extra:
             return False
         d = _line_direction(line)

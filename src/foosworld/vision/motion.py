@@ -205,34 +205,31 @@ def identify_team_by_motion(
     full = [_as_image(f) for f in frames]
     if len(full) < 3:
         raise CalibrationError(f"motion identification needs at least 3 frames of the sweep, got {len(full)}")
+    at = functools.partial(
+        _identify_at,
+        full,
+        expected_count=expected_count,
+        diff_threshold=diff_threshold,
+        min_moving_fraction=min_moving_fraction,
+        max_clusters=max_clusters,
+        seed=seed,
+        need_candidates=need_candidates,
+        max_background_fraction=max_background_fraction,
+        layout_test=layout_test,
+    )
     W = full[0].shape[1]
-    # A foosman a few pixels across in the working copy (a small table far off, a wide lens)
-    # is erased by the motion mask's opening: where nothing is found, look again at twice the
-    # width, up to the full resolution.
-    widths = [min(W, work_width_px)]
-    while widths[-1] < W:
-        widths.append(min(W, 2 * widths[-1]))
-    for k, width in enumerate(widths):
+    width = min(W, work_width_px)
+    while width < W:
         try:
-            return _identify_at(
-                full,
-                expected_count=expected_count,
-                work_width_px=width,
-                diff_threshold=diff_threshold,
-                min_moving_fraction=min_moving_fraction,
-                max_clusters=max_clusters,
-                seed=seed,
-                need_candidates=need_candidates,
-                max_background_fraction=max_background_fraction,
-                layout_test=layout_test,
-            )
-        except CalibrationError as e:
-            if k == len(widths) - 1 or not (e.args and str(e.args[0]).startswith(_RETRY_ON)):
-                raise
-    raise AssertionError("unreachable")
+            return at(work_width_px=width)
+        except _NotFoundAtThisWidth:
+            width = min(W, 2 * width)
+    return at(work_width_px=width)
 
 
-_RETRY_ON = (NO_MOTION, "things moved during identification, but no colour moved")
+class _NotFoundAtThisWidth(CalibrationError):
+    """Nothing moved, or no colour moved as the team, in the working copy: the men may be too
+    small there (:func:`identify_team_by_motion` looks again at a higher resolution)."""
 
 
 def _identify_at(
@@ -257,7 +254,7 @@ def _identify_at(
     moving = [moving_mask(im, bg, diff_threshold) for im in small]
     fraction = float(np.mean([np.count_nonzero(m) / m.size for m in moving]))
     if fraction < min_moving_fraction:
-        raise CalibrationError(NO_MOTION)
+        raise _NotFoundAtThisWidth(NO_MOTION)
     hsv = [cv2.cvtColor(im, cv2.COLOR_BGR2HSV) for im in small]
     bg_hsv = cv2.cvtColor(bg, cv2.COLOR_BGR2HSV)
     min_area = max(4.0, 12.0 * scale * scale)
@@ -292,7 +289,7 @@ def _identify_at(
                 return MotionIdentification(models[mi], Blobs.empty(), -1, counts, fraction)
         found = "" if best is None else f" (closest: {sorted(set(best_counts.tolist()))} blobs per frame)"
         also = f"; none of the {tested} colours that moved holds the layout either" if tested else ""
-        raise CalibrationError(
+        raise _NotFoundAtThisWidth(
             f"things moved during identification, but no colour moved as {expected_count} blobs"
             f"{found}{also}: is every controlled rod moving and every foosman in view?"
         )
