@@ -15,6 +15,8 @@ import pytest
 
 from foosworld.calibration.distortion import DistortionEstimate
 from foosworld.calibration.solve import (
+    BALL_RADIUS_RANGE_DW,
+    DEFAULT_BALL_RADIUS_DW,
     FoosmanWidth,
     Observations,
     Sightings,
@@ -113,7 +115,18 @@ def test_ball_radius_from_the_foosmen_width(scene: SimpleNamespace) -> None:
     r = scene.ratios
     # midfielders 100 px apart and 30 px wide: the ball is half a foosman's width
     assert ball_radius_guess(FoosmanWidth(30.0, 100.0), r) == pytest.approx(0.5 * 30.0 * r.delta_m / 100.0)
-    assert ball_radius_guess(None, r) == 0.02
+    assert ball_radius_guess(None, r) == DEFAULT_BALL_RADIUS_DW
+
+
+def test_a_ball_radius_guess_stays_within_real_balls(scene: SimpleNamespace) -> None:
+    # a slim figure's chest, 6 px across where the midfielders are 100 px apart, would mean
+    # a ball 0.6 % of the table's width in radius: no real table has one that small
+    r = scene.ratios
+    lo, hi = BALL_RADIUS_RANGE_DW
+    assert 0.5 * 6.0 * r.delta_m / 100.0 < lo
+    assert ball_radius_guess(FoosmanWidth(6.0, 100.0), r) == pytest.approx(lo)
+    assert ball_radius_guess(FoosmanWidth(90.0, 100.0), r) == pytest.approx(hi)
+    assert lo < DEFAULT_BALL_RADIUS_DW < hi
 
 
 def test_a_lens_the_division_model_does_not_fit_gives_no_confident_focal_length(

@@ -51,9 +51,16 @@ with their radius) make f's pixel-noise error bars untrustworthy: f is then a gu
 the estimate gives for exact division lenses (0–2 px on the simulator's tables: edge blur and
 localisation make a small trend of their own); a Brown–Conrady k1 = −0.2 lens gives 58 px."""
 
-DEFAULT_BALL_RADIUS_DW = 0.02
-"""The ball radius assumed when the foosmen's width cannot be measured (about 1.4 cm on a
-70 cm wide table); the ball's own first identification replaces it."""
+BALL_RADIUS_RANGE_DW = (0.019, 0.035)
+"""The ball radii real tables have, in d_w: balls of 31-36 mm on tables 53-76 cm wide (the
+foosmen's reach, METHOD §3). Invariant 8's "about a foosman's width" is the estimate; a width
+outside this range comes from a figure whose blob is not as wide as the ball (a slim chest, a
+man seen edge-on), and the first identification would then look for a ball half its size."""
+
+DEFAULT_BALL_RADIUS_DW = float(np.sqrt(BALL_RADIUS_RANGE_DW[0] * BALL_RADIUS_RANGE_DW[1]))
+"""The ball radius assumed when the foosmen's width cannot be measured (the middle of
+:data:`BALL_RADIUS_RANGE_DW`, 1.8 cm on a 70 cm table); the ball's own first identification
+replaces it."""
 
 
 @dataclass(frozen=True)
@@ -253,13 +260,15 @@ def _nominal_focal(focal: FocalEstimate, W: int, H: int) -> float:
 def ball_radius_guess(width: FoosmanWidth | None, ratios: TopologyRatios) -> float:
     """Ball radius in d_w from the foosmen's width (invariant 8: ball ≈ foosman width).
 
-    The midfield men are δ_m apart, so their spacing in pixels gives the scale there.
-    Refined later by the ball's own first identification.
+    The midfield men are δ_m apart, so their spacing in pixels gives the scale there; the
+    result is kept within the radii of real balls (:data:`BALL_RADIUS_RANGE_DW`). Refined
+    later by the ball's own first identification.
     """
     if width is None:
         return DEFAULT_BALL_RADIUS_DW
     px_per_dw = width.spacing_px / ratios.delta_m
-    return float(np.clip(0.5 * width.width_px / px_per_dw, 0.005, 0.9 * ratios.d_h))
+    lo, hi = BALL_RADIUS_RANGE_DW
+    return float(np.clip(0.5 * width.width_px / px_per_dw, lo, min(hi, 0.9 * ratios.d_h)))
 
 
 def _man_name(layout: Layout, row: int) -> str:
