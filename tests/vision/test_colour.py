@@ -166,3 +166,24 @@ def test_black_ball_is_achromatic_whatever_its_tint() -> None:
         for hsv in pixels:
             assert np.mean(model.mask_hsv(hsv) > 0) >= 0.95
         assert not model.mask_hsv(field).any()
+
+
+def test_black_ball_is_told_from_a_coloured_thing_in_deep_shadow() -> None:
+    """A foosman's body under its rod in dim light is as dark as a black ball, and its hue and
+    saturation are as noisy; its chroma (max − min of BGR) is not: the ball stays grey."""
+    rng = np.random.default_rng(5)
+    tint = np.array([1.0, 4.0, 0.0])  # BGR: the green field reflected
+    ball = np.clip(rng.uniform(8, 22, (400, 1)) + tint + rng.normal(0, 1.5, (400, 3)), 0, 255)
+    ball = ball.astype(np.uint8)
+    model = ColourModel.from_ball_pixels(ball)
+    assert model.achromatic and model.sat_range == (0.0, 255.0)  # saturation is noise here
+    assert model.chroma_max < 255
+    maroon = np.array([12.0, 4.0, 22.0])  # BGR: a red team's shaded chest, value 22 like the ball's lit side
+    shadow = np.clip(maroon * rng.uniform(0.7, 1.0, (400, 1)) + rng.normal(0, 1.5, (400, 3)), 0, 255)
+    shadow_hsv = cv2.cvtColor(shadow.astype(np.uint8).reshape(-1, 1, 3), cv2.COLOR_BGR2HSV)
+    ball_hsv = cv2.cvtColor(ball.reshape(-1, 1, 3), cv2.COLOR_BGR2HSV)
+    assert np.mean(model.mask_hsv(ball_hsv) > 0) >= 0.95
+    assert np.mean(model.mask_hsv(shadow_hsv) > 0) <= 1 / 3  # what is left is in pieces, not a disc
+    # without the bound the shadow is all "black ball"
+    unbounded = ColourModel(model.hue_centre, model.hue_halfwidth, model.sat_range, model.val_range)
+    assert np.mean(unbounded.mask_hsv(shadow_hsv) > 0) >= 0.9

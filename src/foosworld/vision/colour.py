@@ -36,6 +36,11 @@ below which a ball is achromatic whatever its saturation. A dark pixel's saturat
 ratio of two small numbers: a black ball's pixels at V ≈ 25 read S ≈ 60 from a tint of 6
 levels (sensor noise, compression, the field's colour reflected), and their hue is noise."""
 
+BALL_CHROMA_NOISE = 3.0
+"""Grey levels added to a black ball's brightest chroma (95th percentile) for its bound: what
+sensor noise and compression add to a grey pixel's channels between one frame and the next (one level
+of rounding on each of the strongest and weakest, one of compression)."""
+
 MIN_CHROMATIC_VALUE = 16.0
 """Darkest value (0-255) whose hue still means something: deep shadow on a coloured foosman."""
 
@@ -63,6 +68,12 @@ def hex_to_bgr(color: str) -> tuple[int, int, int]:
     return b, g, r
 
 
+def _chroma(hsv: np.ndarray) -> np.ndarray:
+    """Chroma S·V/255 of HSV values (..., 3), rounded to whole grey levels: max − min of BGR."""
+    hsv = np.asarray(hsv)
+    return (hsv[..., 1].astype(np.int32) * hsv[..., 2].astype(np.int32) + 127) // 255
+
+
 @dataclass(frozen=True)
 class ColourModel:
     """A colour as an HSV box with a circular hue interval (OpenCV 8-bit units, METHOD §5).
@@ -72,13 +83,16 @@ class ColourModel:
     ``hue_centre ± hue_halfwidth`` (wrapping at 180); a hue belongs to it when its circular
     distance to the centre (:func:`hue_difference`) is at most the half-width.
     ``hue_halfwidth >= 90`` means any hue (achromatic colours: white, grey, black).
-    ``sat_range``/``val_range`` are inclusive ``(lo, hi)`` in [0, 255].
+    ``sat_range``/``val_range`` are inclusive ``(lo, hi)`` in [0, 255]. ``chroma_max`` bounds
+    the chroma ``S·V/255`` (the grey levels between a pixel's strongest and weakest channel;
+    255: no bound): a black ball's one test of colour, where its saturation and hue are noise.
     """
 
     hue_centre: float
     hue_halfwidth: float
     sat_range: tuple[float, float]
     val_range: tuple[float, float]
+    chroma_max: float = 255.0
 
     # -- construction --------------------------------------------------------------
     @classmethod
@@ -160,10 +174,14 @@ class ColourModel:
             s_hi = float(np.clip(np.percentile(s, 95) * 1.4 + 15.0, 35.0, 110.0))
             v_lo = 0.5 * float(np.percentile(v, 95))
             return cls(0.0, 90.0, (0.0, s_hi), (v_lo, v_hi))
-        if float(np.median(s * v / 255.0)) < BALL_ACHROMATIC_CHROMA:
+        chroma = s * v / 255.0
+        if float(np.median(chroma)) < BALL_ACHROMATIC_CHROMA:
             # A black ball: saturated only as dark pixels are (their hue is noise), and
-            # its shaded side as dark as black gets. Told from the field by its darkness.
-            return cls(0.0, 90.0, (0.0, 255.0), (0.0, v_hi))
+            # its shaded side as dark as black gets. Told from the field by its darkness,
+            # and from a coloured thing in deep shadow (a foosman's body under its rod,
+            # as dark, whose hue is as noisy) by its chroma: a black surface stays grey.
+            c_hi = float(np.percentile(chroma, 95)) * 1.25 + BALL_CHROMA_NOISE
+            return cls(0.0, 90.0, (0.0, 255.0), (0.0, v_hi), min(c_hi, 255.0))
         centre = circular_mean_hue(h, weights=s)
         dev = np.abs(hue_difference(h, centre))
         half = float(np.clip(np.percentile(dev, 95) + 4.0, 5.0, 16.0))
@@ -229,7 +247,16 @@ class ColourModel:
         for lo, hi in self._in_range_bounds:
             m = cv2.inRange(hsv, lo, hi)
             out = m if out is None else cv2.bitwise_or(out, m)
-        return np.zeros(hsv.shape[:2], np.uint8) if out is None else out
+        if out is None:
+            return np.zeros(hsv.shape[:2], np.uint8)
+        return self._within_chroma(hsv, out)
+
+    def _within_chroma(self, hsv: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """``mask`` where the chroma S·V/255 of ``hsv`` (same shape) is at most :attr:`chroma_max`."""
+        if self.chroma_max >= 255.0:
+            return mask
+        ok = _chroma(hsv) <= self.chroma_max
+        return np.where(ok.reshape(mask.shape), mask, np.uint8(0))
 
     @functools.cached_property
     def _in_range_arrays(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
@@ -247,7 +274,7 @@ class ColourModel:
         hsv = cv2.cvtColor(row, cv2.COLOR_BGR2HSV)
         bounds = self._in_range_arrays
         if len(bounds) == 1:
-            return cv2.inRange(hsv, bounds[0][0], bounds[0][1]).reshape(h, w)
+            return self._within_chroma(hsv, cv2.inRange(hsv, bounds[0][0], bounds[0][1])).reshape(h, w)
         return self.mask_hsv(hsv).reshape(h, w)
 
     def contains_hsv(self, hsv: np.ndarray) -> np.ndarray:
@@ -255,6 +282,8 @@ class ColourModel:
         hsv = np.asarray(hsv, dtype=float)
         ok = (hsv[..., 1] >= self.sat_range[0]) & (hsv[..., 1] <= self.sat_range[1])
         ok &= (hsv[..., 2] >= self.val_range[0]) & (hsv[..., 2] <= self.val_range[1])
+        if self.chroma_max < 255.0:
+            ok &= _chroma(hsv) <= self.chroma_max
         if not self.achromatic:
             ok &= np.abs(hue_difference(hsv[..., 0], self.hue_centre)) <= self.hue_halfwidth
         return ok
