@@ -188,9 +188,9 @@ def main(argv: list[str] | None = None) -> int:
         print("the fake motor driver needs pseudo-terminals (a POSIX system)", file=sys.stderr)
         return 2
     with FakeMotorDriver(n_rods=args.rods, speed_counts_s=args.speed) as dev:
-        print(f"fake foosworld motor driver on {dev.port} (Ctrl-C to end); try --rods serial:{dev.port}")
-        sys.stdout.flush()
-        try:
+        try:  # Ctrl-C may come as soon as the line is read, before the print has returned
+            print(f"fake foosworld motor driver on {dev.port} (Ctrl-C to end); try --rods serial:{dev.port}")
+            sys.stdout.flush()
             while True:
                 time.sleep(1.0)
         except KeyboardInterrupt:
