@@ -70,3 +70,53 @@ def test_a_served_ball_is_looked_for_where_it_was_put_down():
     spot = world.ball_px(np.array([0.5 * table.ratios.d_l, 0.5]))[0]
     assert frames_to_find(spot) <= 2
     assert frames_to_find(None) > 10
+
+
+def test_a_scan_goes_on_past_what_the_player_rules_out():
+    """The player rules out what no ball can be (a centre beyond a wall): a long thing of the
+    ball's colour there (a wall's dark inner face for a black ball) offers a new piece at every
+    look. A scan restarted beside each ruled-out piece took up the next one for ever (seed 0
+    draw 0 of the randomized grid: the still ball not found at three of six places)."""
+    import cv2
+
+    from foosworld.vision.first_ball import px_per_dw
+
+    table = SyntheticTable(ball_color="#fafafa")
+    r = SyntheticRenderer(default_camera("top", (1280, 960)), table, seed=4)
+    world = WorldModel(r.camera, table.ratios, table.ball_radius_dw)
+    first = np.array([0.8, 0.6])
+    ident = identify_ball(r.render(first), r.field_polygon_px(), 1.1 * r.ball_radius_px(first))
+    ball = np.array([table.ratios.d_l - 0.1, 0.85])
+    base = r.render(ball)
+    rb = r.ball_radius_px(ball)
+    # pieces near our end, one at a time, a new one (never where one was) for each ruled out
+    step = 0.9 * rb / px_per_dw(world, np.array([0.3, 0.3]))  # apart by more than a distractor's reach
+    gx, gy = np.meshgrid(0.05 + step * np.arange(12), 0.04 + step * np.arange(6))
+    pieces = world.ball_px(np.column_stack([gx.ravel(), gy.ravel()]))
+    src = ListFrameSource([base.copy()], period_s=0.01)
+    colour = tuple(int(c) for c in base[tuple(np.round(r.ball_px(ball)).astype(int)[::-1])])
+
+    def show(k: int) -> None:
+        im = base.copy()
+        u, v = pieces[k % len(pieces)]
+        cv2.circle(im, (int(round(u)), int(round(v))), int(round(rb)), colour, -1, cv2.LINE_AA)
+        src.images[0] = im
+
+    tr = BallTracker(ident.colour, rb, ball_field_px(world), r.camera.image_size_px)
+    ruled, shown = 0, 0
+    show(shown)
+    for _ in range(400):
+        ob = tr.step(src)
+        if ob.state != BallState.FOUND:
+            continue
+        if np.linalg.norm(ob.uv_px - r.ball_px(ball)) < 0.5 * rb:
+            break
+        tr.rule_out(ob.uv_px, ob.radius_px)  # as the play loop does with a centre beyond a wall
+        ruled += 1
+        shown += 1
+        if shown == len(pieces):
+            raise AssertionError(f"every one of the {len(pieces)} pieces was taken up before the ball")
+        show(shown)
+    else:
+        raise AssertionError(f"the ball was not found in 400 frames; {ruled} pieces ruled out")
+    assert ruled <= 3  # once as the scan passes the pieces, not piece after piece beside them (12)

@@ -459,10 +459,17 @@ class BallTracker:
         """What the tracker holds at ``uv_px`` (2,) is no ball (the caller knows where no ball
         can be): a distractor from now on, so the scan never takes it up again, and the ball
         lost. Without the distractor the scan, starting where it lost the ball, would take
-        the same thing up first every time."""
+        the same thing up first every time.
+
+        The scan goes on from the tile after the one that took the thing up, and looks no
+        more where it was: the ball is elsewhere. Restarting there instead traps the scan
+        beside anything long and of the ball's colour (a wall's dark inner face for a black
+        ball): each new piece of it is ruled out, and the scan restarts beside it again."""
         row = [float(uv_px[0]), float(uv_px[1]), float(radius_px)]
         self.distractors_px = np.vstack([self.distractors_px, row])
+        resume = self._scan_i
         self.lose()
+        self._scan_i, self._x = resume, None
 
     def lose(self, near_uv_px: np.ndarray | None = None) -> None:
         """Forget where the ball is (it was picked up and put down elsewhere): scan again.
