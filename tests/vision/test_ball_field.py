@@ -8,6 +8,7 @@ ball estimate) lay outside every scan tile and was never found again.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from ball_synthetic import ListFrameSource, SyntheticRenderer, SyntheticTable, default_camera
 
 from foosworld.runtime.play import ball_field_px
@@ -120,3 +121,27 @@ def test_a_scan_goes_on_past_what_the_player_rules_out():
     else:
         raise AssertionError(f"the ball was not found in 400 frames; {ruled} pieces ruled out")
     assert ruled <= 3  # once as the scan passes the pieces, not piece after piece beside them (12)
+
+
+def test_the_frame_period_is_frame_to_frame_also_while_the_ball_is_lost():
+    """While the ball is lost the filter's time stands still; a period measured from it grew to
+    0.1 s over the scan, and the ROI of a ball just found was 400 px wide (the largest allowed),
+    wide enough to take up a line piece or a foosman's highlight a table's width away."""
+    table = SyntheticTable(ball_color="#fafafa")
+    r = SyntheticRenderer(default_camera("top", (1280, 960)), table, seed=4)
+    world = WorldModel(r.camera, table.ratios, table.ball_radius_dw)
+    first = np.array([0.8, 0.6])
+    ident = identify_ball(r.render(first), r.field_polygon_px(), 1.1 * r.ball_radius_px(first))
+    ball = np.array([table.ratios.d_l - 0.1, 0.85])
+    rb = r.ball_radius_px(ball)
+    # the ball seen, then gone for 0.6 s (lost: the scan runs), then down elsewhere
+    frames = [r.render(first)] * 10 + [r.render(None)] * 60 + [r.render(ball)] * 400
+    tr = BallTracker(ident.colour, rb, ball_field_px(world), r.camera.image_size_px, uv_px=r.ball_px(first))
+    src = ListFrameSource(frames, period_s=0.01)
+    for i in range(len(frames)):
+        if tr.step(src).state == BallState.FOUND and i > 10:
+            break
+    assert tr.state == BallState.FOUND and np.linalg.norm(tr.uv_px - r.ball_px(ball)) < 0.5 * rb
+    assert tr.period_s == pytest.approx(0.01, rel=1e-6)
+    x0, y0, w, h = tr.next_roi()
+    assert max(w, h) <= 2 * (tr.config.roi_radius_factor * tr.radius_px + 0.01 * tr.max_speed_px_s) + 2

@@ -145,6 +145,7 @@ class BallTracker:
         self._t_seen = timestamp_s
         self._last_uv = self._x
         self._period = self.config.nominal_period_s
+        self._t_frame = timestamp_s  # the last frame's time: the period is frame to frame
         self._misses = 0
         self.state = BallState.TRACKING if uv_px is not None else BallState.LOST
         self._scan_i = 0
@@ -387,8 +388,12 @@ class BallTracker:
         self, meas: BallMeasurement | None, t: float, roi: tuple[int, int, int, int]
     ) -> BallObservation:
         c = self.config
-        if self._t is not None and t > self._t:
-            self._period += 0.2 * (min(t - self._t, 0.1) - self._period)
+        # The frame period from one frame to the next, never from the last sighting: while the
+        # ball is lost the filter's time stands still, and a period grown over the scan made
+        # the ROI of a ball just found 400 px wide, where the tracker took up a line piece.
+        if self._t_frame is not None and t > self._t_frame:
+            self._period += 0.2 * (min(t - self._t_frame, 0.1) - self._period)
+        self._t_frame = t if self._t_frame is None or t > self._t_frame else self._t_frame
         if meas is not None:
             was_lost = self.state == BallState.LOST or self._x is None
             mu, mv = float(meas.uv_px[0]), float(meas.uv_px[1])
