@@ -393,7 +393,7 @@ class BallTracker:
         # the ROI of a ball just found 400 px wide, where the tracker took up a line piece.
         if self._t_frame is not None and t > self._t_frame:
             self._period += 0.2 * (min(t - self._t_frame, 0.1) - self._period)
-        self._t_frame = t if self._t_frame is None or t > self._t_frame else self._t_frame
+        self._t_frame = t if self._t_frame is None else max(self._t_frame, t)
         if meas is not None:
             was_lost = self.state == BallState.LOST or self._x is None
             mu, mv = float(meas.uv_px[0]), float(meas.uv_px[1])
