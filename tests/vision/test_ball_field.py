@@ -12,14 +12,27 @@ import pytest
 from ball_synthetic import ListFrameSource, SyntheticRenderer, SyntheticTable, default_camera
 
 from foosworld.runtime.play import ball_field_px
-from foosworld.vision.ball.identify import identify_ball
+from foosworld.vision.ball.identify import BallIdentification, identify_ball
 from foosworld.vision.ball.tracker import BallState, BallTracker, BallTrackerConfig
 from foosworld.world import WorldModel
 
+FIRST = np.array([0.8, 0.6])
+"""Where the ball is first identified, before each test puts it elsewhere."""
+
+
+def _identified(r: SyntheticRenderer) -> BallIdentification:
+    return identify_ball(r.render(FIRST), r.field_polygon_px(), 1.1 * r.ball_radius_px(FIRST))
+
+
+def _white_ball_table(seed: int) -> tuple[SyntheticTable, SyntheticRenderer, WorldModel, BallIdentification]:
+    """A white ball's table seen from the top, its world model, and the ball identified at :data:`FIRST`."""
+    table = SyntheticTable(ball_color="#fafafa")
+    r = SyntheticRenderer(default_camera("top", (1280, 960)), table, seed=seed)
+    return table, r, WorldModel(r.camera, table.ratios, table.ball_radius_dw), _identified(r)
+
 
 def _found_within(field_px: np.ndarray, r: SyntheticRenderer, ball: np.ndarray, frames: int) -> bool:
-    first = np.array([0.8, 0.6])
-    ident = identify_ball(r.render(first), r.field_polygon_px(), 1.1 * r.ball_radius_px(first))
+    ident = _identified(r)
     tr = BallTracker(
         ident.colour,
         r.ball_radius_px(ball),
@@ -48,11 +61,7 @@ def test_a_ball_behind_the_keeper_is_found_by_the_scan():
 def test_a_served_ball_is_looked_for_where_it_was_put_down():
     # after a goal the ball is served from the centre spot; a scan starting from the goal
     # it went into (the last position) took up to 2 s to reach it in a match
-    table = SyntheticTable(ball_color="#fafafa")
-    r = SyntheticRenderer(default_camera("top", (1280, 960)), table, seed=6)
-    world = WorldModel(r.camera, table.ratios, table.ball_radius_dw)
-    first = np.array([0.8, 0.6])
-    ident = identify_ball(r.render(first), r.field_polygon_px(), 1.1 * r.ball_radius_px(first))
+    table, r, world, ident = _white_ball_table(seed=6)
     served = np.array([0.5 * table.ratios.d_l + 0.04, 0.52])
     src = ListFrameSource([r.render(served)], period_s=0.01)
 
@@ -82,11 +91,7 @@ def test_a_scan_goes_on_past_what_the_player_rules_out():
 
     from foosworld.vision.first_ball import px_per_dw
 
-    table = SyntheticTable(ball_color="#fafafa")
-    r = SyntheticRenderer(default_camera("top", (1280, 960)), table, seed=4)
-    world = WorldModel(r.camera, table.ratios, table.ball_radius_dw)
-    first = np.array([0.8, 0.6])
-    ident = identify_ball(r.render(first), r.field_polygon_px(), 1.1 * r.ball_radius_px(first))
+    table, r, world, ident = _white_ball_table(seed=4)
     ball = np.array([table.ratios.d_l - 0.1, 0.85])
     base = r.render(ball)
     rb = r.ball_radius_px(ball)
@@ -127,16 +132,12 @@ def test_the_frame_period_is_frame_to_frame_also_while_the_ball_is_lost():
     """While the ball is lost the filter's time stands still; a period measured from it grew to
     0.1 s over the scan, and the ROI of a ball just found was 400 px wide (the largest allowed),
     wide enough to take up a line piece or a foosman's highlight a table's width away."""
-    table = SyntheticTable(ball_color="#fafafa")
-    r = SyntheticRenderer(default_camera("top", (1280, 960)), table, seed=4)
-    world = WorldModel(r.camera, table.ratios, table.ball_radius_dw)
-    first = np.array([0.8, 0.6])
-    ident = identify_ball(r.render(first), r.field_polygon_px(), 1.1 * r.ball_radius_px(first))
+    table, r, world, ident = _white_ball_table(seed=4)
     ball = np.array([table.ratios.d_l - 0.1, 0.85])
     rb = r.ball_radius_px(ball)
     # the ball seen, then gone for 0.6 s (lost: the scan runs), then down elsewhere
-    frames = [r.render(first)] * 10 + [r.render(None)] * 60 + [r.render(ball)] * 400
-    tr = BallTracker(ident.colour, rb, ball_field_px(world), r.camera.image_size_px, uv_px=r.ball_px(first))
+    frames = [r.render(FIRST)] * 10 + [r.render(None)] * 60 + [r.render(ball)] * 400
+    tr = BallTracker(ident.colour, rb, ball_field_px(world), r.camera.image_size_px, uv_px=r.ball_px(FIRST))
     src = ListFrameSource(frames, period_s=0.01)
     for i in range(len(frames)):
         if tr.step(src).state == BallState.FOUND and i > 10:
