@@ -154,3 +154,31 @@ def test_tiny_grid_gives_the_schema_and_the_same_result_for_the_same_seed(tmp_pa
             continue  # a draw at its CPU limit can end a little earlier or later
         assert json.dumps(da, sort_keys=True) == json.dumps(db, sort_keys=True)
     assert np.isfinite(res["elapsed_s"])
+
+
+def test_own_cpu_counts_the_main_thread_and_not_a_renderer_s_worker_threads(monkeypatch):
+    """The CPU limit charges a draw its main thread's computing, less that thread's rendering; CPU
+    of other threads (the OpenGL rasteriser's workers, which run on after a render call) is left out."""
+    import threading
+    import time
+
+    def spin(seconds: float) -> None:
+        clock = time.pthread_getcpuclockid(threading.get_ident())
+        end = time.clock_gettime(clock) + seconds
+        while time.clock_gettime(clock) < end:
+            pass
+
+    class FakeSim:
+        render_thread_cpu_s = 0.0
+
+    sim = FakeSim()
+    monkeypatch.setattr(gen, "_CURRENT_SIM", [sim])
+    before = gen._own_cpu_s()
+    worker = threading.Thread(target=spin, args=(0.4,))
+    worker.start()
+    worker.join()
+    assert gen._own_cpu_s() - before < 0.1  # another thread's 0.4 s: not the draw's
+    spin(0.3)
+    assert gen._own_cpu_s() - before >= 0.29  # the main thread's own: counted
+    sim.render_thread_cpu_s = 0.3
+    assert gen._own_cpu_s() - before < 0.1  # ...less its rendering

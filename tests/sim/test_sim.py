@@ -336,11 +336,11 @@ def test_render_cpu_counts_frames_and_labels_and_a_render_in_progress(tables, mo
     """generalize's CPU limit leaves the camera's frames out: a limit checked during a long
     render (a 1440p frame with exposure blur) must not charge it to the calibration."""
     t = tables[2]
-    before = t.render_cpu_s
+    before, before_thread = t.render_cpu_s, t.render_thread_cpu_s
     t.render(noise=False)
     t.labels()
-    after_two = t.render_cpu_s
-    assert after_two > before
+    after_two, after_two_thread = t.render_cpu_s, t.render_thread_cpu_s
+    assert after_two > before and after_two_thread > before_thread
     view = t._ensure_view()
     seen_inside = []
 
@@ -348,10 +348,11 @@ def test_render_cpu_counts_frames_and_labels_and_a_render_in_progress(tables, mo
         end = time.process_time() + 0.3
         while time.process_time() < end:
             pass
-        seen_inside.append(t.render_cpu_s)
+        seen_inside.append((t.render_cpu_s, t.render_thread_cpu_s))
         return np.zeros((2, 2, 3), np.uint8), (0, 0, 2, 2)
 
     monkeypatch.setattr(view, "render", slow_render)
     t.render()
-    assert seen_inside[0] - after_two >= 0.29  # the render in progress already counts
-    assert t.render_cpu_s - after_two >= 0.3
+    # the render in progress already counts, on the process's clock and the rendering thread's
+    assert seen_inside[0][0] - after_two >= 0.29 and seen_inside[0][1] - after_two_thread >= 0.29
+    assert t.render_cpu_s - after_two >= 0.3 and t.render_thread_cpu_s - after_two_thread >= 0.3

@@ -37,6 +37,7 @@ import json
 import math
 import multiprocessing as mp
 import os
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -49,8 +50,10 @@ import numpy as np
 CPU_LIMIT_S = 60.0
 """CPU seconds a draw may use for calibration and alignment; beyond it the draw is a crash. The
 simulator's rendering is not counted (a real camera delivers its frames for free); it is reported."""
-RENDER_ALLOWANCE = 4.0
-"""A draw's CPU including rendering is capped at this many times :data:`CPU_LIMIT_S` (a backstop)."""
+RENDER_ALLOWANCE = 8.0
+"""A draw's CPU including rendering is capped at this many times :data:`CPU_LIMIT_S` (a backstop
+for a draw stuck in C, where the watchdog's signal is not handled). The simulator renders on the
+CPU: a draw of 1440p frames with exposure blur spends 290 s rendering for 12 s of its own."""
 WALL_LIMIT_S = 1800.0
 """Wall-clock backstop for a draw that hangs without using the CPU (a shared, loaded machine is slow)."""
 
@@ -529,16 +532,50 @@ class CpuLimitExceeded(BaseException):
 
 
 _CURRENT_SIM: list[Any] = []  # the draw's SimTable, for the CPU watchdog
+_MAIN_CLOCK: list[int] = []  # the CPU clock of the draw's main thread, where all its computing runs
 
 
 def _own_cpu_s() -> float:
-    """CPU seconds this draw's process used, less the simulator's rendering (a camera's frames are free)."""
-    render = float(_CURRENT_SIM[0].render_cpu_s) if _CURRENT_SIM else 0.0
-    return time.process_time() - render
+    """CPU seconds the draw's main thread used, less its share of the simulator's rendering (a
+    camera's frames are free).
+
+    The main thread's clock, not the process's: the OpenGL rasteriser renders in worker threads
+    of its own, whose CPU also falls outside the render calls (they finish or wait after a call
+    returns) and grows when the machine is loaded, so the process's clock less the render calls
+    charged the renderer's CPU to the calibration (a draw of 12 s of its own CPU stopped at 60 s
+    beside the test suite). The libraries that compute in threads of their own (BLAS, OpenCV) are
+    kept to the main thread in the draw's process (:func:`_single_threaded`), so nothing of the
+    draw's computing is left out.
+    """
+    if not _MAIN_CLOCK:
+        _MAIN_CLOCK.append(time.pthread_getcpuclockid(threading.main_thread().ident or 0))
+    render = float(_CURRENT_SIM[0].render_thread_cpu_s) if _CURRENT_SIM else 0.0
+    return time.clock_gettime(_MAIN_CLOCK[0]) - render
+
+
+def _single_threaded() -> None:
+    """Keep NumPy's BLAS and OpenCV computing in the calling thread, for :func:`_own_cpu_s`."""
+    import cv2
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+    cv2.setNumThreads(1)
 
 
 def _on_limit(signum: int, frame: Any) -> None:
-    raise CpuLimitExceeded("CPU limit")
+    import signal
+
+    raise CpuLimitExceeded("rendering included" if signum == signal.SIGXCPU else "rendering aside")
+
+
+def _backstop_s(cpu_limit_s: float) -> int:
+    """The CPU limit with rendering included (the soft RLIMIT_CPU)."""
+    return int(math.ceil(RENDER_ALLOWANCE * cpu_limit_s)) + 30
+
+
+def _limit_of(exc: CpuLimitExceeded, cpu_limit_s: float) -> float:
+    """Which limit stopped the draw: its own CPU, or the backstop with rendering included."""
+    return float(_backstop_s(cpu_limit_s)) if str(exc) == "rendering included" else cpu_limit_s
 
 
 def _where_interrupted(exc: BaseException) -> str:
@@ -557,7 +594,6 @@ def _where_interrupted(exc: BaseException) -> str:
 
 def _watch_cpu(limit_s: float) -> None:
     import signal
-    import threading
 
     def watch() -> None:
         while _own_cpu_s() <= limit_s:
@@ -575,9 +611,10 @@ def _child(world: dict[str, Any], conn: Any, cpu_limit_s: float) -> None:
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     signal.signal(signal.SIGUSR1, _on_limit)
     signal.signal(signal.SIGXCPU, _on_limit)
+    _single_threaded()
     _watch_cpu(cpu_limit_s)
     # backstop with the rendering included, and a hard limit that kills a draw stuck in C
-    total = int(math.ceil(RENDER_ALLOWANCE * cpu_limit_s)) + 30
+    total = _backstop_s(cpu_limit_s)
     resource.setrlimit(resource.RLIMIT_CPU, (total, total + 10))
     from foosworld.errors import CalibrationError
     from foosworld.topology import TableLayoutError
@@ -587,7 +624,7 @@ def _child(world: dict[str, Any], conn: Any, cpu_limit_s: float) -> None:
     except CpuLimitExceeded as exc:
         out = {
             "status": "crash",
-            "message": f"the draw used more than {cpu_limit_s:.0f} s of CPU time (rendering aside); "
+            "message": f"the draw used more than {_limit_of(exc, cpu_limit_s):.0f} s of CPU time ({exc}); "
             "it was at: " + _where_interrupted(exc),
             "traceback": traceback.format_exc(),
         }

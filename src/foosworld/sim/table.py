@@ -16,6 +16,7 @@ offset and scale are drawn from the seed and are not visible through :class:`Sim
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
@@ -148,6 +149,8 @@ class SimTable:
         self.effects = effects or CameraEffects()
         self._render_cpu_done_s = 0.0  # CPU time of finished renders (this process; GL threads included)
         self._render_t0: float | None = None  # process time the render in progress began at
+        self._render_thread_done_s = 0.0  # the same, on the rendering thread's own clock only
+        self._render_thread_t0: tuple[int, float] | None = None  # (that clock, its time at the start)
         cam = camera if camera is not None else reference_pose(1, self.profile)
         self._camera = cam
         canvas = CameraRenderer._build_maps(cam).window_px
@@ -467,12 +470,15 @@ class SimTable:
 
     @contextmanager
     def _rendering(self) -> Iterator[None]:
-        t0 = self._render_t0 = time.process_time()
+        clock = time.pthread_getcpuclockid(threading.get_ident())
+        t0, c0 = time.process_time(), time.clock_gettime(clock)
+        self._render_t0, self._render_thread_t0 = t0, (clock, c0)
         try:
             yield
         finally:
-            self._render_t0 = None
+            self._render_t0 = self._render_thread_t0 = None
             self._render_cpu_done_s += time.process_time() - t0
+            self._render_thread_done_s += time.clock_gettime(clock) - c0
 
     @property
     def render_cpu_s(self) -> float:
@@ -480,6 +486,15 @@ class SimTable:
         what a camera's frames cost, not the code that looks at them."""
         t0 = self._render_t0
         return self._render_cpu_done_s + (time.process_time() - t0 if t0 is not None else 0.0)
+
+    @property
+    def render_thread_cpu_s(self) -> float:
+        """The part of :attr:`render_cpu_s` on the clock of the thread that rendered (a render in
+        progress included): the rasteriser's own worker threads left out, whose CPU may also fall
+        outside the render calls (they finish or wait after a call returns)."""
+        started = self._render_thread_t0
+        now = time.clock_gettime(started[0]) - started[1] if started is not None else 0.0
+        return self._render_thread_done_s + now
 
     def label_centroids_px(self) -> np.ndarray:
         """Centroid (u, v) px of every label in the current frame, (n_labels, 2); NaN where unseen."""
