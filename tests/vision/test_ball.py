@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import logging
 
+import cv2
 import numpy as np
 import pytest
 from ball_synthetic import (
@@ -501,3 +502,41 @@ def test_a_ball_a_few_pixels_across_still_gets_its_colour_learned() -> None:
     uv, r, colour = _refine(img, np.array([40.5, 30.5]), 1.8)
     assert np.hypot(*(uv - [40.5, 30.5])) < 1.0
     assert colour.mask(img)[30, 40] > 0 and colour.mask(img)[5, 5] == 0
+
+
+def _disc_image(centre: tuple[float, float], radius: float, size=(480, 360)) -> np.ndarray:
+    img = np.full((size[1], size[0], 3), (40, 140, 40), np.uint8)  # a green field
+    c = (int(round(centre[0] * 8)), int(round(centre[1] * 8)))
+    return cv2.circle(img, c, int(round(radius * 8)), (245, 245, 245), -1, lineType=cv2.LINE_AA, shift=3)
+
+
+def test_learned_ball_size_stays_near_the_identified_one():
+    """A rolling ball that sinks from view a little more each frame (under a foosman, in a
+    match) gives blobs each close enough to the expected size to teach it; unbounded, the
+    expectation followed them to 0.6 of the ball, and the whole ball was then refused by every
+    scan as too big. A whole ball does not shrink: the expectation stays within
+    RADIUS_DRIFT_MAX of the identified size, and the ball is taken up again."""
+    from foosworld.vision.ball.tracker import RADIUS_DRIFT_MAX
+
+    r0, there = 10.0, (380.0, 100.0)
+    path = [(120 + 0.5 * i, 180 + 0.3 * i) for i in range(150)]
+    sinking = [_disc_image(p, r0 * 0.996**i) for i, p in enumerate(path)]  # to 0.55 r0
+    whole_elsewhere = [_disc_image(there, r0)] * 400
+    src = ListFrameSource(sinking + whole_elsewhere, period_s=0.01)
+    first = sinking[0]
+    colour = ColourModel.from_ball_pixels(first[np.all(first > 200, axis=2)])
+    field = np.array([[0, 0], [479, 0], [479, 359], [0, 359]], float)
+    tr = BallTracker(
+        colour, r0, field, (480, 360), uv_px=np.array(path[0]), timestamp_s=0.0, radius_at=lambda uv: r0
+    )
+    src.index = 1
+    for _ in range(len(sinking) - 1):
+        tr.step(src)
+    assert tr.radius_px >= r0 / RADIUS_DRIFT_MAX - 1e-9  # unbounded: 6.7 px
+    found = None
+    for _ in range(len(whole_elsewhere)):
+        ob = tr.step(src)
+        if ob.visible and np.hypot(*(ob.uv_px - there)) < 1.0:
+            found = ob
+            break
+    assert found is not None, "the whole ball, as big as identified, was never taken up again"

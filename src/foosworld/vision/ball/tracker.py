@@ -40,6 +40,18 @@ class BallState(StrEnum):
     LOST = "lost"  # not seen for longer; the ROI cycles over the field
 
 
+RADIUS_DRIFT_MAX = 1.2
+"""How far the tracker's expected ball size may drift, learning from whole-ball blobs, from the
+size the first identification measured (relative to the world model's expectation where the
+ball is, so perspective does not count): a whole ball does not shrink or grow. Shading takes a
+white ball's dark side out of its colour mask by some 10 %, and that is already in the first
+identification's size; a ball sinking from view a little more each frame (rolling under a
+foosman) gives blobs each close enough to the expectation to teach it. Unbounded, such blobs
+drifted the expectation to 0.62 of the ball's (match seed 4): the real ball, 2.6 × the expected
+area, was then refused by every scan (:attr:`BlobLimits.acquire_area_ratio` up to 1.6), and
+the player saw the ball 17 % of the game."""
+
+
 @dataclass(frozen=True)
 class BallTrackerConfig(BlobLimits):
     """Tuning of :class:`BallTracker`; defaults hold for 100–500 Hz and any table.
@@ -131,6 +143,7 @@ class BallTracker:
         self._radius_k = 1.0
         if radius_at is not None and uv_px is not None:
             self._radius_k = float(radius_px) / max(float(radius_at(np.asarray(uv_px, float))), 1e-6)
+        self._radius_k0 = self._radius_k  # the size as first identified: what the learning stays near
         self.field_polygon_px = np.asarray(field_polygon_px, float).reshape(-1, 2)
         self.image_size_px = (int(image_size_px[0]), int(image_size_px[1]))
         self.distractors_px = (
@@ -420,8 +433,13 @@ class BallTracker:
             self._misses = 0
             if not meas.partial and 0.85 < meas.area_ratio < 1.2:
                 gain = 0.1 * (meas.radius_px - self.radius_px)
-                self._radius_k *= 1.0 + gain / self.radius_px
-                self.radius_px += gain
+                k0 = self._radius_k0
+                k = min(
+                    max(self._radius_k * (1.0 + gain / self.radius_px), k0 / RADIUS_DRIFT_MAX),
+                    k0 * RADIUS_DRIFT_MAX,
+                )
+                self.radius_px *= k / self._radius_k
+                self._radius_k = k
             self.state = BallState.FOUND if was_lost else BallState.TRACKING
             return BallObservation(
                 self.state,
