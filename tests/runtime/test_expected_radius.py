@@ -9,7 +9,7 @@ from fakes import FakeTable, bumped
 from foosworld.camera import Camera, look_at
 from foosworld.runtime.model_ref import ModelRef
 from foosworld.runtime.session import ExpectedBallRadius
-from foosworld.vision.first_ball import ball_radius_px
+from foosworld.vision.first_ball import tracked_ball_radius_px as ball_radius_px
 
 
 def _oblique_world():  # type: ignore[no-untyped-def]

@@ -356,3 +356,29 @@ def test_render_cpu_counts_frames_and_labels_and_a_render_in_progress(tables, mo
     # the render in progress already counts, on the process's clock and the rendering thread's
     assert seen_inside[0][0] - after_two >= 0.29 and seen_inside[0][1] - after_two_thread >= 0.29
     assert t.render_cpu_s - after_two >= 0.3 and t.render_thread_cpu_s - after_two_thread >= 0.3
+
+
+def test_a_ball_images_as_a_sphere_not_as_a_disc_on_the_field(tables):
+    """The ball's expected image radius (vision.first_ball.sphere_px_per_dw) against the rendered
+    ball's area, where it is seen whole: within 5 % at every place of the four reference poses,
+    where the field's own scale (px_per_dw, a disc lying on the field) is up to 13 % short."""
+    from foosworld.vision.first_ball import sphere_px_per_dw
+
+    worst_sphere = worst_field = 0.0
+    for t in tables.values():
+        cam = t._camera
+        for xy in [(0.25, 0.15), (0.25, 0.85), (0.7, 0.5), (1.0, 0.3), (1.3, 0.85), (1.45, 0.15)]:
+            t.place_ball(xy)
+            labels = t.labels()
+            if t._ball_visible_frac(labels) < 0.97:
+                continue
+            seen_r = np.sqrt(np.count_nonzero(labels == t.scene.label_ball) / np.pi)
+            c = t.ball_xyz_dw()
+            r_dw = t.profile.ball_radius_dw
+            sphere = r_dw * sphere_px_per_dw(cam, c[None])[0]
+            p0, px, py = cam.project(np.array([c, c + [0.01, 0, 0], c + [0, 0.01, 0]]))
+            field = r_dw * 0.5 * (np.linalg.norm(px - p0) + np.linalg.norm(py - p0)) / 0.01
+            worst_sphere = max(worst_sphere, abs(sphere / seen_r - 1))
+            worst_field = max(worst_field, abs(field / seen_r - 1))
+    assert worst_sphere < 0.05
+    assert worst_field > 0.08  # what the sphere's model corrects

@@ -29,8 +29,8 @@ from foosworld.vision.ball.identify import (
 from foosworld.vision.ball.tracker import BallTracker, BallTrackerConfig
 from foosworld.vision.blobs import detect_colour_blobs
 from foosworld.vision.colour import ColourModel
-from foosworld.vision.first_ball import ball_radius_px
 from foosworld.vision.first_ball import find_ball as first_ball
+from foosworld.vision.first_ball import sphere_px_per_dw, tracked_ball_radius_px
 from foosworld.vision.foosmen import identify_foosmen
 from foosworld.vision.opponents import OpponentView
 from foosworld.vision.tracking import FoosmenTracker
@@ -64,11 +64,11 @@ def play_tracker_config() -> BallTrackerConfig:
 class ExpectedBallRadius:
     """The ball's expected image radius (px) at a pixel (2,), from whichever model is current.
 
-    :func:`~foosworld.vision.first_ball.ball_radius_px` sampled on a grid of ``cell_px``
-    over the image once per model, then interpolated bilinearly: the tracker asks for it at
-    every ROI, where the exact back-projection and three projections cost more than the
+    :func:`~foosworld.vision.first_ball.tracked_ball_radius_px` (a sphere's image) sampled on a
+    grid of ``cell_px`` over the image once per model, then interpolated bilinearly: the tracker
+    asks for it at every ROI, where the exact back-projection and three projections cost more than the
     rest of the ball's tracking, and the radius changes only with perspective, smoothly
-    (bilinear error under 0.1 % on the reference poses: tests/runtime/test_session.py).
+    (bilinear error under 0.1 % on the reference poses: tests/runtime/test_expected_radius.py).
     NaN off the table (where a corner of the pixel's cell is), as the exact function.
     """
 
@@ -84,11 +84,10 @@ class ExpectedBallRadius:
         us, vs = np.arange(0, w + c, c, dtype=float), np.arange(0, h + c, c, dtype=float)
         uv = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
         xy = world.ball_xy(uv)
-        d = 0.01  # as px_per_dw: the image scale from steps of 0.01 d_w along X and Y
-        p0, px, py = (world.ball_px(xy + step) for step in ((0.0, 0.0), (d, 0.0), (0.0, d)))
-        scale = 0.5 * (np.linalg.norm(px - p0, axis=1) + np.linalg.norm(py - p0, axis=1)) / d
-        r = world.ball_radius_dw * scale
-        r[~np.all(np.isfinite(xy), axis=1)] = np.nan
+        ok = np.all(np.isfinite(xy), axis=1)
+        r = np.full(len(xy), np.nan)
+        xyz = np.column_stack([xy[ok], np.full(int(ok.sum()), world.ball_z_dw)])
+        r[ok] = world.ball_radius_dw * sphere_px_per_dw(world.camera, xyz)  # tracked_ball_radius_px
         self._grid = r.reshape(len(vs), len(us)).tolist()
         self._world = world
 
@@ -100,7 +99,7 @@ class ExpectedBallRadius:
         fu, fv = float(uv_px[0]) / self.cell_px, float(uv_px[1]) / self.cell_px
         i, j = math.floor(fv), math.floor(fu)
         if not (0 <= i < len(g) - 1 and 0 <= j < len(g[0]) - 1):
-            return ball_radius_px(world, np.asarray(uv_px, float))  # off the image: exact
+            return tracked_ball_radius_px(world, np.asarray(uv_px, float))  # off the image: exact
         a, b = fu - j, fv - i
         top = g[i][j] + a * (g[i][j + 1] - g[i][j])
         bottom = g[i + 1][j] + a * (g[i + 1][j + 1] - g[i + 1][j])

@@ -15,9 +15,40 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
+from foosworld.camera import Camera
 from foosworld.vision.ball.identify import BallIdentification, CircularMarking, identify_ball
 from foosworld.vision.colour import ColourModel
 from foosworld.world import WorldModel
+
+
+def sphere_px_per_dw(camera: Camera, xyz_dw: np.ndarray) -> np.ndarray:
+    """The image radius (px) of a ball centred at ``xyz_dw`` (N, 3), per d_w of its radius: (N,).
+
+    A sphere images as the circle of its outline seen from the camera, not as a disc lying on
+    the field: in an oblique view a disc on the field is foreshortened along the line of sight
+    (by the cosine of the view's angle from the vertical), the ball is not, and off the optical
+    axis its image is stretched outwards. So the scale is taken across the line of sight: the
+    images of two small steps at right angles to it span an ellipse (conjugate semi-diameters
+    ``a``, ``b``, lens included), whose area-equivalent radius is ``sqrt(|a × b|)``. The field's
+    own scale (:func:`px_per_dw`, the mean of its X and Y steps) is 5-13 % short of a ball's
+    image in oblique views (EUTAFT poses 1-4, against the rendered ball's area); this is within
+    2 % of it at most places, 4-8 % at the worst (pose 4, where the field's scale is 13 % short). The tracker expects this size
+    (:func:`tracked_ball_radius_px`); the first identification keeps the field's scale, with
+    its wide size gate, and the tracker learns the one factor between the two from it.
+    """
+    p = np.atleast_2d(np.asarray(xyz_dw, float))
+    ray = p - camera.position
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    up = np.where(np.abs(ray[:, 2:3]) < 0.99, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    e1 = np.cross(ray, up)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(ray, e1)
+    h = 0.01
+    pts = camera.project(np.concatenate([p + h * e1, p - h * e1, p + h * e2, p - h * e2]))
+    n = len(p)
+    a = 0.5 * (pts[:n] - pts[n : 2 * n])
+    b = 0.5 * (pts[2 * n : 3 * n] - pts[3 * n :])
+    return np.sqrt(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])) / h
 
 
 def px_per_dw(world: WorldModel, xy_dw: np.ndarray) -> float:
@@ -31,6 +62,16 @@ def ball_radius_px(world: WorldModel, uv_px: np.ndarray) -> float:
     """The ball's image radius (px) where its centre images at ``uv_px`` (2,); NaN off the table."""
     xy = world.ball_xy(np.asarray(uv_px, float)[None])[0]
     return world.ball_radius_dw * px_per_dw(world, xy) if np.all(np.isfinite(xy)) else float("nan")
+
+
+def tracked_ball_radius_px(world: WorldModel, uv_px: np.ndarray) -> float:
+    """The ball's image radius (px) where its centre images at ``uv_px`` (2,), as a sphere's
+    (:func:`sphere_px_per_dw`); NaN off the table."""
+    xy = world.ball_xy(np.asarray(uv_px, float)[None])[0]
+    if not np.all(np.isfinite(xy)):
+        return float("nan")
+    xyz = np.array([[xy[0], xy[1], world.ball_z_dw]])
+    return float(world.ball_radius_dw * sphere_px_per_dw(world.camera, xyz)[0])
 
 
 def without_rods(image: np.ndarray, world: WorldModel, ball_r_px: float) -> np.ndarray:
