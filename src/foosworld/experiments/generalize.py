@@ -53,7 +53,7 @@ simulator's rendering is not counted (a real camera delivers its frames for free
 RENDER_ALLOWANCE = 8.0
 """A draw's CPU including rendering is capped at this many times :data:`CPU_LIMIT_S` (a backstop
 for a draw stuck in C, where the watchdog's signal is not handled). The simulator renders on the
-CPU: a draw of 1440p frames with exposure blur spends 290 s rendering for 12 s of its own."""
+CPU: seed 0's draw 17 spends 190-275 s rendering for 12 s of its own."""
 WALL_LIMIT_S = 1800.0
 """Wall-clock backstop for a draw that hangs without using the CPU (a shared, loaded machine is slow)."""
 
