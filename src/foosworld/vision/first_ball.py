@@ -32,9 +32,10 @@ def sphere_px_per_dw(camera: Camera, xyz_dw: np.ndarray) -> np.ndarray:
     ``a``, ``b``, lens included), whose area-equivalent radius is ``sqrt(|a × b|)``. The field's
     own scale (:func:`px_per_dw`, the mean of its X and Y steps) is 5-13 % short of a ball's
     image in oblique views (EUTAFT poses 1-4, against the rendered ball's area); this is within
-    2 % of it at most places, 4-8 % at the worst (pose 4, where the field's scale is 13 % short). The tracker expects this size
-    (:func:`tracked_ball_radius_px`); the first identification keeps the field's scale, with
-    its wide size gate, and the tracker learns the one factor between the two from it.
+    2 % of it at most places, 4-8 % at the worst (pose 4, where the field's scale is 13 % short).
+    The tracker expects this size (:func:`tracked_ball_radius_px`); the first identification
+    keeps the field's scale, with its wide size gate, and the tracker learns the one factor
+    between the two from it.
     """
     p = np.atleast_2d(np.asarray(xyz_dw, float))
     ray = p - camera.position
