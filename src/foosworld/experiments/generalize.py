@@ -528,7 +528,15 @@ def run_draw(world: dict[str, Any]) -> dict[str, Any]:
 
 # -- the grid: one process per draw, with a CPU-time limit -----------------------------
 class CpuLimitExceeded(BaseException):
-    """The draw used up its CPU time (raised from SIGXCPU, so the traceback shows where it was)."""
+    """The draw used up its CPU time (raised from a signal, so the traceback shows where it was).
+
+    ``rendering_included``: the backstop with rendering counted (SIGXCPU) stopped it, not the
+    watchdog of its own CPU (SIGUSR1).
+    """
+
+    def __init__(self, rendering_included: bool) -> None:
+        super().__init__("rendering included" if rendering_included else "rendering aside")
+        self.rendering_included = rendering_included
 
 
 _CURRENT_SIM: list[Any] = []  # the draw's SimTable, for the CPU watchdog
@@ -565,7 +573,7 @@ def _single_threaded() -> None:
 def _on_limit(signum: int, frame: Any) -> None:
     import signal
 
-    raise CpuLimitExceeded("rendering included" if signum == signal.SIGXCPU else "rendering aside")
+    raise CpuLimitExceeded(rendering_included=signum == signal.SIGXCPU)
 
 
 def _backstop_s(cpu_limit_s: float) -> int:
@@ -575,7 +583,7 @@ def _backstop_s(cpu_limit_s: float) -> int:
 
 def _limit_of(exc: CpuLimitExceeded, cpu_limit_s: float) -> float:
     """Which limit stopped the draw: its own CPU, or the backstop with rendering included."""
-    return float(_backstop_s(cpu_limit_s)) if str(exc) == "rendering included" else cpu_limit_s
+    return float(_backstop_s(cpu_limit_s)) if exc.rendering_included else cpu_limit_s
 
 
 def _where_interrupted(exc: BaseException) -> str:

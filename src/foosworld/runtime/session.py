@@ -30,7 +30,7 @@ from foosworld.vision.ball.tracker import BallTracker, BallTrackerConfig
 from foosworld.vision.blobs import detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.first_ball import find_ball as first_ball
-from foosworld.vision.first_ball import sphere_px_per_dw, tracked_ball_radius_px
+from foosworld.vision.first_ball import tracked_ball_radii_px, tracked_ball_radius_px
 from foosworld.vision.foosmen import identify_foosmen
 from foosworld.vision.opponents import OpponentView
 from foosworld.vision.tracking import FoosmenTracker
@@ -66,8 +66,8 @@ class ExpectedBallRadius:
 
     :func:`~foosworld.vision.first_ball.tracked_ball_radius_px` (a sphere's image) sampled on a
     grid of ``cell_px`` over the image once per model, then interpolated bilinearly: the tracker
-    asks for it at every ROI, where the exact back-projection and three projections cost more than the
-    rest of the ball's tracking, and the radius changes only with perspective, smoothly
+    asks for it at every ROI, where the exact back-projection and four projections cost more
+    than the rest of the ball's tracking, and the radius changes only with perspective, smoothly
     (bilinear error under 0.1 % on the reference poses: tests/runtime/test_expected_radius.py).
     NaN off the table (where a corner of the pixel's cell is), as the exact function.
     """
@@ -83,11 +83,7 @@ class ExpectedBallRadius:
         c = self.cell_px
         us, vs = np.arange(0, w + c, c, dtype=float), np.arange(0, h + c, c, dtype=float)
         uv = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
-        xy = world.ball_xy(uv)
-        ok = np.all(np.isfinite(xy), axis=1)
-        r = np.full(len(xy), np.nan)
-        xyz = np.column_stack([xy[ok], np.full(int(ok.sum()), world.ball_z_dw)])
-        r[ok] = world.ball_radius_dw * sphere_px_per_dw(world.camera, xyz)  # tracked_ball_radius_px
+        r = tracked_ball_radii_px(world, uv)
         self._grid = r.reshape(len(vs), len(us)).tolist()
         self._world = world
 

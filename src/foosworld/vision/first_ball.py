@@ -65,14 +65,20 @@ def ball_radius_px(world: WorldModel, uv_px: np.ndarray) -> float:
     return world.ball_radius_dw * px_per_dw(world, xy) if np.all(np.isfinite(xy)) else float("nan")
 
 
+def tracked_ball_radii_px(world: WorldModel, uv_px: np.ndarray) -> np.ndarray:
+    """The ball's image radius (px) where its centre images at each of ``uv_px`` (N, 2), as a
+    sphere's (:func:`sphere_px_per_dw`): (N,), NaN off the table."""
+    xy = world.ball_xy(np.asarray(uv_px, float).reshape(-1, 2))
+    ok = np.all(np.isfinite(xy), axis=1)
+    r = np.full(len(xy), np.nan)
+    xyz = np.column_stack([xy[ok], np.full(int(ok.sum()), world.ball_z_dw)])
+    r[ok] = world.ball_radius_dw * sphere_px_per_dw(world.camera, xyz)
+    return r
+
+
 def tracked_ball_radius_px(world: WorldModel, uv_px: np.ndarray) -> float:
-    """The ball's image radius (px) where its centre images at ``uv_px`` (2,), as a sphere's
-    (:func:`sphere_px_per_dw`); NaN off the table."""
-    xy = world.ball_xy(np.asarray(uv_px, float)[None])[0]
-    if not np.all(np.isfinite(xy)):
-        return float("nan")
-    xyz = np.array([[xy[0], xy[1], world.ball_z_dw]])
-    return float(world.ball_radius_dw * sphere_px_per_dw(world.camera, xyz)[0])
+    """:func:`tracked_ball_radii_px` at one pixel (2,)."""
+    return float(tracked_ball_radii_px(world, uv_px)[0])
 
 
 def without_rods(image: np.ndarray, world: WorldModel, ball_r_px: float) -> np.ndarray:
