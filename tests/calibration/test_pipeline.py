@@ -225,3 +225,28 @@ def test_encoder_that_never_changes():
     sim = _sim()
     with pytest.raises(EncoderError, match="defence rod's encoder did not change"):
         calibrate(sim.frames, _DeadEncoder(sim.rods, "defence"), sim.clock, CalibrationSettings())
+
+
+def test_the_next_team_colour_is_tried_where_the_first_gives_no_table():
+    # the team colour is the one whose blobs give one table (METHOD §5): a colour whose blobs
+    # break the layout or miss the pose hands on to the next; the first one's error stands
+    # when none gives a table
+    from foosworld.calibration.pipeline import _first_that_works
+    from foosworld.vision.colour import ColourModel
+
+    a, b, c = (ColourModel(h, 10.0, (60.0, 255.0), (40.0, 255.0)) for h in (10.0, 60.0, 120.0))
+    tried = []
+
+    def attempt(colour):
+        tried.append(colour)
+        if colour is a:
+            raise TableLayoutError("only 4 blobs of the team colour")
+        if colour is b:
+            raise CalibrationError("the foosmen found do not fit one table")
+        return "table"
+
+    messages = []
+    assert _first_that_works([a, b, c], attempt, messages.append) == "table"
+    assert tried == [a, b, c] and "parted from the still background" in messages[0]
+    with pytest.raises(TableLayoutError, match="only 4 blobs"):
+        _first_that_works([a, b], attempt, None)

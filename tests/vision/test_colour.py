@@ -187,3 +187,33 @@ def test_black_ball_is_told_from_a_coloured_thing_in_deep_shadow() -> None:
     # without the bound the shadow is all "black ball"
     unbounded = ColourModel(model.hue_centre, model.hue_halfwidth, model.sat_range, model.val_range)
     assert np.mean(unbounded.mask_hsv(shadow_hsv) > 0) >= 0.9
+
+
+def _blue(v: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """HSV pixels (N, 3) of one blue hue (≈ 106) and saturation, at the values ``v``."""
+    n = len(v)
+    return np.column_stack([rng.normal(106.0, 1.5, n), rng.normal(210.0, 6.0, n), v]).clip(0, 255)
+
+
+def test_a_team_sharing_the_field_s_hue_is_parted_from_it_by_brightness() -> None:
+    # bright blue men on a darker blue field: hue cannot tell them apart, value can; the
+    # learned model's shadow slack takes in the field, the parted one leaves it out
+    rng = np.random.default_rng(0)
+    men = _blue(rng.normal(185.0, 8.0, 2000), rng)
+    field = _blue(rng.normal(135.0, 6.0, 40000), rng)
+    model = ColourModel.from_pixels(men, space="hsv")
+    assert model.contains_hsv(field).mean() > 0.9
+    parted = model.apart_from(men, field, max_other=200)
+    assert parted.contains_hsv(field).sum() <= 200
+    assert parted.contains_hsv(men).mean() >= 0.95
+    assert parted.hue_centre == model.hue_centre and parted.hue_halfwidth == model.hue_halfwidth
+
+
+def test_a_colour_that_cannot_be_parted_from_the_background_is_kept_as_it_is() -> None:
+    rng = np.random.default_rng(1)
+    men = _blue(rng.normal(150.0, 20.0, 2000), rng)
+    field = _blue(rng.normal(150.0, 20.0, 40000), rng)  # the same colour: nothing parts them
+    model = ColourModel.from_pixels(men, space="hsv")
+    assert model.apart_from(men, field, max_other=200) == model
+    # little of the background in the model: nothing to part
+    assert model.apart_from(men, field[:100], max_other=200) == model

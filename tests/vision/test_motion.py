@@ -355,3 +355,31 @@ def test_foosmen_too_small_for_the_working_copy_are_found_at_a_higher_resolution
     mi = identify_team_by_motion(frames, need_candidates=False)
     assert np.all(mi.counts[1:-1] == 11)
     assert mi.colour.distance(ColourModel.from_pixels(np.uint8([[team]] * 50), space="bgr")) < 0.25
+
+
+def test_men_of_the_field_s_hue_are_told_from_it_by_brightness() -> None:
+    # Bright blue men on a darker blue field (43 % of the picture, in a grey room): the
+    # team's model learned from the men's pixels takes the field in by its shadow slack, and
+    # the men merge with it; the one to try next, parted from the still background by value,
+    # holds the men alone.
+    import cv2
+
+    from foosworld.vision.blobs import detect_colour_blobs
+
+    room, field, men = (120, 120, 120), (138, 76, 24), (187, 105, 31)  # BGR; #184c8a, #1f69bb
+    rng = np.random.default_rng(0)
+    frames = []
+    for i in range(12):
+        img = np.full((360, 540, 3), room, np.uint8)
+        img[70:270, 60:480] = field
+        for k in range(11):
+            x, y = 70 + 37 * k, 85 + 15 * (k % 3) + 10 * i
+            img[y : y + 14, x : x + 10] = men
+        frames.append(np.clip(img + rng.normal(0.0, 3.0, img.shape), 0, 255).astype(np.uint8))
+    mi = identify_team_by_motion(frames, need_candidates=False)
+    hsv = cv2.cvtColor(np.uint8([[men, field]]), cv2.COLOR_BGR2HSV).reshape(2, 3).astype(float)
+    assert mi.colour.contains_hsv(hsv).all()  # the men and the field: one blob
+    assert len(detect_colour_blobs(frames[5], mi.colour)) < 11
+    (parted,) = mi.alternatives
+    assert parted.contains_hsv(hsv[:1]).all() and not parted.contains_hsv(hsv[1:]).any()
+    assert len(detect_colour_blobs(frames[5], parted)) == 11

@@ -20,6 +20,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -40,9 +41,12 @@ from foosworld.topology import DEFAULT_LAYOUT, Layout, TableLayoutError
 from foosworld.vision.blobs import clean_mask, detect_colour_blobs
 from foosworld.vision.colour import ColourModel
 from foosworld.vision.foosmen import FoosmenIdentification, identify_foosmen, y_directions_from_sweep
-from foosworld.vision.scenery import blank, median_filtered, static_mask_of_filtered
+from foosworld.vision.motion import MotionIdentification, identify_team_by_motion
+from foosworld.vision.scenery import MedianFiltered, blank, median_filtered, static_mask_of_filtered
 from foosworld.vision.tracking import FoosmenTracker
 from foosworld.world import EncoderCalibration, WorldModel
+
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True)
@@ -159,7 +163,7 @@ def _team_colour(
     stills: Sequence[np.ndarray] = (),
     filtered: Sequence[np.ndarray] = (),
     undistort: Callable[[np.ndarray], np.ndarray] | None = None,
-) -> ColourModel:
+) -> MotionIdentification:
     """The team colour: the colour that moved as 11 blobs during the sweep and whose blobs
     hold the layout in one of the ``stills`` (METHOD §5); failing that, the first colour that
     moved and holds it (identification by invariants, before the lens is known). A hand or an
@@ -170,14 +174,12 @@ def _team_colour(
     sweep thinned over the strokes and median-filtered, as
     :func:`~foosworld.vision.scenery.static_colour_mask` reads them), as the foosmen are looked
     for afterwards: a yellow team's keeper beside a wooden wall merges with it otherwise."""
-    from foosworld.vision.motion import identify_team_by_motion
-
     return identify_team_by_motion(
         [background, *sweep],
         expected_count=layout.n_controlled_men,
         need_candidates=False,
         layout_test=lambda model: holds_layout(model, layout, stills, filtered, undistort),
-    ).colour
+    )
 
 
 def holds_layout(
@@ -230,18 +232,32 @@ def calibrate(
     captures = acquire(frames, rods, clock, cfg.acquisition, say)
     watch = _Stopwatch()
     with watch:
-        seen = observe(captures, cfg, say)
-        say("ratios (eq. 10–14), focal length and table length (eq. 7–9, 16), pose by SQPnP")
-        sol = solve(
-            seen.observations,
-            SolveSettings(
-                noise_px=cfg.noise_px,
-                refine=cfg.refine,
-                principal_point_std_frac=cfg.principal_point_std_frac,
-            ),
-        )
+        seen, sol = observe_and_solve(captures, cfg, say)
     say(f"done: reprojection {sol.rms_px:.2f} px over {sol.n_used} foosman sightings")
     return result_of(sol, seen, captures, watch.total, time.perf_counter() - t_start, watch.cpu)
+
+
+def observe_and_solve(
+    captures: Captures, settings: CalibrationSettings, progress: Progress | None = None
+) -> tuple[Seen, Solution]:
+    """What the frames show (:func:`observe`), and the world model from it (:func:`solve`).
+
+    The team colour is the one whose blobs give one table (METHOD §5): where the first
+    colour's blobs do not hold the layout or do not fit one pose, the next one learned is tried.
+    """
+    cfg = settings
+    solve_settings = SolveSettings(
+        noise_px=cfg.noise_px, refine=cfg.refine, principal_point_std_frac=cfg.principal_point_std_frac
+    )
+
+    def attempt(colour: ColourModel) -> tuple[Seen, Solution]:
+        seen = _observe_in(captures, cfg, prep, colour, progress)
+        if progress is not None:
+            progress("ratios (eq. 10–14), focal length and table length (eq. 7–9, 16), pose by SQPnP")
+        return seen, solve(seen.observations, solve_settings)
+
+    prep = _prepare(captures, cfg, progress)
+    return _first_that_works(prep.colours, attempt, progress)
 
 
 @dataclass(frozen=True)
@@ -254,9 +270,46 @@ class Seen:
     positions: tuple[Observation, ...]
 
 
+@dataclass(frozen=True)
+class _Prepared:
+    """What every try at the foosmen shares: the lens (eq. 6), the sweep median-filtered over
+    the strokes, and the team colours to try, best first (:func:`_team_colours`)."""
+
+    lens: DistortionEstimate
+    filtered: MedianFiltered
+    colours: tuple[ColourModel, ...]
+
+
 def observe(captures: Captures, settings: CalibrationSettings, progress: Progress | None = None) -> Seen:
-    """The frames of an acquisition → the solver's observations (METHOD §5, eq. 6)."""
-    cfg = settings
+    """The frames of an acquisition → the solver's observations (METHOD §5, eq. 6), with the
+    first of the team colours to try whose blobs hold the layout at the rod positions."""
+    prep = _prepare(captures, settings, progress)
+    return _first_that_works(
+        prep.colours, lambda colour: _observe_in(captures, settings, prep, colour, progress), progress
+    )
+
+
+def _first_that_works(
+    colours: Sequence[ColourModel], attempt: Callable[[ColourModel], _T], progress: Progress | None
+) -> _T:
+    """``attempt(colour)`` for each colour in turn until one raises no :class:`TableLayoutError`
+    or :class:`CalibrationError`; when none works, the first one's error."""
+    first: Exception | None = None
+    for i, colour in enumerate(colours):
+        try:
+            out = attempt(colour)
+        except (TableLayoutError, CalibrationError) as exc:
+            first = first or exc
+            continue
+        if i > 0 and progress is not None:
+            progress(f"identification: the team colour parted from the still background held ({colour})")
+        return out
+    assert first is not None
+    raise first
+
+
+def _prepare(captures: Captures, cfg: CalibrationSettings, progress: Progress | None) -> _Prepared:
+    """The lens (eq. 6), then the team colours to try (METHOD §5)."""
     layout = cfg.layout
     say = progress or (lambda msg: None)
     W, H = captures.image_size_px
@@ -274,28 +327,58 @@ def observe(captures: Captures, settings: CalibrationSettings, progress: Progres
         arcs += frame_arcs(img, tuple(pp), frame_index=i)
     lens = combine_arcs(arcs)
 
+    say(f"identification: learning the team colour from {len(sweep_frames)} frames of motion")
+    # the sweep thinned over the strokes and median-filtered, once: the team colour's layout
+    # test and the static mask read the same frames
+    filtered = median_filtered(_spread_over_strokes(sweep_frames, captures.sweep_counts, captures.encoders))
+    if cfg.team_colour is not None:
+        return _Prepared(lens, filtered, (ColourModel.from_hex(cfg.team_colour),))
+    # the three positions nearest the middle, the middle first: away from the walls
+    by_centre = sorted(captures.still, key=lambda a: abs(a - 0.5))[:3]
+    stills = [captures.still[a][0] for a in by_centre]
+    motion = _team_colour(
+        captures.background, sweep_frames, layout, stills, filtered, lambda uv: undistort_px(uv, lens.lam, pp)
+    )
+    return _Prepared(lens, filtered, (motion.colour, *motion.alternatives))
+
+
+def _observe_in(
+    captures: Captures,
+    cfg: CalibrationSettings,
+    prep: _Prepared,
+    colour: ColourModel,
+    progress: Progress | None,
+) -> Seen:
+    """The foosmen of one team colour at every rod position → the solver's observations."""
+    layout = cfg.layout
+    say = progress or (lambda msg: None)
+    W, H = captures.image_size_px
+    pp = np.array([W / 2.0, H / 2.0])  # METHOD §4: principal point at the image centre
+    raw = {a: fs[0] for a, fs in captures.still.items()}
+    lens = prep.lens
+
     def undistort(uv: np.ndarray) -> np.ndarray:
         return undistort_px(uv, lens.lam, pp)
 
-    say(f"identification: learning the team colour from {len(sweep_frames)} frames of motion")
-    # the sweep thinned over the strokes and median-filtered, once: the team colour's layout
-    # test and the static mask below read the same frames
-    filtered = median_filtered(_spread_over_strokes(sweep_frames, captures.sweep_counts, captures.encoders))
-    if cfg.team_colour is not None:
-        colour = ColourModel.from_hex(cfg.team_colour)
-    else:
-        # the three positions nearest the middle, the middle first: away from the walls
-        by_centre = sorted(captures.still, key=lambda a: abs(a - 0.5))[:3]
-        stills = [captures.still[a][0] for a in by_centre]
-        colour = _team_colour(captures.background, sweep_frames, layout, stills, filtered, undistort)
     # Team-coloured things that never moved (a wooden wall the colour of the team)
     # are not foosmen: blank them out before looking for foosmen by colour.
-    static = static_mask_of_filtered(colour, filtered)
+    static = static_mask_of_filtered(colour, prep.filtered)
     images = {a: [blank(f, static) for f in fs] for a, fs in captures.still.items()}
     alphas = list(captures.still)
 
     say("identification: matching foosmen to rods by collinearity and cross-ratios (METHOD §5)")
-    uv_all, area_all, idents = _find_foosmen(images, colour, undistort, layout)
+    try:
+        uv_all, area_all, idents = _find_foosmen(images, colour, undistort, layout)
+    except TableLayoutError as exc:
+        still = float(np.count_nonzero(static)) / static.size
+        if still <= TEAM_COVER_MAX:
+            raise
+        raise TableLayoutError(
+            f"{exc}. The team colour also covers {still:.0%} of the picture in things that never "
+            "moved, far more than eleven foosmen: the field (or the room) looks like the team, and "
+            "the men are lost in it. Give the team colour (--team-color #RRGGBB) if the men differ "
+            "from the field in brightness, or light the table so that they do"
+        ) from exc
     positions = tuple(Observation(a, uv_all[i], idents.get(a)) for i, a in enumerate(alphas))
     # Blobs against blanked scenery lose a different part at every α: out of the
     # cross-ratios, which need the same point of every foosman (eq. 10).
@@ -559,6 +642,12 @@ def _partly_hidden(area_px: np.ndarray, keep_frac: float = 0.8) -> np.ndarray:
     """
     ref = np.median(area_px, axis=0, keepdims=True)
     return area_px < keep_frac * ref
+
+
+TEAM_COVER_MAX = 0.1
+"""Share of the picture beyond which still scenery of the team's colour is not the team's
+hardware but a surface (the field, a wall, the floor): eleven men and their bumpers and
+handles cover a few per cent of a table's image even when it fills the picture."""
 
 
 def _identify(

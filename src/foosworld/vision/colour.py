@@ -44,6 +44,13 @@ of rounding on each of the strongest and weakest, one of compression)."""
 MIN_CHROMATIC_VALUE = 16.0
 """Darkest value (0-255) whose hue still means something: deep shadow on a coloured foosman."""
 
+APART_BINS = 32
+"""Saturation and value levels in bins of 8 when a colour is parted from the background
+(:meth:`ColourModel.apart_from`): finer than lighting moves a surface, coarse enough to count fast."""
+APART_KEEP = 0.85
+"""Least share of a colour's own pixels a model parted from the background keeps (a foosman's
+shaded side is what goes); below it the two are not told apart by brightness or saturation."""
+
 
 def hue_difference(h1: np.ndarray | float, h2: np.ndarray | float) -> np.ndarray:
     """Signed circular difference ``h1 − h2`` in OpenCV hue units, in ``[−90, 90)``."""
@@ -314,3 +321,45 @@ class ColourModel:
             return float(max(chrom.sat_range[0] - achrom.sat_range[1], 0.0) / 30.0 + 1.0)
         gap = abs(float(hue_difference(self.hue_centre, other.hue_centre)))
         return gap / (self.hue_halfwidth + other.hue_halfwidth)
+
+    def apart_from(
+        self, own_hsv: np.ndarray, other_hsv: np.ndarray, max_other: float, keep: float = APART_KEEP
+    ) -> ColourModel:
+        """This model with its saturation and value box narrowed to leave out ``other_hsv``.
+
+        A team can share its hue with the field (a blue team on a blue field, a green one on
+        green): hue then cannot tell them apart, brightness or saturation can. Of the boxes
+        ``[s_lo, s_hi] × [v_lo, v_hi]`` inside this one that cover at most ``max_other`` of
+        the ``other_hsv`` pixels (N, 3) (the still background), the one that keeps the most
+        of ``own_hsv`` (M, 3) (the colour's own pixels) is taken, if it keeps at least
+        ``keep`` of those this model covers; otherwise (the two cannot be parted) this model
+        is returned unchanged, as it is when it already covers at most ``max_other``.
+        """
+        own = np.asarray(own_hsv, float).reshape(-1, 3)
+        other = np.asarray(other_hsv, float).reshape(-1, 3)
+        own, other = own[self.contains_hsv(own)], other[self.contains_hsv(other)]
+        if len(other) <= max_other or len(own) == 0:
+            return self
+        n = APART_BINS
+        edges = np.linspace(0.0, 256.0, n + 1)
+
+        def boxes(px: np.ndarray) -> np.ndarray:
+            # counts of every box [si..sj] × [vi..vj] of bins, via 2-D cumulative sums
+            hist = np.histogram2d(px[:, 1], px[:, 2], bins=(edges, edges))[0]
+            c = np.zeros((n + 1, n + 1))
+            c[1:, 1:] = hist.cumsum(0).cumsum(1)
+            i = np.arange(n)
+            si, sj, vi, vj = np.ix_(i, i + 1, i, i + 1)
+            return c[sj, vj] - c[si, vj] - c[sj, vi] + c[si, vi]  # (s_lo, s_hi, v_lo, v_hi)
+
+        kept, covered = boxes(own), boxes(other)
+        ok = covered <= max_other
+        if not ok.any():
+            return self
+        score = np.where(ok, kept, -1.0)
+        si, sj, vi, vj = np.unravel_index(int(np.argmax(score)), score.shape)
+        if kept[si, sj, vi, vj] < keep * len(own):
+            return self
+        s_rng = (max(self.sat_range[0], edges[si]), min(self.sat_range[1], edges[sj + 1] - 1.0))
+        v_rng = (max(self.val_range[0], edges[vi]), min(self.val_range[1], edges[vj + 1] - 1.0))
+        return ColourModel(self.hue_centre, self.hue_halfwidth, s_rng, v_rng, self.chroma_max)

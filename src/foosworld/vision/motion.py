@@ -33,6 +33,11 @@ from foosworld.vision.blobs import (
 )
 from foosworld.vision.colour import ColourModel
 
+STILL_TEAM_AREA_FACTOR = 2.0
+"""Still background of the team's colour tolerated, in units of the moving men's own area: the
+men resting at a wall long enough to show in the median background, team-coloured bumpers and
+handles. The field or a wall takes far more (eleven men cover about 1 % of a field)."""
+
 Ranked = tuple[tuple[float, float, int], int, np.ndarray]
 """A colour's rank: (fraction of frames with the team's count, −mean miss, −index), its index, counts."""
 
@@ -51,6 +56,8 @@ class MotionIdentification:
     frame_index : index (into the given frames) of the frame ``blobs`` come from.
     counts : (F,) number of moving team-colour blobs per frame.
     moving_fraction : mean fraction of pixels that moved.
+    alternatives : models to try, in turn, where ``colour``'s blobs do not give one table
+        (the team colour parted from the still background, :meth:`ColourModel.apart_from`).
     """
 
     colour: ColourModel
@@ -58,6 +65,7 @@ class MotionIdentification:
     frame_index: int
     counts: np.ndarray
     moving_fraction: float
+    alternatives: tuple[ColourModel, ...] = ()
 
 
 def _as_image(f: Frame | np.ndarray) -> np.ndarray:
@@ -307,17 +315,27 @@ def _identify_at(
         if not sel.any():
             sel = (model.mask_hsv(hsv[i]) > 0) & (moving[i] > 0)
         team_px.append(hsv[i][sel])
-    colour = ColourModel.from_pixels(np.concatenate(team_px), space="hsv")
+    own = np.concatenate(team_px)
+    colour = ColourModel.from_pixels(own, space="hsv")
+    # A team sharing the field's hue (blue on blue): the model's shadow slack takes in the
+    # field, and the men merge with it. Still scenery of the team's colour beyond a few times
+    # the men's own area is not theirs: the model parted from it by brightness or saturation,
+    # where that keeps the men, is the one to try when this one does not give one table. Not
+    # in its place: parted from a wooden wall of the team's hue, it leaves the grain as specks.
+    parted = colour.apart_from(
+        own, bg_hsv.reshape(-1, 3), max_other=STILL_TEAM_AREA_FACTOR * len(own) / max(len(team_px), 1)
+    )
+    others = () if parted == colour else (parted,)
     if layout_test is not None and not layout_test(colour):
         # Moving as eleven blobs is not enough: sleeves, hands and arms at the handles move
         # the most and can break into eleven pieces in a frame. The team is the colour whose
         # blobs also hold the layout; try the others that moved, best first (METHOD §5).
         for _key, mi, counts in sorted(ranked, key=lambda r: r[0], reverse=True):
             if mi != best_i and layout_test(models[mi]):
-                return MotionIdentification(models[mi], Blobs.empty(), -1, counts, fraction)
+                return MotionIdentification(models[mi], Blobs.empty(), -1, counts, fraction, others)
         # none holds it (a lens too strong for a straight-line test, a man hidden): keep it
     if not need_candidates:
-        return MotionIdentification(colour, Blobs.empty(), -1, best_counts, fraction)
+        return MotionIdentification(colour, Blobs.empty(), -1, best_counts, fraction, others)
     # Candidates: whole team-colour blobs of one frame (at full resolution) that overlap the
     # moving pixels; whole, because a blob cut by the motion mask has a biased centroid.
     ref, blobs = -1, Blobs.empty()
@@ -341,7 +359,7 @@ def _identify_at(
             f"the team colour moved as {expected_count} blobs, but no frame shows them whole; "
             "is something covering the foosmen?"
         )
-    return MotionIdentification(colour, blobs, ref, best_counts, fraction)
+    return MotionIdentification(colour, blobs, ref, best_counts, fraction, others)
 
 
 def _rank_colours(
@@ -385,7 +403,8 @@ def _rank_colours(
                 models.append(m)
     ranked: list[Ranked] = []
     for mi, model in enumerate(models):
-        if np.count_nonzero(model.mask_hsv(bg_hsv)) > max_background_fraction * bg_hsv[..., 0].size:
+        still = np.count_nonzero(model.mask_hsv(bg_hsv))
+        if still > max_background_fraction * bg_hsv[..., 0].size:
             continue  # the field or the room: a moving man uncovers it as a blob of its own
         counts = np.array(
             [
