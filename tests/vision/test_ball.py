@@ -402,7 +402,10 @@ def test_scan_tiles_cover_the_field_and_stay_small():
             x + rad <= p[0] <= x + w - rad and y + rad <= p[1] <= y + h - rad
             for x, y, w, h in tr.scan_tiles_px
         ) or (p[0] < rad or p[1] < rad)
-    assert all(w * h <= 320 * 320 for _, _, w, h in tr.scan_tiles_px)
+    # a tile is 24 ball radii (at most 480 px) a side: one look costs a few ms, and a lost
+    # ball is looked for over the whole field in a few dozen frames at most
+    assert all(w * h <= 480 * 480 for _, _, w, h in tr.scan_tiles_px)
+    assert all(max(w, h) <= max(96, 24 * rad) + 1 for _, _, w, h in tr.scan_tiles_px)
 
 
 def test_roi_is_small_and_contains_the_next_position():
@@ -540,3 +543,28 @@ def test_learned_ball_size_stays_near_the_identified_one():
             found = ob
             break
     assert found is not None, "the whole ball, as big as identified, was never taken up again"
+
+
+def test_a_blob_off_the_field_is_not_the_ball_in_play():
+    # A white ball touching a white line (one blob, too long for a ball) and, off the field,
+    # a ball-sized patch of a light floor: without the field's outline the patch is taken
+    # for the ball; with it, the ball is split from the line and found.
+    import cv2
+
+    from foosworld.vision.ball.measure import measure_ball
+    from foosworld.vision.ball.tracker import BallTrackerConfig
+    from foosworld.vision.colour import ColourModel
+
+    img = np.zeros((200, 260, 3), np.uint8)
+    img[:, :150] = (40, 120, 40)  # field
+    img[:, 150:] = (60, 60, 60)  # dark room beyond the wall
+    cv2.line(img, (72, 0), (72, 199), (235, 235, 235), 4)  # a white line
+    cv2.circle(img, (60, 100), 12, (240, 240, 240), -1)  # the ball, touching it
+    cv2.circle(img, (205, 140), 12, (225, 225, 225), -1)  # a light patch off the field
+    white = ColourModel(0.0, 90.0, (0.0, 35.0), (150.0, 255.0))
+    field = np.array([[0, 0], [149, 0], [149, 199], [0, 199]], float)
+    kw = dict(scanning=False, predicted_uv_px=np.array([61.0, 101.0]), gate_px=30.0)
+    off = measure_ball(img, np.zeros(2), white, 12.0, BallTrackerConfig(), **kw)
+    assert off is not None and np.hypot(*(off.uv_px - [205, 140])) < 2
+    on = measure_ball(img, np.zeros(2), white, 12.0, BallTrackerConfig(), field_px=field, **kw)
+    assert on is not None and np.hypot(*(on.uv_px - [60, 100])) < 2

@@ -60,15 +60,24 @@ def test_a_ball_behind_the_keeper_is_found_by_the_scan():
 
 def test_a_served_ball_is_looked_for_where_it_was_put_down():
     # after a goal the ball is served from the centre spot; a scan starting from the goal
-    # it went into (the last position) took up to 2 s to reach it in a match
+    # it went into (the last position) took up to 2 s to reach it in a match (scan tiles
+    # of 12 ball radii, as here: a big camera image holds many)
+    from foosworld.vision.ball.tracker import BallTrackerConfig
+
     table, r, world, ident = _white_ball_table(seed=6)
     served = np.array([0.5 * table.ratios.d_l + 0.04, 0.52])
     src = ListFrameSource([r.render(served)], period_s=0.01)
 
     def frames_to_find(near: np.ndarray | None) -> int:
         last = world.ball_px(np.array([-0.05, 0.1]))[0]  # the ball went out by our goal
+        rb = r.ball_radius_px(served)
         tr = BallTracker(
-            ident.colour, r.ball_radius_px(served), ball_field_px(world), r.camera.image_size_px, uv_px=last
+            ident.colour,
+            rb,
+            ball_field_px(world),
+            r.camera.image_size_px,
+            uv_px=last,
+            config=BallTrackerConfig(scan_tile_px=int(12 * rb)),
         )
         tr.lose(near)
         for i in range(200):

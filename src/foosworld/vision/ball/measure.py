@@ -118,6 +118,7 @@ def measure_ball(
     gate_px: float = math.inf,
     distractors_px: np.ndarray | None = None,
     rods: RodAxes | None = None,
+    field_px: np.ndarray | None = None,
 ) -> BallMeasurement | None:
     """The ball in an image (h, w, 3) BGR whose pixel (0, 0) is ``offset_px`` in the frame, or None.
 
@@ -133,13 +134,16 @@ def measure_ball(
         expected area.
     distractors_px : (M, 3) rows (u, v, r) of static ball-like blobs a scan must not acquire.
     rods : the rods' axes in the image: a whole blob centred on one is not the ball (:class:`RodAxes`).
+    field_px : (N, 2) the field's outline in the image: a blob centred more than a ball's radius
+        outside it is not the ball in play (a light floor beside the table for a white ball).
 
     An image much larger than the ball is looked at coarsely first: its colour mask on every
     k-th pixel (:func:`coarse_step`) says where anything of the ball's colour is, and only
     the regions around those places are measured at full resolution. A ball hidden in a
     big ROI (a rod over it) then costs a mask of 1/k² of its pixels, not a full one.
     """
-    blobs = _BlobPicker(radius_px, limits, scanning, predicted_uv_px, gate_px, distractors_px, rods)
+    outline = None if field_px is None else np.asarray(field_px, np.float32).reshape(-1, 1, 2)
+    blobs = _BlobPicker(radius_px, limits, scanning, predicted_uv_px, gate_px, distractors_px, rods, outline)
     k = coarse_step(image_bgr.shape, radius_px)
     if k == 1:
         return _measure_in(image_bgr, offset_px, colour, radius_px, blobs)
@@ -391,6 +395,7 @@ class _BlobPicker:
     gate_px: float
     distractors_px: np.ndarray | None
     rods: RodAxes | None = None  # a whole blob centred on a rod's axis is the rod (RodAxes)
+    field: np.ndarray | None = None  # (N, 1, 2) float32 outline: blobs a radius beyond it are not the ball
     max_area: float = 0.0  # the largest blob's area (px) in the last mask looked at
 
     def best(
@@ -443,6 +448,8 @@ class _BlobPicker:
             cu, cv_ = cu + ou, cv_ + ov
             if any(math.hypot(cu - du, cv_ - dv) <= 0.6 * r for du, dv in distractors):
                 continue
+            if self.field is not None and cv2.pointPolygonTest(self.field, (cu, cv_), True) < -r:
+                continue  # off the field: not the ball in play
             cost = abs(math.log(max(area / a_exp, 1e-3)))
             if ref is not None:
                 cost += math.hypot(cu - ru, cv_ - rv) / self.gate_px
