@@ -568,3 +568,26 @@ def test_a_blob_off_the_field_is_not_the_ball_in_play():
     assert off is not None and np.hypot(*(off.uv_px - [205, 140])) < 2
     on = measure_ball(img, np.zeros(2), white, 12.0, BallTrackerConfig(), field_px=field, **kw)
     assert on is not None and np.hypot(*(on.uv_px - [60, 100])) < 2
+
+
+def test_a_tracked_ball_merged_with_a_line_is_split_from_it_where_it_is_expected():
+    # A white ball touching a white line is one blob, too long for a ball; a sliver of the
+    # ball's colour elsewhere in the ROI is the only candidate left. The opening that splits
+    # the ball from the line is made around the prediction, not around the sliver.
+    import cv2
+
+    from foosworld.vision.ball.measure import measure_ball
+    from foosworld.vision.ball.tracker import BallTrackerConfig
+    from foosworld.vision.colour import ColourModel
+
+    img = np.full((200, 240, 3), (40, 120, 40), np.uint8)
+    cv2.line(img, (104, 0), (104, 199), (235, 235, 235), 4)
+    cv2.circle(img, (92, 100), 12, (240, 240, 240), -1)
+    cv2.circle(img, (200, 50), 12, (240, 240, 240), -1)
+    img[30:70, 185:203] = (40, 120, 40)  # ... and a sliver of a ball-sized arc, far from it
+    white = ColourModel(0.0, 90.0, (0.0, 35.0), (150.0, 255.0))
+    m = measure_ball(
+        img, np.zeros(2), white, 12.0, BallTrackerConfig(), scanning=False,
+        predicted_uv_px=np.array([93.0, 101.0]), gate_px=60.0,
+    )  # fmt: skip
+    assert m is not None and not m.partial and np.hypot(*(m.uv_px - [92, 100])) < 1.5

@@ -235,7 +235,10 @@ def _measure_in(
         k = max(3, int(round(1.1 * radius_px)) | 1)
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
         sub, sub_off = mask, offset_px
-        centre = m.uv_px if m is not None else (None if blobs.scanning else blobs.predicted_uv_px)
+        # Around the prediction while tracking: the ball merged with a line is not a
+        # candidate at all, and a fragment elsewhere (of a line, a rod) may be all there is
+        tracked = None if blobs.scanning else blobs.predicted_uv_px
+        centre = tracked if tracked is not None else (None if m is None else m.uv_px)
         if centre is not None:
             # Only around the candidate: an opening costs ~k² per pixel.
             H, W = mask.shape
