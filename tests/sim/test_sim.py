@@ -382,3 +382,17 @@ def test_a_ball_images_as_a_sphere_not_as_a_disc_on_the_field(tables):
             worst_field = max(worst_field, abs(field / seen_r - 1))
     assert worst_sphere < 0.05
     assert worst_field > 0.08  # what the sphere's model corrects
+
+
+def test_the_ball_s_share_in_view_from_a_window_around_it_is_the_whole_frame_s(tables):
+    # a match samples it during play: from the truth labels of a few ball diameters around
+    # the ball, the same as from the whole frame's, in the open and under a rod
+    t = tables[2]
+    r = t.profile.ratios
+    shares = []
+    for xy in [(3.5 * r.d_r, 0.3), (3 * r.d_r, 0.4), (1.45, 0.15)]:  # between rods, under one, near a corner
+        t.place_ball(xy)
+        whole = t._ball_visible_frac(t.labels())
+        assert t.ball_visible_fraction() == pytest.approx(whole, abs=1e-9)
+        shares.append(whole)
+    assert max(shares) > 0.9 and min(shares) < 0.5

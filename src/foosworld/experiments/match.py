@@ -121,6 +121,11 @@ def served_px(s: Session) -> np.ndarray:
     return world.ball_px(np.array([0.5 * world.ratios.d_l, 0.5]))[0]
 
 
+VISIBLE_EVERY = 10
+"""A match samples every this many ticks whether the ball is in view and held (truth labels
+around the ball, rendered: a few per cent of the game's time at 100 Hz)."""
+
+
 def run_game(
     s: Session,
     lvl: OpponentLevel,
@@ -184,6 +189,9 @@ def play_match(cfg: MatchSettings, progress: Progress | None = None) -> dict[str
             ),
         )
     seen = [0, 0]
+    # every VISIBLE_EVERY-th tick against the truth: is the ball in full view (the truth's
+    # labels), and does the player hold it there (within 3 of its radii)?
+    in_view = [0, 0, 0]  # ticks sampled, ball ≥ 90 % in view, held then
     rr = None
     if cfg.rerun is not None:
         from foosworld.rerun_log import RerunLog
@@ -193,6 +201,17 @@ def play_match(cfg: MatchSettings, progress: Progress | None = None) -> dict[str
     def on_tick(tk: Tick) -> None:
         seen[0] += 1
         seen[1] += tk.ball_xy_dw is not None
+        if seen[0] % VISIBLE_EVERY == 0:
+            in_view[0] += 1
+            if sim.ball_visible_fraction() >= 0.9:
+                in_view[1] += 1
+                tr = s.loop.tracker
+                true_uv = sim.camera.project(sim.ball_xyz_dw()[None])[0]
+                in_view[2] += bool(
+                    tk.ball_xy_dw is not None
+                    and tr.uv_px is not None
+                    and np.hypot(*(tr.uv_px - true_uv)) < 3.0 * tr.radius_px
+                )
         if video is not None:
             video.on_tick(tk)
         if rr is not None:
@@ -228,6 +247,9 @@ def play_match(cfg: MatchSettings, progress: Progress | None = None) -> dict[str
         "simulated_s": float(game.track_t[-1]) if game.track_t else 0.0,
         "wall_s": float(time.perf_counter() - t_wall),
         "ball_seen_by_player": seen[1] / max(seen[0], 1),
+        # of the sampled ticks with the ball at least 90 % in view: held by the player there
+        "ball_in_view": in_view[1] / max(in_view[0], 1),
+        "ball_held_when_in_view": in_view[2] / max(in_view[1], 1),
         "mean_latency_ms": 1000 * s.loop.mean_latency_s,
         "stats": stats,
         "video": str(video.writer.path) if video else None,
@@ -260,6 +282,11 @@ def summary_text(res: dict[str, Any], out: Path) -> str:
             f"  possession   us {pos['ours']:.0%}, opponent {pos['opponent']:.0%}; ball in our third "
             f"{thirds.get('our_third', 0):.0%}, middle {thirds.get('middle', 0):.0%}, "
             f"their third {thirds.get('their_third', 0):.0%}"
+        )
+    if res.get("ball_held_when_in_view") is not None:
+        lines.append(
+            f"  ball         seen by the player in {res['ball_seen_by_player']:.0%} of the ticks; in full "
+            f"view {res['ball_in_view']:.0%} of the time, and held there {res['ball_held_when_in_view']:.0%}"
         )
     lines += [
         f"  simulated    {res['simulated_s']:.0f} s of play in {res['wall_s']:.0f} s",

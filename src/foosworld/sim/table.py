@@ -500,20 +500,42 @@ class SimTable:
         """Centroid (u, v) px of every label in the current frame, (n_labels, 2); NaN where unseen."""
         return label_centroids(self.labels(), self.scene.n_labels)
 
-    def _ball_visible_frac(self, labels: np.ndarray) -> float:
-        """The share of the ball's image that is seen (not hidden by a rod, a foosman, a wall):
-        its label's pixels over the disc of its projected radius (a sphere's outline, to a
-        few per cent off the optical axis); 0 when hidden."""
+    def _ball_disc_px(self) -> tuple[np.ndarray, float] | None:
+        """The ball's image centre (2,) and radius (px) now; None when it does not project."""
         c = self.ball_xyz_dw()
         r = float(self.profile.ball_radius_dw)
         pts = self._camera.project(
             np.array([c, c + [r, 0.0, 0.0], c - [r, 0.0, 0.0], c + [0.0, r, 0.0], c - [0.0, r, 0.0]])
         )
         if not np.all(np.isfinite(pts)):
+            return None
+        return pts[0], float(np.mean(np.linalg.norm(pts[1:] - pts[0], axis=1)))
+
+    def _ball_visible_frac(self, labels: np.ndarray) -> float:
+        """The share of the ball's image that is seen (not hidden by a rod, a foosman, a wall):
+        its label's pixels (in ``labels``, the frame's or an ROI's holding the ball) over the
+        disc of its projected radius (a sphere's outline, to a few per cent off the optical
+        axis); 0 when hidden."""
+        disc = self._ball_disc_px()
+        if disc is None or disc[1] <= 0:
             return 0.0
-        r_px = float(np.mean(np.linalg.norm(pts[1:] - pts[0], axis=1)))
         seen = int(np.count_nonzero(labels == self.scene.label_ball))
-        return float(min(1.0, seen / (np.pi * r_px * r_px))) if r_px > 0 else 0.0
+        return float(min(1.0, seen / (np.pi * disc[1] ** 2)))
+
+    def ball_visible_fraction(self) -> float:
+        """The share of the ball's image the camera sees now (:meth:`_ball_visible_frac`), from the
+        truth labels of a window around it only (a few ball diameters: cheap enough to sample
+        during a game)."""
+        disc = self._ball_disc_px()
+        if disc is None:
+            return 0.0
+        (u, v), r = disc
+        W, H = self._camera.image_size_px
+        x0, y0 = max(int(u - 2 * r) - 2, 0), max(int(v - 2 * r) - 2, 0)
+        x1, y1 = min(int(u + 2 * r) + 3, W), min(int(v + 2 * r) + 3, H)
+        if x1 <= x0 or y1 <= y0:
+            return 0.0
+        return self._ball_visible_frac(self.labels((x0, y0, x1 - x0, y1 - y0)))
 
     def truth(self) -> dict[str, Any]:
         """Ground truth for tests and experiments (JSON-ready)."""
