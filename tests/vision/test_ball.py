@@ -560,12 +560,12 @@ def test_a_blob_off_the_field_is_not_the_ball_in_play():
     img[:, 150:] = (60, 60, 60)  # dark room beyond the wall
     cv2.line(img, (72, 0), (72, 199), (235, 235, 235), 4)  # a white line
     cv2.circle(img, (60, 100), 12, (240, 240, 240), -1)  # the ball, touching it
-    cv2.circle(img, (205, 140), 12, (225, 225, 225), -1)  # a light patch off the field
+    cv2.circle(img, (215, 140), 12, (225, 225, 225), -1)  # a light patch off the field
     white = ColourModel(0.0, 90.0, (0.0, 35.0), (150.0, 255.0))
     field = np.array([[0, 0], [149, 0], [149, 199], [0, 199]], float)
     kw = dict(scanning=False, predicted_uv_px=np.array([61.0, 101.0]), gate_px=30.0)
     off = measure_ball(img, np.zeros(2), white, 12.0, BallTrackerConfig(), **kw)
-    assert off is not None and np.hypot(*(off.uv_px - [205, 140])) < 2
+    assert off is not None and np.hypot(*(off.uv_px - [215, 140])) < 2
     on = measure_ball(img, np.zeros(2), white, 12.0, BallTrackerConfig(), field_px=field, **kw)
     assert on is not None and np.hypot(*(on.uv_px - [60, 100])) < 2
 
@@ -591,3 +591,28 @@ def test_a_tracked_ball_merged_with_a_line_is_split_from_it_where_it_is_expected
         predicted_uv_px=np.array([93.0, 101.0]), gate_px=60.0,
     )  # fmt: skip
     assert m is not None and not m.partial and np.hypot(*(m.uv_px - [92, 100])) < 1.5
+
+
+def test_a_hidden_ball_is_not_taken_up_again_at_the_centre_spot():
+    # The ball rolls, vanishes under a foosman, and a ball-sized white spot (a known static
+    # ball-like thing, a distractor) lies near where it vanished: the tracker, taking the
+    # ball up again, does not take the spot (it held one for 70 s of a match); the ball,
+    # back in view beside it, is.
+    img = np.full((240, 320, 3), (40, 120, 40), np.uint8)
+    spot = (170, 120)
+    cv2.circle(img, spot, 10, (240, 240, 240), -1)
+    white = ColourModel(0.0, 90.0, (0.0, 35.0), (150.0, 255.0))
+    field = np.array([[0, 0], [319, 0], [319, 239], [0, 239]], float)
+    tr = BallTracker(
+        white, 10.0, field, (320, 240), uv_px=np.array([140.0, 120.0]), timestamp_s=0.0,
+        distractors_px=np.array([[spot[0], spot[1], 10.0]]), config=BallTrackerConfig(occluded_frames=8),
+    )  # fmt: skip
+    t = 0.0
+    for _ in range(3):  # the ball gone (hidden); only the spot in view
+        t += 0.01
+        ob = tr.update(Frame(img, t, (0, 0, 320, 240)))
+        assert ob.state == BallState.OCCLUDED and not ob.visible
+    ball = img.copy()
+    cv2.circle(ball, (120, 150), 10, (240, 240, 240), -1)
+    ob = tr.update(Frame(ball, t + 0.01, (0, 0, 320, 240)))
+    assert ob.visible and np.hypot(*(ob.uv_px - [120, 150])) < 1.5

@@ -106,6 +106,12 @@ class BallMeasurement:
     partial: bool
 
 
+OFF_FIELD_OF_RADIUS = 3.0
+"""A blob centred this many ball radii beyond the field's outline is not the ball in play: it
+would lie on a wall's top. Wider than the outline's error from a poor calibration (a table
+length 4 % off moves an end wall by about a radius)."""
+
+
 def measure_ball(
     image_bgr: np.ndarray,
     offset_px: np.ndarray,
@@ -119,6 +125,7 @@ def measure_ball(
     distractors_px: np.ndarray | None = None,
     rods: RodAxes | None = None,
     field_px: np.ndarray | None = None,
+    reacquiring: bool = False,
 ) -> BallMeasurement | None:
     """The ball in an image (h, w, 3) BGR whose pixel (0, 0) is ``offset_px`` in the frame, or None.
 
@@ -132,10 +139,14 @@ def measure_ball(
     gate_px : distance scale of the prediction (one radius plus one frame's motion at the
         top speed): a blob this far from the prediction costs as much as one of e× the
         expected area.
-    distractors_px : (M, 3) rows (u, v, r) of static ball-like blobs a scan must not acquire.
+    distractors_px : (M, 3) rows (u, v, r) of static ball-like blobs (the centre spot): a scan
+        never acquires one, nor does a tracker taking the ball up again after it was hidden
+        (``reacquiring``); a tracker takes one only within a radius of the prediction (a ball
+        rolling over it is followed across it, a ball hidden beside it is not replaced by it).
     rods : the rods' axes in the image: a whole blob centred on one is not the ball (:class:`RodAxes`).
-    field_px : (N, 2) the field's outline in the image: a blob centred more than a ball's radius
-        outside it is not the ball in play (a light floor beside the table for a white ball).
+    field_px : (N, 2) the field's outline in the image: a blob centred more than
+        :data:`OFF_FIELD_OF_RADIUS` ball radii outside it is not the ball in play (a light floor
+        beside the table for a white ball).
 
     An image much larger than the ball is looked at coarsely first: its colour mask on every
     k-th pixel (:func:`coarse_step`) says where anything of the ball's colour is, and only
@@ -143,7 +154,9 @@ def measure_ball(
     big ROI (a rod over it) then costs a mask of 1/k² of its pixels, not a full one.
     """
     outline = None if field_px is None else np.asarray(field_px, np.float32).reshape(-1, 1, 2)
-    blobs = _BlobPicker(radius_px, limits, scanning, predicted_uv_px, gate_px, distractors_px, rods, outline)
+    blobs = _BlobPicker(
+        radius_px, limits, scanning, predicted_uv_px, gate_px, distractors_px, rods, outline, reacquiring
+    )
     k = coarse_step(image_bgr.shape, radius_px)
     if k == 1:
         return _measure_in(image_bgr, offset_px, colour, radius_px, blobs)
@@ -307,6 +320,7 @@ def look_near(
     *,
     gate_px: float = math.inf,
     rods: RodAxes | None = None,
+    distractors_px: np.ndarray | None = None,
 ) -> BallMeasurement | None:
     """The tracker's first look: a whole ball within ``half_px`` of the prediction, or None.
 
@@ -334,10 +348,17 @@ def look_near(
         if alone is not None and rods is not None:
             if rods.near(float(alone.uv_px[0]), float(alone.uv_px[1]), ON_ROD_OF_RADIUS * radius_px):
                 return None  # a piece of a rod: measure_ball, which skips it, looks at the whole ROI
+        if alone is not None and distractors_px is not None and len(distractors_px):
+            au, av = float(alone.uv_px[0]), float(alone.uv_px[1])
+            pu, pv = predicted_uv_px
+            if math.hypot(au - pu, av - pv) > radius_px and any(
+                math.hypot(au - du, av - dv) <= 0.6 * radius_px for du, dv in distractors_px[:, :2].tolist()
+            ):
+                return None  # a static ball-like thing off the prediction: measure_ball decides
         return alone
     if n == 1:
         return None
-    picker = _BlobPicker(radius_px, limits, False, np.array(predicted_uv_px), gate_px, None, rods)
+    picker = _BlobPicker(radius_px, limits, False, np.array(predicted_uv_px), gate_px, distractors_px, rods)
     near = picker.best(window, np.array([ou + x0, ov + y0]), whole_only=True)
     return None if near is None or near.partial or near.area_ratio > _MERGED_AREA_RATIO else near
 
@@ -399,6 +420,9 @@ class _BlobPicker:
     distractors_px: np.ndarray | None
     rods: RodAxes | None = None  # a whole blob centred on a rod's axis is the rod (RodAxes)
     field: np.ndarray | None = None  # (N, 1, 2) float32 outline: blobs a radius beyond it are not the ball
+    # a blob at a distractor is never the ball found (a scan) or found again (``reacquiring``),
+    # and while tracking only where the ball was predicted (a ball rolling over the centre spot)
+    reacquiring: bool = False
     max_area: float = 0.0  # the largest blob's area (px) in the last mask looked at
 
     def best(
@@ -441,7 +465,7 @@ class _BlobPicker:
         ru, rv = (0.0, 0.0) if ref is None else (float(ref[0]), float(ref[1]))
         distractors = (
             self.distractors_px[:, :2].tolist()
-            if scanning and self.distractors_px is not None and len(self.distractors_px)
+            if self.distractors_px is not None and len(self.distractors_px)
             else []
         )
         blobs: list[tuple[float, int, int, int, int, int, float, float, float]] = []
@@ -449,9 +473,14 @@ class _BlobPicker:
             if not a_lo <= area <= a_hi or max(w, h) > extent or area < 0.4 * w * h:
                 continue
             cu, cv_ = cu + ou, cv_ + ov
-            if any(math.hypot(cu - du, cv_ - dv) <= 0.6 * r for du, dv in distractors):
-                continue
-            if self.field is not None and cv2.pointPolygonTest(self.field, (cu, cv_), True) < -r:
+            if any(math.hypot(cu - du, cv_ - dv) <= 0.6 * r for du, dv in distractors) and (
+                scanning or self.reacquiring or ref is None or math.hypot(cu - ru, cv_ - rv) > r
+            ):
+                continue  # a static ball-like thing, not where the tracked ball was to be
+            if (
+                self.field is not None
+                and cv2.pointPolygonTest(self.field, (cu, cv_), True) < -OFF_FIELD_OF_RADIUS * r
+            ):
                 continue  # off the field: not the ball in play
             cost = abs(math.log(max(area / a_exp, 1e-3)))
             if ref is not None:

@@ -346,9 +346,15 @@ class BallTracker:
         p = self._predicted()
         gate = r + self.max_speed_px_s * self._period
         meas = None
-        if c.first_look_factor is not None and p is not None and not scanning:
+        # taken up again after it was hidden: not at a known static ball-like thing (the
+        # centre spot), as a scan does not (the tracker held the spot for 70 s of a match)
+        reacquiring = self.state == BallState.OCCLUDED
+        if c.first_look_factor is not None and p is not None and not scanning and not reacquiring:
             half = c.first_look_factor * r
-            meas = look_near(sub, (ax0, ay0), self.colour, r, c, p, half, gate_px=gate, rods=self.rod_axes)
+            meas = look_near(
+                sub, (ax0, ay0), self.colour, r, c, p, half, gate_px=gate, rods=self.rod_axes,
+                distractors_px=self.distractors_px,
+            )  # fmt: skip
         if meas is None:
             meas = measure_ball(
                 sub,
@@ -362,6 +368,7 @@ class BallTracker:
                 distractors_px=self.distractors_px,
                 rods=self.rod_axes,
                 field_px=self.field_polygon_px,
+                reacquiring=reacquiring,
             )
         if (
             meas is not None
