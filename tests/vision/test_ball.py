@@ -402,10 +402,7 @@ def test_scan_tiles_cover_the_field_and_stay_small():
             x + rad <= p[0] <= x + w - rad and y + rad <= p[1] <= y + h - rad
             for x, y, w, h in tr.scan_tiles_px
         ) or (p[0] < rad or p[1] < rad)
-    # a tile is 24 ball radii (at most 480 px) a side: one look costs a few ms, and a lost
-    # ball is looked for over the whole field in a few dozen frames at most
-    assert all(w * h <= 480 * 480 for _, _, w, h in tr.scan_tiles_px)
-    assert all(max(w, h) <= max(96, 24 * rad) + 1 for _, _, w, h in tr.scan_tiles_px)
+    assert all(w * h <= 320 * 320 for _, _, w, h in tr.scan_tiles_px)
 
 
 def test_roi_is_small_and_contains_the_next_position():

@@ -73,9 +73,10 @@ class BallTrackerConfig(BlobLimits):
     gain_pos: float = 0.85  # tracking-filter gains on position and velocity ("alpha-beta" filter)
     gain_vel: float = 0.5
     nominal_period_s: float = 0.01
-    # default: 24 r, at least 96 and at most 480 px. A look at a tile costs ~25 ns a pixel
-    # (2.3 ms for 300 px, a white ball over a light floor); tiles of 12 r took 54 frames to
-    # cover a 1440 x 1080 view, and a lost ball rolled on from tile to tile for up to 1.5 s
+    # default: 12 r, at least 96 and at most 320 px. Tiles of 24 r cover a 1440 x 1080 view in a
+    # third of the frames and find a rolling ball sooner in play, but a still ball after a camera
+    # bump was then found after the centre spot, which had moved off its recorded place (the
+    # distractors are not moved with the camera): the demo's bump was not recovered
     scan_tile_px: int | None = None
     revisit_every: int = 4  # during the scan, every n-th ROI looks at the last position again
 
@@ -284,7 +285,7 @@ class BallTracker:
         W, H = self.image_size_px
         r = self.radius_px
         c = self.config
-        side = c.scan_tile_px or int(np.clip(24 * r, 96, 480))
+        side = c.scan_tile_px or int(np.clip(12 * r, 96, 320))
         side = min(side, W, H)
         overlap = int(np.ceil(2.4 * r)) + 2
         step = max(side - overlap, 1)
