@@ -7,12 +7,13 @@
   from a :class:`Clock`): the encoder sweep (eq. 2), then the rods at α = 0 (L), α = 1 (R)
   and a few positions between. The same code calibrates the simulator, a real table, or a
   recording; it never reads ground truth.
-* :func:`observe` (here) turns the frames into observations: the team colour from the
-  sweep's motion (METHOD §5) and the team-coloured scenery that never moved, the edge arcs
-  and λ (eq. 6), the foosmen matched to rods by projective invariants at every position,
-  which sightings are partly hidden, and the foosmen's width.
+* :func:`observe_and_solve` (here) turns the frames into observations: the edge arcs and λ
+  (eq. 6), the team colour from the sweep's motion (METHOD §5) and the team-coloured scenery
+  that never moved, the foosmen matched to rods by projective invariants at every position,
+  which sightings are partly hidden, and the foosmen's width; and hands them to
 * :func:`foosworld.calibration.solve.solve`: ratios (eq. 10–14), f and d_l (eq. 7–9,
   15–16; f said to be not observable instead of a wrong number), pose (SQPnP), blob depth.
+  Where the team colour's blobs give no table, the next team colour learned is tried.
 """
 
 from __future__ import annotations
@@ -240,7 +241,7 @@ def calibrate(
 def observe_and_solve(
     captures: Captures, settings: CalibrationSettings, progress: Progress | None = None
 ) -> tuple[Seen, Solution]:
-    """What the frames show (:func:`observe`), and the world model from it (:func:`solve`).
+    """What the frames show (:func:`_observe_in`), and the world model from it (:func:`solve`).
 
     The team colour is the one whose blobs give one table (METHOD §5): where the first
     colour's blobs do not hold the layout or do not fit one pose, the next one learned is tried.
@@ -262,7 +263,7 @@ def observe_and_solve(
 
 @dataclass(frozen=True)
 class Seen:
-    """What the frames of one acquisition show (:func:`observe`)."""
+    """What the frames of one acquisition show, for one team colour (:func:`_observe_in`)."""
 
     observations: Observations
     team_colour: ColourModel
@@ -273,20 +274,11 @@ class Seen:
 @dataclass(frozen=True)
 class _Prepared:
     """What every try at the foosmen shares: the lens (eq. 6), the sweep median-filtered over
-    the strokes, and the team colours to try, best first (:func:`_team_colours`)."""
+    the strokes, and the team colours to try, best first (:func:`_team_colour`)."""
 
     lens: DistortionEstimate
     filtered: MedianFiltered
     colours: tuple[ColourModel, ...]
-
-
-def observe(captures: Captures, settings: CalibrationSettings, progress: Progress | None = None) -> Seen:
-    """The frames of an acquisition → the solver's observations (METHOD §5, eq. 6), with the
-    first of the team colours to try whose blobs hold the layout at the rod positions."""
-    prep = _prepare(captures, settings, progress)
-    return _first_that_works(
-        prep.colours, lambda colour: _observe_in(captures, settings, prep, colour, progress), progress
-    )
 
 
 def _first_that_works(

@@ -403,8 +403,7 @@ def _rank_colours(
                 models.append(m)
     ranked: list[Ranked] = []
     for mi, model in enumerate(models):
-        still = np.count_nonzero(model.mask_hsv(bg_hsv))
-        if still > max_background_fraction * bg_hsv[..., 0].size:
+        if np.count_nonzero(model.mask_hsv(bg_hsv)) > max_background_fraction * bg_hsv[..., 0].size:
             continue  # the field or the room: a moving man uncovers it as a blob of its own
         counts = np.array(
             [

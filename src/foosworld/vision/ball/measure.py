@@ -350,10 +350,7 @@ def look_near(
                 return None  # a piece of a rod: measure_ball, which skips it, looks at the whole ROI
         if alone is not None and distractors_px is not None and len(distractors_px):
             au, av = float(alone.uv_px[0]), float(alone.uv_px[1])
-            pu, pv = predicted_uv_px
-            if math.hypot(au - pu, av - pv) > radius_px and any(
-                math.hypot(au - du, av - dv) <= 0.6 * radius_px for du, dv in distractors_px[:, :2].tolist()
-            ):
+            if _ruled_out_as_distractor(au, av, distractors_px[:, :2].tolist(), radius_px, predicted_uv_px):
                 return None  # a static ball-like thing off the prediction: measure_ball decides
         return alone
     if n == 1:
@@ -419,7 +416,7 @@ class _BlobPicker:
     gate_px: float
     distractors_px: np.ndarray | None
     rods: RodAxes | None = None  # a whole blob centred on a rod's axis is the rod (RodAxes)
-    field: np.ndarray | None = None  # (N, 1, 2) float32 outline: blobs a radius beyond it are not the ball
+    field: np.ndarray | None = None  # (N, 1, 2) float32 outline: see OFF_FIELD_OF_RADIUS
     # a blob at a distractor is never the ball found (a scan) or found again (``reacquiring``),
     # and while tracking only where the ball was predicted (a ball rolling over the centre spot)
     reacquiring: bool = False
@@ -473,8 +470,8 @@ class _BlobPicker:
             if not a_lo <= area <= a_hi or max(w, h) > extent or area < 0.4 * w * h:
                 continue
             cu, cv_ = cu + ou, cv_ + ov
-            if any(math.hypot(cu - du, cv_ - dv) <= 0.6 * r for du, dv in distractors) and (
-                scanning or self.reacquiring or ref is None or math.hypot(cu - ru, cv_ - rv) > r
+            if distractors and _ruled_out_as_distractor(
+                cu, cv_, distractors, r, None if scanning or self.reacquiring else ref
             ):
                 continue  # a static ball-like thing, not where the tracked ball was to be
             if (
@@ -526,6 +523,23 @@ class _BlobPicker:
                 uv = fit
             return BallMeasurement(uv, math.sqrt(g_area / math.pi), ar, partial)
         return None
+
+
+def _ruled_out_as_distractor(
+    u: float,
+    v: float,
+    distractors_uv: list[list[float]],
+    radius_px: float,
+    predicted_uv_px: np.ndarray | tuple[float, float] | None,
+) -> bool:
+    """Is a blob centred at ``(u, v)`` one of the static ball-like things (within 0.6 radii of
+    one), and not where the tracked ball was predicted (within a radius of
+    ``predicted_uv_px``; None: nowhere, as for a scan or a ball taken up again)?"""
+    if not any(math.hypot(u - du, v - dv) <= 0.6 * radius_px for du, dv in distractors_uv):
+        return False
+    if predicted_uv_px is None:
+        return True
+    return math.hypot(u - float(predicted_uv_px[0]), v - float(predicted_uv_px[1])) > radius_px
 
 
 def _thick_enough(blob: np.ndarray, radius_px: float) -> bool:
