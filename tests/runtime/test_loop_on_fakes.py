@@ -201,3 +201,23 @@ def test_a_stalled_encoder_is_not_taken_for_a_camera_bump():
     assert moved > 0.1  # d_w: the rod really went elsewhere (≈ 20 px)
     assert s.loop.model.current.version == 0
     assert [h.message for h in s.loop.updater.history] == ["model agrees with the image"] * 4
+
+
+def test_a_strike_that_does_not_move_the_ball_hangs_every_rod_for_a_model_check():
+    """The fake ball never moves: each strike at it misses (as when the model places a ball
+    wrongly after a bump). The model check compares hanging foosmen only, so the loop hangs
+    every rod and checks the model once their angles have settled."""
+    s = Session()
+    s.table.ball_xy_dw = (5.2 * s.table.ratios.d_r, 0.45)  # still, in front of our attack
+    ticks = s.run(1.0)
+    strikes = [tk.time_s for tk in ticks if any(c.action == "strike" for c in tk.commands.values())]
+    looks = [tk for tk in ticks if any(c.action == "look" for c in tk.commands.values())]
+    assert strikes and looks and s.loop.striker.missed >= 1
+    first = looks[0]
+    assert first.time_s > strikes[0]
+    assert set(first.commands) == set(first.alphas)  # every rod ...
+    assert all(c.action == "look" and c.angle_rad == 0.0 for c in first.commands.values())  # hangs
+    settle = s.loop.settings.angle_settle_s
+    checks = [h for h in s.loop.updater.history if h.time_s > first.time_s]
+    assert checks and checks[0].time_s <= first.time_s + settle + 0.03
+    assert checks[0].n_seen == 11  # every foosman hanging, none turning: all compared

@@ -104,3 +104,19 @@ def test_a_ball_rolling_in_slowly_is_trapped_on_a_mans_line_then_aimed_at():
     assert st.step(WORLD, BALL, STILL, {"attack": cmd.alpha}, 0.1).action == "aim"
     # a fast shot is not trapped here: the rod response blocks it (guard)
     assert Striker(Look({}), CFG).step(WORLD, BALL, np.array([-3 * CFG.trap_dw_s, 0.0]), {}, 0.0) is None
+
+
+def test_a_strike_after_which_the_ball_is_still_where_it_was_is_counted_missed():
+    def strike(after_xy):
+        st = Striker(None, CFG)
+        st.step(WORLD, BALL, STILL, {"attack": 0.5}, 0.0)
+        cmd = st.step(WORLD, BALL, STILL, {"attack": st.plan.alpha}, 0.2)
+        assert cmd.action == "strike"
+        t_done = 0.2 + CFG.strike_s + COOLDOWN_S + 0.02
+        st.step(WORLD, BALL, STILL, {"attack": st.plan.alpha}, 0.2 + CFG.strike_s + 0.01)  # cooldown
+        st.step(WORLD, after_xy, STILL, {"attack": st.plan.alpha}, t_done)
+        return st.missed
+
+    assert strike(BALL + [0.3 * WORLD.ball_radius_dw, 0.0]) == 1  # the foot never met it
+    assert strike(BALL + [3.0 * WORLD.ball_radius_dw, 0.0]) == 0  # struck: it moved
+    assert strike(None) == 0  # gone from sight: no judgement

@@ -613,3 +613,40 @@ def test_a_hidden_ball_is_not_taken_up_again_at_the_centre_spot():
     cv2.circle(ball, (120, 150), 10, (240, 240, 240), -1)
     ob = tr.update(Frame(ball, t + 0.01, (0, 0, 320, 240)))
     assert ob.visible and np.hypot(*(ob.uv_px - [120, 150])) < 1.5
+
+
+def test_the_centre_spot_moves_with_the_camera_and_is_never_what_is_followed_after_a_bump():
+    # The camera was knocked: the field is seen shifted by (25, -15) px. The centre spot, a
+    # distractor found in the old view, is moved with the view (the world model maps old
+    # pixels to new through the table), not dropped: a scan must not take it up after the
+    # bump either. The tracker was following the spot (the old view's model placed the
+    # ball there): seen from the new pose it is the spot, and the ball is lost, to be found.
+    img = np.full((240, 320, 3), (40, 120, 40), np.uint8)
+    shift = np.array([25.0, -15.0])
+    spot = np.array([170.0, 120.0])
+    cv2.circle(img, tuple(int(c) for c in spot + shift), 10, (240, 240, 240), -1)
+    white = ColourModel(0.0, 90.0, (0.0, 35.0), (150.0, 255.0))
+    field = np.array([[0, 0], [319, 0], [319, 239], [0, 239]], float)
+    tr = BallTracker(
+        white, 10.0, field, (320, 240), uv_px=spot + shift, timestamp_s=0.0,
+        distractors_px=np.array([[spot[0], spot[1], 10.0]]),
+    )  # fmt: skip
+    assert tr.state == BallState.TRACKING
+    tr.set_field(field, moved_px=lambda uv: np.asarray(uv) + shift)
+    assert tr.distractors_px[:, :2].tolist() == [(spot + shift).tolist()]
+    assert tr.state == BallState.LOST
+    t = 0.0
+    for _ in range(2 * len(tr.scan_tiles_px)):  # every tile, twice: the spot is never taken
+        t += 0.01
+        assert not tr.update(Frame(img, t, (0, 0, 320, 240))).visible
+    ball = img.copy()
+    cv2.circle(ball, (80, 170), 10, (240, 240, 240), -1)
+    for _ in range(2 * len(tr.scan_tiles_px)):
+        t += 0.01
+        ob = tr.update(Frame(ball, t, (0, 0, 320, 240)))
+        if ob.visible:
+            break
+    assert ob.visible and np.hypot(*(ob.uv_px - [80, 170])) < 1.5
+    # without a mapping (a caller that cannot say where old pixels went) they are dropped
+    tr.set_field(field)
+    assert len(tr.distractors_px) == 0

@@ -39,7 +39,7 @@ class RodCommand:
     alpha: float
     angle_rad: float
     man: int | None  # index on the rod of the foosman meeting the ball, None if none can
-    action: str  # "block", "kick", "up" or "hold"
+    action: str  # "block", "kick", "up", "hold" (the play loop: "look", runtime.strike: "aim", ...)
 
 
 def fold_into_width(y_dw: float) -> float:

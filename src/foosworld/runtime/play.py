@@ -22,7 +22,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -40,6 +40,7 @@ from foosworld.vision.opponents import OpponentMen, OpponentView
 from foosworld.world import EncoderCalibration, WorldModel
 
 if TYPE_CHECKING:
+    from foosworld.camera import Camera
     from foosworld.runtime.update import ModelUpdater
 
 log = logging.getLogger(__name__)
@@ -73,6 +74,17 @@ def ball_field_px(world: WorldModel, margin_dw: float = 0.02) -> np.ndarray:
     x0, x1 = -0.5 * r.d_r - margin_dw, r.d_l + 0.5 * r.d_r + margin_dw
     y0, y1, z = -margin_dw, 1.0 + margin_dw, r.d_h
     return world.camera.project(np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]]))
+
+
+def _moved_px(old: Camera, world: WorldModel) -> Callable[[np.ndarray], np.ndarray]:
+    """Where a pixel (N, 2) of the old pose's view of the field is in the new pose's (eq. 18-21
+    on the field plane ``Z = d_h``, then eq. 3-5): what lies still on the field stays on it."""
+    z = world.ratios.d_h
+
+    def moved(uv: np.ndarray) -> np.ndarray:
+        return world.camera.project(np.column_stack([old.backproject_to_plane(uv, z), np.full(len(uv), z)]))
+
+    return moved
 
 
 @dataclass(frozen=True)
@@ -135,9 +147,13 @@ class PlayLoop:
     striker: Striker | None = field(default=None, init=False)
     _next_update_s: float = field(default=-np.inf, init=False)
     _angles: dict[str, float] = field(default_factory=dict, init=False)  # last commanded
-    _camera: object = field(default=None, init=False)
+    _camera: Camera | None = field(default=None, init=False)
     _angle_changed_s: dict[str, float] = field(default_factory=dict, init=False)
     _t_first_s: float | None = field(default=None, init=False)  # the clock at the first tick
+    # a strike that did not move the ball (Striker.missed): every rod hangs, and the world
+    # model is checked at this clock time, once the angles have settled (None: no such look)
+    _look_check_s: float | None = field(default=None, init=False)
+    _missed: int = field(default=0, init=False)  # Striker.missed already answered
 
     def __post_init__(self) -> None:
         if self.settings.strike is not None:
@@ -195,7 +211,7 @@ class PlayLoop:
         if world.camera is not self._camera:  # a new pose was swapped in: the field moved in the image
             if self._camera is not None:
                 axes = rod_axes_px(world) if self.tracker.rod_axes is not None else None
-                self.tracker.set_field(ball_field_px(world), axes)
+                self.tracker.set_field(ball_field_px(world), axes, _moved_px(self._camera, world))
             self._camera = world.camera
         roi = self.tracker.next_roi()
         try:
@@ -233,17 +249,22 @@ class PlayLoop:
                 guard=cfg.guard,
                 cover_held=cfg.cover_held,
             )
-            if self.striker is not None:
+            if self.striker is not None and self._look_check_s is None:
                 aim = self.striker.step(world, xy_act, v_act, alphas, t0)
                 if aim is not None:
                     commands[aim.role] = aim
+            self._look_if_missed(t0, alphas, commands)
             for role, cmd in commands.items():
                 self.rods.move_to(role, self.encoders.counts(role, cmd.alpha))
                 self.rods.set_angle(role, cmd.angle_rad)
                 if self._angles.get(role, 0.0) != cmd.angle_rad:
                     self._angle_changed_s[role] = t0
                 self._angles[role] = cmd.angle_rad
-        elif self.striker is not None and (aim := self.striker.step(world, None, None, alphas, t0)):
+        elif (
+            self.striker is not None
+            and self._look_check_s is None
+            and (aim := self.striker.step(world, None, None, alphas, t0))
+        ):
             # a strike under way goes on while the struck ball is lost from sight
             commands[aim.role] = aim
             self.rods.set_angle(aim.role, aim.angle_rad)
@@ -257,9 +278,13 @@ class PlayLoop:
                     self._angle_changed_s[role] = t0
                     self._angles[role] = ANGLE_BLOCK_RAD
         if self.updater is not None:
+            self._look_if_missed(t0, alphas, commands)
             now = self.clock.now()
-            if now >= self._next_update_s:
+            look_due = self._look_check_s is not None and now >= self._look_check_s
+            if now >= self._next_update_s or look_due:
                 self._next_update_s = now + cfg.update_period_s
+                if look_due:
+                    self._look_check_s = None
                 try:
                     w1 = time.perf_counter()
                     full = self.frames.grab()
@@ -284,6 +309,35 @@ class PlayLoop:
         elapsed = self.clock.now() - t0
         self.clock.sleep(max(0.0, cfg.period_s - elapsed))
         return Tick(t0, obs, xy, v, alphas, commands, world.version)
+
+    def _look_if_missed(self, t0: float, alphas: dict[str, float], commands: dict[str, RodCommand]) -> None:
+        """After a strike that did not move the ball, hang every rod for a world-model check.
+
+        The check compares hanging foosmen only, and a rod that strikes again and again at
+        a ball it misses (the model places the ball wrongly: the camera was bumped, and the
+        tracker took up a ball-like thing) leaves too few of them hanging for it, so the
+        model is never put right. The men hang from now until the check
+        (``angle_settle_s`` on); the slides keep their targets."""
+        if self.striker is not None and self.striker.missed > self._missed:
+            self._missed = self.striker.missed
+            if self._look_check_s is None:
+                # once every angle is trusted again: one tick after the settling time
+                self._look_check_s = t0 + self.settings.angle_settle_s + self.settings.period_s
+                self.striker.reset()
+                log.info("a strike did not move the ball: every rod hangs for a world-model check")
+        if self._look_check_s is None:
+            return
+        for role, a in alphas.items():
+            cmd = commands.get(role)
+            commands[role] = (
+                RodCommand(role, a, ANGLE_BLOCK_RAD, None, "look")
+                if cmd is None
+                else replace(cmd, angle_rad=ANGLE_BLOCK_RAD, action="look")
+            )
+            if self._angles.get(role, ANGLE_BLOCK_RAD) != ANGLE_BLOCK_RAD:
+                self.rods.set_angle(role, ANGLE_BLOCK_RAD)
+                self._angle_changed_s[role] = t0
+                self._angles[role] = ANGLE_BLOCK_RAD
 
     @property
     def mean_latency_s(self) -> float:

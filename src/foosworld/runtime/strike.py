@@ -12,6 +12,11 @@ opponent is looked at again and, if the plan still holds (the same α within
 (the rod response of METHOD §6 takes over again: its plain kick for a ball in reach). A
 ball rolling in towards the rod, slower than ``trap_dw_s``, is trapped first instead of
 kicked: the men hang, one on its line, and it stops against his foot.
+
+A struck ball moves. One seen after the cooldown within its own radius of where it was
+struck was missed: the foot did not meet it, so the world model places it (or the rod)
+wrongly (a bumped camera, or a ball-like thing that is no ball). ``missed`` counts those
+strikes; the play loop then hangs every rod for a world-model check.
 """
 
 from __future__ import annotations
@@ -52,6 +57,8 @@ class Striker:
     _t_state: float = 0.0
     _replans: int = 0
     _ball: tuple[float, float] | None = None  # where the ball was last seen (d_w)
+    missed: int = 0  # strikes after which the ball was still where it was struck (module doc)
+    _struck: tuple[float, float] | None = None  # where the last strike's ball was (d_w)
 
     def _seen(self, world: WorldModel, x_ball: float) -> Mapping[str, Sequence[float]] | None:
         if self.look is None:
@@ -83,6 +90,9 @@ class Striker:
         if self.state == "cooldown":
             if t_s - self._t_state < COOLDOWN_S:
                 return None
+            if ball_xy is not None and self._struck is not None:
+                moved = float(np.hypot(ball_xy[0] - self._struck[0], ball_xy[1] - self._struck[1]))
+                self.missed += moved < world.ball_radius_dw
             self.reset()
         if ball_xy is None or ball_v is None:
             if self.state == "aiming" and self._ball is not None:
@@ -160,5 +170,5 @@ class Striker:
                 "aim": p.aim,
             }
         )
-        self.state, self._t_state = "striking", t_s
+        self.state, self._t_state, self._struck = "striking", t_s, ball_xy
         return self._command(self.settings.follow_rad, "strike")

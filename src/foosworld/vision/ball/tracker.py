@@ -24,7 +24,14 @@ import numpy as np
 
 from foosworld.interfaces import Frame, FrameError, FrameSource
 from foosworld.vision.ball.identify import BallIdentification
-from foosworld.vision.ball.measure import BallMeasurement, BlobLimits, RodAxes, look_near, measure_ball
+from foosworld.vision.ball.measure import (
+    BallMeasurement,
+    BlobLimits,
+    RodAxes,
+    _ruled_out_as_distractor,
+    look_near,
+    measure_ball,
+)
 from foosworld.vision.blobs import polygon_mask
 from foosworld.vision.colour import ColourModel
 
@@ -73,10 +80,8 @@ class BallTrackerConfig(BlobLimits):
     gain_pos: float = 0.85  # tracking-filter gains on position and velocity ("alpha-beta" filter)
     gain_vel: float = 0.5
     nominal_period_s: float = 0.01
-    # default: 12 r, at least 96 and at most 320 px. Tiles of 24 r cover a 1440 x 1080 view in a
-    # third of the frames and find a rolling ball sooner in play, but a still ball after a camera
-    # bump was then found after the centre spot, which had moved off its recorded place (the
-    # distractors are not moved with the camera): the demo's bump was not recovered
+    # default: 24 r, at least 96 and at most 480 px: a 1440 x 1080 view in a third of the frames
+    # that tiles of 12 r need (54 frames), so a rolling ball is found again sooner in play
     scan_tile_px: int | None = None
     revisit_every: int = 4  # during the scan, every n-th ROI looks at the last position again
 
@@ -285,7 +290,7 @@ class BallTracker:
         W, H = self.image_size_px
         r = self.radius_px
         c = self.config
-        side = c.scan_tile_px or int(np.clip(12 * r, 96, 320))
+        side = c.scan_tile_px or int(np.clip(24 * r, 96, 480))
         side = min(side, W, H)
         overlap = int(np.ceil(2.4 * r)) + 2
         step = max(side - overlap, 1)
@@ -478,17 +483,39 @@ class BallTracker:
             self._v = (0.0, 0.0) if self.state == BallState.LOST else (0.5 * self._v[0], 0.5 * self._v[1])
         return self._not_seen(t, roi)
 
-    def set_field(self, field_polygon_px: np.ndarray, rod_axes: RodAxes | None = None) -> None:
+    def set_field(
+        self,
+        field_polygon_px: np.ndarray,
+        rod_axes: RodAxes | None = None,
+        moved_px: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         """The field moved in the image (the camera was bumped): new outline, new scan tiles.
 
-        Distractors were found in the old view; they are dropped rather than trusted.
         ``rod_axes``: the rods' axes in the new view (None: none are used any more).
+        ``moved_px``: where a pixel (N, 2) of the old view is in the new one (through the
+        table: the old pose's back-projection, the new pose's projection). The distractors
+        (static things on the field: the centre spot) move with it; without it they are
+        dropped, and a scan may then take the centre spot up before a still ball.
         """
         self.rod_axes = rod_axes
         self.field_polygon_px = np.asarray(field_polygon_px, float).reshape(-1, 2)
         self.scan_tiles_px = self._make_tiles()
         self._scan_i = 0
-        self.distractors_px = np.zeros((0, 3))
+        if moved_px is None or not len(self.distractors_px):
+            self.distractors_px = np.zeros((0, 3))
+        else:
+            uv = np.asarray(moved_px(self.distractors_px[:, :2]), float).reshape(-1, 2)
+            keep = np.isfinite(uv).all(axis=1)
+            self.distractors_px = np.column_stack([uv, self.distractors_px[:, 2]])[keep]
+            # what is followed is where it is in today's image (the camera moved before the
+            # model did): one of them, seen from the new pose, is no ball
+            spots = self.distractors_px[:, :2].tolist()
+            if (
+                self._x is not None
+                and self.state != BallState.LOST
+                and _ruled_out_as_distractor(*self._x, spots, self.radius_px, None)
+            ):
+                self.lose()
 
     def rule_out(self, uv_px: np.ndarray, radius_px: float) -> None:
         """What the tracker holds at ``uv_px`` (2,) is no ball (the caller knows where no ball
