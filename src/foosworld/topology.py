@@ -304,6 +304,19 @@ def reach_offsets(ratios: TopologyRatios, ball_radius_dw: float) -> tuple[float,
     return d_f1, d_f1 - ball_radius_dw
 
 
+def swing_reach(ratios: TopologyRatios, ball_radius_dw: float) -> float:
+    """How far behind its rod's axis a foot turned up backwards meets a ball (d_w): ``2 sqrt(d_h r_b)``.
+
+    The geometry of eq. 25: the foot's tip turns on a circle of radius ``d_h`` about the
+    axis (it reaches the field), the ball's centre lies ``d_h − r_b`` below the axis, and
+    they meet where the centre is within ``d_h + r_b`` of the axis:
+    ``dx² < (d_h + r_b)² − (d_h − r_b)² = 4 d_h r_b``. Farther than ``d_f2`` (out of the
+    foot's reach when it hangs) and nearer than this, turning the men up strikes the ball
+    backwards.
+    """
+    return 2.0 * math.sqrt(ratios.d_h * ball_radius_dw)
+
+
 def workspaces(
     ratios: TopologyRatios, ball_radius_dw: float, layout: Layout = DEFAULT_LAYOUT
 ) -> list[Workspace]:

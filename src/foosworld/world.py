@@ -28,6 +28,7 @@ from foosworld.topology import (
     TopologyRatios,
     Workspace,
     controlled_men_xy,
+    swing_reach,
     workspaces,
 )
 
@@ -85,6 +86,11 @@ class WorldModel:
     def ball_z_dw(self) -> float:
         """Height of the ball's centre: on the field, one radius above it (METHOD §3)."""
         return self.ratios.d_h - self.ball_radius_dw
+
+    @cached_property
+    def swing_reach_dw(self) -> float:
+        """How far behind a rod's axis its men turned up backwards meet the ball (:func:`swing_reach`)."""
+        return swing_reach(self.ratios, self.ball_radius_dw)
 
     @cached_property
     def workspaces(self) -> list[Workspace]:

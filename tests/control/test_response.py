@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from foosworld.camera import Camera
-from foosworld.control.response import fold_into_width, intercept_y, respond
-from foosworld.topology import TopologyRatios, men_y
+from foosworld.control.response import ANGLE_UP_RAD, fold_into_width, intercept_y, respond
+from foosworld.topology import TopologyRatios, men_y, reach_offsets, swing_reach
 from foosworld.world import WorldModel
 
 RATIOS = TopologyRatios.from_strokes(
@@ -38,9 +38,24 @@ def test_nearest_qualifying_foosman_is_chosen():
 
 def test_actions_by_ball_x():
     x_mid = 3 * RATIOS.d_r
-    assert respond(WORLD, np.array([x_mid - 0.1, 0.5]), MID)["midfield"].action == "up"
+    assert respond(WORLD, np.array([x_mid - 0.2, 0.5]), MID)["midfield"].action == "up"
     assert respond(WORLD, np.array([x_mid + 0.01, 0.5]), MID)["midfield"].action == "kick"
     assert respond(WORLD, np.array([x_mid + 0.3, 0.5]), MID)["midfield"].action == "block"
+
+
+def test_men_are_not_turned_up_onto_a_ball_within_their_backward_swing():
+    # A ball behind the keeper, out of its hanging foot's reach (eq. 25) but within the arc
+    # its foot sweeps turning up backwards: turned up, it would strike the ball into our own
+    # goal. It hangs instead; a ball beyond the swing has the men turned up as before.
+    d_f1, d_f2 = reach_offsets(RATIOS, WORLD.ball_radius_dw)
+    reach = swing_reach(RATIOS, WORLD.ball_radius_dw)
+    assert d_f2 < reach < 2 * d_f1  # (0.048 and 0.105 d_w here: 3 and 7 cm on 64 cm)
+    # the arc: the foot's tip (radius d_h) just meets the ball's surface there
+    d_h, r_b = RATIOS.d_h, WORLD.ball_radius_dw
+    assert np.hypot(reach, d_h - r_b) == pytest.approx(d_h + r_b)
+    for dx, action in [(0.5 * (d_f2 + reach), "block"), (reach - 1e-3, "block"), (reach + 1e-3, "up")]:
+        cmd = respond(WORLD, np.array([-dx, 0.5]), MID)["keeper"]
+        assert (cmd.action, cmd.angle_rad) == (action, ANGLE_UP_RAD if action == "up" else 0.0), dx
 
 
 def test_intercept_reflects_off_walls():

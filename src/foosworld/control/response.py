@@ -230,8 +230,9 @@ def command_for_y(
 ) -> RodCommand:
     """The command putting a foosman of rod ``role`` at ``y`` (d_w), the nearest that can; angle by ball X.
 
-    ``now_y`` (n,) are the rod's foosmen's Y now. A ball behind the rod turns its men up,
-    within its reach (eq. 25) kicks, in front of it hangs them to block. With ``guard``
+    ``now_y`` (n,) are the rod's foosmen's Y now. A ball behind the rod turns its men up
+    (one within their backward swing, :func:`foosworld.topology.swing_reach`, does not:
+    they hang), within its reach (eq. 25) kicks, in front of it hangs them to block. With ``guard``
     a ball within reach is kicked only if it is in front of the rod's axis and not a shot
     coming at our goal (``incoming``); else the men hang and block it.
     """
@@ -242,8 +243,13 @@ def command_for_y(
     else:  # a dead spot or beyond the keeper's stoppers: get as close as the stroke allows
         chosen = min(ws_rod, key=lambda w: min(abs(w.y_left - y), abs(w.y_right - y)))
     alpha = _alpha_for(chosen, y, world)
-    if x_ball < chosen.x_back:
+    if x_ball < chosen.x - world.swing_reach_dw:
         angle, action = ANGLE_UP_RAD, "up"
+    elif x_ball < chosen.x_back:
+        # behind the men's reach but within their backward swing: turned up they would
+        # strike it towards our own goal (the keeper did so with a ball trickling behind it);
+        # hanging they leave it, and men that are up swing down onto it, pushing it forwards
+        angle, action = ANGLE_BLOCK_RAD, "block"
     elif x_ball <= chosen.x_front and not (guard and (incoming or x_ball < chosen.x)):
         angle, action = ANGLE_KICK_RAD, "kick"
     else:
