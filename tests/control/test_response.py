@@ -2,7 +2,14 @@ import numpy as np
 import pytest
 
 from foosworld.camera import Camera
-from foosworld.control.response import ANGLE_UP_RAD, fold_into_width, intercept_y, respond
+from foosworld.control.response import (
+    ANGLE_KICK_RAD,
+    ANGLE_UP_RAD,
+    fold_into_width,
+    intercept_y,
+    respond,
+    swings_back_through_ball,
+)
 from foosworld.topology import TopologyRatios, men_y, reach_offsets, swing_reach
 from foosworld.world import WorldModel
 
@@ -38,24 +45,36 @@ def test_nearest_qualifying_foosman_is_chosen():
 
 def test_actions_by_ball_x():
     x_mid = 3 * RATIOS.d_r
-    assert respond(WORLD, np.array([x_mid - 0.2, 0.5]), MID)["midfield"].action == "up"
+    assert respond(WORLD, np.array([x_mid - 0.1, 0.5]), MID)["midfield"].action == "up"
     assert respond(WORLD, np.array([x_mid + 0.01, 0.5]), MID)["midfield"].action == "kick"
     assert respond(WORLD, np.array([x_mid + 0.3, 0.5]), MID)["midfield"].action == "block"
 
 
-def test_men_are_not_turned_up_onto_a_ball_within_their_backward_swing():
-    # A ball behind the keeper, out of its hanging foot's reach (eq. 25) but within the arc
-    # its foot sweeps turning up backwards: turned up, it would strike the ball into our own
-    # goal. It hangs instead; a ball beyond the swing has the men turned up as before.
-    d_f1, d_f2 = reach_offsets(RATIOS, WORLD.ball_radius_dw)
-    reach = swing_reach(RATIOS, WORLD.ball_radius_dw)
-    assert d_f2 < reach < 2 * d_f1  # (0.048 and 0.105 d_w here: 3 and 7 cm on 64 cm)
-    # the arc: the foot's tip (radius d_h) just meets the ball's surface there
+def test_a_turn_that_would_strike_the_ball_towards_our_goal_is_told():
+    # The keeper (rod 0, its one man at the ball's Y): a foot turned up backwards over a ball
+    # just behind it, or lowered from a kick over a ball just in front, strikes it towards
+    # our goal; beyond the arc the foot sweeps (swing_reach), or turning forwards, it does not.
     d_h, r_b = RATIOS.d_h, WORLD.ball_radius_dw
-    assert np.hypot(reach, d_h - r_b) == pytest.approx(d_h + r_b)
-    for dx, action in [(0.5 * (d_f2 + reach), "block"), (reach - 1e-3, "block"), (reach + 1e-3, "up")]:
-        cmd = respond(WORLD, np.array([-dx, 0.5]), MID)["keeper"]
-        assert (cmd.action, cmd.angle_rad) == (action, ANGLE_UP_RAD if action == "up" else 0.0), dx
+    reach = WORLD.swing_reach_dw
+    assert reach == swing_reach(RATIOS, r_b)
+    assert np.hypot(reach, d_h - r_b) == pytest.approx(d_h + r_b)  # the tip just meets the ball there
+    _, d_f2 = reach_offsets(RATIOS, r_b)
+    assert d_f2 < reach  # beyond the hanging foot's reach, within the swing: where it went wrong
+    a = 0.5
+    y = float(men_y(a, RATIOS.stroke("keeper"), RATIOS.spacing("keeper"), 1)[0])
+    turn = lambda frm, to, x, yy=y: swings_back_through_ball(WORLD, "keeper", frm, to, a, np.array([x, yy]))  # noqa: E731
+    behind, front = -0.7 * reach, 0.7 * reach
+    assert turn(0.0, ANGLE_UP_RAD, behind)  # turned up backwards onto it
+    assert turn(ANGLE_KICK_RAD, 0.0, front)  # lowered from a kick onto it
+    assert not turn(0.0, ANGLE_UP_RAD, -1.1 * reach)  # out of the arc
+    assert not turn(0.0, ANGLE_KICK_RAD, front)  # a kick: forwards
+    assert not turn(ANGLE_UP_RAD, 0.0, behind)  # lowered from behind: the foot pushes it forwards
+    assert not turn(0.0, ANGLE_UP_RAD, behind, y + 3 * r_b)  # no man at its Y
+    assert not swings_back_through_ball(WORLD, "keeper", 0.0, ANGLE_UP_RAD, a, None)
+    # a rod with one of ours behind it: what it strikes back is not a goal
+    y_def = float(men_y(a, RATIOS.stroke("defence"), RATIOS.spacing("defence"), 2)[0])
+    ball = np.array([RATIOS.d_r + behind, y_def])
+    assert not swings_back_through_ball(WORLD, "defence", 0.0, ANGLE_UP_RAD, a, ball)
 
 
 def test_intercept_reflects_off_walls():

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from foosworld.control.cover import cover_y, covered, shadow_on_goal
-from foosworld.topology import RodSpec, Workspace, reach_offsets
+from foosworld.topology import RodSpec, Workspace, men_y, reach_offsets
 from foosworld.world import WorldModel
 
 ANGLE_UP_RAD = -math.pi / 2  # feet lifted backwards (towards our goal), out of the ball's way
@@ -39,7 +39,7 @@ class RodCommand:
     alpha: float
     angle_rad: float
     man: int | None  # index on the rod of the foosman meeting the ball, None if none can
-    action: str  # "block", "kick", "up", "hold" (the play loop: "look", runtime.strike: "aim", ...)
+    action: str  # "block", "kick", "up", "hold" (the play loop: "look", "spare"; runtime.strike: "aim", ...)
 
 
 def fold_into_width(y_dw: float) -> float:
@@ -218,6 +218,43 @@ def _respond_once(
     return out, covered(goal, shadows), travel
 
 
+def swings_back_through_ball(
+    world: WorldModel,
+    role: str,
+    from_rad: float,
+    to_rad: float,
+    alpha: float,
+    ball_xy: np.ndarray | None,
+) -> bool:
+    """Would turning rod ``role``'s men from ``from_rad`` to ``to_rad`` strike the ball towards our goal?
+
+    A turn to a lower angle moves the feet backwards where they pass the ball: turned up
+    backwards (:data:`ANGLE_UP_RAD`) over a ball just behind the rod, or lowered from a
+    kick over a ball just in front of it. Only the rod with none of ours behind it (the
+    keeper) is asked: what it strikes back goes into our goal. The foot's tip turns on a
+    circle of radius ``d_h`` about the axis (eq. 25's geometry): it meets a ball on the field only within
+    :attr:`WorldModel.swing_reach_dw` of the axis, at the angle ``atan2(dx, d_h − r_b)``
+    that points at the ball's centre, and only with a man at the ball's Y. Turned up, the
+    keeper struck a ball trickling behind it into our own goal; lowered when the ball was
+    lost, its kicked-up foot swept a ball lying in front of it in.
+    """
+    if ball_xy is None or not to_rad < from_rad:
+        return False
+    rod = world.layout.rod("controlled", role)
+    if rod.index != min(c.index for c in world.layout.controlled):
+        # a rod of ours behind it takes up what it strikes back; holding the men up instead
+        # would leave them up over a ball resting in front, and wind-ups and strikes undone
+        return False
+    r, r_b = world.ratios, world.ball_radius_dw
+    dx = float(ball_xy[0]) - rod.index * r.d_r
+    if abs(dx) >= world.swing_reach_dw:
+        return False
+    ys = men_y(alpha, r.stroke(role), r.spacing(role), rod.n_men)
+    if float(np.min(np.abs(ys - float(ball_xy[1])))) > 2.0 * r_b:  # a foot and the ball, side by side
+        return False
+    return to_rad < math.atan2(dx, r.d_h - r_b) < from_rad
+
+
 def command_for_y(
     world: WorldModel,
     role: str,
@@ -230,9 +267,8 @@ def command_for_y(
 ) -> RodCommand:
     """The command putting a foosman of rod ``role`` at ``y`` (d_w), the nearest that can; angle by ball X.
 
-    ``now_y`` (n,) are the rod's foosmen's Y now. A ball behind the rod turns its men up
-    (one within their backward swing, :func:`foosworld.topology.swing_reach`, does not:
-    they hang), within its reach (eq. 25) kicks, in front of it hangs them to block. With ``guard``
+    ``now_y`` (n,) are the rod's foosmen's Y now. A ball behind the rod turns its men up,
+    within its reach (eq. 25) kicks, in front of it hangs them to block. With ``guard``
     a ball within reach is kicked only if it is in front of the rod's axis and not a shot
     coming at our goal (``incoming``); else the men hang and block it.
     """
@@ -243,13 +279,8 @@ def command_for_y(
     else:  # a dead spot or beyond the keeper's stoppers: get as close as the stroke allows
         chosen = min(ws_rod, key=lambda w: min(abs(w.y_left - y), abs(w.y_right - y)))
     alpha = _alpha_for(chosen, y, world)
-    if x_ball < chosen.x - world.swing_reach_dw:
+    if x_ball < chosen.x_back:
         angle, action = ANGLE_UP_RAD, "up"
-    elif x_ball < chosen.x_back:
-        # behind the men's reach but within their backward swing: turned up they would
-        # strike it towards our own goal (the keeper did so with a ball trickling behind it);
-        # hanging they leave it, and men that are up swing down onto it, pushing it forwards
-        angle, action = ANGLE_BLOCK_RAD, "block"
     elif x_ball <= chosen.x_front and not (guard and (incoming or x_ball < chosen.x)):
         angle, action = ANGLE_KICK_RAD, "kick"
     else:

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from foosworld.control.kalman import BallKalman
-from foosworld.control.response import ANGLE_BLOCK_RAD, RodCommand, respond
+from foosworld.control.response import ANGLE_BLOCK_RAD, RodCommand, respond, swings_back_through_ball
 from foosworld.control.strike import StrikeSettings
 from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
@@ -154,6 +154,7 @@ class PlayLoop:
     # model is checked at this clock time, once the angles have settled (None: no such look)
     _look_check_s: float | None = field(default=None, init=False)
     _missed: int = field(default=0, init=False)  # Striker.missed already answered
+    _ball_last_xy: np.ndarray | None = field(default=None, init=False)  # the last filtered ball (d_w)
 
     def __post_init__(self) -> None:
         if self.settings.strike is not None:
@@ -253,8 +254,12 @@ class PlayLoop:
                 aim = self.striker.step(world, xy_act, v_act, alphas, t0)
                 if aim is not None:
                     commands[aim.role] = aim
-            self._look_if_missed(t0, alphas, commands)
-            for role, cmd in commands.items():
+            self._ball_last_xy = xy_act
+            self._look_if_missed(world, t0, alphas, commands)
+            for role, cmd in list(commands.items()):
+                cur = self._angles.get(role, ANGLE_BLOCK_RAD)
+                if swings_back_through_ball(world, role, cur, cmd.angle_rad, alphas.get(role, 0.5), xy_act):
+                    cmd = commands[role] = replace(cmd, angle_rad=cur, action="spare")  # the men stay
                 self.rods.move_to(role, self.encoders.counts(role, cmd.alpha))
                 self.rods.set_angle(role, cmd.angle_rad)
                 if self._angles.get(role, 0.0) != cmd.angle_rad:
@@ -272,13 +277,16 @@ class PlayLoop:
         elif cfg.hang_when_lost and obs.state == BallState.LOST and not obs.skipped:
             # the slides keep their targets; only rods whose men are not hanging are told
             for role, a in alphas.items():
-                if self._angles.get(role, ANGLE_BLOCK_RAD) != ANGLE_BLOCK_RAD:
+                cur = self._angles.get(role, ANGLE_BLOCK_RAD)
+                if cur != ANGLE_BLOCK_RAD and not swings_back_through_ball(
+                    world, role, cur, ANGLE_BLOCK_RAD, a, self._ball_last_xy
+                ):
                     commands[role] = RodCommand(role, a, ANGLE_BLOCK_RAD, None, "hold")
                     self.rods.set_angle(role, ANGLE_BLOCK_RAD)
                     self._angle_changed_s[role] = t0
                     self._angles[role] = ANGLE_BLOCK_RAD
         if self.updater is not None:
-            self._look_if_missed(t0, alphas, commands)
+            self._look_if_missed(world, t0, alphas, commands)
             now = self.clock.now()
             look_due = self._look_check_s is not None and now >= self._look_check_s
             if now >= self._next_update_s or look_due:
@@ -310,7 +318,9 @@ class PlayLoop:
         self.clock.sleep(max(0.0, cfg.period_s - elapsed))
         return Tick(t0, obs, xy, v, alphas, commands, world.version)
 
-    def _look_if_missed(self, t0: float, alphas: dict[str, float], commands: dict[str, RodCommand]) -> None:
+    def _look_if_missed(
+        self, world: WorldModel, t0: float, alphas: dict[str, float], commands: dict[str, RodCommand]
+    ) -> None:
         """After a strike that did not move the ball, hang every rod for a world-model check.
 
         The check compares hanging foosmen only, and a rod that strikes again and again at
@@ -329,6 +339,9 @@ class PlayLoop:
             return
         for role, a in alphas.items():
             cmd = commands.get(role)
+            cur = self._angles.get(role, ANGLE_BLOCK_RAD)
+            if swings_back_through_ball(world, role, cur, ANGLE_BLOCK_RAD, a, self._ball_last_xy):
+                continue  # lowered, they would strike the ball towards our goal: the check does without them
             commands[role] = (
                 RodCommand(role, a, ANGLE_BLOCK_RAD, None, "look")
                 if cmd is None
