@@ -47,25 +47,3 @@ def test_a_kick_restarts_the_velocity():
     t2 = _track(kf, rng, (0.5, 0.5), (5.0, 0.0), t0=t + 0.01, n=5)  # struck at 5 d_w/s
     _, v = kf.predict(t2)
     assert kf.restarts >= 1 and v[0] > 3.5
-
-
-def test_a_jump_no_second_measurement_confirms_is_held_not_coasted():
-    # One wrong measurement 0.18 d_w from a slow ball (a white line beside it), then the ball
-    # hidden: the jump's velocity (9 d_w/s) is not coasted on; the ball is held where it was
-    # measured. The next measurement decides: back where the ball was, held there again;
-    # going on at the jump's velocity (a real kick), coasted on from then.
-    rng = np.random.default_rng(4)
-    kf = BallKalman()
-    t = _track(kf, rng, (0.1, 0.75), (0.0, -0.2))
-    wrong = np.array([0.18, 0.59])
-    kf.update(wrong, t + 0.02)
-    assert kf.restarts == 1
-    for later in (0.03, 0.1, 0.3):
-        xy, v = kf.predict(t + later)
-        assert np.allclose(xy, wrong) and np.allclose(v, 0.0)
-    # a real kick: the next measurement agrees with the jump's velocity, and is coasted on
-    kick = BallKalman()
-    t = _track(kick, rng, (0.1, 0.75), (0.0, 0.0))
-    _track(kick, rng, (0.1, 0.75), (6.0, 0.0), t0=t + 0.01, n=3)
-    xy, v = kick.predict(t + 0.03 + 0.05)
-    assert v[0] > 4.0 and xy[0] > 0.1 + 6.0 * 0.03 + 0.15

@@ -12,11 +12,7 @@ textbook filter:
   prediction is a collision (a foosman or a wall the model does not know): the filter
   restarts from it, with the velocity the last two measurements give.
 * **Coasting.** While the ball is hidden (under a foosman), :meth:`predict` carries it on
-  for up to ``coast_s``; after that the filter forgets it. Not on a velocity no second
-  measurement has confirmed: after a restart the ball is held where it was measured until
-  the next measurement agrees. One wrong measurement (a white line beside a ball half
-  hidden by the keeper) otherwise sent a phantom ball across the field at the jump's
-  speed, and the rods after it, while the real one was hidden.
+  for up to ``coast_s``; after that the filter forgets it.
 
 :meth:`predict` to a later time is the latency compensation: the rods act on where the
 ball is when the command takes effect, not where it was at the exposure.
@@ -51,7 +47,6 @@ class BallKalman:
     _last_z: np.ndarray | None = field(default=None, init=False)
     _last_z_t: float = field(default=0.0, init=False)
     restarts: int = field(default=0, init=False)
-    _unconfirmed: bool = field(default=False, init=False)  # restarted on a jump; not yet confirmed
 
     @property
     def alive(self) -> bool:
@@ -66,7 +61,6 @@ class BallKalman:
         sv = 0.5 if v is None else 0.3  # d_w/s
         self.P = np.diag([r2, r2, sv * sv, sv * sv])
         self.t_s = t_s
-        self._unconfirmed = False
 
     @staticmethod
     def _propagate(
@@ -118,9 +112,7 @@ class BallKalman:
                         return
                 self.restarts += 1
                 self._start(z, t_s, v)
-                self._unconfirmed = v is not None
             else:
-                self._unconfirmed = False
                 K = P[:, :2] @ S_inv
                 self.x = x + K @ nu
                 i_kh = _I4.copy()
@@ -134,7 +126,5 @@ class BallKalman:
         """(position (2,), velocity (2,)) at ``t_s``, or None if there is no ball (lost or coasted out)."""
         if self.x is None or t_s - self.last_seen_s > self.coast_s:
             return None
-        if self._unconfirmed:  # a jump's velocity, not confirmed: held (module doc)
-            return self.x[:2].copy(), np.zeros(2)
         x, _ = self._propagate(self.x, None, max(t_s - self.t_s, 0.0), 0.0)
         return x[:2].copy(), x[2:].copy()
