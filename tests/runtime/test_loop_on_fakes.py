@@ -221,3 +221,21 @@ def test_a_strike_that_does_not_move_the_ball_hangs_every_rod_for_a_model_check(
     checks = [h for h in s.loop.updater.history if h.time_s > first.time_s]
     assert checks and checks[0].time_s <= first.time_s + settle + 0.03
     assert checks[0].n_seen == 11  # every foosman hanging, none turning: all compared
+
+
+def test_the_keeper_is_not_turned_up_onto_a_ball_just_behind_it():
+    """A still ball between our keeper and our goal, out of its hanging foot's reach but within
+    the arc its foot sweeps turned up backwards: turned up, the keeper would strike it into our
+    goal (an own goal in a session-16 match). Its men stay hanging."""
+    s = Session()
+    reach = s.loop.model.current.swing_reach_dw
+    s.table.ball_xy_dw = (-0.6 * reach, 0.5)
+    ticks = s.run(0.6)
+    keeper = [tk.commands["keeper"] for tk in ticks if "keeper" in tk.commands]
+    assert keeper and all(c.angle_rad == 0.0 and c.action == "spare" for c in keeper)
+    turned = [c for c in s.rods.commands if c[1] == "set_angle" and c[2] == "keeper" and c[3] != 0.0]
+    assert not turned
+    # (behind the keeper the field ends half a rod spacing on, at the goal line: every ball
+    # there is within the arc, so the keeper is never turned up over one)
+    r = s.table.ratios
+    assert 0.5 * r.d_r - s.loop.model.current.ball_radius_dw < reach
