@@ -261,10 +261,7 @@ class PlayLoop:
                 if swings_back_through_ball(world, role, cur, cmd.angle_rad, alphas.get(role, 0.5), xy_act):
                     cmd = commands[role] = replace(cmd, angle_rad=cur, action="spare")  # the men stay
                 self.rods.move_to(role, self.encoders.counts(role, cmd.alpha))
-                self.rods.set_angle(role, cmd.angle_rad)
-                if self._angles.get(role, 0.0) != cmd.angle_rad:
-                    self._angle_changed_s[role] = t0
-                self._angles[role] = cmd.angle_rad
+                self._turn(role, cmd.angle_rad, t0, resend=True)
         elif (
             self.striker is not None
             and self._look_check_s is None
@@ -282,10 +279,10 @@ class PlayLoop:
                     world, role, cur, ANGLE_BLOCK_RAD, a, self._ball_last_xy
                 ):
                     commands[role] = RodCommand(role, a, ANGLE_BLOCK_RAD, None, "hold")
-                    self.rods.set_angle(role, ANGLE_BLOCK_RAD)
-                    self._angle_changed_s[role] = t0
-                    self._angles[role] = ANGLE_BLOCK_RAD
+                    self._turn(role, ANGLE_BLOCK_RAD, t0)
         if self.updater is not None:
+            # again, for a tick without the rod response's commands (the ball lost): a look
+            # already applied to them above changes nothing here
             self._look_if_missed(world, t0, alphas, commands)
             now = self.clock.now()
             look_due = self._look_check_s is not None and now >= self._look_check_s
@@ -347,10 +344,17 @@ class PlayLoop:
                 if cmd is None
                 else replace(cmd, angle_rad=ANGLE_BLOCK_RAD, action="look")
             )
-            if self._angles.get(role, ANGLE_BLOCK_RAD) != ANGLE_BLOCK_RAD:
-                self.rods.set_angle(role, ANGLE_BLOCK_RAD)
-                self._angle_changed_s[role] = t0
-                self._angles[role] = ANGLE_BLOCK_RAD
+            self._turn(role, ANGLE_BLOCK_RAD, t0)
+
+    def _turn(self, role: str, angle_rad: float, t0: float, *, resend: bool = False) -> None:
+        """Tell rod ``role``'s men to turn to ``angle_rad`` (told again with ``resend``, else only
+        on a change). A change's time is kept: its angle is trusted ``angle_settle_s`` later."""
+        changed = self._angles.get(role, ANGLE_BLOCK_RAD) != angle_rad
+        if changed or resend:
+            self.rods.set_angle(role, angle_rad)
+        if changed:
+            self._angle_changed_s[role] = t0
+        self._angles[role] = angle_rad
 
     @property
     def mean_latency_s(self) -> float:

@@ -350,7 +350,7 @@ def look_near(
                 return None  # a piece of a rod: measure_ball, which skips it, looks at the whole ROI
         if alone is not None and distractors_px is not None and len(distractors_px):
             au, av = float(alone.uv_px[0]), float(alone.uv_px[1])
-            if _ruled_out_as_distractor(au, av, distractors_px[:, :2].tolist(), radius_px, predicted_uv_px):
+            if ruled_out_as_distractor(au, av, distractors_px[:, :2].tolist(), radius_px, predicted_uv_px):
                 return None  # a static ball-like thing off the prediction: measure_ball decides
         return alone
     if n == 1:
@@ -470,7 +470,7 @@ class _BlobPicker:
             if not a_lo <= area <= a_hi or max(w, h) > extent or area < 0.4 * w * h:
                 continue
             cu, cv_ = cu + ou, cv_ + ov
-            if distractors and _ruled_out_as_distractor(
+            if distractors and ruled_out_as_distractor(
                 cu, cv_, distractors, r, None if scanning or self.reacquiring else ref
             ):
                 continue  # a static ball-like thing, not where the tracked ball was to be
@@ -525,7 +525,7 @@ class _BlobPicker:
         return None
 
 
-def _ruled_out_as_distractor(
+def ruled_out_as_distractor(
     u: float,
     v: float,
     distractors_uv: list[list[float]],

@@ -28,9 +28,9 @@ from foosworld.vision.ball.measure import (
     BallMeasurement,
     BlobLimits,
     RodAxes,
-    _ruled_out_as_distractor,
     look_near,
     measure_ball,
+    ruled_out_as_distractor,
 )
 from foosworld.vision.blobs import polygon_mask
 from foosworld.vision.colour import ColourModel
@@ -513,7 +513,7 @@ class BallTracker:
             if (
                 self._x is not None
                 and self.state != BallState.LOST
-                and _ruled_out_as_distractor(*self._x, spots, self.radius_px, None)
+                and ruled_out_as_distractor(*self._x, spots, self.radius_px, None)
             ):
                 self.lose()
 
