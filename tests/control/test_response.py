@@ -5,10 +5,13 @@ from foosworld.camera import Camera
 from foosworld.control.response import (
     ANGLE_KICK_RAD,
     ANGLE_UP_RAD,
+    BALL_CENTRE_SLACK,
+    clear_of_ball_alpha,
+    first_push_x,
     fold_into_width,
     intercept_y,
     respond,
-    swings_back_through_ball,
+    turn_strikes_ball_back,
 )
 from foosworld.topology import TopologyRatios, men_y, reach_offsets, swing_reach
 from foosworld.world import WorldModel
@@ -62,19 +65,49 @@ def test_a_turn_that_would_strike_the_ball_towards_our_goal_is_told():
     assert d_f2 < reach  # beyond the hanging foot's reach, within the swing: where it went wrong
     a = 0.5
     y = float(men_y(a, RATIOS.stroke("keeper"), RATIOS.spacing("keeper"), 1)[0])
-    turn = lambda frm, to, x, yy=y: swings_back_through_ball(WORLD, "keeper", frm, to, a, np.array([x, yy]))  # noqa: E731
+    turn = lambda frm, to, x, yy=y: turn_strikes_ball_back(WORLD, "keeper", frm, to, a, np.array([x, yy]))  # noqa: E731
     behind, front = -0.7 * reach, 0.7 * reach
     assert turn(0.0, ANGLE_UP_RAD, behind)  # turned up backwards onto it
     assert turn(ANGLE_KICK_RAD, 0.0, front)  # lowered from a kick onto it
     assert not turn(0.0, ANGLE_UP_RAD, -1.1 * reach)  # out of the arc
     assert not turn(0.0, ANGLE_KICK_RAD, front)  # a kick: forwards
     assert not turn(ANGLE_UP_RAD, 0.0, behind)  # lowered from behind: the foot pushes it forwards
+    assert turn(ANGLE_UP_RAD, 0.0, -0.97 * reach)  # ... but its tip, meeting it near the arc's edge, back
+    # seen a little further back than it is (half hidden behind the goal's edge): told all the same
+    assert turn(0.0, ANGLE_UP_RAD, -(reach + 0.5 * BALL_CENTRE_SLACK * r_b))
     assert not turn(0.0, ANGLE_UP_RAD, behind, y + 3 * r_b)  # no man at its Y
-    assert not swings_back_through_ball(WORLD, "keeper", 0.0, ANGLE_UP_RAD, a, None)
-    # a rod with one of ours behind it: what it strikes back is not a goal
+    assert not turn_strikes_ball_back(WORLD, "keeper", 0.0, ANGLE_UP_RAD, a, None)
+    # a rod with one of ours behind it is asked too: its back-strike passes the keeper faster
+    # than the keeper moves; stepped aside (clear_of_ball_alpha), its men turn beside the ball
     y_def = float(men_y(a, RATIOS.stroke("defence"), RATIOS.spacing("defence"), 2)[0])
     ball = np.array([RATIOS.d_r + behind, y_def])
-    assert not swings_back_through_ball(WORLD, "defence", 0.0, ANGLE_UP_RAD, a, ball)
+    assert turn_strikes_ball_back(WORLD, "defence", 0.0, ANGLE_UP_RAD, a, ball)
+    aside = clear_of_ball_alpha(WORLD, "defence", a, y_def)
+    assert 0.0 <= aside <= 1.0 and aside != a
+    assert not turn_strikes_ball_back(WORLD, "defence", 0.0, ANGLE_UP_RAD, aside, ball)
+    ys = men_y(aside, RATIOS.stroke("defence"), RATIOS.spacing("defence"), 2)
+    assert abs(aside - a) * RATIOS.stroke("defence") < 3 * r_b  # the nearest such place, not a wall
+    assert np.min(np.abs(ys - y_def)) > 2 * r_b
+
+
+def test_the_first_push_of_a_turning_foot():
+    """Where a foot turning about its rod first meets a ball, and which way it pushes it (eq. 25)."""
+    d_h, r_b = RATIOS.d_h, WORLD.ball_radius_dw
+    reach = swing_reach(RATIOS, r_b)
+    # lowered forwards from up behind: the side of the leg meets a ball close behind the axis
+    # and pushes it forwards; the tip meets one near the edge of the arc on top, pushing it back
+    assert first_push_x(-0.5 * reach, ANGLE_UP_RAD, 0.0, d_h, r_b) > 0.5
+    assert first_push_x(-0.97 * reach, ANGLE_UP_RAD, 0.0, d_h, r_b) < 0.0
+    # turned up backwards over a ball behind, or lowered from a kick over a ball under the axis: back
+    assert first_push_x(-0.5 * reach, 0.0, ANGLE_UP_RAD, d_h, r_b) < -0.5
+    assert first_push_x(0.0, ANGLE_KICK_RAD, 0.0, d_h, r_b) < -0.9
+    # a kick forwards over a ball in front: forwards; beyond the arc, or not turning: no contact
+    assert first_push_x(0.5 * reach, 0.0, ANGLE_KICK_RAD, d_h, r_b) > 0.5
+    assert first_push_x(1.01 * reach, 0.0, ANGLE_UP_RAD, d_h, r_b) is None
+    assert first_push_x(-1.01 * reach, ANGLE_UP_RAD, 0.0, d_h, r_b) is None
+    assert first_push_x(-0.5 * reach, 0.0, 0.0, d_h, r_b) is None
+    # a turn that stops short of the ball: the foot turned up only a little, the ball far behind
+    assert first_push_x(-0.9 * reach, 0.0, -0.2, d_h, r_b) is None
 
 
 def test_intercept_reflects_off_walls():

@@ -215,12 +215,17 @@ def test_a_strike_that_does_not_move_the_ball_hangs_every_rod_for_a_model_check(
     assert strikes and looks and s.loop.striker.missed >= 1
     first = looks[0]
     assert first.time_s > strikes[0]
-    assert set(first.commands) == set(first.alphas)  # every rod ...
-    assert all(c.action == "look" and c.angle_rad == 0.0 for c in first.commands.values())  # hangs
+    assert set(first.commands) == set(first.alphas)  # every rod hangs, but the attack: its
+    # men, turned forwards by the strike over the (never moving) ball at its feet, would
+    # strike it back towards our goal if lowered there; they step aside first
+    rest = [c for role, c in first.commands.items() if role != "attack"]
+    assert all(c.action == "look" and c.angle_rad == 0.0 for c in rest)
+    attack = first.commands["attack"]
+    assert attack.action == "aside" and attack.angle_rad > 0.0
     settle = s.loop.settings.angle_settle_s
     checks = [h for h in s.loop.updater.history if h.time_s > first.time_s]
     assert checks and checks[0].time_s <= first.time_s + settle + 0.03
-    assert checks[0].n_seen == 11  # every foosman hanging, none turning: all compared
+    assert checks[0].n_seen == 8  # every foosman hanging, none turning, all compared: all but the attack's 3
 
 
 def test_the_keeper_is_not_turned_up_onto_a_ball_just_behind_it():

@@ -39,7 +39,8 @@ class RodCommand:
     alpha: float
     angle_rad: float
     man: int | None  # index on the rod of the foosman meeting the ball, None if none can
-    action: str  # "block", "kick", "up", "hold" (the play loop: "look", "spare"; runtime.strike: "aim", ...)
+    # "block", "kick", "up", "hold" (the play loop: "look", "spare", "aside"; runtime.strike: "aim", ...)
+    action: str
 
 
 def fold_into_width(y_dw: float) -> float:
@@ -218,7 +219,50 @@ def _respond_once(
     return out, covered(goal, shadows), travel
 
 
-def swings_back_through_ball(
+BALL_CENTRE_SLACK = 4.0 / (3.0 * math.pi)
+"""How far (in ball radii) the visible centre of a partly hidden ball can lie from its true
+centre: a half disc's centroid is ``4 r / (3π)`` from its centre. A turn that would strike the
+ball back is looked for this far either side of where the ball is seen."""
+
+
+def first_push_x(dx: float, from_rad: float, to_rad: float, d_h: float, r_b: float) -> float | None:
+    """The X part of the push (unit length) a turning foot first gives a ball, or None if they do not meet.
+
+    Eq. 25's geometry, in the plane across the rod: a man's leg is the segment from the axis to
+    the foot's tip, ``d_h`` long (it reaches the field); turned by φ (0 hanging, > 0 forwards)
+    it points along ``(sin φ, −cos φ)``. The ball's centre lies ``dx`` along X from the axis
+    and ``d_h − r_b`` below it. Turning from ``from_rad`` to ``to_rad``, the leg meets the
+    ball where it first comes within ``r_b`` of its centre: with its side (the push is
+    along the turn, ``±(cos φ, sin φ)``) where the centre's foot on the leg's line lies
+    within the leg, else with its tip (the push is from the tip to the centre). So a foot
+    lowered forwards from behind strikes a ball just behind the axis forwards, but one it
+    meets with its tip, near the edge of its arc, down and backwards.
+    """
+    if from_rad == to_rad:
+        return None
+    cz = -(d_h - r_b)
+    dist = math.hypot(dx, cz)
+    if dist <= r_b:
+        return None  # no room: the ball would be inside the rod
+    phi_c = math.atan2(dx, d_h - r_b)  # the leg's angle pointing at the ball's centre
+    forward = to_rad > from_rad
+    sign = 1.0 if forward else -1.0
+    side = math.asin(r_b / dist)
+    if math.sqrt(dist * dist - r_b * r_b) <= d_h:
+        phi = phi_c - sign * side  # the side of the leg meets the ball
+        hit = min(from_rad, to_rad) <= phi <= max(from_rad, to_rad)
+        return sign * math.cos(phi) if hit else None
+    kappa = (d_h * d_h + dist * dist - r_b * r_b) / (2.0 * d_h * dist)
+    if kappa >= 1.0:
+        return None  # beyond the tip's circle
+    phi = phi_c - sign * math.acos(kappa)  # the tip meets the ball
+    if not min(from_rad, to_rad) <= phi <= max(from_rad, to_rad):
+        return None
+    push = (dx - d_h * math.sin(phi), cz + d_h * math.cos(phi))
+    return push[0] / math.hypot(*push)
+
+
+def turn_strikes_ball_back(
     world: WorldModel,
     role: str,
     from_rad: float,
@@ -228,31 +272,66 @@ def swings_back_through_ball(
 ) -> bool:
     """Would turning rod ``role``'s men from ``from_rad`` to ``to_rad`` strike the ball towards our goal?
 
-    A turn to a lower angle moves the feet backwards where they pass the ball: turned up
-    backwards (:data:`ANGLE_UP_RAD`) over a ball just behind the rod, or lowered from a
-    kick over a ball just in front of it. Only the rod with none of ours behind it (the
-    keeper) is asked: what it strikes back goes into our goal. The foot's tip turns on a
-    circle of radius ``d_h`` about the axis (eq. 25's geometry): it meets a ball on the field only within
-    :attr:`WorldModel.swing_reach_dw` of the axis, at the angle ``atan2(dx, d_h − r_b)``
-    that points at the ball's centre, and only with a man at the ball's Y. Turned up, the
-    keeper struck a ball trickling behind it into our own goal; lowered when the ball was
-    lost, its kicked-up foot swept a ball lying in front of it in.
+    The push of the first contact (:func:`first_push_x`) points to −X: turned up backwards
+    (:data:`ANGLE_UP_RAD`) over a ball just behind the rod, lowered from a kick over a ball
+    just in front of it, or lowered from behind onto a ball the tip meets near the edge of
+    its arc (within :attr:`WorldModel.swing_reach_dw`), and only with a man at the ball's Y.
+    The ball is taken anywhere within :data:`BALL_CENTRE_SLACK` radii of where it is seen
+    (a ball half hidden behind the goal's edge or a foot is seen off its centre). Every rod
+    is asked: the keeper's back-strikes go into our goal (turned up, it struck a ball
+    trickling behind it in; lowered when the ball was lost, its kicked-up foot swept a ball
+    lying in front of it in; lowered from up, its men pushed a ball far behind it over the
+    line), and another rod's go through the keeper's reach faster than it moves (the
+    defence, winding up for a strike from a kick that had missed, struck the ball in front
+    of it at 4 m/s into our goal). What to do instead is the caller's: :func:`clear_of_ball_alpha`.
     """
-    if ball_xy is None or not to_rad < from_rad:
+    if ball_xy is None or from_rad == to_rad:
         return False
     rod = world.layout.rod("controlled", role)
-    if rod.index != min(c.index for c in world.layout.controlled):
-        # a rod of ours behind it takes up what it strikes back; holding the men up instead
-        # would leave them up over a ball resting in front, and wind-ups and strikes undone
-        return False
     r, r_b = world.ratios, world.ball_radius_dw
+    slack = BALL_CENTRE_SLACK * r_b
     dx = float(ball_xy[0]) - rod.index * r.d_r
-    if abs(dx) >= world.swing_reach_dw:
+    if abs(dx) >= world.swing_reach_dw + slack:
         return False
     ys = men_y(alpha, r.stroke(role), r.spacing(role), rod.n_men)
-    if float(np.min(np.abs(ys - float(ball_xy[1])))) > 2.0 * r_b:  # a foot and the ball, side by side
+    if float(np.min(np.abs(ys - float(ball_xy[1])))) > 2.0 * r_b + slack:  # a foot and the ball, side by side
         return False
-    return to_rad < math.atan2(dx, r.d_h - r_b) < from_rad
+    for x in (dx - slack, dx, dx + slack):
+        push = first_push_x(x, from_rad, to_rad, r.d_h, r_b)
+        if push is not None and push < 0.0:
+            return True
+    return False
+
+
+def is_last_rod(world: WorldModel, role: str) -> bool:
+    """Is ``role`` the controlled rod with none of ours behind it (the keeper)?"""
+    return world.layout.rod("controlled", role).index == min(c.index for c in world.layout.controlled)
+
+
+def clear_of_ball_alpha(world: WorldModel, role: str, alpha_now: float, y_ball: float) -> float:
+    """The α nearest ``alpha_now`` at which no man of rod ``role`` stands at the ball's Y.
+
+    A man is clear of the ball when his Y is further than :func:`turn_strikes_ball_back`
+    looks (two ball radii and the centre's slack): his foot then turns beside it. Where the
+    stroke allows no such α (a dead spot's edge), the nearest wall is taken.
+    """
+    r, r_b = world.ratios, world.ball_radius_dw
+    rod = world.layout.rod("controlled", role)
+    s, dlt = r.stroke(role), r.spacing(role)
+    gap = 1.05 * (2.0 * r_b + BALL_CENTRE_SLACK * r_b)
+    first = dlt if rod.n_men == 1 else 0.0
+    best: float | None = None
+    for j in range(rod.n_men):
+        for side in (-1.0, 1.0):
+            a = min(max((y_ball + side * gap - first - j * dlt) / s, 0.0), 1.0)
+            ys = men_y(a, s, dlt, rod.n_men)
+            if float(np.min(np.abs(ys - y_ball))) >= gap / 1.05 and (
+                best is None or abs(a - alpha_now) < abs(best - alpha_now)
+            ):
+                best = a
+    if best is None:
+        return 0.0 if alpha_now < 0.5 else 1.0
+    return best
 
 
 def command_for_y(

@@ -28,7 +28,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from foosworld.control.kalman import BallKalman
-from foosworld.control.response import ANGLE_BLOCK_RAD, RodCommand, respond, swings_back_through_ball
+from foosworld.control.response import (
+    ANGLE_BLOCK_RAD,
+    RodCommand,
+    clear_of_ball_alpha,
+    is_last_rod,
+    respond,
+    turn_strikes_ball_back,
+)
 from foosworld.control.strike import StrikeSettings
 from foosworld.interfaces import Clock, FrameError, FrameSource, Rods
 from foosworld.runtime.model_ref import ModelRef
@@ -258,8 +265,13 @@ class PlayLoop:
             self._look_if_missed(world, t0, alphas, commands)
             for role, cmd in list(commands.items()):
                 cur = self._angles.get(role, ANGLE_BLOCK_RAD)
-                if swings_back_through_ball(world, role, cur, cmd.angle_rad, alphas.get(role, 0.5), xy_act):
-                    cmd = commands[role] = replace(cmd, angle_rad=cur, action="spare")  # the men stay
+                a_now = alphas.get(role, 0.5)
+                if turn_strikes_ball_back(world, role, cur, cmd.angle_rad, a_now, xy_act):
+                    if is_last_rod(world, role):  # the keeper's men stay: stepping aside opens the goal
+                        cmd = commands[role] = replace(cmd, angle_rad=cur, action="spare")
+                    else:  # the men step aside first; turned there, their feet pass beside the ball
+                        clear = clear_of_ball_alpha(world, role, a_now, float(xy_act[1]))
+                        cmd = commands[role] = replace(cmd, alpha=clear, angle_rad=cur, action="aside")
                 self.rods.move_to(role, self.encoders.counts(role, cmd.alpha))
                 self._turn(role, cmd.angle_rad, t0, resend=True)
         elif (
@@ -275,7 +287,7 @@ class PlayLoop:
             # the slides keep their targets; only rods whose men are not hanging are told
             for role, a in alphas.items():
                 cur = self._angles.get(role, ANGLE_BLOCK_RAD)
-                if cur != ANGLE_BLOCK_RAD and not swings_back_through_ball(
+                if cur != ANGLE_BLOCK_RAD and not turn_strikes_ball_back(
                     world, role, cur, ANGLE_BLOCK_RAD, a, self._ball_last_xy
                 ):
                     commands[role] = RodCommand(role, a, ANGLE_BLOCK_RAD, None, "hold")
@@ -337,7 +349,7 @@ class PlayLoop:
         for role, a in alphas.items():
             cmd = commands.get(role)
             cur = self._angles.get(role, ANGLE_BLOCK_RAD)
-            if swings_back_through_ball(world, role, cur, ANGLE_BLOCK_RAD, a, self._ball_last_xy):
+            if turn_strikes_ball_back(world, role, cur, ANGLE_BLOCK_RAD, a, self._ball_last_xy):
                 continue  # lowered, they would strike the ball towards our goal: the check does without them
             commands[role] = (
                 RodCommand(role, a, ANGLE_BLOCK_RAD, None, "look")
