@@ -25,6 +25,7 @@ import pytest
 from fakes import FakeFrames, FakeRods, FakeTable, ManualClock, bumped, calibrated
 from foosworld.runtime.play import PlayLoop
 from foosworld.runtime.session import start_play
+from foosworld.topology import reach_offsets
 from foosworld.vision.ball.tracker import BallState
 
 ALIGNED_DW = 0.011  # 2 px here, 7 mm on a 68 cm table
@@ -244,3 +245,33 @@ def test_the_keeper_is_not_turned_up_onto_a_ball_just_behind_it():
     # there is within the arc, so the keeper is never turned up over one)
     r = s.table.ratios
     assert 0.5 * r.d_r - s.loop.model.current.ball_radius_dw < reach
+
+
+def test_a_rod_steps_aside_before_winding_up_through_the_ball():
+    """The defence's men turned forwards (a kick that missed) over a still ball just in front of
+    its axis: wound up for an aimed strike there, they would strike it back past the keeper (4 m/s
+    into our goal, traced in a match). They step aside first (no man at the ball's Y) and turn
+    back only there; the ball is never struck backwards."""
+    from foosworld.control.response import ANGLE_KICK_RAD
+
+    s = Session()
+    world = s.loop.model.current
+    r, r_b = world.ratios, world.ball_radius_dw
+    d_f1, _ = reach_offsets(r, r_b)
+    y_ball = 0.45
+    s.table.ball_xy_dw = (r.d_r + 0.5 * d_f1, y_ball)
+    s.run(0.3)  # the ball found; the rods play it
+    alpha = (y_ball - r.spacing("defence")) / r.stroke("defence")  # the second man on the ball
+    s.table.alphas["defence"] = alpha
+    s.rods.angles["defence"] = ANGLE_KICK_RAD
+    s.loop._angles["defence"] = ANGLE_KICK_RAD
+    ticks = s.run(0.8)
+    defence = [(tk, tk.commands["defence"]) for tk in ticks if "defence" in tk.commands]
+    assert any(c.action == "aside" for _, c in defence)
+    for tk, c in defence:
+        if c.angle_rad < ANGLE_KICK_RAD:  # turned back: only with no man at the ball's Y
+            ys = r.stroke("defence") * tk.alphas["defence"] + r.spacing("defence") * np.arange(2)
+            assert np.min(np.abs(ys - y_ball)) > 2 * r_b
+            break
+    else:
+        raise AssertionError("the defence never turned back")
