@@ -262,6 +262,12 @@ def first_push_x(dx: float, from_rad: float, to_rad: float, d_h: float, r_b: flo
     return push[0] / math.hypot(*push)
 
 
+def beside_ball_dw(r_b: float) -> float:
+    """How far along Y a man stands from the ball when his turning foot passes beside it (d_w):
+    a foot and the ball side by side (two ball radii), and the seen centre's slack."""
+    return 2.0 * r_b + BALL_CENTRE_SLACK * r_b
+
+
 def turn_strikes_ball_back(
     world: WorldModel,
     role: str,
@@ -294,7 +300,7 @@ def turn_strikes_ball_back(
     if abs(dx) >= world.swing_reach_dw + slack:
         return False
     ys = men_y(alpha, r.stroke(role), r.spacing(role), rod.n_men)
-    if float(np.min(np.abs(ys - float(ball_xy[1])))) > 2.0 * r_b + slack:  # a foot and the ball, side by side
+    if float(np.min(np.abs(ys - float(ball_xy[1])))) > beside_ball_dw(r_b):
         return False
     for x in (dx - slack, dx, dx + slack):
         push = first_push_x(x, from_rad, to_rad, r.d_h, r_b)
@@ -312,20 +318,21 @@ def clear_of_ball_alpha(world: WorldModel, role: str, alpha_now: float, y_ball: 
     """The α nearest ``alpha_now`` at which no man of rod ``role`` stands at the ball's Y.
 
     A man is clear of the ball when his Y is further than :func:`turn_strikes_ball_back`
-    looks (two ball radii and the centre's slack): his foot then turns beside it. Where the
-    stroke allows no such α (a dead spot's edge), the nearest wall is taken.
+    looks (:func:`beside_ball_dw`): his foot then turns beside it. Each man is tried on either
+    side of the ball, 5 % beyond that; where the stroke allows no such α (a dead spot's
+    edge), the nearest wall is taken.
     """
-    r, r_b = world.ratios, world.ball_radius_dw
+    r = world.ratios
     rod = world.layout.rod("controlled", role)
     s, dlt = r.stroke(role), r.spacing(role)
-    gap = 1.05 * (2.0 * r_b + BALL_CENTRE_SLACK * r_b)
-    first = dlt if rod.n_men == 1 else 0.0
+    clear = beside_ball_dw(world.ball_radius_dw)
+    y0 = men_y(0.0, s, dlt, rod.n_men)  # the men's Y at α = 0
     best: float | None = None
-    for j in range(rod.n_men):
+    for y_man in y0:
         for side in (-1.0, 1.0):
-            a = min(max((y_ball + side * gap - first - j * dlt) / s, 0.0), 1.0)
+            a = min(max((y_ball + side * 1.05 * clear - float(y_man)) / s, 0.0), 1.0)
             ys = men_y(a, s, dlt, rod.n_men)
-            if float(np.min(np.abs(ys - y_ball))) >= gap / 1.05 and (
+            if float(np.min(np.abs(ys - y_ball))) >= clear and (
                 best is None or abs(a - alpha_now) < abs(best - alpha_now)
             ):
                 best = a
